@@ -1,0 +1,350 @@
+"""The ``hdfx`` command line. ``hdfx render STAGE OUTPUT [...]`` follows usdrecord's flags.
+
+User errors (bad files, frame specs, cameras, output folders) print one line
+``hdfx: error: ...`` and exit 2; warnings print ``hdfx: warning: ...`` and the render goes
+on. Internal failures print one line too, and the traceback only with ``HDFX_DEBUG=1``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+PROCESS_T0 = time.perf_counter()
+
+
+def _process_age_s() -> float:
+    """Seconds since this process started (Linux /proc), else since this module loaded."""
+    try:
+        with open("/proc/self/stat") as f:
+            start_ticks = float(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as f:
+            uptime = float(f.read().split()[0])
+        return max(0.0, uptime - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return time.perf_counter() - PROCESS_T0
+
+
+AGE_AT_IMPORT = _process_age_s()
+
+
+def _render_parser(sub) -> None:
+    p = sub.add_parser("render", help="render a USD stage's frames to image files",
+                       description="Render frames of a USD stage offscreen (EGL) to images.")
+    p.add_argument("stage", help="USD file (usda/usdc/usdz/usd)")
+    p.add_argument("output", help="output image path; a run of # is the frame number "
+                   "(out/shot.####.exr, ###.## for fractional frames)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--frames", metavar="SPEC",
+                   help="USD FrameSpec: 101:109x2,120; default: the stage's startTimeCode")
+    g.add_argument("--defaultTime", action="store_true",
+                   help="render the Default time code (unanimated values)")
+    p.add_argument("--camera", metavar="C", help="camera prim path or name (default main_cam, "
+                   "else the first camera, else a camera framing the stage)")
+    p.add_argument("--imageWidth", type=int, metavar="W")
+    p.add_argument("--imageHeight", type=int, metavar="H")
+    p.add_argument("--renderSettingsPrimPath", metavar="P",
+                   help="UsdRender settings prim: camera, resolution, conform policy")
+    p.add_argument("--aa", type=int, default=4, metavar="N",
+                   help="MSAA samples (1 = none); the driver may round up (default 4)")
+    p.add_argument("--purposes", default="proxy",
+                   help="comma-separated purposes drawn besides 'default': render, proxy, guide "
+                   "(default proxy, like usdrecord)")
+    p.add_argument("--mask", metavar="P[,P]", help="population mask: prim paths to compose")
+    p.add_argument("--colorCorrectionMode", default="sRGB",
+                   choices=("disabled", "sRGB", "openColorIO"),
+                   help="display transform for PNG/JPEG/TIFF (EXR stays scene-linear)")
+    p.add_argument("--ocioConfig", metavar="C", help="OCIO config file or ocio:// URI "
+                   "(default $OCIO, else the pinned built-in studio config)")
+    p.add_argument("--ocioDisplay", metavar="D")
+    p.add_argument("--ocioView", metavar="V")
+    p.add_argument("--aov", nargs="+", default=["color"], metavar="AOV",
+                   choices=("color", "depth", "normal", "primId"),
+                   help="AOVs to write: color depth normal primId (extra AOVs go beside the "
+                   "colour file as NAME.AOV.ext)")
+    p.add_argument("--stats", metavar="FILE.json", help="write per-frame timings and counts")
+    p.add_argument("--skip-existing", action="store_true",
+                   help="do not re-render frames whose files all exist (resume a render)")
+    p.add_argument("--no-headlight", action="store_true",
+                   help="no camera headlight for stages without lights")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hdfx", description="hdfx: USD stages rendered "
+                                     "offscreen with single-pass OpenGL effects")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _render_parser(sub)
+    from hdfx.bench import add_parser
+
+    add_parser(sub)
+    return parser
+
+
+class Progress:
+    """A one-line progress bar on a terminal; silent otherwise."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.done = total, 0
+        self.enabled = enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+
+    def step(self, label: str) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        elapsed = time.perf_counter() - self.t0
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
+                         f"{label} {elapsed:6.1f}s")
+        sys.stderr.flush()
+        if self.done == self.total:
+            sys.stderr.write("\n")
+
+
+def _median(values: list[float]) -> float:
+    v = sorted(values)
+    if not v:
+        return 0.0
+    n = len(v)
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+
+def run_render(args) -> int:
+    from hdfx.errors import HdfxError
+    from hdfx.output.color import ColorCorrection
+    from hdfx.output.frames import parse_frame_spec
+    from hdfx.output.paths import OutputPattern, aov_path
+    from hdfx.output.writers import check_output_writable, write_image
+
+    pattern = OutputPattern(args.output)
+    frames_given = parse_frame_spec(args.frames) if args.frames else None
+    for flag in ("imageWidth", "imageHeight"):
+        v = getattr(args, flag)
+        if v is not None and not (1 <= v <= 16384):
+            raise HdfxError(f"--{flag} must be between 1 and 16384, got {v}")
+    if args.aa < 1:
+        raise HdfxError(f"--aa must be >= 1, got {args.aa}")
+    purposes = tuple(p.strip() for p in args.purposes.split(",") if p.strip())
+    bad = [p for p in purposes if p not in ("default", "render", "proxy", "guide")]
+    if bad:
+        raise HdfxError(f"--purposes: unknown purpose {bad[0]!r} (render, proxy, guide)")
+    color = ColorCorrection(args.colorCorrectionMode, ocio_config=args.ocioConfig,
+                            display=args.ocioDisplay, view=args.ocioView) \
+        if args.colorCorrectionMode == "openColorIO" else ColorCorrection(
+            args.colorCorrectionMode)
+
+    from hdfx.engine import Engine, RenderSettings
+
+    settings = RenderSettings(samples=args.aa, purposes=purposes,
+                              headlight=not args.no_headlight)
+    mask = [m.strip() for m in args.mask.split(",")] if args.mask else None
+    engine = Engine(settings=settings)
+    delegate = engine.open(args.stage, mask)
+    if not any(True for _ in engine.index.rprims.values()):
+        raise HdfxError(f"stage {args.stage} has nothing to render (no meshes or gprims"
+                        f"{' under the mask' if mask else ''})")
+
+    camera, width, height = args.camera, args.imageWidth, args.imageHeight
+    if args.renderSettingsPrimPath:
+        rs = delegate.render_settings(args.renderSettingsPrimPath)
+        if rs is None:
+            raise HdfxError(f"--renderSettingsPrimPath: {args.renderSettingsPrimPath} is not a "
+                            f"UsdRender Settings prim")
+        camera = camera or rs["camera"]
+        if rs["resolution"] and width is None and height is None:
+            width, height = rs["resolution"]
+        if rs["aspectRatioConformPolicy"]:
+            settings.conform_policy = str(rs["aspectRatioConformPolicy"])
+    engine.resolve_camera(camera)     # unknown camera -> error before any work
+
+    if args.defaultTime:
+        if pattern.has_placeholder:
+            raise HdfxError("--defaultTime renders one image: the output path must not hold #")
+        times, names = [None], [args.output]
+    else:
+        frames = frames_given if frames_given is not None else [delegate.frame_range()[0]]
+        pattern.validate(frames)
+        times, names = frames, pattern.paths(frames)
+    aovs = tuple(dict.fromkeys(["color"] + list(args.aov)))
+    check_output_writable(names[0])
+    _remove_stale_temporaries(os.path.dirname(os.path.abspath(names[0])))
+
+    progress = Progress(len(times), not args.quiet)
+    records, first_on_disk, skipped = [], None, 0
+    for t, path in zip(times, names):
+        files = {a: (path if a == "color" else aov_path(path, a)) for a in aovs}
+        if args.skip_existing and all(os.path.exists(f) for f in files.values()):
+            skipped += 1
+            progress.step(f"skip {os.path.basename(path)}")
+            continue
+        frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs)
+        tw = time.perf_counter()
+        meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
+                "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
+                "renderer": f"hdfx (GL: {engine.gl.renderer})"}
+        for aov in reversed(aovs):      # colour last: its presence marks the frame complete
+            pixels = frame.aovs[aov]
+            if aov == "color":
+                is_exr = path.lower().endswith(".exr")
+                pixels = pixels if is_exr else color.apply(pixels)
+                write_image(files[aov], pixels, kind="color", metadata=meta)
+            else:
+                write_image(files[aov], pixels.astype("float32"), kind="data", metadata=meta)
+        if "primId" in aovs:
+            sidecar = files["primId"] + ".json"
+            _write_json_atomic(sidecar, {str(k): v for k, v in engine.prim_id_map().items()})
+        frame.ms["write"] = (time.perf_counter() - tw) * 1e3
+        frame.ms["total"] += frame.ms["write"]
+        if first_on_disk is None:
+            first_on_disk = _process_age_s()
+        records.append({"frame": None if t is None else t, "ms": {k: round(v, 3) for k, v in
+                        frame.ms.items()}, "rebuilt": frame.rebuilt,
+                        "counters": frame.counters, "draw_calls": frame.draw_calls,
+                        "instances_drawn": frame.instances_drawn})
+        progress.step(os.path.basename(path))
+    for w in engine.warnings:
+        print(f"hdfx: warning: {w}", file=sys.stderr)
+    totals = [r["ms"]["total"] for r in records]
+    samples = engine.registry._render_targets and next(
+        iter(engine.registry._render_targets.values()))["actual_samples"]
+    stats = {
+        "gl_renderer": engine.gl.renderer,
+        "gl_version": engine.gl.version,
+        "aa_samples": int(samples or (1 if args.aa == 1 else args.aa)),
+        "aa_requested": args.aa,
+        "reversed_z": engine.gl.clip_control,
+        "startup_ms": round(first_on_disk * 1e3, 1) if first_on_disk is not None else None,
+        "process_age_at_import_ms": round(AGE_AT_IMPORT * 1e3, 1),
+        "stage": args.stage,
+        "camera": records and frame.camera.path,
+        "resolution": [width, height] if records else None,
+        "color": color.describe(),
+        "prims": engine.populate_report.prims,
+        "time_varying_prims": engine.populate_report.time_varying,
+        "frames_rendered": len(records),
+        "frames_skipped": skipped,
+        "median_ms_per_frame": round(_median(totals), 3),
+        "warnings": engine.warnings,
+        "frames": records,
+    }
+    if records:
+        stats["resolution"] = [frame.width, frame.height]
+    if args.stats:
+        _write_json_atomic(args.stats, stats)
+    if not args.quiet:
+        rebuilt = {k: sum(r["rebuilt"][k] for r in records) for k in
+                   ("programs", "textures", "buffers", "shadow_maps")}
+        print(f"hdfx: {len(records)} frame(s) rendered, {skipped} skipped; "
+              f"{stats['resolution'][0]}x{stats['resolution'][1]} " if records else
+              f"hdfx: 0 frames rendered, {skipped} skipped; ", end="", file=sys.stderr)
+        if records:
+            print(f"median {stats['median_ms_per_frame']:.1f} ms/frame, startup "
+                  f"{stats['startup_ms']:.0f} ms, {stats['aa_samples']}x AA on "
+                  f"{engine.gl.renderer}; rebuilt {rebuilt}", file=sys.stderr)
+        else:
+            print("nothing to do", file=sys.stderr)
+    engine.close()
+    return 0
+
+
+def _remove_stale_temporaries(folder: str) -> int:
+    """Delete temporary files left by a killed hdfx (``.name.tmp-PID.ext``, PID gone)."""
+    import re
+
+    removed = 0
+    try:
+        entries = os.listdir(folder)
+    except OSError:
+        return 0
+    for name in entries:
+        m = re.match(r"^\..+\.tmp-(\d+)", name)
+        if not m:
+            continue
+        pid = int(m.group(1))
+        if pid == os.getpid():
+            continue
+        try:
+            os.kill(pid, 0)
+            continue            # still running: another render's file
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue
+        try:
+            os.unlink(os.path.join(folder, name))
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
+def _write_json_atomic(path: str, data) -> None:
+    from hdfx.errors import OutputError
+
+    folder = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(folder, f".{os.path.basename(path)}.tmp-{os.getpid()}")
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=1, default=_json_default)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    return str(o)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        from hdfx.errors import HdfxError
+    except ImportError as exc:  # pragma: no cover
+        print(f"hdfx: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        if args.command == "render":
+            return run_render(args)
+        if args.command == "bench":
+            from hdfx.bench import run_bench
+
+            return run_bench(args)
+        parser.error(f"unknown command {args.command}")
+    except HdfxError as exc:
+        print(f"hdfx: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hdfx: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal failure: one line, traceback on request
+        if os.environ.get("HDFX_DEBUG"):
+            raise
+        print(f"hdfx: internal error: {type(exc).__name__}: {exc} (HDFX_DEBUG=1 shows the "
+              f"traceback)", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

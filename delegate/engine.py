@@ -1,0 +1,276 @@
+"""The engine: one Python API for the CLI, the viewer and the tests.
+
+    engine = Engine()                       # owns its GL context (EGL)
+    engine.open("shot.usda")                # scene delegate populates the render index
+    frame = engine.render(101, camera="main_cam", width=640)
+    frame.aovs["color"]                     # (H,W,4) float32, linear Rec.709, premultiplied
+
+Per frame: the delegate marks what the new time dirties -> ``RenderIndex.sync`` pulls it ->
+``ResourceRegistry.commit`` uploads it -> passes (main, resolve) -> readback. An engine and
+its context belong to the thread that created it: to render on a worker thread, create the
+engine on that thread (``EngineThread`` does this). No GL object is made outside the
+registry; no USD is read outside the scene delegate.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time as _time
+from dataclasses import dataclass, field
+from queue import Queue
+from typing import Any, Callable
+
+import numpy as np
+from pxr import Usd
+
+from hdfx.camera import camera_state, image_size
+from hdfx.errors import HdfxError
+from hdfx.gl.context import GLContext, create_context
+from hdfx.gl.resource_registry import ResourceRegistry
+from hdfx.index.prims import Camera, CameraState
+from hdfx.index.render_index import RenderIndex
+from hdfx.passes.main_pass import MainPass
+from hdfx.passes.resolve_pass import ResolvePass
+from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
+from hdfx.usd.stage import open_stage
+
+AOVS = ("color", "depth", "normal", "primId")
+REBUILT_KEYS = ("programs", "textures", "buffers", "shadow_maps")
+
+
+@dataclass
+class RenderSettings:
+    samples: int = 4                      # MSAA samples asked for (1 = none)
+    purposes: tuple[str, ...] = DEFAULT_PURPOSES
+    headlight: bool = True                # usdview's camera light when the stage has no lights
+    conform_policy: str = "expandAperture"
+    color_target: str = "f2"              # fp16 colour targets (fp32: "f4")
+
+
+@dataclass
+class Frame:
+    """One rendered time: AOV arrays (row 0 = top of the image) plus what it cost."""
+
+    time: float
+    camera: CameraState
+    width: int
+    height: int
+    aovs: dict[str, np.ndarray]
+    ms: dict[str, float]
+    rebuilt: dict[str, int]
+    counters: dict[str, int] = field(default_factory=dict)
+    draw_calls: int = 0
+    instances_drawn: int = 0
+
+    @property
+    def world_to_ndc(self) -> np.ndarray:
+        return self.camera.projection @ self.camera.view
+
+
+def _time_code(t: float | None) -> float:
+    return math.nan if t is None else float(t)
+
+
+class Engine:
+    def __init__(self, gl: GLContext | None = None, settings: RenderSettings | None = None):
+        self._owns_gl = gl is None
+        self.gl = gl or create_context()
+        self.settings = settings or RenderSettings()
+        self.registry = ResourceRegistry(self.gl)
+        self.main_pass = MainPass(self.registry)
+        self.resolve_pass = ResolvePass(self.registry)
+        self.index: RenderIndex | None = None
+        self.delegate: SceneDelegate | None = None
+        self.stage: Usd.Stage | None = None
+        self.populate_report = None
+        self._headlight_note_done = False
+
+    # ------------------------------------------------------------------ stage
+    def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
+        if isinstance(stage, str):
+            stage = open_stage(stage, mask)
+        self.stage = stage
+        self.index = RenderIndex()
+        self.delegate = SceneDelegate(stage, self.index, purposes=self.settings.purposes)
+        self.populate_report = self.delegate.populate()
+        return self.delegate
+
+    @property
+    def warnings(self) -> list[str]:
+        return self.delegate.warnings if self.delegate else []
+
+    @property
+    def samples(self) -> int:
+        n = max(1, int(self.settings.samples))
+        return min(n, self.gl.max_samples) if n > 1 else 1
+
+    # ------------------------------------------------------------------ camera
+    def resolve_camera(self, camera: str | None) -> str | None:
+        path = self.delegate.resolve_camera(camera)
+        if camera and path is None:
+            cams = self.delegate.camera_paths()
+            listing = ", ".join(cams) if cams else "the stage has no cameras"
+            raise HdfxError(f"camera {camera!r} not found ({listing})")
+        return path
+
+    def _camera(self, camera, width, height) -> tuple[CameraState, int, int]:
+        if isinstance(camera, CameraState):
+            if width is None or height is None:
+                raise HdfxError("an explicit camera needs both width and height")
+            return camera, int(width), int(height)
+        if isinstance(camera, tuple):          # (view, projection) matrices
+            view, proj = (np.asarray(m, np.float64) for m in camera)
+            near, far = _near_far_from_projection(proj)
+            state = CameraState("<explicit>", view, proj, near, far,
+                                orthographic=abs(proj[3, 3] - 1.0) < 1e-9)
+            return self._camera(state, width, height)
+        path = self.resolve_camera(camera)
+        if path is None:
+            aspect = (width / height) if width and height else 4.0 / 3.0
+            gf = framing_camera(self.index.draw_items.scene_bounds(), aspect,
+                                self.delegate.up_axis)
+            w, h = image_size(gf, width, height)
+            return camera_state(gf, w, h, "<framing camera>", self.settings.conform_policy), w, h
+        prim: Camera = self.index.sprims[path]
+        w, h = image_size(prim.gf_camera, width, height)
+        return camera_state(prim.gf_camera, w, h, path, self.settings.conform_policy,
+                            prim.exposure_scale), w, h
+
+    # ------------------------------------------------------------------ render
+    def sync(self, time: float | None) -> tuple:
+        t = _time_code(time)
+        self.delegate.set_time(t)
+        report = self.index.sync(self.delegate, t)
+        return report, t
+
+    def render(self, time: float | None = None, camera: Any = None, width: int | None = None,
+               height: int | None = None, aovs: tuple[str, ...] = ("color",)) -> Frame:
+        if self.delegate is None:
+            raise HdfxError("no stage is open")
+        unknown = [a for a in aovs if a not in AOVS]
+        if unknown:
+            raise HdfxError(f"unknown AOV {unknown[0]!r}; one of {', '.join(AOVS)}")
+        aovs = tuple(a for a in AOVS if a in aovs or a == "color")
+        internal = aovs
+        if ("normal" in aovs or "primId" in aovs) and "depth" not in aovs:
+            internal = tuple(a for a in AOVS if a in aovs or a == "depth")
+        ms: dict[str, float] = {}
+        t0 = _time.perf_counter()
+        report, t = self.sync(time)
+        t1 = _time.perf_counter()
+        ms["sync"] = (t1 - t0) * 1e3
+        self.registry.commit(self.index, report.changed)
+        t2 = _time.perf_counter()
+        ms["commit"] = (t2 - t1) * 1e3
+        cam, w, h = self._camera(camera, width, height)
+        if not self._headlight_note_done and self.delegate.lights_present():
+            self.delegate.warn("UsdLux lights are not shaded yet; the camera headlight lights "
+                               "the scene until the lights work lands")
+            self._headlight_note_done = True
+        ms["shadows"] = 0.0     # no shadow-casting light model yet
+        targets = self.registry.render_targets(w, h, self.samples, internal,
+                                               self.settings.color_target)
+        t3 = _time.perf_counter()
+        stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
+                                       self.gl.clip_control)
+        self.gl.ctx.finish()
+        t4 = _time.perf_counter()
+        ms["draw"] = (t4 - t3) * 1e3
+        self.resolve_pass.execute(targets)
+        self.gl.ctx.finish()
+        t5 = _time.perf_counter()
+        ms["resolve"] = (t5 - t4) * 1e3
+        out = self._read_back(targets, aovs, w, h)
+        t6 = _time.perf_counter()
+        ms["readback"] = (t6 - t5) * 1e3
+        ms["total"] = (t6 - t0) * 1e3
+        counters = self.registry.take_counters()
+        rebuilt = {k: int(counters.get(k, 0)) for k in REBUILT_KEYS}
+        return Frame(time=t, camera=cam, width=w, height=h, aovs=out, ms=ms, rebuilt=rebuilt,
+                     counters=dict(counters), draw_calls=stats.draw_calls,
+                     instances_drawn=stats.instances_visible)
+
+    def _read_back(self, targets: dict, aovs: tuple[str, ...], w: int, h: int) -> dict:
+        out = {}
+        for name in aovs:
+            tex = targets["resolved"][name]
+            comps = tex.components
+            dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32, "u4": np.uint32}[
+                tex.dtype]
+            arr = np.frombuffer(tex.read(), dtype).reshape(h, w, comps)[::-1]
+            if name == "primId":
+                arr = arr.astype(np.int64)
+                arr = np.where(arr == 0, -1, arr).astype(np.int32)
+            elif name == "normal":
+                arr = arr[..., :3].astype(np.float32)
+            else:
+                arr = arr.astype(np.float32)
+            out[name] = np.ascontiguousarray(arr)
+        return out
+
+    def prim_id_map(self) -> dict[int, str]:
+        return dict(self.index.prim_id_paths)
+
+    def close(self) -> None:
+        """Release the GL resources; the context too when this engine created it."""
+        self.registry.release()
+        if self._owns_gl:
+            self.gl.release()
+
+
+def _near_far_from_projection(p: np.ndarray) -> tuple[float, float]:
+    a, b = p[2, 2], p[2, 3]
+    if abs(p[3, 3] - 1.0) < 1e-9:      # orthographic: z_ndc = a z + b
+        return (b + 1) / a, (b - 1) / a
+    return b / (a - 1), b / (a + 1)
+
+
+class EngineThread:
+    """An engine living on its own worker thread; calls are queued and run there."""
+
+    def __init__(self, settings: RenderSettings | None = None) -> None:
+        self._jobs: Queue = Queue()
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(settings,), daemon=True,
+                                        name="hdfx-engine")
+        self._thread.start()
+        self._ready.wait()
+        if self._error:
+            raise self._error
+
+    def _run(self, settings) -> None:
+        try:
+            self.engine = Engine(settings=settings)
+        except BaseException as exc:  # reported to the creating thread
+            self._error = exc
+            self._ready.set()
+            return
+        self._ready.set()
+        while True:
+            fn, done = self._jobs.get()
+            if fn is None:
+                self.engine.close()
+                done.put((None, None))
+                return
+            try:
+                done.put((fn(self.engine), None))
+            except BaseException as exc:
+                done.put((None, exc))
+
+    def call(self, fn: Callable[[Engine], Any]) -> Any:
+        done: Queue = Queue()
+        self._jobs.put((fn, done))
+        result, exc = done.get()
+        if exc is not None:
+            raise exc
+        return result
+
+    def close(self) -> None:
+        done: Queue = Queue()
+        self._jobs.put((None, done))
+        done.get()
+        self._thread.join()
+
+
+__all__ = ["AOVS", "Engine", "EngineThread", "Frame", "RenderSettings"]

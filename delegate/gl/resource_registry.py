@@ -1,0 +1,437 @@
+"""The resource registry: the only code in hdfx that creates GL objects or uploads data.
+
+Sync queues work on prims; ``commit()`` turns it into GPU state: mesh vertex/index data into
+shared pools (one vertex buffer and one index buffer for every mesh, so a pass draws a whole
+batch with one indirect call), per-instance constants into a storage buffer, programs into a
+cache keyed by an immutable ``ShaderKey``. Every creation and upload goes through a counter
+here, so the per-frame ``rebuilt`` statistics cannot miss anything.
+"""
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import moderngl
+import numpy as np
+
+from hdfx.gl.context import GLContext
+from hdfx.gl.shader_source import AssembledSource, assemble, format_compile_error
+
+VERTEX_FLOATS = 12          # position 3, normal 3, color 4, st 2
+VERTEX_BYTES = VERTEX_FLOATS * 4
+VERTEX_LAYOUT = (("3f", "a_position"), ("3f", "a_normal"), ("4f", "a_color"), ("2f", "a_st"))
+INSTANCE_BYTES = 144        # mat4 model, mat4 normal matrix, uvec4 ids (std430)
+FLAG_SINGLE_SIDED = 1
+FLAG_MIRRORED = 2
+
+
+class ShaderError(Exception):
+    """A program failed to compile or link; the message names the key and source lines."""
+
+
+@dataclass(frozen=True)
+class ShaderKey:
+    """Everything that defines a program's code; nothing else may influence the source."""
+
+    vertex: str
+    fragment: str
+    defines: tuple[tuple[str, object], ...] = ()
+
+    def describe(self) -> str:
+        d = ",".join(f"{k}={v}" for k, v in self.defines)
+        return f"{self.vertex}+{self.fragment}[{d}]"
+
+
+@dataclass
+class ProgramRecord:
+    program: object
+    key: ShaderKey
+    link_ms: float
+    first_draw_ms: float | None = None
+    refcount: int = 0
+
+
+class RangeAllocator:
+    """First-fit allocation of element ranges inside a growable buffer."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.free: list[tuple[int, int]] = [(0, capacity)] if capacity else []
+
+    def alloc(self, n: int) -> int | None:
+        for i, (start, size) in enumerate(self.free):
+            if size >= n:
+                if size == n:
+                    self.free.pop(i)
+                else:
+                    self.free[i] = (start + n, size - n)
+                return start
+        return None
+
+    def release(self, start: int, n: int) -> None:
+        if n <= 0:
+            return
+        self.free.append((start, n))
+        self.free.sort()
+        merged: list[tuple[int, int]] = []
+        for s, z in self.free:
+            if merged and merged[-1][0] + merged[-1][1] == s:
+                merged[-1] = (merged[-1][0], merged[-1][1] + z)
+            else:
+                merged.append((s, z))
+        self.free = merged
+
+    def grow(self, new_capacity: int) -> None:
+        self.release(self.capacity, new_capacity - self.capacity)
+        self.capacity = new_capacity
+
+
+class GrowableBuffer:
+    """A GL buffer of fixed-size elements with range allocation; grows by GPU-side copy."""
+
+    def __init__(self, registry: "ResourceRegistry", element_bytes: int, capacity: int,
+                 name: str) -> None:
+        self.registry = registry
+        self.element_bytes = element_bytes
+        self.name = name
+        self.alloc = RangeAllocator(capacity)
+        self.buffer = registry.ctx.buffer(reserve=max(capacity, 1) * element_bytes)
+        self.version = 0     # bumped on reallocation: VAOs must be rebuilt
+
+    def allocate(self, n: int) -> int:
+        start = self.alloc.alloc(n)
+        if start is None:
+            new_cap = max(self.alloc.capacity * 2, self.alloc.capacity + n, 1024)
+            ctx = self.registry.ctx
+            new = ctx.buffer(reserve=new_cap * self.element_bytes)
+            used = self.alloc.capacity * self.element_bytes
+            if used:
+                ctx.copy_buffer(new, self.buffer, size=used)
+            self.buffer.release()
+            self.buffer = new
+            self.alloc.grow(new_cap)
+            self.version += 1
+            self.registry.counters["buffer_reallocations"] += 1
+            start = self.alloc.alloc(n)
+        return start
+
+    def write(self, start: int, data: bytes) -> None:
+        self.buffer.write(data, offset=start * self.element_bytes)
+
+
+@dataclass
+class MeshResource:
+    """Where one mesh's data lives in the shared pools."""
+
+    vertex_start: int = -1
+    vertex_count: int = 0
+    index_start: int = -1
+    index_count: int = 0
+    geometry_version: int = -1
+    topology_version: int = -1
+
+
+@dataclass
+class CommitReport:
+    meshes_uploaded: int = 0
+    instances_uploaded: int = 0
+    layout_rebuilt: bool = False
+    counters: Counter = field(default_factory=Counter)
+
+
+class ResourceRegistry:
+    """GPU objects by key, with counters of what was created or uploaded."""
+
+    def __init__(self, gl: GLContext) -> None:
+        self.gl = gl
+        self.ctx = gl.ctx
+        self.counters: Counter = Counter()
+        self.programs: dict[ShaderKey, ProgramRecord] = {}
+        self.vertices = GrowableBuffer(self, VERTEX_BYTES, 0, "vertices")
+        self.indices = GrowableBuffer(self, 4, 0, "indices")
+        self.instances = GrowableBuffer(self, INSTANCE_BYTES, 0, "instances")
+        self.meshes: dict[str, MeshResource] = {}
+        self._vaos: dict[tuple, object] = {}
+        self._mesh_layout_version = 0      # bumped when any mesh's pool range moves
+        self._item_range_key: tuple | None = None
+        self._instance_layout_version = -1
+        self.item_first_index = np.zeros(0, np.uint32)
+        self.item_index_count = np.zeros(0, np.uint32)
+        self.item_base_vertex = np.zeros(0, np.uint32)
+        self.slot_buffer = self.ctx.buffer(reserve=4)
+        self._slot_capacity = 1
+        self.command_buffer = self.ctx.buffer(reserve=20)
+        self._command_capacity = 1
+        self.uniform_buffers: dict[str, object] = {}
+        self._render_targets: dict[tuple, dict] = {}
+        self._default_fbo = None
+
+    def _bind_default_framebuffer(self) -> None:
+        # moderngl re-binds "the bound framebuffer" after creating one; if that is a
+        # released object, GL reports INVALID_OPERATION. Bind name 0 before releasing.
+        if self._default_fbo is None:
+            self._default_fbo = self.ctx.detect_framebuffer(0)
+        self._default_fbo.use()
+
+    def release(self) -> None:
+        self._bind_default_framebuffer()
+        for rec in self.programs.values():
+            rec.program.release()
+        for vao in self._vaos.values():
+            vao.release()
+        for t in self._render_targets.values():
+            for obj in t["release"]:
+                obj.release()
+        for buf in [self.vertices.buffer, self.indices.buffer, self.instances.buffer,
+                    self.slot_buffer, self.command_buffer, *self.uniform_buffers.values()]:
+            buf.release()
+        self.programs.clear()
+        self._vaos.clear()
+        self._render_targets.clear()
+        self.uniform_buffers.clear()
+
+    # ------------------------------------------------------------------ counters
+    def take_counters(self) -> Counter:
+        c, self.counters = self.counters, Counter()
+        return c
+
+    # ------------------------------------------------------------------ programs
+    def program(self, key: ShaderKey) -> ProgramRecord:
+        rec = self.programs.get(key)
+        if rec is not None:
+            return rec
+        defines = dict(key.defines)
+        sources: dict[str, AssembledSource] = {
+            "vertex": assemble(key.vertex, defines),
+            "fragment": assemble(key.fragment, defines),
+        }
+        t0 = time.perf_counter()
+        try:
+            prog = self.ctx.program(vertex_shader=sources["vertex"].text,
+                                    fragment_shader=sources["fragment"].text)
+        except Exception as exc:  # moderngl.Error carries the driver's log
+            raise ShaderError(f"program {key.describe()} failed:\n"
+                              f"{format_compile_error(str(exc), sources)}") from None
+        link_ms = (time.perf_counter() - t0) * 1e3
+        rec = ProgramRecord(program=prog, key=key, link_ms=link_ms)
+        self.programs[key] = rec
+        self.counters["programs"] += 1
+        return rec
+
+    # ------------------------------------------------------------------ buffers
+    def uniform_buffer(self, name: str, data: bytes) -> object:
+        buf = self.uniform_buffers.get(name)
+        if buf is None or buf.size != len(data):
+            if buf is not None:
+                buf.release()
+            buf = self.ctx.buffer(data)
+            self.uniform_buffers[name] = buf
+        else:
+            buf.write(data)
+        self.counters["uniform_updates"] += 1
+        return buf
+
+    def _release_mesh(self, path: str) -> None:
+        res = self.meshes.pop(path, None)
+        if res is None:
+            return
+        self.vertices.alloc.release(res.vertex_start, res.vertex_count)
+        self.indices.alloc.release(res.index_start, res.index_count)
+
+    def commit(self, index, changed: list) -> CommitReport:
+        """Upload what the last sync changed: mesh data of ``changed`` meshes, instance rows."""
+        from hdfx.index.prims import Mesh
+
+        report = CommitReport()
+        for prim in changed:
+            if not isinstance(prim, Mesh):
+                continue
+            if not prim.drawable or index.rprims.get(prim.path) is not prim:
+                self._release_mesh(prim.path)
+                continue
+            res = self.meshes.get(prim.path)
+            geo = prim.geometry
+            nv, ni = len(geo.positions), int(geo.triangles.size)
+            if res is not None and res.geometry_version == prim.geometry_version:
+                continue
+            if res is None or res.vertex_count != nv or res.index_count != ni:
+                self._release_mesh(prim.path)
+                res = MeshResource(vertex_start=self.vertices.allocate(nv), vertex_count=nv,
+                                   index_start=self.indices.allocate(ni), index_count=ni)
+                self.meshes[prim.path] = res
+                self._mesh_layout_version += 1
+                self.indices.write(res.index_start, geo.triangles.astype(np.uint32).tobytes())
+            elif prim.topology_version != res.topology_version:
+                self.indices.write(res.index_start, geo.triangles.astype(np.uint32).tobytes())
+            res.topology_version = prim.topology_version
+            data = np.empty((nv, VERTEX_FLOATS), np.float32)
+            data[:, 0:3] = geo.positions
+            data[:, 3:6] = geo.normals
+            data[:, 6:10] = geo.colors
+            data[:, 10:12] = geo.st
+            self.vertices.write(res.vertex_start, data.tobytes())
+            res.geometry_version = prim.geometry_version
+            self.counters["buffers"] += 1
+            report.meshes_uploaded += 1
+        report.instances_uploaded = self._commit_instances(index.draw_items)
+        self._refresh_item_ranges(index.draw_items)
+        report.counters = Counter(self.counters)
+        return report
+
+    def _commit_instances(self, items) -> int:
+        if items.layout_version != self._instance_layout_version:
+            slots = None
+            n = items.instance_count
+            if n > self.instances.alloc.capacity:
+                self.instances.alloc = RangeAllocator(0)
+                self.instances.buffer.release()
+                self.instances.buffer = self.ctx.buffer(reserve=max(n, 1) * INSTANCE_BYTES)
+                self.instances.alloc.grow(max(n, 1))
+                self.instances.version += 1
+            self._instance_layout_version = items.layout_version
+            items.take_dirty_slots()
+        else:
+            slots = items.take_dirty_slots()
+            if slots is not None and len(slots) == 0:
+                return 0
+        rows = self._instance_rows(items, slots)
+        if slots is None:
+            if len(rows):
+                self.instances.write(0, rows.tobytes())
+            self.counters["instance_uploads"] += 1
+            return len(rows)
+        # Contiguous runs of changed slots, one write each.
+        breaks = np.flatnonzero(np.diff(slots) != 1) + 1
+        for run_idx, run in zip(np.split(np.arange(len(slots)), breaks), np.split(slots, breaks)):
+            self.instances.write(int(run[0]), rows[run_idx].tobytes())
+        self.counters["instance_uploads"] += 1
+        return len(slots)
+
+    @staticmethod
+    def _instance_rows(items, slots: np.ndarray | None) -> np.ndarray:
+        sel = slice(None) if slots is None else slots
+        models = items.models[sel]
+        n = len(models)
+        rows = np.zeros((n, INSTANCE_BYTES // 4), np.float32)
+        if n == 0:
+            return rows
+        m3 = models[:, :3, :3]
+        det = np.linalg.det(m3)
+        ok = np.abs(det) > 1e-30
+        normal = np.repeat(np.eye(3)[None], n, axis=0)
+        if ok.any():
+            normal[ok] = np.transpose(np.linalg.inv(m3[ok]), (0, 2, 1))
+        n4 = np.zeros((n, 4, 4))
+        n4[:, :3, :3] = normal
+        n4[:, 3, 3] = 1.0
+        # GL reads mat4 column-major: a C-order transpose of the numpy matrix.
+        rows[:, 0:16] = np.transpose(models, (0, 2, 1)).reshape(n, 16)
+        rows[:, 16:32] = np.transpose(n4, (0, 2, 1)).reshape(n, 16)
+        ids = rows[:, 32:36].view(np.uint32)
+        item = items.instance_item[sel]
+        ids[:, 0] = items.prim_ids[sel]
+        single = np.array([not m.double_sided for m in items.meshes], bool)[item] \
+            if len(items.meshes) else np.zeros(n, bool)
+        ids[:, 1] = single * FLAG_SINGLE_SIDED + items.item_mirrored[item] * FLAG_MIRRORED
+        return rows
+
+    def _refresh_item_ranges(self, items) -> None:
+        key = (items.layout_version, self._mesh_layout_version)
+        if key == self._item_range_key:
+            return
+        res = [self.meshes[m.path] for m in items.meshes]
+        self.item_first_index = np.array([r.index_start for r in res], np.uint32)
+        self.item_index_count = np.array([r.index_count for r in res], np.uint32)
+        self.item_base_vertex = np.array([r.vertex_start for r in res], np.uint32)
+        self._item_range_key = key
+
+    # ------------------------------------------------------------------ per-draw data
+    def upload_slots(self, slots: np.ndarray) -> None:
+        data = slots.astype(np.uint32)
+        if len(data) > self._slot_capacity:
+            self.slot_buffer.release()
+            self._slot_capacity = max(len(data), 2 * self._slot_capacity)
+            self.slot_buffer = self.ctx.buffer(reserve=self._slot_capacity * 4)
+            self._vaos.clear()
+        if len(data):
+            self.slot_buffer.write(data.tobytes())
+        self.counters["draw_list_uploads"] += 1
+
+    def upload_commands(self, commands: np.ndarray) -> None:
+        if len(commands) > self._command_capacity:
+            self.command_buffer.release()
+            self._command_capacity = max(len(commands), 2 * self._command_capacity)
+            self.command_buffer = self.ctx.buffer(reserve=self._command_capacity * 20)
+        if len(commands):
+            self.command_buffer.write(np.ascontiguousarray(commands, np.uint32).tobytes())
+
+    def mesh_vao(self, rec: ProgramRecord) -> object:
+        key = (rec.key, self.vertices.version, self.indices.version, self._slot_capacity,
+               id(self.vertices.buffer), id(self.indices.buffer), id(self.slot_buffer))
+        vao = self._vaos.get(key)
+        if vao is None:
+            for k in [k for k in self._vaos if k[0] == rec.key]:
+                self._vaos.pop(k).release()
+            # Attributes a program does not use are optimised out: skip their bytes.
+            fmt, names = [], []
+            for f, name in VERTEX_LAYOUT:
+                if name in rec.program:
+                    fmt.append(f)
+                    names.append(name)
+                else:
+                    fmt.append(f"{f[0]}x4")
+            vao = self.ctx.vertex_array(
+                rec.program,
+                [(self.vertices.buffer, " ".join(fmt), *names),
+                 (self.slot_buffer, "1u4/i", "a_slot")],
+                index_buffer=self.indices.buffer, index_element_size=4)
+            self._vaos[key] = vao
+        return vao
+
+    # ------------------------------------------------------------------ targets
+    def render_targets(self, width: int, height: int, samples: int,
+                       aovs: tuple[str, ...], color_dtype: str = "f2") -> dict:
+        """MSAA targets for the main pass plus single-sample resolve targets, cached."""
+        key = (width, height, samples, aovs, color_dtype)
+        t = self._render_targets.get(key)
+        if t is not None:
+            return t
+        self._bind_default_framebuffer()
+        for old in self._render_targets.values():
+            for obj in old["release"]:
+                obj.release()
+        self._render_targets.clear()
+        ctx = self.ctx
+        formats = {"color": (4, color_dtype), "depth": (1, "f4"), "normal": (4, "f2"),
+                   "primId": (1, "u4")}
+        ms, rs, release = {}, {}, []
+        names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
+        for name in names:
+            comps, dtype = formats[name]
+            ms[name] = ctx.texture((width, height), comps, dtype=dtype, samples=samples)
+            rs[name] = ctx.texture((width, height), comps,
+                                   dtype="f4" if name == "color" else dtype)
+            rs[name].filter = (moderngl.NEAREST, moderngl.NEAREST)
+            release += [ms[name], rs[name]]
+        depth = ctx.depth_texture((width, height), samples=samples) if samples else \
+            ctx.depth_texture((width, height))
+        release.append(depth)
+        fbo = ctx.framebuffer(color_attachments=[ms[n] for n in names], depth_attachment=depth)
+        resolve_fbo = ctx.framebuffer(color_attachments=[rs[n] for n in names])
+        release += [fbo, resolve_fbo]
+        t = {"fbo": fbo, "resolve_fbo": resolve_fbo, "ms": ms, "resolved": rs, "names": names,
+             "depth": depth, "release": release, "samples": samples,
+             "actual_samples": self._actual_samples(fbo, samples)}
+        self._render_targets[key] = t
+        self.counters["render_targets"] += 1
+        return t
+
+    def _actual_samples(self, fbo, requested: int) -> int:
+        """The sample count the driver really allocated (llvmpipe rounds 1-4 up to 4)."""
+        if requested <= 1:
+            return 1
+        from OpenGL import GL
+
+        fbo.use()
+        return int(np.asarray(GL.glGetIntegerv(GL.GL_SAMPLES)).ravel()[0])

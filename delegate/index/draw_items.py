@@ -1,0 +1,175 @@
+"""Draw items: every drawn copy of every mesh, flattened into contiguous numpy tables.
+
+A draw item is one mesh with one winding (copies whose world transform mirrors are grouped
+apart, because mirroring swaps the front face). Its instances occupy a contiguous slot range
+of the instance tables, so a GPU pass can draw it with one indirect command and the CPU
+reference renderer can flatten it into world-space triangles.
+
+Rebuilding the layout loops over meshes, but only when the set of drawn meshes, their
+visibility or their instance counts changed; a pure transform or point change rewrites the
+affected slots in place. A frame in which nothing changed does no work here at all.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from hdfx.index.prims import Mesh
+    from hdfx.index.render_index import RenderIndex
+
+
+def world_aabbs(models: np.ndarray, extent: np.ndarray) -> np.ndarray:
+    """World-space AABBs (N,2,3) of a local box ``extent`` (2,3) under ``models`` (N,4,4)."""
+    centre = 0.5 * (extent[0] + extent[1])
+    half = 0.5 * (extent[1] - extent[0])
+    rot = models[:, :3, :3]
+    c = np.einsum("nij,j->ni", rot, centre) + models[:, :3, 3]
+    h = np.einsum("nij,j->ni", np.abs(rot), half)
+    return np.stack([c - h, c + h], axis=1)
+
+
+class DrawItems:
+    def __init__(self) -> None:
+        self.meshes: list[Mesh] = []          # the mesh of each item
+        self.item_first = np.zeros(0, np.int64)
+        self.item_count = np.zeros(0, np.int64)
+        self.item_mirrored = np.zeros(0, bool)
+        self.instance_item = np.zeros(0, np.int64)
+        self.models = np.zeros((0, 4, 4), np.float64)
+        self.prim_ids = np.zeros(0, np.uint32)
+        self.aabbs = np.zeros((0, 2, 3), np.float64)
+        self.layout_version = 0   # bumped when item ranges change
+        self.data_version = 0     # bumped when any instance row changes
+        self.dirty_slots: set[int] | None = None  # None = everything
+        self._valid = False
+        self._slots_of: dict[str, list[np.ndarray]] = {}
+
+    def invalidate(self) -> None:
+        self._valid = False
+
+    def __len__(self) -> int:
+        return len(self.meshes)
+
+    @property
+    def instance_count(self) -> int:
+        return len(self.models)
+
+    # ------------------------------------------------------------------ update
+    def update(self, index: "RenderIndex", changed: list["Mesh"], instancers_changed: bool) -> bool:
+        """Bring the tables up to date; returns True when the layout was rebuilt."""
+        needs_layout = not self._valid or instancers_changed
+        if not needs_layout:
+            for mesh in changed:
+                slots = self._slots_of.get(mesh.path)
+                drawn = mesh.drawable and mesh.visible
+                if (slots is None) == drawn:      # appeared or disappeared
+                    needs_layout = True
+                    break
+                if slots is not None and self._copies(index, mesh).shape[0] != sum(
+                        len(s) for s in slots):
+                    needs_layout = True
+                    break
+                if slots is not None:
+                    mirrored_now = np.linalg.det(self._copies(index, mesh)[:, :3, :3]) < 0
+                    if mirrored_now.sum() != sum(len(s) for s, m in zip(
+                            slots, self._mirror_of[mesh.path]) if m):
+                        needs_layout = True
+                        break
+        if needs_layout:
+            self._rebuild(index)
+            return True
+        for mesh in changed:
+            slots = self._slots_of.get(mesh.path)
+            if slots is None:
+                continue
+            copies = self._copies(index, mesh)
+            mirrored = np.linalg.det(copies[:, :3, :3]) < 0
+            for s, m in zip(slots, self._mirror_of[mesh.path]):
+                sel = copies[mirrored == m]
+                self.models[s] = sel
+                self.aabbs[s] = world_aabbs(sel, mesh.geometry.local_extent)
+                if self.dirty_slots is not None:
+                    self.dirty_slots.update(s.tolist())
+            self.data_version += 1
+        return False
+
+    def take_dirty_slots(self) -> np.ndarray | None:
+        """Slots changed since the last call (None: all of them). Used by the GL upload."""
+        slots = self.dirty_slots
+        self.dirty_slots = set()
+        if slots is None:
+            return None
+        return np.fromiter(sorted(slots), np.int64, len(slots))
+
+    @staticmethod
+    def _copies(index: "RenderIndex", mesh: "Mesh") -> np.ndarray:
+        if mesh.instancer_id is None:
+            return mesh.transform[None]
+        inst = index.rprims.get(mesh.instancer_id)
+        base = inst.transforms.get(mesh.prototype_index) if inst is not None else None
+        if base is None or len(base) == 0:
+            return np.zeros((0, 4, 4))
+        return base @ mesh.proto_relative
+
+    def _rebuild(self, index: "RenderIndex") -> None:
+        from hdfx.index.prims import Mesh
+
+        meshes, firsts, counts, mirrors, models, ids, boxes = [], [], [], [], [], [], []
+        self._slots_of, self._mirror_of = {}, {}
+        start = 0
+        for mesh in index.rprims.values():
+            if not isinstance(mesh, Mesh) or not (mesh.drawable and mesh.visible):
+                continue
+            copies = self._copies(index, mesh)
+            if len(copies) == 0:
+                continue
+            mirrored = np.linalg.det(copies[:, :3, :3]) < 0
+            for m in (False, True):
+                sel = copies[mirrored == m]
+                if len(sel) == 0:
+                    continue
+                n = len(sel)
+                meshes.append(mesh)
+                firsts.append(start)
+                counts.append(n)
+                mirrors.append(m)
+                models.append(sel)
+                ids.append(np.full(n, mesh.prim_id, np.uint32))
+                boxes.append(world_aabbs(sel, mesh.geometry.local_extent))
+                self._slots_of.setdefault(mesh.path, []).append(np.arange(start, start + n))
+                self._mirror_of.setdefault(mesh.path, []).append(m)
+                start += n
+        self.meshes = meshes
+        self.item_first = np.asarray(firsts, np.int64)
+        self.item_count = np.asarray(counts, np.int64)
+        self.item_mirrored = np.asarray(mirrors, bool)
+        self.instance_item = np.repeat(np.arange(len(meshes)), self.item_count)
+        self.models = np.concatenate(models) if models else np.zeros((0, 4, 4))
+        self.prim_ids = np.concatenate(ids) if ids else np.zeros(0, np.uint32)
+        self.aabbs = np.concatenate(boxes) if boxes else np.zeros((0, 2, 3))
+        self.layout_version += 1
+        self.data_version += 1
+        self.dirty_slots = None
+        self._valid = True
+
+    # ------------------------------------------------------------------ queries
+    def scene_bounds(self) -> np.ndarray | None:
+        if len(self.aabbs) == 0:
+            return None
+        return np.stack([self.aabbs[:, 0].min(0), self.aabbs[:, 1].max(0)])
+
+    def frustum_visible(self, view_proj: np.ndarray) -> np.ndarray:
+        """Boolean mask over instances whose world AABB intersects the clip volume."""
+        if len(self.aabbs) == 0:
+            return np.zeros(0, bool)
+        m = view_proj
+        planes = np.stack([m[3] + m[0], m[3] - m[0], m[3] + m[1], m[3] - m[1],
+                           m[3] + m[2], m[3] - m[2]])          # (6,4) GL clip planes
+        lo, hi = self.aabbs[:, 0], self.aabbs[:, 1]
+        n = planes[:, :3]
+        # The AABB corner farthest along each plane normal.
+        p = np.where(n[None] >= 0, hi[:, None, :], lo[:, None, :])   # (N,6,3)
+        d = np.einsum("npk,pk->np", p, n) + planes[:, 3]
+        return np.all(d >= 0, axis=1)

@@ -1,0 +1,229 @@
+"""Render-index prims: the synced, CPU-side state of each scene object.
+
+Each prim type declares the dirty bits its ``sync()`` reads (``initial_dirty_bits``); a new
+prim starts with all of them set. ``sync()`` pulls only what is dirty from the scene delegate
+(the only code that reads USD), derives what was not authored (triangles, smooth normals,
+face-vertex primvars) and bumps version counters that the resource registry compares to
+decide what to (re)upload. Prims never create GL objects.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+from hdfx.index.dirty_bits import ALL_DIRTY, MESH_BITS, DirtyBits
+
+if TYPE_CHECKING:  # pragma: no cover
+    from hdfx.usd.scene_delegate import SceneDelegate
+
+
+class Prim:
+    """Base of every render-index prim: a path, dirty bits and a sync step."""
+
+    kind: ClassVar[str] = "prim"
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.dirty: DirtyBits = self.initial_dirty_bits()
+
+    def initial_dirty_bits(self) -> DirtyBits:
+        return ALL_DIRTY
+
+    def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        raise NotImplementedError
+
+
+# --------------------------------------------------------------------------------- rprims
+@dataclass
+class MeshGeometry:
+    """Triangles in the face-vertex domain, ready for a GPU vertex layout or a ray tracer."""
+
+    positions: np.ndarray   # (K,3) float32 object space, one row per face-vertex
+    normals: np.ndarray     # (K,3) float32 object space, unit
+    colors: np.ndarray      # (K,4) float32 displayColor rgb + displayOpacity
+    st: np.ndarray          # (K,2) float32 primvars:st (zeros when absent)
+    triangles: np.ndarray   # (T,3) uint32 indices into the rows above, CCW front
+    tri_face: np.ndarray    # (T,) int32 source face of each triangle
+    local_extent: np.ndarray  # (2,3) float64 min/max of positions
+
+
+class Mesh(Prim):
+    """A UsdGeomMesh or a tessellated implicit gprim."""
+
+    kind = "mesh"
+
+    def __init__(self, path: str) -> None:
+        super().__init__(path)
+        self.geometry: MeshGeometry | None = None
+        self.transform = np.eye(4)          # world, column-vector convention, float64
+        self.visible = True
+        self.double_sided = False
+        self.material_id: str | None = None
+        self.instancer_id: str | None = None
+        self.prototype_index = -1           # which prototype of the instancer this mesh belongs to
+        self.proto_relative = np.eye(4)     # transform relative to the prototype root
+        self.prim_id = -1                   # assigned by the render index (primId AOV)
+        self.error: str | None = None       # why the mesh is not drawn (bad data), warned once
+        self.geometry_version = 0           # bumped when vertex data changes
+        self.topology_version = 0           # bumped when vertex/triangle counts may change
+        self.transform_version = 0
+        self.translucent = False
+
+    def initial_dirty_bits(self) -> DirtyBits:
+        return MESH_BITS
+
+    def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        if dirty & DirtyBits.TRANSFORM:
+            self.transform = delegate.get_transform(self.path, time)
+            self.transform_version += 1
+        if dirty & (DirtyBits.VISIBILITY | DirtyBits.PURPOSE):
+            self.visible = delegate.get_visible(self.path, time)
+        if dirty & DirtyBits.DOUBLE_SIDED:
+            self.double_sided = delegate.get_double_sided(self.path)
+        if dirty & DirtyBits.MATERIAL_ID:
+            self.material_id = delegate.get_material_id(self.path)
+        geo_bits = (DirtyBits.POINTS | DirtyBits.NORMALS | DirtyBits.PRIMVARS | DirtyBits.TOPOLOGY)
+        if dirty & geo_bits:
+            old = self.geometry
+            try:
+                self.geometry = delegate.get_mesh_geometry(self.path, time)
+                self.error = None
+            except ValueError as exc:  # TopologyError and non-finite data
+                self.geometry = None
+                if self.error is None:
+                    delegate.warn(f"{self.path}: skipped: {exc}")
+                self.error = str(exc)
+            geo = self.geometry
+            if geo is not None:
+                self.translucent = bool(np.any(geo.colors[:, 3] < 1.0))
+            if (old is None or geo is None or old.positions.shape != geo.positions.shape
+                    or old.triangles.shape != geo.triangles.shape):
+                self.topology_version += 1
+            self.geometry_version += 1
+
+    @property
+    def drawable(self) -> bool:
+        return self.geometry is not None and len(self.geometry.triangles) > 0
+
+
+class Instancer(Prim):
+    """A UsdGeomPointInstancer, or the set of native instances of one USD prototype.
+
+    ``transforms[k]`` holds the world transforms (M,4,4) of every drawn copy of prototype k,
+    nesting already applied by the scene delegate.
+    """
+
+    kind = "instancer"
+
+    def __init__(self, path: str, native: bool = False) -> None:
+        super().__init__(path)
+        self.native = native
+        self.transforms: dict[int, np.ndarray] = {}
+        self.version = 0
+
+    def initial_dirty_bits(self) -> DirtyBits:
+        return DirtyBits.TRANSFORM | DirtyBits.INSTANCER | DirtyBits.VISIBILITY
+
+    def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        self.transforms = delegate.get_instance_transforms(self.path, time)
+        self.version += 1
+
+
+# --------------------------------------------------------------------------------- sprims
+@dataclass(frozen=True)
+class CameraState:
+    """A camera as the passes need it. Matrices are column-vector convention, float64."""
+
+    path: str
+    view: np.ndarray          # world -> camera
+    projection: np.ndarray    # camera -> clip, OpenGL convention (z in [-1,1])
+    near: float
+    far: float
+    orthographic: bool
+    exposure_scale: float = 1.0
+    window: tuple[float, float, float, float] = (-1.0, 1.0, -1.0, 1.0)  # frustum window l,r,b,t
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.linalg.inv(self.view)[:3, 3]
+
+    def reversed_z_projection(self) -> np.ndarray:
+        """Projection for glClipControl(ZERO_TO_ONE) with near -> 1 and far -> 0."""
+        p = self.projection.copy()
+        n, f = self.near, self.far
+        if self.orthographic:
+            p[2, :] = (0.0, 0.0, 1.0 / (f - n), f / (f - n))
+        else:
+            p[2, :] = (0.0, 0.0, n / (f - n), n * f / (f - n))
+        return p
+
+
+class Camera(Prim):
+    kind = "camera"
+
+    def __init__(self, path: str) -> None:
+        super().__init__(path)
+        self.gf_camera = None   # pxr.Gf.Camera: the aperture/focal-length/clipping description
+        self.exposure_scale = 1.0
+        self.version = 0
+
+    def initial_dirty_bits(self) -> DirtyBits:
+        return DirtyBits.TRANSFORM | DirtyBits.PARAMS
+
+    def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        self.gf_camera, self.exposure_scale = delegate.get_camera(self.path, time)
+        self.version += 1
+
+
+@dataclass
+class LightParams:
+    type_name: str
+    transform: np.ndarray
+    visible: bool
+    params: dict = field(default_factory=dict)
+
+
+class Light(Prim):
+    """A UsdLux light. Its full model arrives with the lights issue; today it records what
+    the stage authored so the engine can decide on the headlight fallback."""
+
+    kind = "light"
+
+    def __init__(self, path: str, type_name: str) -> None:
+        super().__init__(path)
+        self.type_name = type_name
+        self.state: LightParams | None = None
+
+    def initial_dirty_bits(self) -> DirtyBits:
+        return DirtyBits.TRANSFORM | DirtyBits.PARAMS | DirtyBits.VISIBILITY
+
+    def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        self.state = delegate.get_light(self.path, time)
+
+
+class Material(Prim):
+    """A UsdShade material. Its network is read by the materials issue."""
+
+    kind = "material"
+
+    def initial_dirty_bits(self) -> DirtyBits:
+        return DirtyBits.PARAMS
+
+    def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        pass
+
+
+# --------------------------------------------------------------------------------- bprims
+class RenderBuffer(Prim):
+    """An AOV target description (name, format); the registry allocates the GL storage."""
+
+    kind = "render_buffer"
+
+    def __init__(self, path: str, aov: str, dtype: str, components: int) -> None:
+        super().__init__(path)
+        self.aov, self.dtype, self.components = aov, dtype, components
+
+    def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        pass

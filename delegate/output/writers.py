@@ -1,0 +1,454 @@
+"""Write rendered images to files through OpenImageIO, atomically.
+
+Formats (chosen by the file extension, case-insensitive):
+
+* ``.exr`` — scene-referred: pixels are written as given (linear Rec.709,
+  premultiplied alpha).  Default pixel type ``half`` for ``kind="color"``,
+  ``float`` for ``kind="data"`` (depth, normal, primId ...).  ``zip``
+  compression.  Colour EXRs carry the Rec.709/D65 ``chromaticities``.
+* ``.png``, ``.tif``/``.tiff`` — display-referred: pixels must already be
+  display-encoded in [0, 1] with STRAIGHT (unassociated) alpha —
+  :meth:`hdfx.output.color.ColorCorrection.apply` divides colour by alpha
+  before encoding; this module never divides.  Values are clipped to [0, 1]
+  and quantised with round-half-up (0.5 -> 128); default ``uint8``,
+  ``pixel_type="uint16"`` for 16 bits (TIFF also takes ``half``/``float``).
+  The files are tagged ``oiio:UnassociatedAlpha`` so OIIO stores the values
+  as given (PNG alpha is straight by definition; TIFF gets ExtraSamples =
+  unassociated).
+* ``.jpg``/``.jpeg`` — display-referred, ``uint8`` only, quality 95; the
+  alpha channel is dropped.
+
+Channel names (override with ``channel_names=``): 4 channels ``R,G,B,A``;
+3 channels ``R,G,B`` (also for normals, which each go to their own file, so
+every viewer shows them directly); 2 channels ``Y,A``; 1 channel ``Y`` for
+colour and ``Z`` for data (the OpenEXR depth name).  :func:`aov_channel_names`
+gives the conventional names per AOV (``depth`` -> ``Z``, ``primId`` ->
+``primId``).  primId is stored as 32-bit float, which is exact for ids up to
+2**24 and keeps the -1 background; OIIO's EXR writer normalises uint32 data,
+so integer EXR channels are not offered.
+
+Rows: row 0 of the array is the TOP of the image (the renderer has already
+flipped OpenGL's bottom-up rows); arrays are written as they are.
+
+Metadata (``metadata=`` dict) becomes file attributes:
+
+* ``worldToCamera``, ``worldToNDC`` (and any 4x4 array-like or
+  ``Gf.Matrix4d`` value): 4x4 float matrices, OIIO type ``matrix``, written
+  row-major in the row-vector convention shared by Gf and Imath/OpenEXR;
+* ``frame`` -> ``hdfx:frame`` (float), ``camera`` -> ``hdfx:camera``
+  (prim path), ``renderer`` -> ``hdfx:renderer``; other keys are written under
+  their own names;
+* ``str``, ``int``, ``float`` and ``bool`` (as int) values, and flat sequences
+  of numbers (``float[n]``); ``None`` values are skipped; anything else is a
+  ``TypeError``.  PNG keeps only text chunks, so numbers and matrices are
+  written there as text (``hdfx:frame`` = ``"101.5"``, a matrix as 16
+  numbers); TIFF and JPEG keep only standard tags, so all entries go into one
+  ``ImageDescription`` = ``"hdfx:frame=101.5; hdfx:camera=/cam; ..."`` (unless
+  an ``ImageDescription`` entry is given) and ``renderer`` also becomes
+  ``Software``.
+
+Atomic: the image goes to ``.<stem>.tmp-<pid><ext>`` in the destination
+folder (e.g. ``.shot.0101.tmp-1234.exr``, the extension last so OIIO picks
+the format), is fsync'ed and then ``os.replace``'d onto the final name.  On
+any failure the temporary file is removed and :class:`OutputError` names the
+path and OIIO's message.  Missing parent folders are created first.
+
+This module writes files only: it must not colour-transform, flip or
+unpremultiply pixels, and must not decide file names (see ``paths.py``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import OpenImageIO as oiio
+
+from ..errors import OutputError
+
+__all__ = [
+    "write_image",
+    "check_output_writable",
+    "quantise",
+    "aov_channel_names",
+    "default_channel_names",
+    "temp_path_for",
+    "image_format",
+    "ImageFormat",
+    "SUPPORTED_EXTENSIONS",
+]
+
+Kind = Literal["color", "data"]
+PixelType = Literal["half", "float", "uint8", "uint16"]
+
+# Rec.709 primaries and D65 white: red xy, green xy, blue xy, white xy.
+_REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
+
+_METADATA_RENAMES = {
+    "frame": "hdfx:frame",
+    "camera": "hdfx:camera",
+    "renderer": "hdfx:renderer",
+}
+_MATRIX_KEYS = {"worldtocamera", "worldtondc"}
+
+
+@dataclass(frozen=True)
+class ImageFormat:
+    """What hdfx writes for one file extension."""
+
+    name: str  # OIIO format name
+    scene_referred: bool  # True: linear data as given; False: display-encoded [0,1]
+    pixel_types: tuple[str, ...]  # allowed pixel types; the first is the default
+    data_pixel_type: str  # default for kind="data"
+    keeps_alpha: bool
+    metadata_style: str  # "typed": EXR attributes; "text": PNG text; "description": one ImageDescription
+
+
+_EXR = ImageFormat("openexr", True, ("half", "float"), "float", True, "typed")
+_PNG = ImageFormat("png", False, ("uint8", "uint16"), "uint8", True, "text")
+_TIFF = ImageFormat("tiff", False, ("uint8", "uint16", "half", "float"), "uint8", True, "description")
+_JPEG = ImageFormat("jpeg", False, ("uint8",), "uint8", False, "description")
+
+_FORMATS: dict[str, ImageFormat] = {
+    ".exr": _EXR,
+    ".png": _PNG,
+    ".tif": _TIFF,
+    ".tiff": _TIFF,
+    ".jpg": _JPEG,
+    ".jpeg": _JPEG,
+}
+
+#: File extensions :func:`write_image` accepts.
+SUPPORTED_EXTENSIONS: tuple[str, ...] = tuple(_FORMATS)
+
+_AOV_CHANNELS: dict[str, tuple[str, ...]] = {
+    "color": ("R", "G", "B", "A"),
+    "depth": ("Z",),
+    "normal": ("R", "G", "B"),
+    "Neye": ("R", "G", "B"),
+    "primId": ("primId",),
+    "instanceId": ("instanceId",),
+    "elementId": ("elementId",),
+}
+
+
+def image_format(path: str) -> ImageFormat:
+    """The :class:`ImageFormat` for ``path``'s extension, or :class:`OutputError`."""
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    fmt = _FORMATS.get(ext)
+    if fmt is None:
+        shown = f"'{ext}'" if ext else "no extension"
+        raise OutputError(
+            f"cannot write {path}: unsupported image format ({shown}); "
+            f"use one of {', '.join(SUPPORTED_EXTENSIONS)}"
+        )
+    return fmt
+
+
+def default_channel_names(nchannels: int, kind: Kind = "color") -> tuple[str, ...]:
+    """Channel names used when none are given (see the module docstring)."""
+    if nchannels == 1:
+        return ("Y",) if kind == "color" else ("Z",)
+    if nchannels == 2:
+        return ("Y", "A")
+    if nchannels == 3:
+        return ("R", "G", "B")
+    if nchannels == 4:
+        return ("R", "G", "B", "A")
+    return tuple(f"c{i}" for i in range(nchannels))
+
+
+def aov_channel_names(aov_name: str, nchannels: int) -> tuple[str, ...]:
+    """Conventional channel names for AOV ``aov_name`` with ``nchannels`` channels.
+
+    ``color`` -> R,G,B(,A); ``depth`` -> Z; ``normal`` -> R,G,B; id AOVs take
+    their own name (``primId``); other 1-channel AOVs take their name, others
+    the defaults of :func:`default_channel_names` for data.
+    """
+    names = _AOV_CHANNELS.get(aov_name)
+    if names is not None and len(names) >= nchannels:
+        return names[:nchannels]
+    if nchannels == 1:
+        return (aov_name,)
+    return default_channel_names(nchannels, "data")
+
+
+def temp_path_for(path: str) -> str:
+    """The temporary name used while writing ``path``: ``.<stem>.tmp-<pid><ext>``."""
+    folder, name = os.path.split(os.fspath(path))
+    stem, ext = os.path.splitext(name)
+    return os.path.join(folder, f".{stem}.tmp-{os.getpid()}{ext}")
+
+
+def _make_parent(path: str) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write {path}: cannot create folder {folder}: {exc.strerror or exc}"
+        ) from None
+    if not os.path.isdir(folder):
+        raise OutputError(f"cannot write {path}: {folder} is not a folder")
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.remove(path)
+    except FileNotFoundError:
+        pass
+    except OSError:
+        pass
+
+
+def _fsync_file(path: str) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_folder(folder: str) -> None:
+    try:
+        fd = os.open(folder or ".", os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # not every file system can fsync a folder
+    finally:
+        os.close(fd)
+
+
+def check_output_writable(path: str) -> None:
+    """Up-front check that ``path`` can be written; raises :class:`OutputError`.
+
+    Checks that the format is supported, creates missing parent folders, and
+    creates and removes a probe file (the same temporary name a write uses)
+    in the destination folder.  ``path`` must be a concrete path (no ``#``).
+    """
+    path = os.fspath(path)
+    image_format(path)
+    if os.path.isdir(path):
+        raise OutputError(f"cannot write {path}: it is a folder")
+    _make_parent(path)
+    probe = temp_path_for(path) + ".probe"
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        os.close(fd)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        _remove_quietly(probe)
+
+
+def _matrix_values(name: str, value: Any) -> tuple[float, ...] | None:
+    """16 row-major floats when ``value`` is a 4x4 matrix, else None."""
+    if isinstance(value, (str, bytes, int, float, bool)):
+        return None
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if array.shape == (4, 4) or (array.shape == (16,) and name.lower() in _MATRIX_KEYS):
+        return tuple(float(v) for v in array.reshape(16))
+    if name.lower() in _MATRIX_KEYS:
+        raise TypeError(f"metadata {name!r} must be a 4x4 matrix, got shape {array.shape}")
+    return None
+
+
+def _format_number(value: float) -> str:
+    return repr(float(value)) if not float(value).is_integer() else str(int(value))
+
+
+def _set_attribute(spec: oiio.ImageSpec, key: str, value: Any, text_only: bool) -> None:
+    name = _METADATA_RENAMES.get(key, key)
+    if value is None:
+        return
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, str):
+        spec.attribute(name, value)
+        return
+    if isinstance(value, bool):
+        value = int(value)
+    if isinstance(value, int):
+        if name == "hdfx:frame":
+            value = float(value)
+        elif not -(2**31) <= value < 2**31:
+            spec.attribute(name, str(value))
+            return
+    if isinstance(value, (int, float)):
+        if text_only:
+            spec.attribute(name, _format_number(value))
+        elif isinstance(value, int):
+            spec.attribute(name, int(value))
+        else:
+            spec.attribute(name, float(value))
+        return
+    matrix = _matrix_values(name, value)
+    if matrix is not None:
+        if text_only:
+            spec.attribute(name, " ".join(_format_number(v) for v in matrix))
+        else:
+            spec.attribute(name, oiio.TypeDesc("matrix"), matrix)
+        return
+    if isinstance(value, Sequence) and not isinstance(value, (bytes, bytearray)):
+        try:
+            floats = tuple(float(v) for v in value)
+        except (TypeError, ValueError):
+            floats = None
+        if floats:
+            if text_only:
+                spec.attribute(name, " ".join(_format_number(v) for v in floats))
+            else:
+                spec.attribute(name, oiio.TypeDesc(f"float[{len(floats)}]"), floats)
+            return
+    raise TypeError(f"metadata {key!r}: cannot store a {type(value).__name__} as an image attribute")
+
+
+def _set_metadata(spec: oiio.ImageSpec, metadata: Mapping[str, Any], style: str) -> None:
+    if style != "description":
+        for key, value in metadata.items():
+            _set_attribute(spec, str(key), value, style == "text")
+        return
+    # TIFF and JPEG keep only standard tags: one "key=value; ..." description.
+    scratch = oiio.ImageSpec()
+    for key, value in metadata.items():
+        _set_attribute(scratch, str(key), value, True)  # validates and renders as text
+    entries = [(a.name, str(a.value)) for a in scratch.extra_attribs]
+    given = dict(entries)
+    if "ImageDescription" in given:
+        spec.attribute("ImageDescription", given["ImageDescription"])
+    elif entries:
+        spec.attribute("ImageDescription", "; ".join(f"{k}={v}" for k, v in entries))
+    if "hdfx:renderer" in given:
+        spec.attribute("Software", given["hdfx:renderer"])
+
+
+def _quantise(pixels: np.ndarray, pixel_type: str) -> np.ndarray:
+    top = 255.0 if pixel_type == "uint8" else 65535.0
+    dtype = np.uint8 if pixel_type == "uint8" else np.uint16
+    values = np.nan_to_num(pixels.astype(np.float64), nan=0.0, posinf=1.0, neginf=0.0)
+    values = np.clip(values, 0.0, 1.0)
+    return np.floor(values * top + 0.5).astype(dtype)
+
+
+def write_image(
+    path: str,
+    pixels: np.ndarray,
+    *,
+    kind: Kind = "color",
+    metadata: Mapping[str, Any] | None = None,
+    pixel_type: PixelType | None = None,
+    channel_names: Sequence[str] | None = None,
+) -> None:
+    """Write ``pixels`` (H, W, C), row 0 at the top, to ``path`` atomically.
+
+    ``kind`` is ``"color"`` or ``"data"`` (it picks the default EXR pixel type
+    and the 1-channel name).  EXR takes scene-linear premultiplied pixels;
+    PNG/TIFF/JPEG take display-encoded [0, 1] pixels with straight alpha.
+    Raises :class:`OutputError` when the file cannot be written (the message
+    names ``path`` and OIIO's error), ``ValueError``/``TypeError`` for
+    arguments that are wrong whatever the file system does.
+    """
+    path = os.fspath(path)
+    if kind not in ("color", "data"):
+        raise ValueError(f"kind must be 'color' or 'data', not {kind!r}")
+    fmt = image_format(path)
+
+    array = np.asarray(pixels)
+    if array.ndim == 2:
+        array = array[:, :, np.newaxis]
+    if array.ndim != 3 or array.shape[0] < 1 or array.shape[1] < 1 or array.shape[2] < 1:
+        raise ValueError(f"pixels must have shape (H, W, C), got {np.shape(pixels)}")
+    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+        raise ValueError(f"pixels must be numeric, got {array.dtype}")
+    height, width, nchannels = array.shape
+
+    names = tuple(channel_names) if channel_names is not None else default_channel_names(nchannels, kind)
+    if len(names) != nchannels:
+        raise ValueError(f"{len(names)} channel names given for {nchannels} channels")
+
+    if not fmt.keeps_alpha and "A" in names:
+        keep = [i for i, n in enumerate(names) if n != "A"]
+        array = array[:, :, keep]
+        names = tuple(names[i] for i in keep)
+        nchannels = len(names)
+    if not fmt.scene_referred and nchannels > 4:
+        raise OutputError(f"cannot write {path}: {fmt.name} takes at most 4 channels, not {nchannels}")
+
+    if pixel_type is None:
+        pixel_type = fmt.pixel_types[0] if kind == "color" else fmt.data_pixel_type
+    if pixel_type not in fmt.pixel_types:
+        raise OutputError(
+            f"cannot write {path}: pixel type '{pixel_type}' is not available for "
+            f"{fmt.name} (use {', '.join(fmt.pixel_types)})"
+        )
+
+    if pixel_type in ("uint8", "uint16"):
+        data = _quantise(array, pixel_type)
+    else:
+        data = array.astype(np.float32)
+    data = np.ascontiguousarray(data)
+
+    spec = oiio.ImageSpec(width, height, nchannels, oiio.TypeDesc(pixel_type))
+    spec.channelnames = names
+    spec.alpha_channel = names.index("A") if "A" in names else -1
+    spec.z_channel = names.index("Z") if "Z" in names else -1
+    if fmt.name == "openexr":
+        spec.attribute("compression", "zip")
+        if kind == "color":
+            spec.attribute("chromaticities", oiio.TypeDesc("float[8]"), _REC709_CHROMATICITIES)
+    elif fmt.name == "tiff":
+        spec.attribute("compression", "zip")
+    elif fmt.name == "jpeg":
+        spec.attribute("Compression", "jpeg:95")
+    if not fmt.scene_referred and spec.alpha_channel >= 0:
+        spec.attribute("oiio:UnassociatedAlpha", 1)
+    _set_metadata(spec, metadata or {}, fmt.metadata_style)
+
+    _make_parent(path)
+    if os.path.isdir(path):
+        raise OutputError(f"cannot write {path}: it is a folder")
+    temp = temp_path_for(path)
+    try:
+        out = oiio.ImageOutput.create(temp)
+        if out is None:
+            raise OutputError(f"cannot write {path}: {oiio.geterror() or 'no writer for this format'}")
+        try:
+            if not out.open(temp, spec):
+                raise OutputError(f"cannot write {path}: {out.geterror() or 'open failed'}")
+            ok = out.write_image(data)
+            error = "" if ok else (out.geterror() or "write failed")
+        finally:
+            closed = out.close()
+        if not ok:
+            raise OutputError(f"cannot write {path}: {error}")
+        if not closed:
+            raise OutputError(f"cannot write {path}: {out.geterror() or 'close failed'}")
+        _fsync_file(temp)
+        os.replace(temp, path)
+    except OutputError:
+        _remove_quietly(temp)
+        raise
+    except OSError as exc:
+        _remove_quietly(temp)
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    except BaseException:
+        _remove_quietly(temp)
+        raise
+    _fsync_folder(os.path.dirname(os.path.abspath(path)))
+
+
+def quantise(pixels: np.ndarray, pixel_type: Literal["uint8", "uint16"] = "uint8") -> np.ndarray:
+    """Clip to [0, 1] (NaN -> 0) and round half up to ``uint8``/``uint16``."""
+    if pixel_type not in ("uint8", "uint16"):
+        raise ValueError(f"pixel_type must be 'uint8' or 'uint16', not {pixel_type!r}")
+    return _quantise(np.asarray(pixels), pixel_type)
+

@@ -1,0 +1,1 @@
+"""USD input: opening stages and the scene delegate (the only code that reads USD)."""

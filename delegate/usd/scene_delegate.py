@@ -1,0 +1,610 @@
+"""The scene delegate: the only code in hdfx that reads USD.
+
+It opens nothing itself (see ``hdfx.usd.stage``); given a composed stage it
+1. populates the render index with one prim per renderable USD prim (meshes and implicit
+   gprims, point instancers and native-instance prototypes, cameras, lights, materials),
+2. records, per prim, which dirty bits can change over time (the time index: attributes that
+   ``ValueMightBeTimeVarying``, inherited through ancestors for transforms and visibility),
+3. answers the prims' ``sync()`` queries at a time code with numpy data.
+
+It must not create GL objects, and nothing else may call into pxr.Usd* for scene data.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade
+
+from hdfx.geometry import implicit, topology
+from hdfx.index.dirty_bits import DirtyBits
+from hdfx.index.prims import Camera, Instancer, LightParams, Light, Material, Mesh, MeshGeometry
+from hdfx.index.render_index import RenderIndex
+
+IMPLICIT_TYPES = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1",
+                  "Plane")
+DEFAULT_PURPOSES = ("default", "proxy")
+
+
+def gf_to_np(m) -> np.ndarray:
+    """Gf.Matrix4d (row-vector convention) -> numpy float64, column-vector convention."""
+    return np.array(m, dtype=np.float64).T
+
+
+def _vt(value, dtype, shape_tail=()) -> np.ndarray:
+    if value is None:
+        return np.zeros((0,) + shape_tail, dtype)
+    arr = np.asarray(value, dtype=dtype)
+    if shape_tail:
+        arr = arr.reshape((-1,) + shape_tail)
+    return arr
+
+
+@dataclass
+class TimeIndexEntry:
+    """Which dirty bits of one prim may change with time."""
+
+    bits: DirtyBits = DirtyBits.CLEAN
+
+
+@dataclass
+class PopulateReport:
+    prims: dict = field(default_factory=dict)
+    time_varying: int = 0
+
+
+class SceneDelegate:
+    """Reads a composed ``Usd.Stage`` into a ``RenderIndex``."""
+
+    def __init__(self, stage: Usd.Stage, index: RenderIndex,
+                 purposes: tuple[str, ...] = DEFAULT_PURPOSES) -> None:
+        self.stage = stage
+        self.index = index
+        self.purposes = tuple(dict.fromkeys(("default",) + tuple(purposes)))
+        self.warnings: list[str] = []
+        self._warned: set[str] = set()
+        self.time_index: dict[str, DirtyBits] = {}
+        self._proto_roots: dict[str, tuple[str, int]] = {}   # PI prototype root -> (PI, k)
+        self._native_protos: dict[str, list[str]] = {}       # prototype path -> instance paths
+        self._xform_cache = UsdGeom.XformCache()
+        self._cache_time: float | None = None
+        self._time: float | None = None
+        self.up_axis = UsdGeom.GetStageUpAxis(stage)
+        self.meters_per_unit = UsdGeom.GetStageMetersPerUnit(stage)
+
+    # ------------------------------------------------------------------ messages
+    def warn(self, message: str) -> None:
+        if message not in self._warned:
+            self._warned.add(message)
+            self.warnings.append(message)
+
+    # ------------------------------------------------------------------ populate
+    def populate(self) -> PopulateReport:
+        report = PopulateReport()
+        stage = self.stage
+        varying_xform: dict[str, bool] = {}
+        varying_vis: dict[str, bool] = {}
+
+        def inherited(prim, memo, own) -> bool:
+            path = prim.GetPath().pathString
+            if path in memo:
+                return memo[path]
+            parent = prim.GetParent()
+            value = own(prim) or (bool(parent) and not parent.IsPseudoRoot()
+                                  and inherited(parent, memo, own))
+            memo[path] = value
+            return value
+
+        def xform_varies(prim) -> bool:
+            x = UsdGeom.Xformable(prim)
+            return bool(x) and x.TransformMightBeTimeVarying()
+
+        def vis_varies(prim) -> bool:
+            im = UsdGeom.Imageable(prim)
+            return bool(im) and im.GetVisibilityAttr().ValueMightBeTimeVarying()
+
+        self._xform_varies = lambda p: inherited(p, varying_xform, xform_varies)
+        self._vis_varies = lambda p: inherited(p, varying_vis, vis_varies)
+
+        # Point-instancer prototype roots first, so the walk can route their meshes.
+        for prim in stage.Traverse():
+            if prim.IsA(UsdGeom.PointInstancer):
+                targets = UsdGeom.PointInstancer(prim).GetPrototypesRel().GetForwardedTargets()
+                for k, t in enumerate(targets):
+                    self._proto_roots[t.pathString] = (prim.GetPath().pathString, k)
+
+        roots = [stage.GetPseudoRoot()] + list(stage.GetPrototypes())
+        for root in roots:
+            it = iter(Usd.PrimRange(root))
+            for prim in it:
+                if prim.IsInstance():
+                    proto = prim.GetPrototype().GetPath().pathString
+                    self._native_protos.setdefault(proto, []).append(prim.GetPath().pathString)
+                    continue  # children live in the prototype, visited from `roots`
+                if prim.IsA(UsdShade.Material):
+                    self.index.insert(Material(prim.GetPath().pathString))
+                    it.PruneChildren()
+                    continue
+                if self._is_light(prim):
+                    self._insert_light(prim)
+                    continue
+                if prim.IsA(UsdGeom.Camera):
+                    self._insert_camera(prim)
+                    continue
+                if prim.IsA(UsdGeom.PointInstancer):
+                    self._insert_point_instancer(prim)
+                    continue
+                if prim.IsA(UsdGeom.Gprim):
+                    self._insert_mesh(prim)
+        for proto, instances in self._native_protos.items():
+            inst = Instancer(proto, native=True)
+            self.index.insert(inst)
+            bits = DirtyBits.CLEAN
+            for ip in instances:
+                p = stage.GetPrimAtPath(ip)
+                if self._xform_varies(p) or self._chain_varies(p) or self._vis_varies(p):
+                    bits |= DirtyBits.INSTANCER
+            self._set_varying(proto, bits)
+        for kind in ("mesh", "instancer", "camera", "light", "material"):
+            report.prims[kind] = 0
+        for table in (self.index.rprims, self.index.sprims):
+            for prim in table.values():
+                report.prims[prim.kind] = report.prims.get(prim.kind, 0) + 1
+        report.time_varying = len(self.time_index)
+        return report
+
+    def _set_varying(self, path: str, bits: DirtyBits) -> None:
+        if bits:
+            self.time_index[path] = bits
+
+    def _container(self, prim) -> tuple[str, str, int, Usd.Prim] | None:
+        """The nearest instancing context of a prim: ('pi', instancer, k, root) for a
+        point-instancer prototype, ('native', prototype, 0, root) inside a USD prototype."""
+        p = prim
+        while p and not p.IsPseudoRoot():
+            path = p.GetPath().pathString
+            if path in self._proto_roots:
+                pi, k = self._proto_roots[path]
+                return ("pi", pi, k, p)
+            if p.IsPrototype():
+                return ("native", path, 0, p)
+            p = p.GetParent()
+        return None
+
+    def _chain_varies(self, prim) -> bool:
+        c = self._container(prim)
+        if c is None:
+            return False
+        return bool(self.time_index.get(c[1], DirtyBits.CLEAN) & DirtyBits.INSTANCER) or \
+            self._xform_varies(prim)
+
+    def _purpose_ok(self, prim) -> bool:
+        return UsdGeom.Imageable(prim).ComputePurpose() in self.purposes
+
+    def _insert_mesh(self, prim) -> None:
+        type_name = prim.GetTypeName()
+        if not (prim.IsA(UsdGeom.Mesh) or type_name in IMPLICIT_TYPES):
+            self.warn(f"{prim.GetPath()}: {type_name} is not supported yet; not drawn")
+            return
+        path = prim.GetPath().pathString
+        mesh = Mesh(path)
+        container = self._container(prim)
+        if container is not None:
+            mesh.instancer_id = container[1]
+            mesh.prototype_index = container[2]
+        self.index.insert(mesh)
+        bits = DirtyBits.CLEAN
+        if self._xform_varies(prim):
+            bits |= DirtyBits.TRANSFORM
+        if self._vis_varies(prim):
+            bits |= DirtyBits.VISIBILITY
+        geo_attrs = self._geometry_attributes(prim)
+        if any(a.ValueMightBeTimeVarying() for a in geo_attrs):
+            bits |= DirtyBits.POINTS | DirtyBits.NORMALS | DirtyBits.PRIMVARS
+            if prim.IsA(UsdGeom.Mesh):
+                m = UsdGeom.Mesh(prim)
+                if (m.GetFaceVertexCountsAttr().ValueMightBeTimeVarying()
+                        or m.GetFaceVertexIndicesAttr().ValueMightBeTimeVarying()):
+                    bits |= DirtyBits.TOPOLOGY
+        self._set_varying(path, bits)
+
+    def _geometry_attributes(self, prim) -> list:
+        attrs = []
+        if prim.IsA(UsdGeom.Mesh):
+            m = UsdGeom.Mesh(prim)
+            attrs += [m.GetPointsAttr(), m.GetNormalsAttr(), m.GetFaceVertexCountsAttr(),
+                      m.GetFaceVertexIndicesAttr(), m.GetHoleIndicesAttr()]
+        else:
+            attrs += [a for a in prim.GetAttributes() if not a.GetName().startswith("primvars:")
+                      and not a.GetName().startswith("xformOp")]
+        api = UsdGeom.PrimvarsAPI(prim)
+        for pv in api.GetPrimvars():
+            attrs.append(pv.GetAttr())
+            if pv.IsIndexed():
+                attrs.append(pv.GetIndicesAttr())
+        return attrs
+
+    def _insert_point_instancer(self, prim) -> None:
+        path = prim.GetPath().pathString
+        self.index.insert(Instancer(path))
+        pi = UsdGeom.PointInstancer(prim)
+        attrs = [pi.GetPositionsAttr(), pi.GetOrientationsAttr(), pi.GetScalesAttr(),
+                 pi.GetProtoIndicesAttr(), pi.GetInvisibleIdsAttr(), pi.GetIdsAttr(),
+                 pi.GetVelocitiesAttr(), pi.GetAngularVelocitiesAttr()]
+        if pi.GetOrientationsfAttr():
+            attrs.append(pi.GetOrientationsfAttr())
+        varies = any(a and a.ValueMightBeTimeVarying() for a in attrs)
+        varies = varies or self._xform_varies(prim) or self._chain_varies(prim)
+        self._set_varying(path, DirtyBits.INSTANCER if varies else DirtyBits.CLEAN)
+
+    def _insert_camera(self, prim) -> None:
+        path = prim.GetPath().pathString
+        self.index.insert(Camera(path))
+        varies = self._xform_varies(prim) or any(
+            a.ValueMightBeTimeVarying() for a in prim.GetAttributes())
+        self._set_varying(path, (DirtyBits.TRANSFORM | DirtyBits.PARAMS) if varies
+                          else DirtyBits.CLEAN)
+
+    @staticmethod
+    def _is_light(prim) -> bool:
+        if hasattr(UsdLux, "LightAPI") and prim.HasAPI(UsdLux.LightAPI):
+            return True
+        return prim.GetTypeName().endswith("Light") or prim.GetTypeName() == "DomeLight_1"
+
+    def _insert_light(self, prim) -> None:
+        path = prim.GetPath().pathString
+        self.index.insert(Light(path, prim.GetTypeName()))
+        varies = self._xform_varies(prim) or self._vis_varies(prim) or any(
+            a.ValueMightBeTimeVarying() for a in prim.GetAttributes())
+        self._set_varying(path, (DirtyBits.TRANSFORM | DirtyBits.PARAMS | DirtyBits.VISIBILITY)
+                          if varies else DirtyBits.CLEAN)
+
+    # ------------------------------------------------------------------ time
+    def set_time(self, time: float) -> int:
+        """Mark the time-varying prims dirty for ``time``; returns how many were marked."""
+        if self._time is not None and time == self._time:
+            return 0
+        first = self._time is None
+        self._time = time
+        if first:
+            return 0      # everything is dirty from creation
+        for path, bits in self.time_index.items():
+            self.index.mark_dirty(path, bits)
+        return len(self.time_index)
+
+    def _xf(self, time: float) -> UsdGeom.XformCache:
+        if self._cache_time != time:
+            self._xform_cache.SetTime(Usd.TimeCode(time))
+            self._cache_time = time
+        return self._xform_cache
+
+    # ------------------------------------------------------------------ queries
+    def _prim(self, path: str) -> Usd.Prim:
+        return self.stage.GetPrimAtPath(path)
+
+    def get_transform(self, path: str, time: float) -> np.ndarray:
+        """World transform; for a prim inside an instancing context, the transform relative to
+        its prototype root (the instancer supplies the rest)."""
+        prim = self._prim(path)
+        c = self._container(prim)
+        xf = self._xf(time)
+        if c is None:
+            return gf_to_np(xf.GetLocalToWorldTransform(prim))
+        kind, _, _, root = c
+        if kind == "native":
+            return gf_to_np(xf.GetLocalToWorldTransform(prim))  # prototypes are root prims
+        rel, _reset = xf.ComputeRelativeTransform(prim, root)
+        return gf_to_np(rel)
+
+    def get_visible(self, path: str, time: float) -> bool:
+        prim = self._prim(path)
+        im = UsdGeom.Imageable(prim)
+        if im.ComputeVisibility(Usd.TimeCode(time)) == UsdGeom.Tokens.invisible:
+            return False
+        return self._purpose_ok(prim)
+
+    def get_double_sided(self, path: str) -> bool:
+        prim = self._prim(path)
+        g = UsdGeom.Gprim(prim)
+        return bool(g.GetDoubleSidedAttr().Get()) if g else False
+
+    def get_material_id(self, path: str) -> str | None:
+        prim = self._prim(path)
+        mat, _rel = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(
+            materialPurpose=UsdShade.Tokens.preview)
+        return mat.GetPath().pathString if mat else None
+
+    def get_camera(self, path: str, time: float):
+        prim = self._prim(path)
+        cam = UsdGeom.Camera(prim)
+        gf_cam = cam.GetCamera(Usd.TimeCode(time))
+        scale = 1.0
+        if hasattr(cam, "ComputeLinearExposureScale"):
+            scale = float(cam.ComputeLinearExposureScale(Usd.TimeCode(time)))
+        return gf_cam, scale
+
+    def get_light(self, path: str, time: float) -> LightParams:
+        prim = self._prim(path)
+        params = {}
+        for attr in prim.GetAttributes():
+            name = attr.GetName()
+            if name.startswith("inputs:") or name.startswith("shadow:") or name.startswith(
+                    "shaping:"):
+                params[name] = attr.Get(Usd.TimeCode(time))
+        visible = UsdGeom.Imageable(prim).ComputeVisibility(
+            Usd.TimeCode(time)) != UsdGeom.Tokens.invisible if UsdGeom.Imageable(prim) else True
+        return LightParams(prim.GetTypeName(), gf_to_np(self._xf(time).GetLocalToWorldTransform(
+            prim)), bool(visible), params)
+
+    # -------------------------------------------------------------- instancing
+    def instancer_depth(self, path: str) -> int:
+        return path.count("/")
+
+    def get_instance_transforms(self, path: str, time: float) -> dict[int, np.ndarray]:
+        prim = self._prim(path)
+        if prim.IsPrototype():
+            copies = [self._copies(self._prim(ip), time) for ip in self._native_protos[path]]
+            copies = [c for c in copies if len(c)]
+            return {0: np.concatenate(copies) if copies else np.zeros((0, 4, 4))}
+        return self._point_instances(prim, time)
+
+    def _point_instances(self, prim, time: float) -> dict[int, np.ndarray]:
+        pi = UsdGeom.PointInstancer(prim)
+        tc = Usd.TimeCode(time)
+        if UsdGeom.Imageable(prim).ComputeVisibility(tc) == UsdGeom.Tokens.invisible:
+            return {}
+        n_protos = len(pi.GetPrototypesRel().GetForwardedTargets())
+        proto_indices = _vt(pi.GetProtoIndicesAttr().Get(tc), np.int64)
+        xforms = pi.ComputeInstanceTransformsAtTime(tc, tc)
+        inst = np.array([np.array(m) for m in xforms], np.float64).reshape(-1, 4, 4)
+        inst = np.transpose(inst, (0, 2, 1))
+        if len(inst) != len(proto_indices):
+            # The mask removed instances or the arrays disagree: recompute the mask ourselves.
+            mask = np.asarray(pi.ComputeMaskAtTime(tc), bool) if pi.ComputeMaskAtTime(tc) \
+                else np.ones(len(proto_indices), bool)
+            if len(inst) == mask.sum():
+                proto_indices = proto_indices[mask]
+            else:
+                self.warn(f"{prim.GetPath()}: instance arrays disagree in length; not drawn")
+                return {}
+        keep = np.ones(len(proto_indices), bool)
+        invisible = _vt(pi.GetInvisibleIdsAttr().Get(tc), np.int64)
+        if len(invisible):
+            ids = _vt(pi.GetIdsAttr().Get(tc), np.int64)
+            if len(ids) != len(keep):
+                ids = np.arange(len(keep))
+            keep &= ~np.isin(ids, invisible)
+        bad = (proto_indices < 0) | (proto_indices >= n_protos)
+        if bad.any():
+            self.warn(f"{prim.GetPath()}: {int(bad.sum())} protoIndices out of range; skipped")
+            keep &= ~bad
+        finite = np.isfinite(inst).all(axis=(1, 2))
+        if not finite.all():
+            self.warn(f"{prim.GetPath()}: {int((~finite).sum())} instances with non-finite "
+                      f"transforms; skipped")
+            keep &= finite
+        base = self._copies(prim, time)           # (C,4,4) world transforms of the instancer
+        out = {}
+        for k in range(n_protos):
+            sel = inst[keep & (proto_indices == k)]
+            out[k] = (base[:, None] @ sel[None]).reshape(-1, 4, 4)
+        return out
+
+    def _copies(self, prim, time: float) -> np.ndarray:
+        """World transforms (N,4,4) of every drawn copy of ``prim``."""
+        c = self._container(prim)
+        xf = self._xf(time)
+        if c is None:
+            return gf_to_np(xf.GetLocalToWorldTransform(prim))[None]
+        kind, owner, k, root = c
+        if kind == "native":
+            local = gf_to_np(xf.GetLocalToWorldTransform(prim))
+            parts = []
+            for ip in self._native_protos.get(owner, []):
+                inst = self._prim(ip)
+                if UsdGeom.Imageable(inst).ComputeVisibility(
+                        Usd.TimeCode(time)) == UsdGeom.Tokens.invisible:
+                    continue
+                parts.append(self._copies(inst, time))
+            if not parts:
+                return np.zeros((0, 4, 4))
+            return np.concatenate(parts) @ local
+        rel, _ = xf.ComputeRelativeTransform(prim, root)
+        base = self._point_instances(self._prim(owner), time).get(k, np.zeros((0, 4, 4)))
+        return base @ gf_to_np(rel)
+
+    # -------------------------------------------------------------- geometry
+    def get_mesh_geometry(self, path: str, time: float) -> MeshGeometry:
+        prim = self._prim(path)
+        tc = Usd.TimeCode(time)
+        if prim.IsA(UsdGeom.Mesh):
+            m = UsdGeom.Mesh(prim)
+            points = _vt(m.GetPointsAttr().Get(tc), np.float32, (3,))
+            counts = _vt(m.GetFaceVertexCountsAttr().Get(tc), np.int32)
+            indices = _vt(m.GetFaceVertexIndicesAttr().Get(tc), np.int32)
+            holes = _vt(m.GetHoleIndicesAttr().Get(tc), np.int32)
+            if not np.isfinite(points).all():
+                raise ValueError(f"points contain {int((~np.isfinite(points)).any(1).sum())} "
+                                 f"NaN/Inf values")
+            topology.validate_topology(counts, indices, len(points))
+            flip = m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
+            tri = topology.triangulate(counts, indices, points, hole_indices=holes, flip=flip)
+            positions = points[indices] if len(indices) else np.zeros((0, 3), np.float32)
+            normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
+        else:
+            data = self._tessellate(prim, tc)
+            counts, indices, points = data.counts, data.indices, data.points
+            tri = topology.triangulate(counts, indices, points)
+            positions = points[indices]
+            normals_fv = data.normals_fv
+        colors = np.ones((len(indices), 4), np.float32)
+        colors[:, :3] = self._primvar_fv(prim, "displayColor", tc, counts, indices, tri, 3,
+                                         (0.5, 0.5, 0.5))
+        colors[:, 3:] = self._primvar_fv(prim, "displayOpacity", tc, counts, indices, tri, 1,
+                                         (1.0,))
+        st = self._primvar_fv(prim, "st", tc, counts, indices, tri, 2, (0.0, 0.0))
+        if len(positions):
+            extent = np.stack([positions.min(0), positions.max(0)]).astype(np.float64)
+        else:
+            extent = np.zeros((2, 3))
+        return MeshGeometry(positions=np.ascontiguousarray(positions, np.float32),
+                            normals=np.ascontiguousarray(normals_fv, np.float32),
+                            colors=colors, st=st, triangles=tri.tri_fv.astype(np.uint32),
+                            tri_face=tri.tri_face, local_extent=extent)
+
+    def _mesh_normals(self, prim, m, tc, points, counts, indices, tri, flip) -> np.ndarray:
+        """Authored normals when subdivisionScheme is "none" (Storm's rule), else smooth."""
+        scheme = m.GetSubdivisionSchemeAttr().Get()
+        if scheme == UsdGeom.Tokens.none:
+            api = UsdGeom.PrimvarsAPI(prim)
+            pv = api.GetPrimvar("normals")
+            values, interp, elem = None, None, None
+            if pv and pv.HasAuthoredValue():
+                values, interp = pv.Get(tc), pv.GetInterpolation()
+                elem = _vt(pv.GetIndices(tc), np.int64) if pv.IsIndexed() else None
+            elif m.GetNormalsAttr().HasAuthoredValue():
+                values, interp = m.GetNormalsAttr().Get(tc), m.GetNormalsInterpolation()
+            if values is not None:
+                try:
+                    n = topology.expand_primvar(_vt(values, np.float32, (3,)), interp, counts,
+                                                indices, tri, element_indices=elem)
+                    bad = ~np.isfinite(n).all(1) | (np.einsum("ij,ij->i", n, n) < 1e-20)
+                    if bad.any():
+                        self.warn(f"{prim.GetPath()}: {int(bad.sum())} authored normals are "
+                                  f"zero or NaN; replaced by computed ones")
+                        smooth = topology.smooth_normals(points, counts, indices, flip)[indices]
+                        n[bad] = smooth[bad]
+                    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+                    return -n if flip else n
+                except topology.TopologyError as exc:
+                    self.warn(f"{prim.GetPath()}: normals ignored: {exc}")
+        if len(indices) == 0:
+            return np.zeros((0, 3), np.float32)
+        return topology.smooth_normals(points, counts, indices, flip)[indices]
+
+    def _primvar_fv(self, prim, name, tc, counts, indices, tri, width, fallback) -> np.ndarray:
+        n = len(indices)
+        api = UsdGeom.PrimvarsAPI(prim)
+        pv = api.FindPrimvarWithInheritance(name)
+        if pv and pv.HasValue():
+            value = pv.Get(tc)
+            if value is not None and len(value):
+                arr = np.asarray(value, np.float32).reshape(len(value), -1)
+                elem = _vt(pv.GetIndices(tc), np.int64) if pv.IsIndexed() else None
+                interp = pv.GetInterpolation()
+                if arr.shape[1] != width:
+                    self.warn(f"{prim.GetPath()}: primvars:{name} has {arr.shape[1]} components, "
+                              f"expected {width}; ignored")
+                else:
+                    try:
+                        out = topology.expand_primvar(arr, interp, counts, indices, tri,
+                                                      element_indices=elem)
+                        if not np.isfinite(out).all():
+                            self.warn(f"{prim.GetPath()}: primvars:{name} has NaN/Inf values; "
+                                      f"replaced by the fallback")
+                            out = np.where(np.isfinite(out), out, np.float32(fallback[0]))
+                        return out.astype(np.float32)
+                    except topology.TopologyError as exc:
+                        self.warn(f"{prim.GetPath()}: primvars:{name} ignored: {exc}")
+        return np.tile(np.asarray(fallback, np.float32), (n, 1))
+
+    def _tessellate(self, prim, tc):
+        t = prim.GetTypeName()
+
+        def get(name, default):
+            a = prim.GetAttribute(name)
+            v = a.Get(tc) if a else None
+            return default if v is None else v
+
+        axis = get("axis", "Z")
+        if t == "Sphere":
+            return implicit.tessellate_sphere(float(get("radius", 1.0)), axis=axis)
+        if t == "Cube":
+            return implicit.tessellate_cube(float(get("size", 2.0)))
+        if t in ("Cylinder", "Cylinder_1"):
+            r = float(get("radius", 1.0))
+            rb, rt = (float(get("radiusBottom", r)), float(get("radiusTop", r))) \
+                if t == "Cylinder_1" else (r, r)
+            return implicit.tessellate_cylinder(rb, rt, float(get("height", 2.0)), axis=axis)
+        if t == "Cone":
+            return implicit.tessellate_cone(float(get("radius", 1.0)), float(get("height", 2.0)),
+                                            axis=axis)
+        if t in ("Capsule", "Capsule_1"):
+            r = float(get("radius", 0.5))
+            rb, rt = (float(get("radiusBottom", r)), float(get("radiusTop", r))) \
+                if t == "Capsule_1" else (r, r)
+            return implicit.tessellate_capsule(rb, rt, float(get("height", 1.0)), axis=axis)
+        if t == "Plane":
+            return implicit.tessellate_plane(float(get("width", 2.0)), float(get("length", 2.0)),
+                                             axis=axis)
+        raise ValueError(f"cannot tessellate {t}")
+
+    # -------------------------------------------------------------- cameras
+    def camera_paths(self) -> list[str]:
+        return [p.path for p in self.index.prims_of(Camera)]
+
+    def resolve_camera(self, spec: str | None) -> str | None:
+        """usdrecord's rule: a path, or a prim name; default main_cam, else the first camera."""
+        cams = self.camera_paths()
+        if spec:
+            if spec.startswith("/"):
+                return spec if spec in cams else None
+            named = [c for c in cams if c.rsplit("/", 1)[-1] == spec]
+            return named[0] if named else None
+        named = [c for c in cams if c.rsplit("/", 1)[-1] == "main_cam"]
+        if named:
+            return named[0]
+        return cams[0] if cams else None
+
+    def frame_range(self) -> tuple[float, float]:
+        return self.stage.GetStartTimeCode(), self.stage.GetEndTimeCode()
+
+    def render_settings(self, path: str) -> dict | None:
+        from pxr import UsdRender
+
+        prim = self._prim(path)
+        if not prim or not prim.IsA(UsdRender.Settings):
+            return None
+        s = UsdRender.Settings(prim)
+        cams = s.GetCameraRel().GetForwardedTargets()
+        res = s.GetResolutionAttr().Get()
+        return {
+            "camera": cams[0].pathString if cams else None,
+            "resolution": (int(res[0]), int(res[1])) if res is not None else None,
+            "aspectRatioConformPolicy": s.GetAspectRatioConformPolicyAttr().Get(),
+            "pixelAspectRatio": s.GetPixelAspectRatioAttr().Get(),
+        }
+
+    def lights_present(self) -> bool:
+        return any(True for _ in self.index.prims_of(Light))
+
+
+def framing_camera(bounds: np.ndarray | None, aspect: float, up_axis: str,
+                   fov_deg: float = 30.0) -> Gf.Camera:
+    """A perspective camera that frames ``bounds``, like usdview's free camera."""
+    if bounds is None:
+        bounds = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
+    centre = 0.5 * (bounds[0] + bounds[1])
+    radius = max(0.5 * float(np.linalg.norm(bounds[1] - bounds[0])), 1e-3)
+    cam = Gf.Camera()
+    cam.projection = Gf.Camera.Perspective
+    cam.horizontalAperture = 36.0
+    cam.verticalAperture = 36.0 / max(aspect, 1e-6)
+    vfov = min(fov_deg, fov_deg / max(1e-6, 1.0 / aspect))
+    half = math.radians(min(vfov, fov_deg)) * 0.5
+    cam.focalLength = 0.5 * min(cam.horizontalAperture, cam.verticalAperture) / math.tan(half)
+    dist = radius / math.sin(half) * 1.05
+    # usdview's default view: from the front, slightly above, up axis respected.
+    if up_axis == UsdGeom.Tokens.z:
+        direction = np.array([0.3, -1.0, 0.45])
+        up = Gf.Vec3d(0, 0, 1)
+    else:
+        direction = np.array([0.3, 0.45, 1.0])
+        up = Gf.Vec3d(0, 1, 0)
+    direction /= np.linalg.norm(direction)
+    eye = centre + direction * dist
+    view = Gf.Matrix4d().SetLookAt(Gf.Vec3d(*eye), Gf.Vec3d(*centre), up)
+    cam.transform = view.GetInverse()
+    cam.clippingRange = Gf.Range1f(max(dist - radius * 1.5, dist * 1e-3), dist + radius * 1.5)
+    return cam

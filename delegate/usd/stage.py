@@ -1,0 +1,56 @@
+"""Opening a USD stage with clear errors: missing, unreadable or corrupt files, bad masks.
+
+Payloads are loaded (usdrecord loads everything); a population mask limits composition to
+the given paths and their ancestors and descendants.
+"""
+from __future__ import annotations
+
+import os
+import re
+
+from pxr import Sdf, Tf, Usd
+
+from hdfx.errors import HdfxError
+
+
+TF_ERROR_RE = re.compile(r"Error in '.*?' at line \d+ in file .*? : '(.*)'")
+
+
+def tf_message(exc: Exception) -> str:
+    """The first error's own words out of a Tf.ErrorException, without C++ locations."""
+    text = str(exc).strip()
+    found = TF_ERROR_RE.findall(text)
+    if found:
+        return found[0].strip()
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return lines[-1] if lines else type(exc).__name__
+
+
+def open_stage(path: str, mask: list[str] | None = None) -> Usd.Stage:
+    """Open ``path`` (any format usd-core reads) with payloads loaded."""
+    if not os.path.exists(path):
+        raise HdfxError(f"stage not found: {path}")
+    if os.path.isdir(path):
+        raise HdfxError(f"stage is a folder, not a file: {path}")
+    if not os.access(path, os.R_OK):
+        raise HdfxError(f"stage is not readable: {path}")
+    try:
+        if Sdf.Layer.FindOrOpen(path) is None:
+            raise HdfxError(f"cannot open stage {path}: not a USD file usd-core can read")
+    except Tf.ErrorException as exc:
+        raise HdfxError(f"cannot open stage {path}: {tf_message(exc)}") from None
+    try:
+        if mask:
+            pm = Usd.StagePopulationMask()
+            for p in mask:
+                if not Sdf.Path.IsValidPathString(p) or not p.startswith("/"):
+                    raise HdfxError(f"--mask: {p!r} is not an absolute prim path")
+                pm.Add(Sdf.Path(p))
+            stage = Usd.Stage.OpenMasked(path, pm, Usd.Stage.LoadAll)
+        else:
+            stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
+    except Tf.ErrorException as exc:
+        raise HdfxError(f"cannot open stage {path}: {tf_message(exc)}") from None
+    if stage is None:
+        raise HdfxError(f"cannot open stage {path}: usd-core could not read it")
+    return stage

@@ -1,0 +1,1 @@
+"""GLSL sources, assembled by hdfx.shader_source; no Python code lives here."""

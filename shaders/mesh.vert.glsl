@@ -1,0 +1,28 @@
+// The vertex stage of every surface program: face-vertex attributes, one instance row each.
+#include "frame_constants.glsl"
+#include "instances.glsl"
+
+layout(location = 0) in vec3 a_position;
+layout(location = 1) in vec3 a_normal;
+layout(location = 2) in vec4 a_color;
+layout(location = 3) in vec2 a_st;
+layout(location = 4) in uint a_slot;     // index into `instances`, per instance (divisor 1)
+
+out vec3 v_world_pos;
+out vec3 v_normal;
+out vec4 v_color;
+out vec2 v_st;
+flat out uint v_prim_id;
+flat out uint v_flags;
+
+void main() {
+    Instance inst = instances[a_slot];
+    vec4 world = inst.model * vec4(a_position, 1.0);
+    v_world_pos = world.xyz;
+    v_normal = mat3(inst.normal_matrix) * a_normal;
+    v_color = a_color;
+    v_st = a_st;
+    v_prim_id = inst.ids.x;
+    v_flags = inst.ids.y;
+    gl_Position = u_view_proj * world;
+}
