@@ -173,6 +173,10 @@ def run_render(args) -> int:
     check_output_writable(names[0])
     _remove_stale_temporaries(os.path.dirname(os.path.abspath(names[0])))
 
+    # 8-bit display-referred files in sRGB/disabled mode: the GPU colour pass encodes them.
+    is_exr = names[0].lower().endswith(".exr")
+    gpu_display = args.colorCorrectionMode if (not is_exr and args.colorCorrectionMode in (
+        "sRGB", "disabled")) else None
     progress = Progress(len(times), not args.quiet)
     records, first_on_disk, skipped = [], None, 0
     for t, path in zip(times, names):
@@ -181,7 +185,8 @@ def run_render(args) -> int:
             skipped += 1
             progress.step(f"skip {os.path.basename(path)}")
             continue
-        frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs)
+        frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
+                              display=gpu_display)
         tw = time.perf_counter()
         meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
                 "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
@@ -189,8 +194,10 @@ def run_render(args) -> int:
         for aov in reversed(aovs):      # colour last: its presence marks the frame complete
             pixels = frame.aovs[aov]
             if aov == "color":
-                is_exr = path.lower().endswith(".exr")
-                pixels = pixels if is_exr else color.apply(pixels)
+                if frame.display is not None:
+                    pixels = frame.display
+                elif not is_exr:
+                    pixels = color.apply(pixels)
                 write_image(files[aov], pixels, kind="color", metadata=meta)
             else:
                 write_image(files[aov], pixels.astype("float32"), kind="data", metadata=meta)

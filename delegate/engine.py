@@ -29,6 +29,7 @@ from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
 from hdfx.index.prims import Camera, CameraState
 from hdfx.index.render_index import RenderIndex
+from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
 from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
@@ -61,6 +62,7 @@ class Frame:
     counters: dict[str, int] = field(default_factory=dict)
     draw_calls: int = 0
     instances_drawn: int = 0
+    display: np.ndarray | None = None     # (H,W,4) uint8 from the GPU colour pass
 
     @property
     def world_to_ndc(self) -> np.ndarray:
@@ -79,6 +81,7 @@ class Engine:
         self.registry = ResourceRegistry(self.gl)
         self.main_pass = MainPass(self.registry)
         self.resolve_pass = ResolvePass(self.registry)
+        self.color_pass = ColorPass(self.registry)
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -87,11 +90,14 @@ class Engine:
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
+        opened: list[str] = []
         if isinstance(stage, str):
-            stage = open_stage(stage, mask)
+            stage = open_stage(stage, mask, warnings=opened)
         self.stage = stage
         self.index = RenderIndex()
         self.delegate = SceneDelegate(stage, self.index, purposes=self.settings.purposes)
+        for w in opened:
+            self.delegate.warn(w)
         self.populate_report = self.delegate.populate()
         return self.delegate
 
@@ -144,7 +150,11 @@ class Engine:
         return report, t
 
     def render(self, time: float | None = None, camera: Any = None, width: int | None = None,
-               height: int | None = None, aovs: tuple[str, ...] = ("color",)) -> Frame:
+               height: int | None = None, aovs: tuple[str, ...] = ("color",),
+               display: str | None = None) -> Frame:
+        """Render ``time`` (None: the Default time code). ``display`` ("sRGB" or "disabled")
+        also runs the GPU colour pass: ``frame.display`` is then (H,W,4) uint8, straight
+        alpha, for 8-bit display-referred files."""
         if self.delegate is None:
             raise HdfxError("no stage is open")
         unknown = [a for a in aovs if a not in AOVS]
@@ -181,6 +191,7 @@ class Engine:
         t5 = _time.perf_counter()
         ms["resolve"] = (t5 - t4) * 1e3
         out = self._read_back(targets, aovs, w, h)
+        display_px = self.color_pass.execute(targets, display) if display else None
         t6 = _time.perf_counter()
         ms["readback"] = (t6 - t5) * 1e3
         ms["total"] = (t6 - t0) * 1e3
@@ -188,7 +199,7 @@ class Engine:
         rebuilt = {k: int(counters.get(k, 0)) for k in REBUILT_KEYS}
         return Frame(time=t, camera=cam, width=w, height=h, aovs=out, ms=ms, rebuilt=rebuilt,
                      counters=dict(counters), draw_calls=stats.draw_calls,
-                     instances_drawn=stats.instances_visible)
+                     instances_drawn=stats.instances_visible, display=display_px)
 
     def _read_back(self, targets: dict, aovs: tuple[str, ...], w: int, h: int) -> dict:
         out = {}

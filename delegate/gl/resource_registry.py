@@ -166,6 +166,7 @@ class ResourceRegistry:
         self.uniform_buffers: dict[str, object] = {}
         self._render_targets: dict[tuple, dict] = {}
         self._default_fbo = None
+        self._display_targets: dict[tuple, object] = {}
 
     def _bind_default_framebuffer(self) -> None:
         # moderngl re-binds "the bound framebuffer" after creating one; if that is a
@@ -186,6 +187,10 @@ class ResourceRegistry:
         for buf in [self.vertices.buffer, self.indices.buffer, self.instances.buffer,
                     self.slot_buffer, self.command_buffer, *self.uniform_buffers.values()]:
             buf.release()
+        for fbo in self._display_targets.values():
+            fbo.color_attachments[0].release()
+            fbo.release()
+        self._display_targets.clear()
         self.programs.clear()
         self._vaos.clear()
         self._render_targets.clear()
@@ -407,25 +412,44 @@ class ResourceRegistry:
                    "primId": (1, "u4")}
         ms, rs, release = {}, {}, []
         names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
+        msaa = samples > 1
         for name in names:
             comps, dtype = formats[name]
-            ms[name] = ctx.texture((width, height), comps, dtype=dtype, samples=samples)
             rs[name] = ctx.texture((width, height), comps,
                                    dtype="f4" if name == "color" else dtype)
             rs[name].filter = (moderngl.NEAREST, moderngl.NEAREST)
-            release += [ms[name], rs[name]]
-        depth = ctx.depth_texture((width, height), samples=samples) if samples else \
-            ctx.depth_texture((width, height))
+            release.append(rs[name])
+            if msaa:
+                ms[name] = ctx.texture((width, height), comps, dtype=dtype, samples=samples)
+                release.append(ms[name])
+            else:               # no MSAA: the main pass renders into the resolved targets
+                ms[name] = rs[name]
+        depth = ctx.depth_texture((width, height), samples=samples if msaa else 0)
         release.append(depth)
         fbo = ctx.framebuffer(color_attachments=[ms[n] for n in names], depth_attachment=depth)
-        resolve_fbo = ctx.framebuffer(color_attachments=[rs[n] for n in names])
-        release += [fbo, resolve_fbo]
+        resolve_fbo = ctx.framebuffer(color_attachments=[rs[n] for n in names]) if msaa else fbo
+        release += [fbo, resolve_fbo] if msaa else [fbo]
         t = {"fbo": fbo, "resolve_fbo": resolve_fbo, "ms": ms, "resolved": rs, "names": names,
              "depth": depth, "release": release, "samples": samples,
              "actual_samples": self._actual_samples(fbo, samples)}
         self._render_targets[key] = t
         self.counters["render_targets"] += 1
         return t
+
+    def display_target(self, width: int, height: int) -> object:
+        """An RGBA8 framebuffer for the colour pass, cached by size."""
+        fbo = self._display_targets.get((width, height))
+        if fbo is None:
+            self._bind_default_framebuffer()
+            for old in self._display_targets.values():
+                old.color_attachments[0].release()
+                old.release()
+            self._display_targets.clear()
+            tex = self.ctx.texture((width, height), 4, dtype="f1")
+            fbo = self.ctx.framebuffer(color_attachments=[tex])
+            self._display_targets[(width, height)] = fbo
+            self.counters["render_targets"] += 1
+        return fbo
 
     def _actual_samples(self, fbo, requested: int) -> int:
         """The sample count the driver really allocated (llvmpipe rounds 1-4 up to 4)."""

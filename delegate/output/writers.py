@@ -391,7 +391,9 @@ def write_image(
             f"{fmt.name} (use {', '.join(fmt.pixel_types)})"
         )
 
-    if pixel_type in ("uint8", "uint16"):
+    if pixel_type in ("uint8", "uint16") and array.dtype == np.dtype(pixel_type):
+        data = array            # already quantised (the GPU colour pass gives uint8)
+    elif pixel_type in ("uint8", "uint16"):
         data = _quantise(array, pixel_type)
     else:
         data = array.astype(np.float32)
@@ -409,6 +411,10 @@ def write_image(
         spec.attribute("compression", "zip")
     elif fmt.name == "jpeg":
         spec.attribute("Compression", "jpeg:95")
+    elif fmt.name == "png":
+        # zlib level 4: measured 18 ms vs 27 ms (level 6) for a 640x480 frame, files ~20%
+        # larger; frame ranges are written on the hot path.
+        spec.attribute("png:compressionLevel", 4)
     if not fmt.scene_referred and spec.alpha_channel >= 0:
         spec.attribute("oiio:UnassociatedAlpha", 1)
     _set_metadata(spec, metadata or {}, fmt.metadata_style)

@@ -356,24 +356,24 @@ class SceneDelegate:
             return {}
         n_protos = len(pi.GetPrototypesRel().GetForwardedTargets())
         proto_indices = _vt(pi.GetProtoIndicesAttr().Get(tc), np.int64)
+        ids = _vt(pi.GetIdsAttr().Get(tc), np.int64)
+        if len(ids) != len(proto_indices):
+            ids = np.arange(len(proto_indices))
         xforms = pi.ComputeInstanceTransformsAtTime(tc, tc)
         inst = np.array([np.array(m) for m in xforms], np.float64).reshape(-1, 4, 4)
         inst = np.transpose(inst, (0, 2, 1))
         if len(inst) != len(proto_indices):
-            # The mask removed instances or the arrays disagree: recompute the mask ourselves.
-            mask = np.asarray(pi.ComputeMaskAtTime(tc), bool) if pi.ComputeMaskAtTime(tc) \
-                else np.ones(len(proto_indices), bool)
-            if len(inst) == mask.sum():
-                proto_indices = proto_indices[mask]
+            # usd-core applied the mask (inactive ids, and invisibleIds in recent releases):
+            # select the surviving instances' attributes the same way.
+            mask = np.asarray(pi.ComputeMaskAtTime(tc) or [True] * len(proto_indices), bool)
+            if len(mask) == len(proto_indices) and len(inst) == mask.sum():
+                proto_indices, ids = proto_indices[mask], ids[mask]
             else:
                 self.warn(f"{prim.GetPath()}: instance arrays disagree in length; not drawn")
                 return {}
         keep = np.ones(len(proto_indices), bool)
         invisible = _vt(pi.GetInvisibleIdsAttr().Get(tc), np.int64)
         if len(invisible):
-            ids = _vt(pi.GetIdsAttr().Get(tc), np.int64)
-            if len(ids) != len(keep):
-                ids = np.arange(len(keep))
             keep &= ~np.isin(ids, invisible)
         bad = (proto_indices < 0) | (proto_indices >= n_protos)
         if bad.any():

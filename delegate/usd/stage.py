@@ -5,8 +5,11 @@ the given paths and their ancestors and descendants.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+import sys
+import tempfile
 
 from pxr import Sdf, Tf, Usd
 
@@ -26,8 +29,31 @@ def tf_message(exc: Exception) -> str:
     return lines[-1] if lines else type(exc).__name__
 
 
-def open_stage(path: str, mask: list[str] | None = None) -> Usd.Stage:
-    """Open ``path`` (any format usd-core reads) with payloads loaded."""
+USD_WARNING_RE = re.compile(r"^Warning: in \S+ at line \d+ of \S+ -- (.*?)(?: \(instantiating stage on "
+                            r"stage @.*)?$")
+
+
+@contextlib.contextmanager
+def _captured_stderr(lines: list[str]):
+    """Capture what usd-core prints on file descriptor 2 (composition warnings) so that
+    hdfx reports it as its own one-line warnings instead of C++ source locations."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(tmp.read().decode("utf-8", "replace").splitlines())
+
+
+def open_stage(path: str, mask: list[str] | None = None,
+               warnings: list[str] | None = None) -> Usd.Stage:
+    """Open ``path`` (any format usd-core reads) with payloads loaded. Composition problems
+    (missing references, payloads, sublayers) are appended to ``warnings``."""
     if not os.path.exists(path):
         raise HdfxError(f"stage not found: {path}")
     if os.path.isdir(path):
@@ -39,6 +65,22 @@ def open_stage(path: str, mask: list[str] | None = None) -> Usd.Stage:
             raise HdfxError(f"cannot open stage {path}: not a USD file usd-core can read")
     except Tf.ErrorException as exc:
         raise HdfxError(f"cannot open stage {path}: {tf_message(exc)}") from None
+    printed: list[str] = []
+    try:
+        with _captured_stderr(printed):
+            stage = _open(path, mask)
+    finally:
+        for line in printed:
+            m = USD_WARNING_RE.match(line.strip())
+            text = m.group(1) if m else line.strip()
+            if text and warnings is not None:
+                warnings.append(f"composition: {text}")
+            elif text:
+                print(line, file=sys.stderr)
+    return stage
+
+
+def _open(path: str, mask: list[str] | None) -> Usd.Stage:
     try:
         if mask:
             pm = Usd.StagePopulationMask()
