@@ -227,6 +227,8 @@ def run_render(args) -> int:
         "startup_ms": round(first_on_disk * 1e3, 1) if first_on_disk is not None else None,
         "process_age_at_import_ms": round(AGE_AT_IMPORT * 1e3, 1),
         "stage": args.stage,
+        "up_axis": str(delegate.up_axis),
+        "meters_per_unit": delegate.meters_per_unit,
         "camera": records and frame.camera.path,
         "resolution": [width, height] if records else None,
         "color": color.describe(),

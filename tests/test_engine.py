@@ -118,3 +118,56 @@ def test_gpu_colour_pass_matches_cpu_transform(make_engine, stage_path, mode):
     diff = np.abs(f.display.astype(int) - cpu.astype(int))
     assert diff.max() <= 1
     assert (f.display[..., 3] > 0).sum() > 100 and (f.display[..., 3] < 255).sum() > 100
+
+
+def test_camera_exposure_scales_linearly(make_engine, tmp_path):
+    src = (tmp_path / "s.usda")
+    src.write_text(STAGE.replace(" { double size = 1\n", " {\n double size = 1\n").replace(
+        '"] }', '"]\n }').replace("float focalLength = 30", "float focalLength = 30\n"
+                                   "    float exposure = 1"))
+    f = make_engine(src).render(1, width=64)
+    ref_path = tmp_path / "r.usda"
+    ref_path.write_text(src.read_text().replace("float exposure = 1", "float exposure = 0"))
+    g = make_engine(ref_path).render(1, width=64)
+    assert f.camera.exposure_scale == pytest.approx(2.0)
+    lit = g.aovs["color"][..., 3] == 1
+    ratio = f.aovs["color"][..., :3][lit].sum() / g.aovs["color"][..., :3][lit].sum()
+    assert ratio == pytest.approx(2.0, rel=2e-3)
+
+
+def test_population_mask_limits_the_stage(make_engine):
+    from conftest import TEST_SCENES
+
+    engine = make_engine(TEST_SCENES / "composition" / "shot.usda",
+                         mask=["/World/AssetRef", "/cam"])
+    assert set(engine.index.rprims) == {"/World/AssetRef/Geo"}
+    f = engine.render(None, camera="/cam", width=100, height=100)
+    assert 0 < (f.aovs["color"][..., 3] > 0.5).sum() < 400
+
+
+def test_render_settings_prim_drives_camera_and_resolution(tmp_path):
+    from conftest import SCENES, run_cli
+
+    out = tmp_path / "f.png"
+    stats = tmp_path / "s.json"
+    proc = run_cli("render", str(SCENES / "sample_shot" / "sample_shot.usda"), str(out),
+                   "--renderSettingsPrimPath", "/Render/Settings", "--stats", str(stats))
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    s = json.loads(stats.read_text())
+    assert s["resolution"] == [640, 480] and s["camera"] == "/World/main_cam"
+
+
+def test_normal_aov_is_world_space(make_engine):
+    from conftest import TEST_SCENES
+
+    engine = make_engine(TEST_SCENES / "cube_known.usda", samples=1)
+    f = engine.render(None, camera="/cam_ortho", width=100, height=100,
+                      aovs=("color", "normal"))
+    n = f.aovs["normal"]
+    # The +Z face faces the camera; the cube has no authored normals, so they are smooth
+    # (corner normals (+-1,+-1,1)/sqrt(3) interpolated): exactly +Z only at the face centre.
+    assert np.allclose(n[50, 50], (0, 0, 1), atol=0.03)
+    assert n[30, 70, 0] > 0.1 and n[30, 70, 1] > 0.1        # toward the (+x,+y) corner
+    assert np.allclose(n[2, 2], 0)                          # background

@@ -76,7 +76,13 @@ class Mesh(Prim):
 
     def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
         if dirty & DirtyBits.TRANSFORM:
-            self.transform = delegate.get_transform(self.path, time)
+            # Inside an instancing context the delegate gives the transform relative to the
+            # prototype root; the instancer supplies the copies' world transforms.
+            m = delegate.get_transform(self.path, time)
+            if self.instancer_id is None:
+                self.transform = m
+            else:
+                self.proto_relative = m
             self.transform_version += 1
         if dirty & (DirtyBits.VISIBILITY | DirtyBits.PURPOSE):
             self.visible = delegate.get_visible(self.path, time)
