@@ -376,7 +376,7 @@ class ResourceRegistry:
                id(self.vertices.buffer), id(self.indices.buffer), id(self.slot_buffer))
         vao = self._vaos.get(key)
         if vao is None:
-            for k in [k for k in self._vaos if k[0] == rec.key]:
+            for k in [k for k in self._vaos if k[0] == rec.key and len(k) > 2]:
                 self._vaos.pop(k).release()
             # Attributes a program does not use are optimised out: skip their bytes.
             fmt, names = [], []
@@ -391,6 +391,15 @@ class ResourceRegistry:
                 [(self.vertices.buffer, " ".join(fmt), *names),
                  (self.slot_buffer, "1u4/i", "a_slot")],
                 index_buffer=self.indices.buffer, index_element_size=4)
+            self._vaos[key] = vao
+        return vao
+
+    def fullscreen_vao(self, rec: ProgramRecord) -> object:
+        """A buffer-less VAO for a full-screen-triangle program (resolve, colour passes)."""
+        key = ("fullscreen", rec.key)
+        vao = self._vaos.get(key)
+        if vao is None:
+            vao = self.ctx.vertex_array(rec.program, [])
             self._vaos[key] = vao
         return vao
 

@@ -15,7 +15,6 @@ MODES = ("disabled", "sRGB")
 class ColorPass:
     def __init__(self, registry: ResourceRegistry) -> None:
         self.registry = registry
-        self._vaos: dict = {}
 
     def execute(self, targets: dict, mode: str) -> np.ndarray:
         if mode not in MODES:
@@ -24,10 +23,7 @@ class ColorPass:
         key = ShaderKey("fullscreen.vert.glsl", "display_encode.frag.glsl",
                         (("DISPLAY_SRGB", mode == "sRGB"),))
         rec = reg.program(key)
-        vao = self._vaos.get(key)
-        if vao is None:
-            vao = reg.ctx.vertex_array(rec.program, [])
-            self._vaos[key] = vao
+        vao = reg.fullscreen_vao(rec)
         color = targets["resolved"]["color"]
         w, h = color.size
         fbo = reg.display_target(w, h)

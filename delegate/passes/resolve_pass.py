@@ -14,7 +14,6 @@ from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
 class ResolvePass:
     def __init__(self, registry: ResourceRegistry) -> None:
         self.registry = registry
-        self._vaos: dict = {}
 
     def execute(self, targets: dict) -> None:
         if targets["samples"] <= 1:
@@ -26,10 +25,7 @@ class ResolvePass:
         key = ShaderKey("fullscreen.vert.glsl", "resolve.frag.glsl", tuple(sorted(defines)))
         rec = self.registry.program(key)
         prog = rec.program
-        vao = self._vaos.get(key)
-        if vao is None:
-            vao = self.registry.ctx.vertex_array(prog, [])
-            self._vaos[key] = vao
+        vao = self.registry.fullscreen_vao(rec)
         ctx = self.registry.ctx
         uniform = {"color": "u_color", "depth": "u_depth", "normal": "u_normal",
                    "primId": "u_prim_id"}

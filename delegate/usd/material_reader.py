@@ -94,8 +94,6 @@ TEX_SCALE = (1.0, 1.0, 1.0, 1.0)
 TEX_BIAS = (0.0, 0.0, 0.0, 0.0)
 TEX_FALLBACK = (0.0, 0.0, 0.0, 1.0)
 
-TimeLike = "Usd.TimeCode | float"
-
 
 def _as_time(time) -> Usd.TimeCode:
     if isinstance(time, Usd.TimeCode):
@@ -506,7 +504,9 @@ class _Reader:
         return None
 
     # ------------------------------------------------------------------ preview surface
-    def sanitize(self, where: Sdf.Path, name: str, values: tuple[float, ...]) -> tuple:
+    def sanitize(self, where: Sdf.Path, name: str, values: tuple[float, ...],
+                 fallback_of_primvar: bool = False) -> tuple:
+        """Clamp/replace meaningless values of preview input ``name`` (warned)."""
         default = PREVIEW_SURFACE_DEFAULTS[name]
         if not _finite(values):
             self.warn(where, f"non-finite value {values}; default {default} used")
@@ -526,7 +526,7 @@ class _Reader:
             fixed = (1.0 if values[0] != 0.0 else 0.0,)
             self.warn(where, f"value {values[0]} is not 0 or 1; {int(fixed[0])} used")
             return fixed
-        if name == "normal" and not any(values):
+        if name == "normal" and not any(values) and not fallback_of_primvar:
             self.warn(where, f"zero-length normal; {default} used")
             return default
         return values
@@ -540,7 +540,8 @@ class _Reader:
             value = self.from_output(src, width, where)
             if value is not None:
                 if value.kind == "primvar":
-                    value = replace(value, value=self.sanitize(where, name, value.value))
+                    value = replace(value, value=self.sanitize(where, name, value.value,
+                                                               fallback_of_primvar=True))
                 return value
         values = self.floats(src, width, default, where) if src.value_attr else default
         return InputValue.constant(self.sanitize(where, name, values))
