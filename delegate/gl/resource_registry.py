@@ -346,8 +346,9 @@ class ResourceRegistry:
         if key == self._item_range_key:
             return
         res = [self.meshes[m.path] for m in items.meshes]
-        self.item_first_index = np.array([r.index_start for r in res], np.uint32)
-        self.item_index_count = np.array([r.index_count for r in res], np.uint32)
+        start = np.array([r.index_start for r in res], np.int64)
+        self.item_first_index = (start + 3 * items.item_tri_first).astype(np.uint32)
+        self.item_index_count = (3 * items.item_tri_count).astype(np.uint32)
         self.item_base_vertex = np.array([r.vertex_start for r in res], np.uint32)
         self._item_range_key = key
 

@@ -1,7 +1,8 @@
 """Draw items: every drawn copy of every mesh, flattened into contiguous numpy tables.
 
-A draw item is one mesh with one winding (copies whose world transform mirrors are grouped
-apart, because mirroring swaps the front face). Its instances occupy a contiguous slot range
+A draw item is one material group of one mesh (GeomSubsets split a mesh) with one winding
+(copies whose world transform mirrors are grouped apart, because mirroring swaps the front
+face). Its instances occupy a contiguous slot range
 of the instance tables, so a GPU pass can draw it with one indirect command and the CPU
 reference renderer can flatten it into world-space triangles.
 
@@ -36,6 +37,9 @@ class DrawItems:
         self.item_first = np.zeros(0, np.int64)
         self.item_count = np.zeros(0, np.int64)
         self.item_mirrored = np.zeros(0, bool)
+        self.item_tri_first = np.zeros(0, np.int64)   # the group's triangles in the mesh
+        self.item_tri_count = np.zeros(0, np.int64)
+        self.item_material: list[str | None] = []
         self.instance_item = np.zeros(0, np.int64)
         self.models = np.zeros((0, 4, 4), np.float64)
         self.prim_ids = np.zeros(0, np.uint32)
@@ -45,6 +49,8 @@ class DrawItems:
         self.dirty_slots: set[int] | None = None  # None = everything
         self._valid = False
         self._slots_of: dict[str, list[np.ndarray]] = {}
+        self._mirror_of: dict[str, list[bool]] = {}
+        self._signatures: dict[str, tuple | None] = {}
 
     def invalidate(self) -> None:
         self._valid = False
@@ -60,23 +66,14 @@ class DrawItems:
     def update(self, index: "RenderIndex", changed: list["Mesh"], instancers_changed: bool) -> bool:
         """Bring the tables up to date; returns True when the layout was rebuilt."""
         needs_layout = not self._valid or instancers_changed
+        copies_of = {}
         if not needs_layout:
             for mesh in changed:
-                slots = self._slots_of.get(mesh.path)
-                drawn = mesh.drawable and mesh.visible
-                if (slots is None) == drawn:      # appeared or disappeared
+                copies = self._copies(index, mesh) if mesh.drawable else None
+                copies_of[mesh.path] = copies
+                if self._signature(mesh, copies) != self._signatures.get(mesh.path):
                     needs_layout = True
                     break
-                if slots is not None and self._copies(index, mesh).shape[0] != sum(
-                        len(s) for s in slots):
-                    needs_layout = True
-                    break
-                if slots is not None:
-                    mirrored_now = np.linalg.det(self._copies(index, mesh)[:, :3, :3]) < 0
-                    if mirrored_now.sum() != sum(len(s) for s, m in zip(
-                            slots, self._mirror_of[mesh.path]) if m):
-                        needs_layout = True
-                        break
         if needs_layout:
             self._rebuild(index)
             return True
@@ -84,7 +81,7 @@ class DrawItems:
             slots = self._slots_of.get(mesh.path)
             if slots is None:
                 continue
-            copies = self._copies(index, mesh)
+            copies = copies_of[mesh.path]
             mirrored = np.linalg.det(copies[:, :3, :3]) < 0
             for s, m in zip(slots, self._mirror_of[mesh.path]):
                 sel = copies[mirrored == m]
@@ -94,6 +91,14 @@ class DrawItems:
                     self.dirty_slots.update(s.tolist())
             self.data_version += 1
         return False
+
+    @staticmethod
+    def _signature(mesh: "Mesh", copies: np.ndarray | None) -> tuple | None:
+        """What the layout depends on: drawn or not, copy counts per winding, groups."""
+        if copies is None or not mesh.visible or len(copies) == 0:
+            return None
+        mirrored = int((np.linalg.det(copies[:, :3, :3]) < 0).sum())
+        return (len(copies), mirrored, mesh.geometry.groups)
 
     def take_dirty_slots(self) -> np.ndarray | None:
         """Slots changed since the last call (None: all of them). Used by the GL upload."""
@@ -117,7 +122,8 @@ class DrawItems:
         from hdfx.index.prims import Mesh
 
         meshes, firsts, counts, mirrors, models, ids, boxes = [], [], [], [], [], [], []
-        self._slots_of, self._mirror_of = {}, {}
+        groups, mats = [], []
+        self._slots_of, self._mirror_of, self._signatures = {}, {}, {}
         start = 0
         for mesh in index.rprims.values():
             if not isinstance(mesh, Mesh) or not (mesh.drawable and mesh.visible):
@@ -125,26 +131,33 @@ class DrawItems:
             copies = self._copies(index, mesh)
             if len(copies) == 0:
                 continue
+            self._signatures[mesh.path] = self._signature(mesh, copies)
             mirrored = np.linalg.det(copies[:, :3, :3]) < 0
-            for m in (False, True):
-                sel = copies[mirrored == m]
-                if len(sel) == 0:
-                    continue
-                n = len(sel)
-                meshes.append(mesh)
-                firsts.append(start)
-                counts.append(n)
-                mirrors.append(m)
-                models.append(sel)
-                ids.append(np.full(n, mesh.prim_id, np.uint32))
-                boxes.append(world_aabbs(sel, mesh.geometry.local_extent))
-                self._slots_of.setdefault(mesh.path, []).append(np.arange(start, start + n))
-                self._mirror_of.setdefault(mesh.path, []).append(m)
-                start += n
+            for material, tri_first, tri_count in mesh.geometry.groups:
+                for m in (False, True):
+                    sel = copies[mirrored == m]
+                    if len(sel) == 0 or tri_count == 0:
+                        continue
+                    n = len(sel)
+                    meshes.append(mesh)
+                    firsts.append(start)
+                    counts.append(n)
+                    mirrors.append(m)
+                    groups.append((tri_first, tri_count))
+                    mats.append(material)
+                    models.append(sel)
+                    ids.append(np.full(n, mesh.prim_id, np.uint32))
+                    boxes.append(world_aabbs(sel, mesh.geometry.local_extent))
+                    self._slots_of.setdefault(mesh.path, []).append(np.arange(start, start + n))
+                    self._mirror_of.setdefault(mesh.path, []).append(m)
+                    start += n
         self.meshes = meshes
         self.item_first = np.asarray(firsts, np.int64)
         self.item_count = np.asarray(counts, np.int64)
         self.item_mirrored = np.asarray(mirrors, bool)
+        self.item_tri_first = np.asarray([g[0] for g in groups], np.int64)
+        self.item_tri_count = np.asarray([g[1] for g in groups], np.int64)
+        self.item_material = mats
         self.instance_item = np.repeat(np.arange(len(meshes)), self.item_count)
         self.models = np.concatenate(models) if models else np.zeros((0, 4, 4))
         self.prim_ids = np.concatenate(ids) if ids else np.zeros(0, np.uint32)

@@ -47,6 +47,9 @@ class MeshGeometry:
     triangles: np.ndarray   # (T,3) uint32 indices into the rows above, CCW front
     tri_face: np.ndarray    # (T,) int32 source face of each triangle
     local_extent: np.ndarray  # (2,3) float64 min/max of positions
+    # Per-face material groups (GeomSubsets of family materialBind): triangles are ordered
+    # so each group is contiguous. (material path or None for the mesh's own, first, count)
+    groups: tuple[tuple[str | None, int, int], ...] = ()
 
 
 class Mesh(Prim):

@@ -444,14 +444,46 @@ class SceneDelegate:
         colors[:, 3:] = self._primvar_fv(prim, "displayOpacity", tc, counts, indices, tri, 1,
                                          (1.0,))
         st = self._primvar_fv(prim, "st", tc, counts, indices, tri, 2, (0.0, 0.0))
+        triangles, tri_face, groups = self._material_groups(prim, tri, len(counts))
         if len(positions):
             extent = np.stack([positions.min(0), positions.max(0)]).astype(np.float64)
         else:
             extent = np.zeros((2, 3))
         return MeshGeometry(positions=np.ascontiguousarray(positions, np.float32),
                             normals=np.ascontiguousarray(normals_fv, np.float32),
-                            colors=colors, st=st, triangles=tri.tri_fv.astype(np.uint32),
-                            tri_face=tri.tri_face, local_extent=extent)
+                            colors=colors, st=st, triangles=triangles, tri_face=tri_face,
+                            local_extent=extent, groups=groups)
+
+    def _material_groups(self, prim, tri, n_faces):
+        """Triangles reordered by GeomSubset (familyName materialBind) material groups."""
+        triangles = tri.tri_fv.astype(np.uint32)
+        tri_face = tri.tri_face
+        subsets = UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets() \
+            if prim.IsA(UsdGeom.Mesh) else []
+        if not subsets:
+            return triangles, tri_face, ((None, 0, len(triangles)),)
+        face_group = np.full(n_faces, -1, np.int64)    # -1: the mesh's own material
+        materials: list[str | None] = []
+        for i, sub in enumerate(subsets):
+            faces = _vt(sub.GetIndicesAttr().Get(), np.int64)
+            faces = faces[(faces >= 0) & (faces < n_faces)]
+            taken = face_group[faces] >= 0
+            if taken.any():
+                self.warn(f"{sub.GetPath()}: {int(taken.sum())} faces already belong to another "
+                          f"materialBind subset; the first subset keeps them")
+            face_group[faces[~taken]] = i
+            mat, _ = UsdShade.MaterialBindingAPI(sub.GetPrim()).ComputeBoundMaterial(
+                materialPurpose=UsdShade.Tokens.preview)
+            materials.append(mat.GetPath().pathString if mat else None)
+        tri_group = face_group[tri_face]
+        order = np.argsort(tri_group, kind="stable")
+        triangles, tri_face, tri_group = triangles[order], tri_face[order], tri_group[order]
+        groups = []
+        for g in np.unique(tri_group):
+            idx = np.flatnonzero(tri_group == g)
+            mat = self.get_material_id(prim.GetPath().pathString) if g < 0 else materials[g]
+            groups.append((mat, int(idx[0]), len(idx)))
+        return triangles, tri_face, tuple(groups)
 
     def _mesh_normals(self, prim, m, tc, points, counts, indices, tri, flip) -> np.ndarray:
         """Authored normals when subdivisionScheme is "none" (Storm's rule), else smooth."""
