@@ -67,6 +67,12 @@ def _render_parser(sub) -> None:
     p.add_argument("--stats", metavar="FILE.json", help="write per-frame timings and counts")
     p.add_argument("--skip-existing", action="store_true",
                    help="do not re-render frames whose files all exist (resume a render)")
+    p.add_argument("--anisotropy", type=float, metavar="N",
+                   help="anisotropic texture filtering (default 16 on GPUs, 1 on llvmpipe)")
+    p.add_argument("--textureMaxSize", type=int, metavar="PX",
+                   help="cap every texture's largest side (faster loads, less memory)")
+    p.add_argument("--shading", default="full", choices=("full", "unlit"),
+                   help="full: materials and lights; unlit: surface colours without lighting")
     p.add_argument("--no-headlight", action="store_true",
                    help="no camera headlight for stages without lights")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
@@ -140,7 +146,8 @@ def run_render(args) -> int:
     from hdfx.engine import Engine, RenderSettings
 
     settings = RenderSettings(samples=args.aa, purposes=purposes,
-                              headlight=not args.no_headlight)
+                              headlight=not args.no_headlight, shading=args.shading,
+                              anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize)
     mask = [m.strip() for m in args.mask.split(",")] if args.mask else None
     engine = Engine(settings=settings)
     delegate = engine.open(args.stage, mask)

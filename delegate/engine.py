@@ -27,9 +27,10 @@ from hdfx.camera import camera_state, image_size
 from hdfx.errors import HdfxError
 from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
-from hdfx.index.prims import Camera, CameraState
+from hdfx.index.prims import Camera, CameraState, Light
 from hdfx.index.render_index import RenderIndex
 from hdfx.passes.color_pass import ColorPass
+from hdfx.passes.lighting import pack_lights
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
 from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
@@ -46,6 +47,11 @@ class RenderSettings:
     headlight: bool = True                # usdview's camera light when the stage has no lights
     conform_policy: str = "expandAperture"
     color_target: str = "f2"              # fp16 colour targets (fp32: "f4")
+    shading: str = "full"                 # "full" | "unlit" (surface colour, no lights)
+    # Anisotropic texture filtering. None: 16 on GPU drivers, 1 on llvmpipe, whose software
+    # anisotropic filter measured 37 s per sample-shot frame at 4x against 57 ms at 1x.
+    anisotropy: float | None = None
+    texture_max_size: int | None = None   # cap on a texture's largest side (None: no cap)
 
 
 @dataclass
@@ -79,6 +85,10 @@ class Engine:
         self.gl = gl or create_context()
         self.settings = settings or RenderSettings()
         self.registry = ResourceRegistry(self.gl)
+        software = any(k in self.gl.renderer.lower() for k in ("llvmpipe", "softpipe", "swrast"))
+        self.registry.anisotropy = float(self.settings.anisotropy if self.settings.anisotropy
+                                         is not None else (1.0 if software else 16.0))
+        self.registry.texture_max_size = self.settings.texture_max_size
         self.main_pass = MainPass(self.registry)
         self.resolve_pass = ResolvePass(self.registry)
         self.color_pass = ColorPass(self.registry)
@@ -86,7 +96,11 @@ class Engine:
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
         self.populate_report = None
-        self._headlight_note_done = False
+        self._light_prims = None
+        self._light_index_version = -1
+        self._packed = None
+        self._packed_key = None
+        self._packed_view = None
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
@@ -103,7 +117,8 @@ class Engine:
 
     @property
     def warnings(self) -> list[str]:
-        return self.delegate.warnings if self.delegate else []
+        own = self.delegate.warnings if self.delegate else []
+        return own + [w for w in self.registry.warnings if w not in own]
 
     @property
     def samples(self) -> int:
@@ -173,16 +188,15 @@ class Engine:
         t2 = _time.perf_counter()
         ms["commit"] = (t2 - t1) * 1e3
         cam, w, h = self._camera(camera, width, height)
-        if not self._headlight_note_done and self.delegate.lights_present():
-            self.delegate.warn("UsdLux lights are not shaded yet; the camera headlight lights "
-                               "the scene until the lights work lands")
-            self._headlight_note_done = True
-        ms["shadows"] = 0.0     # no shadow-casting light model yet
+        packed = self._lights(cam)
+        ms["shadows"] = 0.0     # no shadow maps yet (the lights issue)
         targets = self.registry.render_targets(w, h, self.samples, internal,
                                                self.settings.color_target)
         t3 = _time.perf_counter()
         stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
-                                       self.gl.clip_control)
+                                       self.gl.clip_control, packed.config, packed.block,
+                                       self.registry.materials_version,
+                                       unlit=self.settings.shading == "unlit")
         self.gl.ctx.finish()
         t4 = _time.perf_counter()
         ms["draw"] = (t4 - t3) * 1e3
@@ -200,6 +214,23 @@ class Engine:
         return Frame(time=t, camera=cam, width=w, height=h, aovs=out, ms=ms, rebuilt=rebuilt,
                      counters=dict(counters), draw_calls=stats.draw_calls,
                      instances_drawn=stats.instances_visible, display=display_px)
+
+    def _lights(self, cam: CameraState):
+        """The packed light block, rebuilt only when a light changed (or, for the camera
+        headlight, the camera moved)."""
+        lights = self._light_prims
+        if lights is None or self.index.version != self._light_index_version:
+            lights = self._light_prims = list(self.index.prims_of(Light))
+            self._light_index_version = self.index.version
+        key = (tuple(id(p.state) for p in lights), self.settings.headlight)
+        if self._packed is not None and key == self._packed_key and not (
+                self._packed.headlight and not np.array_equal(self._packed_view, cam.view)):
+            return self._packed
+        packed = pack_lights(lights, cam, self.settings.headlight)
+        for u in packed.unsupported:
+            self.delegate.warn(f"{u}: this light type is not shaded yet; it emits nothing")
+        self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
+        return packed
 
     def _read_back(self, targets: dict, aovs: tuple[str, ...], w: int, h: int) -> dict:
         out = {}

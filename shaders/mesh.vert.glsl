@@ -7,6 +7,7 @@ layout(location = 1) in vec3 a_normal;
 layout(location = 2) in vec4 a_color;
 layout(location = 3) in vec2 a_st;
 layout(location = 4) in uint a_slot;     // index into `instances`, per instance (divisor 1)
+layout(location = 5) in vec4 a_tangent;  // xyz tangent, w handedness (0: none)
 
 out vec3 v_world_pos;
 out vec3 v_normal;
@@ -14,6 +15,8 @@ out vec4 v_color;
 out vec2 v_st;
 flat out uint v_prim_id;
 flat out uint v_flags;
+flat out uint v_material;
+out vec4 v_tangent;
 
 void main() {
     Instance inst = instances[a_slot];
@@ -24,5 +27,7 @@ void main() {
     v_st = a_st;
     v_prim_id = inst.ids.x;
     v_flags = inst.ids.y;
+    v_material = inst.ids.z;
+    v_tangent = vec4(mat3(inst.model) * a_tangent.xyz, a_tangent.w);
     gl_Position = u_view_proj * world;
 }

@@ -143,7 +143,8 @@ def test_exr_metadata_and_stats(cube_stage, tmp_path):
     px = inp.read_image(oiio.FLOAT)
     inp.close()
     assert px[..., 3].max() == 1.0 and px[..., 3].min() == 0.0     # coverage alpha
-    assert np.all(px[..., :3] <= px[..., 3:4] + 1e-3)              # premultiplied
+    # Premultiplied: nothing where nothing was covered (speculars may exceed alpha: HDR).
+    assert np.all(px[..., :3][px[..., 3] == 0] == 0)
     depth = oiio.ImageBuf(str(tmp_path / "r" / "shot.0001.depth.exr")).get_pixels(oiio.FLOAT)
     hit = depth[..., 0] > 0
     # The cube's front face is at z=1: camera distance 7 at the centre.

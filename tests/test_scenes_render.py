@@ -10,6 +10,7 @@ from conftest import TEST_SCENES
 
 def render(make_engine, name, size=(200, 200), camera=None, t=None, aovs=("color",), **kw):
     kw.setdefault("samples", 1)
+    kw.setdefault("shading", "unlit")     # exact authored colours: geometry checks
     engine = make_engine(TEST_SCENES / name, **kw)
     frame = engine.render(t, camera=camera, width=size[0], height=size[1], aovs=aovs)
     return engine, frame
@@ -23,10 +24,7 @@ def colour_mask(frame, rgb, tol=0.02):
     c = frame.aovs["color"]
     a = np.maximum(c[..., 3:4], 1e-6)
     straight = c[..., :3] / a
-    # The fallback headlight scales colour by N.V; compare hue via the normalised colour.
-    norm = straight / np.maximum(straight.max(axis=2, keepdims=True), 1e-6)
-    want = np.asarray(rgb, float) / max(rgb)
-    return covered(frame) & (np.abs(norm - want).max(axis=2) < tol)
+    return covered(frame) & (np.abs(straight - np.asarray(rgb, float)).max(axis=2) < tol)
 
 
 def bbox(mask):
@@ -183,7 +181,7 @@ def test_instance_rotation_and_scale(make_engine):
 
 
 def test_visibility_animation(make_engine):
-    engine = make_engine(TEST_SCENES / "visibility_anim.usda", samples=1)
+    engine = make_engine(TEST_SCENES / "visibility_anim.usda", samples=1, shading="unlit")
     for t in range(1, 9):
         f = engine.render(t, width=200, height=200)
         red = colour_mask(f, (1, 0, 0))[75:125, 140:185].mean()

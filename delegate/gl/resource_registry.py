@@ -18,9 +18,10 @@ import numpy as np
 from hdfx.gl.context import GLContext
 from hdfx.gl.shader_source import AssembledSource, assemble, format_compile_error
 
-VERTEX_FLOATS = 12          # position 3, normal 3, color 4, st 2
+VERTEX_FLOATS = 16          # position 3, normal 3, color 4, st 2, tangent 4
 VERTEX_BYTES = VERTEX_FLOATS * 4
-VERTEX_LAYOUT = (("3f", "a_position"), ("3f", "a_normal"), ("4f", "a_color"), ("2f", "a_st"))
+VERTEX_LAYOUT = (("3f", "a_position"), ("3f", "a_normal"), ("4f", "a_color"), ("2f", "a_st"),
+                 ("4f", "a_tangent"))
 INSTANCE_BYTES = 144        # mat4 model, mat4 normal matrix, uvec4 ids (std430)
 FLAG_SINGLE_SIDED = 1
 FLAG_MIRRORED = 2
@@ -159,6 +160,7 @@ class ResourceRegistry:
         self.item_first_index = np.zeros(0, np.uint32)
         self.item_index_count = np.zeros(0, np.uint32)
         self.item_base_vertex = np.zeros(0, np.uint32)
+        self.item_material_slot = np.zeros(0, np.uint32)
         self.slot_buffer = self.ctx.buffer(reserve=4)
         self._slot_capacity = 1
         self.command_buffer = self.ctx.buffer(reserve=20)
@@ -167,6 +169,23 @@ class ResourceRegistry:
         self._render_targets: dict[tuple, dict] = {}
         self._default_fbo = None
         self._display_targets: dict[tuple, object] = {}
+        from hdfx.materials.effect import MATERIAL_FLOATS
+
+        self._material_bytes = MATERIAL_FLOATS * 4
+        self._material_slots: dict[str | None, int] = {}
+        self._material_dirty: set = set()
+        self._material_capacity = 1
+        self.material_buffer = self.ctx.buffer(reserve=self._material_bytes)
+        self._networks: dict = {}
+        self._features: dict = {}
+        self._texture_files: dict = {}
+        self._texture_records: dict = {}
+        self._dummy = None
+        self.texture_max_size: int | None = None
+        self.materials_version = 0
+        self.anisotropy = 16.0
+        self.warnings: list[str] = []
+        self.material_slot(None)
 
     def _bind_default_framebuffer(self) -> None:
         # moderngl re-binds "the bound framebuffer" after creating one; if that is a
@@ -175,8 +194,19 @@ class ResourceRegistry:
             self._default_fbo = self.ctx.detect_framebuffer(0)
         self._default_fbo.use()
 
+    def _warn(self, message: str) -> None:
+        if message not in self.warnings:
+            self.warnings.append(message)
+
     def release(self) -> None:
         self._bind_default_framebuffer()
+        for rec in self._texture_files.values():
+            if rec.get("texture") is not None:
+                rec["texture"].release()
+        self._texture_files.clear()
+        if self._dummy is not None:
+            self._dummy.release()
+        self.material_buffer.release()
         for rec in self.programs.values():
             rec.program.release()
         for vao in self._vaos.values():
@@ -275,12 +305,14 @@ class ResourceRegistry:
             data[:, 3:6] = geo.normals
             data[:, 6:10] = geo.colors
             data[:, 10:12] = geo.st
+            data[:, 12:16] = geo.tangents
             self.vertices.write(res.vertex_start, data.tobytes())
             res.geometry_version = prim.geometry_version
             self.counters["buffers"] += 1
             report.meshes_uploaded += 1
-        report.instances_uploaded = self._commit_instances(index.draw_items)
         self._refresh_item_ranges(index.draw_items)
+        self._commit_materials(index, changed)
+        report.instances_uploaded = self._commit_instances(index.draw_items)
         report.counters = Counter(self.counters)
         return report
 
@@ -313,8 +345,7 @@ class ResourceRegistry:
         self.counters["instance_uploads"] += 1
         return len(slots)
 
-    @staticmethod
-    def _instance_rows(items, slots: np.ndarray | None) -> np.ndarray:
+    def _instance_rows(self, items, slots: np.ndarray | None) -> np.ndarray:
         sel = slice(None) if slots is None else slots
         models = items.models[sel]
         n = len(models)
@@ -339,6 +370,7 @@ class ResourceRegistry:
         single = np.array([not m.double_sided for m in items.meshes], bool)[item] \
             if len(items.meshes) else np.zeros(n, bool)
         ids[:, 1] = single * FLAG_SINGLE_SIDED + items.item_mirrored[item] * FLAG_MIRRORED
+        ids[:, 2] = self.item_material_slot[item] if len(self.item_material_slot) else 0
         return rows
 
     def _refresh_item_ranges(self, items) -> None:
@@ -350,7 +382,135 @@ class ResourceRegistry:
         self.item_first_index = (start + 3 * items.item_tri_first).astype(np.uint32)
         self.item_index_count = (3 * items.item_tri_count).astype(np.uint32)
         self.item_base_vertex = np.array([r.vertex_start for r in res], np.uint32)
+        self.item_material_slot = np.array([self.material_slot(m) for m in items.item_material],
+                                           np.uint32)
         self._item_range_key = key
+
+    # ------------------------------------------------------------------ materials
+    def material_slot(self, path: str | None) -> int:
+        slot = self._material_slots.get(path)
+        if slot is None:
+            slot = len(self._material_slots)
+            self._material_slots[path] = slot
+            self._material_dirty.add(path)
+        return slot
+
+    def features(self, path: str | None, display_translucent: bool):
+        """The effect features of a material (cached until the material changes)."""
+        from hdfx.materials.effect import surface_features
+        from hdfx.materials.network import fallback_network
+
+        key = (path, display_translucent)
+        f = self._features.get(key)
+        if f is None:
+            network = self._networks.get(path) or fallback_network(path or "<none>")
+            f = surface_features(network, display_translucent, warn=self._warn)
+            self._features[key] = f
+        return f
+
+    def textures_of(self, path: str | None, display_translucent: bool) -> tuple:
+        """The GL textures bound to a material's slots (dummy for failed ones)."""
+        f = self.features(path, display_translucent)
+        out = []
+        for n in f.textures:
+            rec = self._texture_records.get(n)
+            tex = rec["texture"] if rec is not None else None
+            out.append(tex if tex is not None else self._dummy_texture())
+        return tuple(out)
+
+    def _dummy_texture(self):
+        if self._dummy is None:
+            self._dummy = self.ctx.texture((1, 1), 4, np.zeros(4, np.float32).tobytes(),
+                                           dtype="f4")
+        return self._dummy
+
+    def _load_texture(self, node) -> dict:
+        """Decode (OIIO via hdfx.textures) and upload one UsdUVTexture file, once per file
+        and colour space; every upload is counted under ``textures``."""
+        from hdfx.textures.loader import TextureError, TextureRequest, load
+
+        key = (node.asset_path, node.anchor, node.source_color_space, self.texture_max_size)
+        rec = self._texture_files.get(key)
+        if rec is not None:
+            return rec
+        rec = {"texture": None, "ok": False, "wrap": None}
+        if not node.asset_path:
+            self._texture_files[key] = rec
+            return rec
+        try:
+            img = load(TextureRequest(node.asset_path, node.anchor, node.source_color_space,
+                                      self.texture_max_size))
+        except TextureError as exc:
+            self._warn(f"{node.prim_path}: {exc}; its fallback is used")
+            self._texture_files[key] = rec
+            return rec
+        if isinstance(img, dict):
+            self._warn(f"{node.prim_path}: <UDIM> textures are not drawn by the GL path yet; "
+                       f"its fallback is used")
+            self._texture_files[key] = rec
+            return rec
+        for w in getattr(img, "warnings", []) or []:
+            self._warn(f"{node.prim_path}: {w}")
+        px = np.ascontiguousarray(img.pixels, np.float32)
+        h, w, c = px.shape
+        rgba = np.empty((h, w, 4), np.float32)
+        if c == 1:            # grey: rgb = value, a = 1 (UsdUVTexture channel rules)
+            rgba[..., :3], rgba[..., 3] = px[..., :1], 1.0
+        elif c == 2:          # grey + alpha
+            rgba[..., :3], rgba[..., 3] = px[..., :1], px[..., 1]
+        elif c == 3:
+            rgba[..., :3], rgba[..., 3] = px, 1.0
+        else:
+            rgba[:] = px[..., :4]
+        tex = self.ctx.texture((w, h), 4, rgba.astype(np.float16).tobytes(), dtype="f2")
+        tex.build_mipmaps()
+        tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        tex.anisotropy = self.anisotropy
+        tex.repeat_x = tex.repeat_y = True
+        rec = {"texture": tex, "ok": True, "wrap": img.wrap_metadata, "ms": img.load_ms,
+               "path": img.resolved_path}
+        self._texture_files[key] = rec
+        self.counters["textures"] += 1
+        return rec
+
+    def _commit_materials(self, index, changed) -> None:
+        from hdfx.index.prims import Material
+        from hdfx.materials.effect import material_block
+
+        for prim in changed:
+            if isinstance(prim, Material):
+                self._networks[prim.path] = prim.network
+                self._features = {k: v for k, v in self._features.items() if k[0] != prim.path}
+                self._material_dirty.add(prim.path)
+        if not self._material_dirty:
+            return
+        self.materials_version += 1
+        n = len(self._material_slots)
+        if n > self._material_capacity:
+            self._material_capacity = max(n, 2 * self._material_capacity)
+            data = self.material_buffer.read() if self.material_buffer.size else b""
+            self.material_buffer.release()
+            self.material_buffer = self.ctx.buffer(reserve=self._material_capacity *
+                                                   self._material_bytes)
+            if data:
+                self.material_buffer.write(data)
+        from hdfx.materials.network import fallback_network
+
+        for path in sorted(self._material_dirty, key=str):
+            slot = self._material_slots.get(path)
+            if slot is None:
+                continue
+            network = self._networks.get(path) or fallback_network(path or "<none>")
+            feats = self.features(path, False)
+            loaded = {}
+            for node in feats.textures:
+                rec = self._load_texture(node)
+                self._texture_records[node] = rec
+                loaded[node] = (rec["ok"], rec["wrap"])
+            block = material_block(network, feats, loaded)
+            self.material_buffer.write(block.tobytes(), offset=slot * self._material_bytes)
+            self.counters["material_updates"] += 1
+        self._material_dirty.clear()
 
     # ------------------------------------------------------------------ per-draw data
     def upload_slots(self, slots: np.ndarray) -> None:

@@ -98,7 +98,7 @@ class DrawItems:
         if copies is None or not mesh.visible or len(copies) == 0:
             return None
         mirrored = int((np.linalg.det(copies[:, :3, :3]) < 0).sum())
-        return (len(copies), mirrored, mesh.geometry.groups)
+        return (len(copies), mirrored, mesh.geometry.groups, mesh.material_id)
 
     def take_dirty_slots(self) -> np.ndarray | None:
         """Slots changed since the last call (None: all of them). Used by the GL upload."""
@@ -144,7 +144,7 @@ class DrawItems:
                     counts.append(n)
                     mirrors.append(m)
                     groups.append((tri_first, tri_count))
-                    mats.append(material)
+                    mats.append(material if material is not None else mesh.material_id)
                     models.append(sel)
                     ids.append(np.full(n, mesh.prim_id, np.uint32))
                     boxes.append(world_aabbs(sel, mesh.geometry.local_extent))

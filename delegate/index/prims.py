@@ -44,6 +44,7 @@ class MeshGeometry:
     normals: np.ndarray     # (K,3) float32 object space, unit
     colors: np.ndarray      # (K,4) float32 displayColor rgb + displayOpacity
     st: np.ndarray          # (K,2) float32 primvars:st (zeros when absent)
+    tangents: np.ndarray    # (K,4) float32 tangent + handedness (zeros: none usable)
     triangles: np.ndarray   # (T,3) uint32 indices into the rows above, CCW front
     tri_face: np.ndarray    # (T,) int32 source face of each triangle
     local_extent: np.ndarray  # (2,3) float64 min/max of positions
@@ -213,15 +214,21 @@ class Light(Prim):
 
 
 class Material(Prim):
-    """A UsdShade material. Its network is read by the materials issue."""
+    """A UsdShade material: its resolved network (hdfx.materials.network), plain data."""
 
     kind = "material"
+
+    def __init__(self, path: str) -> None:
+        super().__init__(path)
+        self.network = None
+        self.version = 0
 
     def initial_dirty_bits(self) -> DirtyBits:
         return DirtyBits.PARAMS
 
     def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
-        pass
+        self.network = delegate.get_material(self.path, time)
+        self.version += 1
 
 
 # --------------------------------------------------------------------------------- bprims

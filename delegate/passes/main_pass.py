@@ -1,10 +1,15 @@
 """The main pass: every opaque draw item in a few indirect multi-draws, then the translucent
-ones sorted back to front in one more.
+ones sorted back to front.
 
-Per frame it does only vectorised work: frustum-cull all instance boxes, compact the visible
-slots per draw item, and write one 5-integer indirect command per item. Draw items are
-grouped by fixed-function state (face culling on/off, front-face winding), so the number of
-GL draw calls is the number of groups, not of prims.
+Each draw item's material maps to one single-pass effect (``hdfx.materials.effect``): the
+program key holds the material's feature set and the scene's light configuration, so one
+program evaluates every light. Items are grouped by (program, bound textures, face culling,
+winding); materials that share a program and differ only in constants share a group, since
+their values come from the material storage buffer by slot.
+
+Per frame only vectorised work happens: frustum-cull all instance boxes, compact visible slots
+per item, write one 5-integer indirect command per item. Grouping is recomputed only when the
+layout, a material or the light configuration changes.
 """
 from __future__ import annotations
 
@@ -16,18 +21,11 @@ import numpy as np
 from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
 from hdfx.index.draw_items import DrawItems
 from hdfx.index.prims import CameraState
+from hdfx.materials.effect import LightConfig, effect_defines
 
-AOV_LOCATIONS = {"depth": 1, "normal": 2, "primId": 3}
-
-
-def surface_key(aovs: tuple[str, ...], translucent: bool) -> ShaderKey:
-    defines = []
-    names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
-    for i, name in enumerate(names[1:], start=1):
-        defines.append((f"AOV_{name.upper()}", i))
-    if translucent:
-        defines.append(("TRANSLUCENT_PASS", True))
-    return ShaderKey("mesh.vert.glsl", "fallback_surface.frag.glsl", tuple(sorted(defines)))
+SURFACE_VERT = "mesh.vert.glsl"
+SURFACE_FRAG = "preview_surface.frag.glsl"
+TEXTURE_UNIT0 = 4          # material.glsl: layout(binding = 4) uniform sampler2D u_tex[...]
 
 
 @dataclass
@@ -37,47 +35,72 @@ class DrawStats:
     draw_calls: int = 0
 
 
+@dataclass
+class Group:
+    start: int                 # first command of the group in its section
+    count: int
+    key: ShaderKey
+    textures: tuple
+    cull: bool
+    mirrored: bool
+
+
 class MainPass:
     def __init__(self, registry: ResourceRegistry) -> None:
         self.registry = registry
-        self._order_key = None
+        self._plan_key = None
         self._opaque_order = np.zeros(0, np.int64)
-        self._groups: list[tuple[int, int, bool, bool]] = []   # (start, count, cull, mirrored)
         self._translucent = np.zeros(0, np.int64)
+        self._opaque_groups: list[Group] = []
+        self._item_keys: list[ShaderKey] = []
+        self._item_textures: list[tuple] = []
+        self.programs_used: set[ShaderKey] = set()
+        # A depth pre-pass measured slower on llvmpipe for the sample shot (146.6 vs 135.0 ms
+        # draw at 4x MSAA, medians of 5): off by default, a knob for the accuracy bench.
+        self.depth_prepass = False
 
-    def _group(self, items: DrawItems) -> None:
-        key = items.layout_version
-        if key == self._order_key:
+    def _plan(self, items: DrawItems, lights: LightConfig, aovs: tuple[str, ...],
+              materials_version: int, unlit: bool) -> None:
+        key = (items.layout_version, lights, aovs, materials_version, unlit)
+        if key == self._plan_key:
             return
+        reg = self.registry
         n = len(items)
-        translucent = np.array([m.translucent for m in items.meshes], bool) if n else \
-            np.zeros(0, bool)
-        cull = np.array([not m.double_sided for m in items.meshes], bool) if n else \
-            np.zeros(0, bool)
+        feats = [reg.features(items.item_material[i], items.meshes[i].translucent)
+                 for i in range(n)]
+        translucent = np.array([f.opacity == "translucent" for f in feats], bool)
+        self._item_keys = [ShaderKey(SURFACE_VERT, SURFACE_FRAG,
+                                     effect_defines(f, lights, aovs, bool(t), unlit))
+                           for f, t in zip(feats, translucent)]
+        self._item_textures = [reg.textures_of(items.item_material[i],
+                                               items.meshes[i].translucent) for i in range(n)]
+        cull = np.array([not m.double_sided for m in items.meshes], bool)
         opaque = np.flatnonzero(~translucent)
-        gkey = cull[opaque].astype(np.int64) * 2 + items.item_mirrored[opaque]
-        order = opaque[np.argsort(gkey, kind="stable")]
-        self._opaque_order = order
-        self._groups = []
-        gk = cull[order].astype(np.int64) * 2 + items.item_mirrored[order]
-        if len(order):
-            starts = np.flatnonzero(np.r_[True, gk[1:] != gk[:-1]])
-            ends = np.r_[starts[1:], len(order)]
-            for s, e in zip(starts, ends):
-                self._groups.append((int(s), int(e - s), bool(gk[s] >= 2), bool(gk[s] & 1)))
+        sort_keys = {}
+        for i in opaque:
+            k = (self._item_keys[i], tuple(id(t) for t in self._item_textures[i]),
+                 bool(cull[i]), bool(items.item_mirrored[i]))
+            sort_keys.setdefault(k, []).append(int(i))
+        order, groups = [], []
+        for (pkey, _tex, c, mir), members in sort_keys.items():
+            groups.append(Group(len(order), len(members), pkey,
+                                self._item_textures[members[0]], c, mir))
+            order += members
+        self._opaque_order = np.asarray(order, np.int64)
+        self._opaque_groups = groups
         self._translucent = np.flatnonzero(translucent)
-        self._order_key = key
+        self._plan_key = key
 
     def execute(self, items: DrawItems, camera: CameraState, targets: dict,
-                aovs: tuple[str, ...], reversed_z: bool) -> DrawStats:
+                aovs: tuple[str, ...], reversed_z: bool, lights: LightConfig,
+                light_block: bytes, materials_version: int, unlit: bool = False) -> DrawStats:
         reg = self.registry
         ctx = reg.ctx
         stats = DrawStats(items=len(items))
-        self._group(items)
+        self._plan(items, lights, aovs, materials_version, unlit)
         proj = camera.reversed_z_projection() if reversed_z else camera.projection
         view_proj = proj @ camera.view
         cam_to_world = np.linalg.inv(camera.view)
-        view_dir = -cam_to_world[:3, 2]
         frame = np.zeros(64, np.float32)
         frame[0:16] = camera.view.T.ravel()
         frame[16:32] = proj.T.ravel()
@@ -85,10 +108,11 @@ class MainPass:
         frame[48:51] = cam_to_world[:3, 3]
         frame[52] = camera.exposure_scale
         frame[53] = 1.0 if camera.orthographic else 0.0
-        frame[56:59] = view_dir
-        ubo = reg.uniform_buffer("frame", frame.tobytes())
-        ubo.bind_to_uniform_block(0)
+        frame[56:59] = -cam_to_world[:3, 2]
+        reg.uniform_buffer("frame", frame.tobytes()).bind_to_uniform_block(0)
+        reg.uniform_buffer("lights", light_block).bind_to_uniform_block(1)
         reg.instances.buffer.bind_to_storage_buffer(0)
+        reg.material_buffer.bind_to_storage_buffer(1)
 
         fbo = targets["fbo"]
         fbo.use()
@@ -101,12 +125,12 @@ class MainPass:
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = ">" if reversed_z else "<"
         ctx.disable(moderngl.BLEND)
-
-        # Cull every instance box against the standard GL clip volume.
-        visible = items.frustum_visible(camera.projection @ camera.view)
         n_items = len(items)
         if n_items == 0:
             return stats
+
+        # Cull every instance box against the standard GL clip volume.
+        visible = items.frustum_visible(camera.projection @ camera.view)
         item_of = items.instance_item
         order = np.concatenate([self._opaque_order, self._translucent])
         rank = np.empty(n_items, np.int64)
@@ -116,27 +140,23 @@ class MainPass:
         counts = np.bincount(item_of[vis_slots], minlength=n_items)
         stats.instances_visible = int(len(vis_slots))
 
-        n_opaque = len(self._opaque_order)
-        opaque_count = counts[self._opaque_order]
-        base_instance = np.concatenate([[0], np.cumsum(opaque_count)[:-1]]) if n_opaque else \
-            np.zeros(0, np.int64)
+        o = self._opaque_order
+        n_opaque = len(o)
+        opaque_count = counts[o]
         cmds = np.zeros((n_opaque, 5), np.uint32)
         if n_opaque:
-            o = self._opaque_order
             cmds[:, 0] = reg.item_index_count[o]
             cmds[:, 1] = opaque_count
             cmds[:, 2] = reg.item_first_index[o]
             cmds[:, 3] = reg.item_base_vertex[o]
-            cmds[:, 4] = base_instance
-        # Translucent instances: one command each, farthest first.
+            cmds[:, 4] = np.concatenate([[0], np.cumsum(opaque_count)[:-1]])
         n_opaque_inst = int(opaque_count.sum())
         t_slots = vis_slots[n_opaque_inst:]
         if len(t_slots):
+            # Translucent instances: one command each, farthest first.
             centre = 0.5 * (items.aabbs[t_slots, 0] + items.aabbs[t_slots, 1])
-            cam_pos = cam_to_world[:3, 3]
-            dist = np.einsum("ij,ij->i", centre - cam_pos, centre - cam_pos)
-            far_first = np.argsort(-dist, kind="stable")
-            t_slots = t_slots[far_first]
+            d = centre - cam_to_world[:3, 3]
+            t_slots = t_slots[np.argsort(-np.einsum("ij,ij->i", d, d), kind="stable")]
             t_item = item_of[t_slots]
             tcmds = np.zeros((len(t_slots), 5), np.uint32)
             tcmds[:, 0] = reg.item_index_count[t_item]
@@ -147,34 +167,91 @@ class MainPass:
             slots_all = np.concatenate([vis_slots[:n_opaque_inst], t_slots])
             cmds = np.concatenate([cmds, tcmds])
         else:
+            t_item = np.zeros(0, np.int64)
             slots_all = vis_slots
         reg.upload_slots(slots_all)
         reg.upload_commands(cmds)
 
-        rec = reg.program(surface_key(aovs, translucent=False))
-        vao = reg.mesh_vao(rec)
-        for start, count, cull, mirrored in self._groups:
-            if cull:
+        if self.depth_prepass and self._opaque_groups:
+            self._prepass(fbo, opaque_count)
+            ctx.depth_func = ">=" if reversed_z else "<="
+        for g in self._opaque_groups:
+            if not opaque_count[g.start:g.start + g.count].any():
+                continue
+            rec = reg.program(g.key)
+            self.programs_used.add(g.key)
+            self._bind_textures(g.textures)
+            if g.cull:
                 ctx.enable(moderngl.CULL_FACE)
                 ctx.cull_face = "back"
             else:
                 ctx.disable(moderngl.CULL_FACE)
-            ctx.front_face = "cw" if mirrored else "ccw"
-            vao.render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES, count=count,
-                                first=start)
+            ctx.front_face = "cw" if g.mirrored else "ccw"
+            self._draw(rec, g.count, g.start)
             stats.draw_calls += 1
         ctx.front_face = "ccw"
         if len(t_slots):
-            trec = reg.program(surface_key(aovs, translucent=True))
-            tvao = reg.mesh_vao(trec)
             ctx.disable(moderngl.CULL_FACE)
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
             fbo.depth_mask = False
-            tvao.render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
-                                 count=len(t_slots), first=n_opaque)
+            # Runs of consecutive commands sharing a program and textures: one call each,
+            # the back-to-front order kept.
+            start = 0
+            for i in range(1, len(t_item) + 1):
+                if i < len(t_item) and self._item_keys[t_item[i]] == self._item_keys[
+                        t_item[start]] and self._item_textures[t_item[i]] is \
+                        self._item_textures[t_item[start]]:
+                    continue
+                it = t_item[start]
+                rec = reg.program(self._item_keys[it])
+                self.programs_used.add(self._item_keys[it])
+                self._bind_textures(self._item_textures[it])
+                self._draw(rec, i - start, n_opaque + start)
+                stats.draw_calls += 1
+                start = i
             fbo.depth_mask = True
             ctx.disable(moderngl.BLEND)
-            stats.draw_calls += 1
         ctx.disable(moderngl.CULL_FACE)
         return stats
+
+    def _prepass(self, fbo, opaque_count: np.ndarray) -> None:
+        """Depth of every opaque, unmasked group, colour writes off."""
+        reg, ctx = self.registry, self.registry.ctx
+        fbo.color_mask = (False, False, False, False)
+        rec = reg.program(ShaderKey(SURFACE_VERT, "depth_only.frag.glsl"))
+        for g in self._opaque_groups:
+            if ("OPACITY_MASKED", True) in g.key.defines:
+                continue
+            if not opaque_count[g.start:g.start + g.count].any():
+                continue
+            if g.cull:
+                ctx.enable(moderngl.CULL_FACE)
+                ctx.cull_face = "back"
+            else:
+                ctx.disable(moderngl.CULL_FACE)
+            ctx.front_face = "cw" if g.mirrored else "ccw"
+            self._draw(rec, g.count, g.start)
+        fbo.color_mask = (True, True, True, True)
+
+    def _draw(self, rec, count: int, first: int) -> None:
+        """One indirect multi-draw. A program's first draw is timed on its own: on llvmpipe
+        (and many drivers) that is when the real compile happens."""
+        reg = self.registry
+        vao = reg.mesh_vao(rec)
+        if rec.first_draw_ms is None:
+            import time
+
+            reg.ctx.finish()
+            t0 = time.perf_counter()
+            vao.render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES, count=count,
+                                first=first)
+            reg.ctx.finish()
+            rec.first_draw_ms = (time.perf_counter() - t0) * 1e3
+        else:
+            vao.render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES, count=count,
+                                first=first)
+
+    def _bind_textures(self, textures: tuple) -> None:
+        for i, tex in enumerate(textures):
+            tex.use(location=TEXTURE_UNIT0 + i)

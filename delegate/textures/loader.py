@@ -8,6 +8,8 @@ What it does, in order:
    authored in a ``.usdz`` (anchor ``pkg.usdz`` or ``pkg.usdz[scene.usdc]``) anchor *inside*
    the package, giving ``pkg.usdz[textures/a.png]``, as Sdf does.  ``<UDIM>`` is replaced by
    every tile 1001..1100 (tile = 1001 + u + 10*v) and the tiles that resolve are kept.
+   Callers whose stage uses a resolver context resolve inside
+   ``Ar.ResolverContextBinder(stage.GetPathResolverContext())``.
 2. **Read**.  A resolved path that is a plain file is decoded by OpenImageIO directly.
    Anything else (a packaged ``pkg.usdz[member]`` or a non-filesystem resolver) is read through
    ``Ar.GetResolver().OpenAsset(...).GetBuffer()``.  OIIO's Python binding (3.2) cannot decode
@@ -25,12 +27,14 @@ What it does, in order:
    through mips and filtering.
 5. **Cap** the largest side at ``max_size``: files that carry MIP levels (``.tx``, mipmapped
    ``.exr``) start at the first level that fits; others are downsampled after decoding (in
-   linear) with OIIO's ``ImageBufAlgo.resize`` and the non-negative Blackman-Harris filter,
-   which cannot ring outside the input range (no negative radiance, no values above 1).
+   linear): exact 2x2 averages while the image is at least twice the target, then OIIO's
+   ``ImageBufAlgo.resize`` with the non-negative Blackman-Harris filter for the rest, which
+   cannot ring outside the input range (no negative radiance, no values above 1).
 
 Scanline files are decoded in row bands on a worker thread while the main thread converts the
 previous band (OIIO releases the GIL while decoding), and the file is hashed on a second
-worker: a 2048x2048 8-bit RGBA PNG loads in about 0.13 s on two cores.
+worker: a 2048x2048 8-bit RGBA PNG loads in 0.12-0.16 s on two cores, of which libpng
+decoding alone takes ~0.12 s.
 
 Formats are whatever this OIIO build reads (PNG, JPEG, TIFF/TX, OpenEXR, Radiance HDR, ...).
 Notes on what OIIO gives:
@@ -64,15 +68,17 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import io
 import logging
 import os
 import posixpath
 import tempfile
+import threading
 import time
-from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import OpenImageIO as oiio
@@ -103,7 +109,7 @@ _COLOR_SPACES = ("raw", "sRGB", "auto")
 # OIIO "wrapmodes" tokens -> UsdUVTexture wrapS/wrapT tokens.
 _WRAP_TOKENS = {"black": "black", "clamp": "clamp", "periodic": "repeat", "mirror": "mirror"}
 # Rows per band when decoding scanline files (large enough to amortise the per-call cost).
-_BAND_ROWS = 256
+_BAND_ROWS = 128
 
 
 class TextureError(HdfxError):
@@ -201,35 +207,43 @@ def _is_package_extension(ext: str) -> bool:
     return bool(fmt is not None and fmt.IsPackage())
 
 
-def _anchored_identifier(asset_path: str, anchor: str | None) -> str:
-    """The identifier of ``asset_path`` anchored to the layer ``anchor``.
+class _Anchor:
+    """Anchors authored asset paths to one layer; the anchor is looked at once.
 
     Relative paths inside a package anchor inside it (``pkg.usdz[dir/scene.usdc]`` +
-    ``tex/a.png`` -> ``pkg.usdz[dir/tex/a.png]``); the default resolver's
-    ``CreateIdentifier`` does not know packages, Sdf does, so this mirrors Sdf.
+    ``tex/a.png`` -> ``pkg.usdz[dir/tex/a.png]``): the default resolver's
+    ``CreateIdentifier`` does not know packages, Sdf does, so without an open layer to hand
+    to ``Sdf.ComputeAssetPathRelativeToLayer`` this does what Sdf does.
     """
-    resolver = Ar.GetResolver()
-    if not anchor or anchor.startswith("anon:"):
-        return resolver.CreateIdentifier(asset_path)
-    if Ar.IsPackageRelativePath(asset_path):
-        # "sub.usdz[a.png]" authored relatively: anchor the outer package path only.
-        outer, inner = Ar.SplitPackageRelativePathOuter(asset_path)
-        return Ar.JoinPackageRelativePath(_anchored_identifier(outer, anchor), inner)
-    layer = Sdf.Layer.Find(anchor)
-    if layer is not None:
-        return Sdf.ComputeAssetPathRelativeToLayer(layer, asset_path)
-    resolved_anchor = str(resolver.Resolve(anchor)) or anchor
-    if _is_relative(asset_path):
-        if Ar.IsPackageRelativePath(resolved_anchor):
-            package, inner = Ar.SplitPackageRelativePathInner(resolved_anchor)
-        elif _is_package_extension(resolver.GetExtension(resolved_anchor)):
-            package, inner = resolved_anchor, ""  # the package's root layer sits at its root
-        else:
-            package = None
-        if package is not None:
-            member = posixpath.normpath(posixpath.join(posixpath.dirname(inner), asset_path))
+
+    def __init__(self, anchor: str | None) -> None:
+        self.resolver = Ar.GetResolver()
+        self.anchor = anchor if anchor and not anchor.startswith("anon:") else None
+        self.layer = Sdf.Layer.Find(self.anchor) if self.anchor else None
+        self.resolved = ""
+        self.package: tuple[str, str] | None = None  # (package path, member dir inside it)
+        if self.anchor and self.layer is None:
+            self.resolved = str(self.resolver.Resolve(self.anchor)) or self.anchor
+            if Ar.IsPackageRelativePath(self.resolved):
+                package, inner = Ar.SplitPackageRelativePathInner(self.resolved)
+                self.package = (package, posixpath.dirname(inner))
+            elif _is_package_extension(self.resolver.GetExtension(self.resolved)):
+                self.package = (self.resolved, "")  # its root layer sits at the package root
+
+    def identifier(self, asset_path: str) -> str:
+        if self.anchor is None:
+            return self.resolver.CreateIdentifier(asset_path)
+        if Ar.IsPackageRelativePath(asset_path):
+            # "sub.usdz[a.png]" authored relatively: anchor the outer package path only.
+            outer, inner = Ar.SplitPackageRelativePathOuter(asset_path)
+            return Ar.JoinPackageRelativePath(self.identifier(outer), inner)
+        if self.layer is not None:
+            return Sdf.ComputeAssetPathRelativeToLayer(self.layer, asset_path)
+        if self.package is not None and _is_relative(asset_path):
+            package, member_dir = self.package
+            member = posixpath.normpath(posixpath.join(member_dir, asset_path))
             return Ar.JoinPackageRelativePath(package, member)
-    return resolver.CreateIdentifier(asset_path, Ar.ResolvedPath(resolved_anchor))
+        return self.resolver.CreateIdentifier(asset_path, Ar.ResolvedPath(self.resolved))
 
 
 def _describe(request: TextureRequest) -> str:
@@ -243,21 +257,22 @@ def resolve(request: TextureRequest) -> list[tuple[int | None, str]]:
     A ``<UDIM>`` path yields every tile 1001..1100 that resolves, in tile order.  Raises
     :class:`TextureError` when nothing resolves (missing file, no tiles).
     """
-    resolver = Ar.GetResolver()
+    anchor = _Anchor(request.anchor)
+    resolver = anchor.resolver
     path = request.asset_path
     if UDIM_TOKEN in path:
         found: list[tuple[int | None, str]] = []
         for tile in UDIM_TILES:
-            ident = _anchored_identifier(path.replace(UDIM_TOKEN, str(tile)), request.anchor)
-            resolved = str(resolver.Resolve(ident))
+            resolved = str(resolver.Resolve(anchor.identifier(path.replace(UDIM_TOKEN,
+                                                                           str(tile)))))
             if resolved:
                 found.append((tile, resolved))
         if not found:
+            example = anchor.identifier(path.replace(UDIM_TOKEN, "1001"))
             raise TextureError(f"texture {_describe(request)}: no UDIM tile 1001-1100 resolves "
-                               f"(looked for e.g. "
-                               f"'{_anchored_identifier(path.replace(UDIM_TOKEN, '1001'), request.anchor)}')")
+                               f"(looked for e.g. '{example}')")
         return found
-    ident = _anchored_identifier(path, request.anchor)
+    ident = anchor.identifier(path)
     resolved = str(resolver.Resolve(ident))
     if not resolved:
         raise TextureError(f"texture {_describe(request)}: file not found or unresolvable "
@@ -317,13 +332,19 @@ def _lut16_srgb() -> np.ndarray:
 class _Plan:
     """How the samples of one file become float32 texels."""
 
-    kind: str  # "u8" | "u16" | "float" (float: OIIO converts any other type to float)
+    # "u8", "u16", "float" (half/float/double) or "int" (other integer types, which OIIO
+    # normalises to float: [0, 1] unsigned, [-1, 1] signed)
+    kind: str
     channels: int
     channel_kinds: tuple[str, ...]  # per channel: "raw" or "sRGB"
 
     @property
     def read_format(self) -> str:
         return {"u8": "uint8", "u16": "uint16"}.get(self.kind, "float")
+
+    @property
+    def is_float(self) -> bool:
+        return self.kind == "float"
 
     @property
     def decodes_srgb(self) -> bool:
@@ -345,8 +366,10 @@ def _plan(spec: oiio.ImageSpec, channels: int, color_space: str) -> tuple[_Plan,
         kind = "u8"
     elif base == oiio.UINT16:
         kind = "u16"
-    else:
+    elif base in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE):
         kind = "float"
+    else:
+        kind = "int"
     if color_space == "auto":
         decision = "sRGB" if kind == "u8" and channels in (3, 4) else "raw"
     else:
@@ -357,21 +380,26 @@ def _plan(spec: oiio.ImageSpec, channels: int, color_space: str) -> tuple[_Plan,
 
 
 def _convert_u8(src: np.ndarray, dst: np.ndarray, kinds: tuple[str, ...]) -> None:
-    """uint8 (h, w, c) -> float32 ``dst`` (h, w, c), via (paired) tables."""
+    """uint8 (h, w, c) -> float32 ``dst`` (h, w, c).
+
+    One paired-table gather over whole rows in the majority channel kind (two samples per
+    lookup), then the odd channels out (alpha under sRGB) are redone on their own: a strided
+    paired gather per channel pair costs twice as much as this.
+    """
     h, w, c = src.shape
-    if len(set(kinds)) == 1 and (w * c) % 2 == 0:
-        idx = src.reshape(h, w * c).view(np.uint16)
-        np.take(_lut8_pair(kinds[0], kinds[0]), idx, out=dst.reshape(h, w * c).view(np.uint64),
-                mode="clip")
-    elif c % 2 == 0:
-        idx = src.view(np.uint16)  # (h, w, c/2): channel pairs (0,1), (2,3)
-        out = dst.view(np.uint64)
-        for p in range(c // 2):
-            np.take(_lut8_pair(kinds[2 * p], kinds[2 * p + 1]), idx[:, :, p], out=out[:, :, p],
-                    mode="clip")
+    main = max(set(kinds), key=kinds.count)
+    if (w * c) % 2 == 0:
+        np.take(_lut8_pair(main, main), src.reshape(h, w * c).view(np.uint16),
+                out=dst.reshape(h, w * c).view(np.uint64), mode="clip")
     else:
-        for ch in range(c):
-            np.take(_lut8(kinds[ch]), src[:, :, ch], out=dst[:, :, ch], mode="clip")
+        np.take(_lut8(main), src, out=dst, mode="clip")
+    for ch, kind in enumerate(kinds):
+        if kind == main:
+            continue
+        if kind == "raw":  # exact float32 v/255, the same values as _lut8("raw")
+            np.divide(src[:, :, ch], np.float32(255.0), out=dst[:, :, ch], dtype=np.float32)
+        else:
+            np.take(_lut8(kind), src[:, :, ch], out=dst[:, :, ch], mode="clip")
 
 
 def _convert(src: np.ndarray, dst: np.ndarray, plan: _Plan) -> None:
@@ -397,8 +425,9 @@ def _convert(src: np.ndarray, dst: np.ndarray, plan: _Plan) -> None:
 def _sanitize(pixels: np.ndarray) -> int:
     """Replace NaN/Inf with 0 in place; return the number of texels that held any."""
     # A float64 sum of float32 values cannot overflow, so it is finite iff every value is.
-    if np.isfinite(pixels.sum(dtype=np.float64)):
-        return 0
+    with np.errstate(invalid="ignore"):  # inf + -inf in the sum is expected here
+        if np.isfinite(pixels.sum(dtype=np.float64)):
+            return 0
     bad = ~np.isfinite(pixels)
     count = int(np.count_nonzero(bad.any(axis=-1)))
     pixels[bad] = 0.0
@@ -436,24 +465,25 @@ class _Reader:
         return TextureError(f"{self.label}: {what} ({_oiio_message(self.inp)})")
 
     def levels(self) -> list[oiio.ImageSpec]:
-        specs = []
-        while self.inp.seek_subimage(0, len(specs)):
-            specs.append(self.inp.spec_dimensions(0, len(specs)))
+        """Dimensions of every MIP level of subimage 0 (one entry for unmipped files)."""
+        specs: list[oiio.ImageSpec] = []
+        while True:
+            dims = self.inp.spec_dimensions(0, len(specs))
+            if dims.width <= 0 or dims.height <= 0:
+                break
+            specs.append(dims)
+        self.inp.geterror()  # probing past the last level may leave a message behind
         if not specs:
             raise self.fail("no image in file")
         return specs
 
-    def read_level(self, level: int, spec: oiio.ImageSpec, plan: _Plan,
-                   pool: ThreadPoolExecutor | None) -> np.ndarray:
+    def read_level(self, level: int, spec: oiio.ImageSpec, plan: _Plan) -> np.ndarray:
         """Decode one MIP level into (H, W, C) float32, bottom row first, display window."""
-        if not self.inp.seek_subimage(0, level):
-            raise self.fail(f"cannot seek to MIP level {level}")
         full = (spec.full_x, spec.full_y, spec.full_width, spec.full_height)
         windowed = full != (spec.x, spec.y, spec.width, spec.height)
         out = np.empty((spec.height, spec.width, plan.channels), dtype=np.float32)
-        if pool is not None and spec.tile_width == 0 and not windowed:
-            for y0, y1, band in self._bands(spec, plan, pool):
-                _convert(band, out[spec.height - y1: spec.height - y0], plan)
+        if level == 0 and spec.tile_width == 0 and not windowed:
+            self._read_bands(spec, plan, out)
         else:
             data = self.inp.read_image(0, level, 0, plan.channels, plan.read_format)
             if data is None or self.inp.has_error:
@@ -463,25 +493,36 @@ class _Reader:
             out = _place_in_display_window(out, spec)
         return out
 
-    def _bands(self, spec: oiio.ImageSpec, plan: _Plan,
-               pool: ThreadPoolExecutor) -> Iterator[tuple[int, int, np.ndarray]]:
-        """Row bands (y0, y1, top-down samples), the next one decoding while one is used."""
-        height = spec.height
+    def _read_bands(self, spec: oiio.ImageSpec, plan: _Plan, out: np.ndarray) -> None:
+        """Decode row bands on a worker while this thread converts the previous band.
 
-        def read(y0: int) -> np.ndarray | None:
+        OIIO releases the GIL while it decodes.  The ImageInput is only touched by the
+        worker while a band is pending (its methods take a lock, so a call from here would
+        serialise the pipeline).
+        """
+        height, pool = spec.height, _pool()
+
+        def read(y0: int) -> tuple[np.ndarray | None, str]:
             y1 = min(y0 + _BAND_ROWS, height)
-            return self.inp.read_scanlines(0, 0, spec.y + y0, spec.y + y1, 0, 0, plan.channels,
+            data = self.inp.read_scanlines(0, 0, spec.y + y0, spec.y + y1, 0, 0, plan.channels,
                                            plan.read_format)
+            # OIIO keeps error messages per thread: collect them on the thread that read.
+            error = _oiio_message(self.inp) if data is None or self.inp.has_error else ""
+            return data, error
 
-        pending: Future = pool.submit(read, 0)
-        for y0 in range(0, height, _BAND_ROWS):
-            data = pending.result()
-            y1 = min(y0 + _BAND_ROWS, height)
-            if data is None or self.inp.has_error:
-                raise self.fail("corrupt or truncated image data")
-            if y1 < height:
-                pending = pool.submit(read, y1)
-            yield y0, y1, np.asarray(data).reshape(y1 - y0, spec.width, plan.channels)
+        pending: Future | None = pool.submit(read, 0)
+        try:
+            for y0 in range(0, height, _BAND_ROWS):
+                y1 = min(y0 + _BAND_ROWS, height)
+                data, error = pending.result()
+                pending = pool.submit(read, y1) if not error and y1 < height else None
+                if error:
+                    raise TextureError(f"{self.label}: corrupt or truncated image data ({error})")
+                band = np.asarray(data).reshape(y1 - y0, spec.width, plan.channels)
+                _convert(band, out[height - y1: height - y0], plan)
+        finally:
+            if pending is not None:
+                wait([pending])
 
 
 def _place_in_display_window(pixels: np.ndarray, spec: oiio.ImageSpec) -> np.ndarray:
@@ -499,15 +540,44 @@ def _place_in_display_window(pixels: np.ndarray, spec: oiio.ImageSpec) -> np.nda
     return full
 
 
+def _halve(pixels: np.ndarray) -> np.ndarray:
+    """Exact 2x2 area average of an (even H, even W, C) array."""
+    h, w, c = pixels.shape
+    rows = pixels.reshape(h // 2, 2, w * c)
+    pairs = (rows[:, 0] + rows[:, 1]).reshape(h // 2, w // 2, 2, c)
+    out = pairs[:, :, 0] + pairs[:, :, 1]
+    out *= np.float32(0.25)
+    return out
+
+
 def _resize(pixels: np.ndarray, max_size: int) -> np.ndarray:
+    """Downsample so the largest side is ``max_size``, in the (linear) float data.
+
+    While the image is at least twice the target it is halved by exact 2x2 averages (the
+    box filter of a MIP chain, ~10x faster than a wide 2D kernel); the remaining factor, if
+    any, goes through ``ImageBufAlgo.resize`` with Blackman-Harris at its default width
+    (sharp, like Lanczos, but with non-negative weights, so no result leaves the per-channel
+    range of its inputs; content near the source Nyquist rate aliases by up to ~17% of its
+    amplitude at a 0.6x reduction, the price of that sharpness).
+    """
     h, w, c = pixels.shape
     scale = max_size / max(w, h)
     nw, nh = max(1, round(w * scale)), max(1, round(h * scale))
-    src = oiio.ImageBuf(np.ascontiguousarray(pixels))
+    while h % 2 == 0 and w % 2 == 0 and h // 2 >= nh and w // 2 >= nw:
+        pixels = _halve(pixels)
+        h, w = h // 2, w // 2
+    if (h, w) == (nh, nw):
+        return np.ascontiguousarray(pixels)
+    pixels = np.ascontiguousarray(pixels)
+    src = oiio.ImageBuf(pixels)
     dst = ImageBufAlgo.resize(src, "blackman-harris", roi=oiio.ROI(0, nw, 0, nh, 0, 1, 0, c))
     if dst.has_error:
         raise TextureError(f"cannot downsample texture to {nw}x{nh} ({dst.geterror()})")
-    return np.ascontiguousarray(dst.get_pixels(oiio.FLOAT).reshape(nh, nw, c))
+    out = np.ascontiguousarray(dst.get_pixels(oiio.FLOAT).reshape(nh, nw, c))
+    # The weights are non-negative but their float sum is not exactly 1: clip the last ulp.
+    lo, hi = pixels.min(axis=(0, 1)), pixels.max(axis=(0, 1))
+    np.clip(out, lo, hi, out=out)
+    return out
 
 
 def _wrap_metadata(spec: oiio.ImageSpec) -> tuple[str, str] | None:
@@ -523,25 +593,29 @@ def _wrap_metadata(spec: oiio.ImageSpec) -> tuple[str, str] | None:
     return tokens[0], tokens[1]
 
 
-def _jpeg_cmyk_without_adobe_marker(head: bytes) -> bool:
-    """True for a 4-component JPEG with no Adobe APP14 marker (samples stored uninverted)."""
-    if head[:2] != b"\xff\xd8":
+def _jpeg_has_adobe_marker(stream: BinaryIO) -> bool:
+    """Whether a JPEG carries an Adobe APP14 marker before its first scan.
+
+    Reads only the segment headers (and skips over payloads such as ICC profiles).
+    """
+    if stream.read(2) != b"\xff\xd8":
         return False
-    i, adobe, components = 2, False, 0
-    while i + 4 <= len(head) and head[i] == 0xFF:
-        marker = head[i + 1]
-        if marker == 0xFF:  # fill byte
-            i += 1
+    while True:
+        head = stream.read(4)
+        if len(head) < 4 or head[0] != 0xFF:
+            return False
+        if head[1] == 0xFF:  # a fill byte before the marker
+            stream.seek(-3, io.SEEK_CUR)
             continue
-        length = int.from_bytes(head[i + 2:i + 4], "big")
-        if marker == 0xEE and head[i + 4:i + 9] == b"Adobe":
-            adobe = True
-        elif 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            components = head[i + 9] if i + 9 < len(head) else 0
-        elif marker == 0xDA:
-            break
-        i += 2 + length
-    return components == 4 and not adobe
+        marker, length = head[1], int.from_bytes(head[2:4], "big")
+        if marker == 0xDA or length < 2:  # start of scan: no more header segments
+            return False
+        if marker == 0xEE:
+            if stream.read(5) == b"Adobe":
+                return True
+            stream.seek(length - 7, io.SEEK_CUR)
+        else:
+            stream.seek(length - 2, io.SEEK_CUR)
 
 
 # --------------------------------------------------------------------------------------------
@@ -553,9 +627,9 @@ def _sha1_file(path: str) -> str:
         return hashlib.file_digest(f, "sha1").hexdigest()
 
 
-def _file_head(path: str, size: int = 1 << 16) -> bytes:
+def _has_adobe_marker(path: str) -> bool:
     with open(path, "rb") as f:
-        return f.read(size)
+        return _jpeg_has_adobe_marker(f)
 
 
 def _materialise(data: bytes, digest: str, extension: str, label: str) -> str:
@@ -586,14 +660,17 @@ def _materialise(data: bytes, digest: str, extension: str, label: str) -> str:
 
 
 _POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
 
 
 def _pool() -> ThreadPoolExecutor:
-    # Two workers: one decodes bands, one hashes the file; the caller converts.
+    # Two workers: one decodes bands, one hashes the file; the caller converts.  Workers never
+    # wait on other jobs, so concurrent loads sharing them cannot deadlock.
     global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="hdfx-texture")
-    return _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="hdfx-texture")
+        return _POOL
 
 
 def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> TextureImage:
@@ -603,16 +680,11 @@ def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> Textu
         label += f" tile {tile}"
     label += f" -> '{resolved}'"
     resolver = Ar.GetResolver()
-    pool = _pool()
     hash_future: Future[str] | None = None
-    head = b""
+    digest = ""
     if not Ar.IsPackageRelativePath(resolved) and os.path.isfile(resolved):
         decode_path = resolved
-        try:
-            head = _file_head(resolved)
-        except OSError as exc:
-            raise TextureError(f"{label}: cannot read file ({exc.strerror or exc})") from exc
-        hash_future = pool.submit(_sha1_file, resolved)
+        hash_future = _pool().submit(_sha1_file, resolved)
     else:
         asset = resolver.OpenAsset(Ar.ResolvedPath(resolved))
         if asset is None:
@@ -622,14 +694,14 @@ def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> Textu
             raise TextureError(f"{label}: the asset resolver returned no bytes")
         data = bytes(data)
         digest = hashlib.sha1(data).hexdigest()
-        head = data[: 1 << 16]
         decode_path = _materialise(data, digest, resolver.GetExtension(resolved), label)
 
     reader = _Reader(decode_path, label)
     warnings: list[str] = []
     try:
         specs = reader.levels()
-        spec0 = specs[0]
+        spec0 = reader.inp.spec(0, 0)  # with metadata, unlike the level dimensions
+        wrap = _wrap_metadata(spec0)
         channels = spec0.nchannels
         if channels < 1:
             raise reader.fail("image has no channels")
@@ -637,9 +709,9 @@ def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> Textu
             warnings.append(f"{label}: has {channels} channels "
                             f"({', '.join(spec0.channelnames)}); using the first 4")
             channels = 4
-        if (reader.inp.format_name() == "jpeg" and channels == 3
-                and spec0.getattribute("jpeg:ColorSpace") in ("CMYK", "YCbCrK")
-                and _jpeg_cmyk_without_adobe_marker(head)):
+        if (reader.inp.format_name() == "jpeg"
+                and spec0.getattribute("jpeg:ColorSpace") == "CMYK"  # YCCK implies Adobe
+                and not _has_adobe_marker(decode_path)):
             warnings.append(f"{label}: CMYK JPEG without an Adobe marker; OpenImageIO assumes "
                             f"inverted CMYK samples, so its colours are likely inverted")
         plan, decision = _plan(spec0, channels, request.source_color_space)
@@ -648,14 +720,13 @@ def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> Textu
             fitting = [i for i, s in enumerate(specs)
                        if max(s.full_width, s.full_height) <= request.max_size]
             first = fitting[0] if fitting else len(specs) - 1
-        levels = [reader.read_level(i, specs[i], plan, pool) for i in range(first, len(specs))]
-        wrap = _wrap_metadata(spec0)
+        levels = [reader.read_level(i, specs[i], plan) for i in range(first, len(specs))]
     finally:
         reader.close()
 
     pixels = levels[0]
     sanitized = 0
-    if plan.kind == "float":
+    if plan.is_float:  # integer samples cannot hold NaN or Inf
         sanitized = _sanitize(pixels)
         for level in levels[1:]:
             _sanitize(level)
@@ -663,13 +734,17 @@ def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> Textu
         pixels = _resize(pixels, int(request.max_size))
         levels = [pixels]
     mips = levels if len(specs) > 1 and len(levels) > 1 else None
-    digest = hash_future.result() if hash_future is not None else digest
+    if hash_future is not None:
+        try:
+            digest = hash_future.result()
+        except OSError as exc:
+            raise TextureError(f"{label}: cannot read file ({exc.strerror or exc})") from exc
     for text in warnings:
         _log.warning("%s", text)
     return TextureImage(
         pixels=pixels,
         channels=channels,
-        linear=plan.decodes_srgb or plan.kind == "float",
+        linear=plan.decodes_srgb or plan.is_float,
         source_color_space=decision,
         wrap_metadata=wrap,
         resolved_path=resolved,
@@ -690,5 +765,3 @@ def load(request: TextureRequest) -> TextureImage | dict[int, TextureImage]:
     (_, path), = tiles
     return _load_one(request, path, None)
 
-
-LoadFunction = Callable[[TextureRequest], "TextureImage | dict[int, TextureImage]"]

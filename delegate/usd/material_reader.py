@@ -321,8 +321,10 @@ class _Reader:
                 return spec.layer.identifier
         return None
 
-    def asset(self, attr: Usd.Attribute, what: str) -> tuple[str, str | None, str]:
-        """(authored path, anchor layer, resolved path) of an asset-valued attribute."""
+    def asset(self, attr: Usd.Attribute, what: str,
+              owner: Usd.Prim | None = None) -> tuple[str, str | None, str]:
+        """(authored path, anchor layer, resolved path) of an asset-valued attribute; a
+        missing file is warned on ``owner`` (the texture or effect) when given."""
         raw = self.get(attr)
         if raw is None:
             return "", None, ""
@@ -341,7 +343,11 @@ class _Reader:
             resolved = (Sdf.ComputeAssetPathRelativeToLayer(layer, authored) if layer
                         else authored)
             if "<UDIM>" not in authored:
-                self.warn(attr.GetPath(), f"{what} {authored!r} not found")
+                if owner is None or owner.GetPath() == attr.GetPath().GetPrimPath():
+                    self.warn(attr.GetPath(), f"{what} {authored!r} not found")
+                else:
+                    self.warn(owner.GetPath(), f"{what} {authored!r} (from {attr.GetPath()}) "
+                                               "not found")
         return authored, anchor, resolved
 
     # ------------------------------------------------------------------ nodes
@@ -419,7 +425,7 @@ class _Reader:
                       "is connected to a shader output; treated as unconnected")
         authored, anchor, resolved = ("", None, "")
         if file_src.value_attr is not None:
-            authored, anchor, resolved = self.asset(file_src.value_attr, "texture file")
+            authored, anchor, resolved = self.asset(file_src.value_attr, "texture file", prim)
         if not authored:
             self.warn(prim.GetPath(), "UsdUVTexture has no file; its fallback is used")
         self.file_attrs[path] = file_chain
@@ -625,7 +631,7 @@ class _Reader:
             spath = shader.GetPath().pathString
             effect = self.effect_source(shader)
             if effect is not None:
-                _authored, _anchor, resolved = self.asset(effect, "effect file")
+                _authored, _anchor, resolved = self.asset(effect, "effect file", shader)
                 params = self.glslfx_params(shader)
                 base = fallback_network(self.path)
                 return replace(base, surface=SURFACE_GLSLFX, surface_prim=spath,

@@ -18,9 +18,11 @@ import numpy as np
 from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade
 
 from hdfx.geometry import implicit, topology
+from hdfx.geometry.tangents import vertex_tangents
 from hdfx.index.dirty_bits import DirtyBits
 from hdfx.index.prims import Camera, Instancer, LightParams, Light, Material, Mesh, MeshGeometry
 from hdfx.index.render_index import RenderIndex
+from hdfx.usd import material_reader
 
 IMPLICIT_TYPES = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1",
                   "Plane")
@@ -123,7 +125,7 @@ class SceneDelegate:
                     self._native_protos.setdefault(proto, []).append(prim.GetPath().pathString)
                     continue  # children live in the prototype, visited from `roots`
                 if prim.IsA(UsdShade.Material):
-                    self.index.insert(Material(prim.GetPath().pathString))
+                    self._insert_material(prim)
                     it.PruneChildren()
                     continue
                 if self._is_light(prim):
@@ -224,6 +226,19 @@ class SceneDelegate:
             if pv.IsIndexed():
                 attrs.append(pv.GetIndicesAttr())
         return attrs
+
+    def _insert_material(self, prim) -> None:
+        path = prim.GetPath().pathString
+        self.index.insert(Material(path))
+        if material_reader.time_varying_inputs(UsdShade.Material(prim)):
+            self._set_varying(path, DirtyBits.PARAMS)
+
+    def get_material(self, path: str, time: float):
+        network = material_reader.read_material(UsdShade.Material(self._prim(path)),
+                                                Usd.TimeCode(time))
+        for w in network.warnings:
+            self.warn(w)
+        return network
 
     def _insert_point_instancer(self, prim) -> None:
         path = prim.GetPath().pathString
@@ -329,8 +344,7 @@ class SceneDelegate:
         params = {}
         for attr in prim.GetAttributes():
             name = attr.GetName()
-            if name.startswith("inputs:") or name.startswith("shadow:") or name.startswith(
-                    "shaping:"):
+            if not name.startswith(("collection:", "xformOp", "extent")):
                 params[name] = attr.Get(Usd.TimeCode(time))
         visible = UsdGeom.Imageable(prim).ComputeVisibility(
             Usd.TimeCode(time)) != UsdGeom.Tokens.invisible if UsdGeom.Imageable(prim) else True
@@ -444,6 +458,9 @@ class SceneDelegate:
         colors[:, 3:] = self._primvar_fv(prim, "displayOpacity", tc, counts, indices, tri, 1,
                                          (1.0,))
         st = self._primvar_fv(prim, "st", tc, counts, indices, tri, 2, (0.0, 0.0))
+        has_st = bool(UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance("st"))
+        tangents = vertex_tangents(positions, normals_fv, st, tri.tri_fv, indices) if has_st \
+            else np.zeros((len(indices), 4), np.float32)
         triangles, tri_face, groups = self._material_groups(prim, tri, len(counts))
         if len(positions):
             extent = np.stack([positions.min(0), positions.max(0)]).astype(np.float64)
@@ -451,7 +468,8 @@ class SceneDelegate:
             extent = np.zeros((2, 3))
         return MeshGeometry(positions=np.ascontiguousarray(positions, np.float32),
                             normals=np.ascontiguousarray(normals_fv, np.float32),
-                            colors=colors, st=st, triangles=triangles, tri_face=tri_face,
+                            colors=colors, st=st, tangents=tangents, triangles=triangles,
+                            tri_face=tri_face,
                             local_extent=extent, groups=groups)
 
     def _material_groups(self, prim, tri, n_faces):
@@ -481,8 +499,9 @@ class SceneDelegate:
         groups = []
         for g in np.unique(tri_group):
             idx = np.flatnonzero(tri_group == g)
-            mat = self.get_material_id(prim.GetPath().pathString) if g < 0 else materials[g]
-            groups.append((mat, int(idx[0]), len(idx)))
+            # None: the mesh's own binding (resolved by the draw items, so a rebinding does
+            # not need new geometry).
+            groups.append((None if g < 0 else materials[g], int(idx[0]), len(idx)))
         return triangles, tri_face, tuple(groups)
 
     def _mesh_normals(self, prim, m, tc, points, counts, indices, tri, flip) -> np.ndarray:

@@ -1,0 +1,135 @@
+"""Lights -> the LightConstants uniform block and the light configuration of the shader key.
+
+Conventions (the UsdLux clarification proposal, as hdEmbree implements it; README "Lights"):
+- radiance L = intensity * 2^exposure * color * blackbody(colorTemperature) if enabled, nits;
+- SphereLight: ``normalize`` divides L by the world-space surface area 4 pi r^2 (r scaled by
+  the transform); ``treatAsPoint`` (or radius 0) makes it a point of radiant intensity
+  I = L * pi r^2 (L / 4 when normalized: the same power as the sphere);
+- DistantLight shines along its -Z; its irradiance is L * pi sin^2(angle / 2), or the
+  intensity itself (lux) with ``normalize``;
+- ShapingAPI cone: zero beyond coneAngle off the light's -Z, smoothstep edge over the outer
+  ``coneSoftness`` fraction of the angle; focus: mix(focusTint, 1, cos^focus);
+- an invisible light emits nothing;
+- the camera headlight (usdview's) when the stage has no supported light: a distant light of
+  irradiance pi from the camera, so a white Lambert surface facing the camera shows 1.
+
+Light types the effect cannot evaluate yet (rect, disk, cylinder, dome, geometry, portal) are
+reported once and emit nothing: never silently approximated.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hdfx.index.prims import CameraState, Light
+from hdfx.materials.effect import LightConfig
+
+MAX_DISTANT = 8
+MAX_SPHERE = 16
+LIGHT_FLOATS = 12       # three vec4 per light
+SHAPING_FLOATS = 12     # three extra vec4 per sphere light: axis, cone/focus, focus tint
+
+
+def _f(params: dict, name: str, default):
+    v = params.get(name)
+    return default if v is None else v
+
+
+def light_radiance(params: dict) -> np.ndarray:
+    from pxr import UsdLux
+
+    intensity = float(_f(params, "inputs:intensity", 1.0))
+    exposure = float(_f(params, "inputs:exposure", 0.0))
+    color = np.array(_f(params, "inputs:color", (1.0, 1.0, 1.0)), np.float64)
+    if bool(_f(params, "inputs:enableColorTemperature", False)):
+        t = float(_f(params, "inputs:colorTemperature", 6500.0))
+        color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(t), np.float64)
+    rad = intensity * (2.0 ** exposure) * color
+    return np.where(np.isfinite(rad), np.maximum(rad, 0.0), 0.0)
+
+
+def _uniform_scale(m: np.ndarray) -> float:
+    """World scale of a light's radius: the mean length of the transform's axes."""
+    return float(np.mean(np.linalg.norm(m[:3, :3], axis=0)))
+
+
+@dataclass
+class PackedLights:
+    config: LightConfig
+    block: bytes
+    headlight: bool
+    unsupported: list[str]
+
+
+def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> PackedLights:
+    distant, sphere, unsupported = [], [], []
+    for light in lights:
+        st = light.state
+        if st is None or not st.visible:
+            continue
+        p = st.params
+        m = st.transform
+        if light.type_name == "DistantLight":
+            toward = m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)   # the light shines along -Z
+            angle = math.radians(float(_f(p, "inputs:angle", 0.53)))
+            L = light_radiance(p)
+            if bool(_f(p, "inputs:normalize", False)):
+                e = L
+            else:
+                e = L * math.pi * math.sin(0.5 * angle) ** 2
+            distant.append((toward, 0.5 * angle, e, p))
+        elif light.type_name == "SphereLight":
+            r = abs(float(_f(p, "inputs:radius", 0.5))) * _uniform_scale(m)
+            L = light_radiance(p)
+            normalize = bool(_f(p, "inputs:normalize", False))
+            point = bool(_f(p, "treatAsPoint", False)) or r <= 0.0
+            area = 4.0 * math.pi * r * r
+            if point:
+                # Same power as the sphere: radiant intensity I = L * A / 4.
+                intensity = L / 4.0 if normalize else L * math.pi * r * r
+                sphere.append((m[:3, 3], 0.0, intensity, p, m))
+            else:
+                sphere.append((m[:3, 3], r, L / area if normalize else L, p, m))
+        else:
+            unsupported.append(f"{light.path} ({light.type_name})")
+    used_headlight = False
+    if not distant and not sphere and headlight:
+        cam_to_world = np.linalg.inv(camera.view)
+        toward = cam_to_world[:3, 2] / np.linalg.norm(cam_to_world[:3, 2])
+        distant.append((toward, 0.0, np.array([math.pi] * 3), {}))
+        used_headlight = True
+    distant = distant[:MAX_DISTANT]
+    sphere = sphere[:MAX_SPHERE]
+    block = np.zeros(MAX_DISTANT * LIGHT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS),
+                     np.float32)
+    for i, (toward, half_angle, e, p) in enumerate(distant):
+        o = i * LIGHT_FLOATS
+        block[o:o + 3], block[o + 3] = toward, half_angle
+        block[o + 4:o + 7] = e
+        block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
+        block[o + 9] = float(_f(p, "inputs:specular", 1.0))
+    base = MAX_DISTANT * LIGHT_FLOATS
+    stride = LIGHT_FLOATS + SHAPING_FLOATS
+    for i, (pos, r, L, p, m) in enumerate(sphere):
+        o = base + i * stride
+        block[o:o + 3], block[o + 3] = pos, r
+        block[o + 4:o + 7] = L
+        block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
+        block[o + 9] = float(_f(p, "inputs:specular", 1.0))
+        axis = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)       # emission axis -Z
+        cone = min(max(float(_f(p, "inputs:shaping:cone:angle", 90.0)), 0.0), 180.0)
+        softness = min(max(float(_f(p, "inputs:shaping:cone:softness", 0.0)), 0.0), 1.0)
+        focus = max(float(_f(p, "inputs:shaping:focus", 0.0)), 0.0)
+        tint = np.array(_f(p, "inputs:shaping:focusTint", (0.0, 0.0, 0.0)), np.float64)
+        shaped = cone < 180.0 or focus > 0.0
+        block[o + 12:o + 15] = axis
+        block[o + 15] = 1.0 if shaped else 0.0
+        block[o + 16] = math.cos(math.radians(cone))
+        block[o + 17] = math.cos(math.radians(cone * (1.0 - softness)))
+        block[o + 18] = focus
+        block[o + 20:o + 23] = tint
+    return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere)),
+                        block=block.tobytes(), headlight=used_headlight,
+                        unsupported=unsupported)

@@ -1,0 +1,245 @@
+"""UsdLux DistantLight and SphereLight as numpy light models: for each shading point, the
+direction towards the light, the irradiance it delivers (cosine at the surface included) and
+how far a shadow ray may travel. The CPU reference for the GLSL lights and for light tests.
+
+What this module must not do: read USD (the caller passes attribute values and the light's
+world matrix), touch GL, know about materials (``brdf.shade(params, n, v, s.direction,
+s.irradiance)`` combines the two), trace shadows, or apply ShapingAPI / light filters.
+
+Units (the UsdLux "light units" clarification, OpenUSD PR #3182, as hdEmbree implements it)
+------------------------------------------------------------------------------------------
+* Radiance ``L = intensity * 2^exposure * color`` in nits; a light of intensity 1 seen head-on
+  at exposure 0 gives pixel value 1. ``colorTemperature`` is the caller's: multiply it into
+  ``color`` first.
+* SphereLight, ``normalize`` on: ``L /= A``, A the world-space surface area (transform scale
+  included). The emitted power ``pi * L * A`` then equals ``pi * intensity * 2^exposure`` and
+  does not change with radius or scale; off, the power grows with A.
+  - A non-uniformly scaled sphere is an ellipsoid; its semi-axes are the singular values of
+    the light-to-world 3x3 times |radius| and its area is Knud Thomsen's approximation
+    ``4 pi ((a^p b^p + a^p c^p + b^p c^p) / 3)^(1/p)``, p = 1.6 (as hdEmbree; within ~1.2 %).
+    (hdEmbree takes the lengths of the transformed axes, which equal the singular values
+    whenever the scale is applied innermost, the usual translate-rotate-scale order.)
+  - It is shaded as the sphere of the same area, centred at the light's origin: the emitted
+    power is exact, the shape is approximate.
+* DistantLight, ``normalize`` on: ``L /= sizeFactor`` with ``sizeFactor = pi sin^2(t)`` for
+  ``t = angle/2 <= 90 deg`` (so intensity is the illuminance in lux on a surface facing the
+  light), ``pi (2 - sin^2 t)`` beyond 90 deg, and 1 for angle 0 (UsdLux "Normalizing Distant
+  Lights - In Depth"). ``angle`` is the angular diameter, clamped to [0, 360].
+  An angle-0 light is a delta light: its normal irradiance is L itself, normalize or not (the
+  USD doc's sizeFactor(0) = 1 and hdEmbree's delta branch), so an unnormalised light jumps
+  from ``pi sin^2(t) L`` (-> 0) to L as the angle reaches 0; normalised lights are continuous.
+  Default intensity 50000 at 0.53 deg, not normalised: normal irradiance 3.36.
+
+Geometry and guards
+-------------------
+* ``light_to_world`` is a 4x4 for column vectors (``p_world = M @ (p, 1)``): transpose a
+  ``Gf.Matrix4d`` (row-vector convention) first. DistantLight shines along its -Z, so the
+  direction towards it is the transformed +Z axis.
+* Irradiance from a sphere (or a distant light's cone of directions) partly below the receiver's
+  horizon is the exact clipped form factor of a cone (Snyder 1996, the closed form in
+  Lagarde & de Rousiers 2014, "Moving Frostbite to PBR", sec. 4.7.2); E <= pi L always.
+* A point inside the sphere (distance < radius) receives ``pi L`` whatever its normal (the
+  limit of a receiver touching the sphere and facing it; physically the one-sided sphere
+  emits nothing inwards, but geometry intersecting a light should not turn black). Between
+  radius and radius * (1 + SPHERE_EPS) the distance is clamped, so the limit is continuous for a
+  receiver facing the light.
+* ``treat_as_point``: a point light of the same power as the sphere (radiant intensity
+  ``I = L pi r^2``, ``intensity * 2^exposure / 4`` when normalised; radius 0 and not normalised
+  gives no light), ``E = I cos / max(d, r, POINT_MIN_DISTANCE)^2``: never above the sphere's own
+  pi L, bounded even 1e-6 from a surface. A sphere of radius 0 is the same point light.
+* Representative direction: the centre direction, except when the light straddles the horizon;
+  then it is raised in the plane of the normal to the middle of the visible elevations (so a
+  BRDF evaluated there sees a direction above the horizon while E > 0). For an enclosed point
+  it is the normal.
+* ``distance``: how far a shadow ray may go: to the sphere's surface (d - r, >= 0), to the
+  point light, or inf for a distant light.
+* Normals are safe-normalised; an invalid normal takes the direction towards the light.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hdfx.materials.brdf import orthonormal_basis, safe_normalize
+
+ArrayLike = Any
+
+SPHERE_EPS = 1e-4            # relative distance clamp d >= r (1 + eps); fp32-safe for the GLSL twin
+POINT_MIN_DISTANCE = 1e-4    # scene units; a radius-0 point light's 1/d^2 bound
+ELLIPSOID_P = 1.6            # Knud Thomsen exponent, as hdEmbree
+
+
+@dataclass(frozen=True)
+class LightSample:
+    """One light at a batch of shading points.
+
+    direction  (..., 3) unit vector towards the light (representative, see module docstring)
+    irradiance (..., 3) E: the radiance-weighted projected solid angle, cosine included, so the
+               outgoing radiance is f(v, l) * E (``brdf.shade``)
+    distance   (...,)   how far a shadow ray may travel towards the light (inf: distant)
+    """
+
+    direction: np.ndarray
+    irradiance: np.ndarray
+    distance: np.ndarray
+
+
+def light_radiance(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike) -> np.ndarray:
+    """L = intensity * 2^exposure * color (nits), (..., 3)."""
+    i = np.asarray(intensity, dtype=np.float64)
+    e = np.asarray(exposure, dtype=np.float64)
+    c = np.asarray(color, dtype=np.float64)
+    if c.ndim == 0:
+        c = np.full(3, float(c))
+    return (i * np.exp2(e))[..., None] * c
+
+
+def cone_irradiance(sin2_sigma: ArrayLike, cos_theta: ArrayLike) -> np.ndarray:
+    """Irradiance per unit radiance from a uniform cone of directions of half-angle sigma whose
+    axis makes angle theta with the receiver's normal, clipped by the receiver's horizon
+    (sigma <= 90 deg): ``pi sin^2(sigma) cos(theta)`` when fully above, 0 when fully below,
+    Snyder's closed form in between. Continuous, in [0, pi]."""
+    s2 = np.clip(np.asarray(sin2_sigma, dtype=np.float64), 0.0, 1.0)
+    c = np.clip(np.nan_to_num(np.asarray(cos_theta, dtype=np.float64)), -1.0, 1.0)
+    s2, c = np.broadcast_arrays(s2, c)
+    full = np.pi * s2 * np.maximum(c, 0.0)
+    sin_t = np.sqrt(np.maximum(1.0 - c * c, 0.0))
+    # cot(sigma); 0 for a half-space (sigma = 90 deg), where arctan2 still gives pi/2.
+    x = np.sqrt(np.maximum(1.0 - s2, 0.0)) / np.sqrt(np.maximum(s2, 1e-300))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        y = np.clip(-x * c / np.where(sin_t > 0.0, sin_t, 1.0), -1.0, 1.0)
+    sin_ty = sin_t * np.sqrt(np.maximum(1.0 - y * y, 0.0))
+    part = (c * np.arccos(y) - x * sin_ty) * s2 + np.arctan2(sin_ty, x)
+    # Strict: at c^2 == s2 both forms agree, and c = s2 = 1 (a half-space seen head-on) would
+    # otherwise reach arctan2(0, 0).
+    straddles = c * c < s2
+    return np.clip(np.where(straddles, part, full), 0.0, np.pi)
+
+
+def sphere_irradiance(L: ArrayLike, radius: ArrayLike, distance: ArrayLike,
+                      cos_theta: ArrayLike) -> np.ndarray:
+    """Irradiance from a uniform sphere of radiance L, ``radius``, centre at ``distance`` whose
+    direction makes angle theta with the receiver's normal. Horizon handled (cone form
+    factor); distance clamped to >= radius (1 + SPHERE_EPS); an enclosed point (distance <
+    radius) gets pi L. numpy broadcasting of L against the geometry arguments."""
+    r = np.abs(np.asarray(radius, dtype=np.float64))
+    d = np.asarray(distance, dtype=np.float64)
+    inside = d < r
+    d_c = np.maximum(d, r * (1.0 + SPHERE_EPS))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s2 = np.where(d_c > 0.0, (r / np.where(d_c > 0.0, d_c, 1.0)) ** 2, 0.0)
+    factor = np.where(inside, np.pi, cone_irradiance(s2, cos_theta))
+    return np.asarray(L, dtype=np.float64) * factor
+
+
+def ellipsoid_semi_axes(radius: ArrayLike, light_to_world: ArrayLike) -> np.ndarray:
+    """World-space semi-axes (3,) of a sphere of ``radius`` under ``light_to_world``."""
+    m = np.asarray(light_to_world, dtype=np.float64)[:3, :3]
+    return np.linalg.svd(m, compute_uv=False) * abs(float(radius))
+
+
+def sphere_world_area(radius: ArrayLike, light_to_world: ArrayLike) -> float:
+    """World-space surface area of the (possibly ellipsoidal) sphere light; exact for a sphere."""
+    a, b, c = ellipsoid_semi_axes(radius, light_to_world)
+    p = ELLIPSOID_P
+    if np.isclose(a, c, rtol=1e-12, atol=0.0):
+        return float(4.0 * np.pi * a * a)
+    return float(4.0 * np.pi * (((a * b) ** p + (a * c) ** p + (b * c) ** p) / 3.0) ** (1.0 / p))
+
+
+def _representative_direction(n: np.ndarray, l_c: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """The centre direction, raised (in the plane of n and l_c) to the middle of the visible
+    elevations when the cone of half-angle sigma straddles the horizon."""
+    beta = np.arcsin(np.clip(np.sum(n * l_c, axis=-1), -1.0, 1.0))
+    beta_rep = np.minimum(np.maximum(beta, 0.5 * (beta + sigma)), 0.5 * np.pi)
+    t0, _ = orthonormal_basis(n)
+    t, _ = safe_normalize(l_c - n * np.sum(n * l_c, axis=-1)[..., None], t0)
+    raised = n * np.sin(beta_rep)[..., None] + t * np.cos(beta_rep)[..., None]
+    return np.where((beta >= sigma)[..., None], l_c, raised)
+
+
+def _points_normals(points: ArrayLike, normals: ArrayLike, towards: np.ndarray):
+    p = np.asarray(points, dtype=np.float64)
+    n, _ = safe_normalize(np.broadcast_to(np.asarray(normals, dtype=np.float64),
+                                          np.broadcast_shapes(p.shape, np.shape(normals))),
+                          towards)
+    return p, n
+
+
+def distant_light(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike,
+                  angle_deg: ArrayLike, normalize: bool, light_to_world: ArrayLike,
+                  points: ArrayLike, normals: ArrayLike) -> LightSample:
+    """A UsdLux DistantLight at ``points`` (..., 3) with ``normals`` (..., 3)."""
+    m = np.asarray(light_to_world, dtype=np.float64)
+    d, _ = safe_normalize(m[:3, 2], (0.0, 0.0, 1.0))
+    p = np.asarray(points, dtype=np.float64)
+    lead = np.broadcast_shapes(p.shape, np.shape(normals))[:-1]
+    towards = np.broadcast_to(d, lead + (3,))
+    _, n = _points_normals(p, normals, towards)
+    cos_t = np.sum(n * towards, axis=-1)
+
+    half = np.radians(np.clip(np.asarray(angle_deg, dtype=np.float64), 0.0, 360.0)) * 0.5
+    s2 = np.sin(half) ** 2
+    wide = half > 0.5 * np.pi
+    # Beyond a hemisphere the cone's complement (half-angle pi - t around -d) is subtracted.
+    factor = np.where(wide, np.pi - cone_irradiance(s2, -cos_t), cone_irradiance(s2, cos_t))
+    factor = np.where(half > 0.0, factor, np.maximum(cos_t, 0.0))
+    if normalize:
+        size = np.where(half > 0.0, np.where(wide, np.pi * (2.0 - s2), np.pi * s2), 1.0)
+        # Tiny positive angles: factor / size -> cos(theta), computed without 0/0.
+        with np.errstate(invalid="ignore", divide="ignore"):
+            factor = np.where(size > 1e-300, factor / np.where(size > 0.0, size, 1.0),
+                              np.maximum(cos_t, 0.0))
+    irr = light_radiance(intensity, exposure, color) * factor[..., None]
+    direction = _representative_direction(n, towards, np.broadcast_to(half, cos_t.shape))
+    return LightSample(direction=direction, irradiance=irr,
+                       distance=np.full(cos_t.shape, np.inf))
+
+
+def sphere_light(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike,
+                 radius: ArrayLike, normalize: bool, treat_as_point: bool,
+                 light_to_world: ArrayLike, points: ArrayLike,
+                 normals: ArrayLike) -> LightSample:
+    """A UsdLux SphereLight at ``points`` (..., 3) with ``normals`` (..., 3)."""
+    m = np.asarray(light_to_world, dtype=np.float64)
+    centre = m[:3, 3]
+    area = sphere_world_area(radius, m)
+    r = np.sqrt(area / (4.0 * np.pi))
+    L0 = light_radiance(intensity, exposure, color)
+
+    p = np.asarray(points, dtype=np.float64)
+    w = centre - p
+    dist = np.sqrt(np.sum(w * w, axis=-1))
+    lead = np.broadcast_shapes(p.shape, np.shape(normals))[:-1]
+    n_raw = np.asarray(normals, dtype=np.float64)
+    n_try, n_ok = safe_normalize(np.broadcast_to(n_raw, lead + (3,)), (0.0, 0.0, 1.0))
+    l_c, _ = safe_normalize(np.broadcast_to(w, lead + (3,)), n_try)
+    n = np.where(n_ok[..., None], n_try, l_c)
+    dist = np.broadcast_to(dist, lead)
+    cos_t = np.sum(n * l_c, axis=-1)
+
+    if treat_as_point or r <= 0.0:
+        # Radiant intensity of the sphere (L pi r^2); normalised it is L0 / 4 for any r.
+        i_point = L0 / 4.0 if normalize else L0 * (np.pi * r * r)
+        d_min = max(r, POINT_MIN_DISTANCE)
+        e = i_point * (np.maximum(cos_t, 0.0) / np.maximum(dist, d_min) ** 2)[..., None]
+        return LightSample(direction=l_c, irradiance=e, distance=dist.copy())
+
+    L = L0 / area if normalize else L0
+    factor = sphere_irradiance(1.0, r, dist, cos_t)
+    inside = dist < r
+    d_c = np.maximum(dist, r * (1.0 + SPHERE_EPS))
+    sigma = np.arcsin(np.clip(r / d_c, 0.0, 1.0))
+    direction = np.where(inside[..., None], n, _representative_direction(n, l_c, sigma))
+    return LightSample(direction=direction, irradiance=L * factor[..., None],
+                       distance=np.maximum(dist - r, 0.0))
+
+
+def sphere_light_power(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike,
+                       radius: ArrayLike, normalize: bool, light_to_world: ArrayLike) -> np.ndarray:
+    """Emitted power (flux, 'watts' of the nit scale) of a sphere light, (3,): pi L A."""
+    area = sphere_world_area(radius, light_to_world)
+    L0 = light_radiance(intensity, exposure, color)
+    return np.pi * (L0 if normalize else L0 * area)

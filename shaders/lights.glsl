@@ -1,0 +1,112 @@
+// Light constants and the light models of the single-pass effect. The CPU packs the lights
+// (hdfx.passes.lighting); per-type counts are compile-time (NUM_DISTANT_LIGHTS,
+// NUM_SPHERE_LIGHTS) and the loop is unrolled with constant indices (see surface_lighting.glsl).
+// Units follow the UsdLux clarification proposal (as hdEmbree): radiance in nits, a
+// normalized distant light's intensity is lux. numpy twins: materials/lights.py.
+#ifndef MAX_DISTANT_LIGHTS
+#define MAX_DISTANT_LIGHTS 8
+#endif
+#ifndef MAX_SPHERE_LIGHTS
+#define MAX_SPHERE_LIGHTS 16
+#endif
+
+struct DistantLight {
+    vec4 direction;     // xyz: unit vector towards the light (world); w: angular radius (rad)
+    vec4 irradiance;    // rgb: irradiance on a surface facing the light
+    vec4 params;        // x: diffuse multiplier, y: specular multiplier
+};
+
+struct SphereLight {
+    vec4 position;      // xyz: centre (world); w: radius (0: a point)
+    vec4 radiance;      // rgb: radiance L of the surface (nits, normalize already applied);
+                        // for a point: its radiant intensity
+    vec4 params;        // x: diffuse multiplier, y: specular multiplier
+    vec4 axis;          // xyz: emission axis (the light's -Z, world); w: 1 if shaped
+    vec4 cone;          // x: cos(coneAngle), y: cos(coneAngle * (1 - softness)), z: focus
+    vec4 focus_tint;    // rgb: focusTint
+};
+
+// ShapingAPI: the cone cuts emission beyond coneAngle with a smooth edge over the outer
+// softness fraction; focus tints off-axis emission towards focusTint.
+vec3 sphere_shaping(SphereLight light, vec3 from_light) {
+    if (light.axis.w < 0.5) return vec3(1.0);
+    float c = dot(light.axis.xyz, from_light);
+    float cone = light.cone.y > light.cone.x + 1e-6
+        ? smoothstep(light.cone.x, light.cone.y, c) : (c >= light.cone.x ? 1.0 : 0.0);
+    vec3 focus = light.cone.z > 0.0
+        ? mix(light.focus_tint.rgb, vec3(1.0), pow(max(c, 0.0), light.cone.z)) : vec3(1.0);
+    return cone * focus;
+}
+
+layout(std140, binding = 1) uniform LightConstants {
+    DistantLight u_distant[MAX_DISTANT_LIGHTS];
+    SphereLight u_sphere[MAX_SPHERE_LIGHTS];
+};
+
+// Illuminance factor of a sphere of angular radius sigma (sin^2 sigma = r^2/d^2) seen at
+// elevation cos_theta above the horizon, for a Lambertian receiver: pi sin^2(sigma) cos(theta)
+// while the sphere is wholly above the horizon, and the exact partial form factor while it
+// crosses it (Lagarde & de Rousiers 2014, "Moving Frostbite to PBR", sphere lights).
+float sphere_form_factor(float cos_theta, float sin_sigma_sq) {
+    sin_sigma_sq = clamp(sin_sigma_sq, 1e-12, 1.0);
+    if (cos_theta * cos_theta > sin_sigma_sq) {
+        return PI * sin_sigma_sq * max(cos_theta, 0.0);
+    }
+    float sin_theta = sqrt(max(1.0 - cos_theta * cos_theta, 0.0));
+    float x = sqrt(max(1.0 / sin_sigma_sq - 1.0, 0.0));
+    float y = sin_theta > 1e-7 ? clamp(-x * cos_theta / sin_theta, -1.0, 1.0) : 0.0;
+    float sin_theta_sqrt_y = sin_theta * sqrt(max(1.0 - y * y, 0.0));
+    float e = (cos_theta * acos(y) - x * sin_theta_sqrt_y) * sin_sigma_sq
+              + (x > 0.0 ? atan(sin_theta_sqrt_y / x) : PI * 0.5);
+    return max(e, 0.0);
+}
+
+// A sphere light at a shading point: the diffuse irradiance E (exact, horizon-aware), the
+// representative-point direction for the specular lobe (Karis 2013) and its energy factor.
+struct LightHit {
+    vec3 e_diffuse;     // irradiance for the diffuse lobe (cosine included)
+    vec3 l_specular;    // direction used for the specular lobe
+    vec3 e_specular;    // irradiance-like factor for the specular lobe (cosine included)
+};
+
+LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
+    LightHit hit;
+    vec3 to_c = light.position.xyz - p;
+    float d2 = max(dot(to_c, to_c), 1e-20);
+    float d = sqrt(d2);
+    float r = max(light.position.w, 0.0);
+    vec3 lc = to_c / d;
+    vec3 L = light.radiance.rgb * sphere_shaping(light, -lc);
+    if (!any(greaterThan(L, vec3(0.0)))) {       // outside the cone: skip the rest
+        hit.e_diffuse = vec3(0.0);
+        hit.l_specular = lc;
+        hit.e_specular = vec3(0.0);
+        return hit;
+    }
+    if (d <= r * (1.0 + 1e-5)) {
+        // Inside (or touching) the emitter: the whole hemisphere glows.
+        hit.e_diffuse = PI * L;
+        hit.l_specular = n;
+        hit.e_specular = PI * L * max(dot(n, n), 0.0);
+        return hit;
+    }
+    float sin_sigma_sq = r > 0.0 ? (r * r) / d2 : 0.0;
+    float cos_theta = dot(n, lc);
+    if (r > 0.0) {
+        hit.e_diffuse = L * sphere_form_factor(cos_theta, sin_sigma_sq);
+    } else {
+        hit.e_diffuse = L * max(cos_theta, 0.0) / d2;   // a point: L is its intensity
+    }
+    // Representative point: the point of the sphere closest to the reflected ray.
+    vec3 refl = reflect(-v, n);
+    vec3 centre_to_ray = dot(to_c, refl) * refl - to_c;
+    float ctr = length(centre_to_ray);
+    vec3 closest = to_c + centre_to_ray * clamp(r / max(ctr, 1e-12), 0.0, 1.0);
+    vec3 ls = safe_normalize(closest, lc);
+    float solid = r > 0.0 ? PI * sin_sigma_sq : 1.0 / d2;
+    float alpha_wide = clamp(alpha + (r > 0.0 ? 0.5 * r / d : 0.0), 0.0, 1.0);
+    float norm = (alpha / max(alpha_wide, 1e-6));
+    hit.l_specular = ls;
+    hit.e_specular = L * solid * max(dot(n, ls), 0.0) * norm * norm;
+    return hit;
+}

@@ -1,0 +1,179 @@
+// The single-pass UsdPreviewSurface effect: every input either a constant from the material
+// block, a texture, or a display primvar (the shader key's X_SRC / X_TEX / X_CH defines), all
+// of the scene's lights evaluated in this one pass (surface_lighting.glsl), and the AOVs.
+// Features whose inputs are constants that disable them are compiled out by the key:
+// HAS_CLEARCOAT, HAS_EMISSIVE, HAS_NORMAL_MAP, OPACITY_MASKED, OPACITY_TRANSLUCENT.
+#include "frame_constants.glsl"
+#include "safe_math.glsl"
+#include "instance_flags.glsl"
+#include "material.glsl"
+#include "preview_brdf.glsl"
+#include "lights.glsl"
+#include "surface_lighting.glsl"
+
+in vec3 v_world_pos;
+in vec3 v_normal;
+in vec4 v_color;
+in vec2 v_st;
+in vec4 v_tangent;
+flat in uint v_prim_id;
+flat in uint v_flags;
+flat in uint v_material;
+
+layout(location = 0) out vec4 o_color;
+#ifdef AOV_DEPTH
+layout(location = AOV_DEPTH) out float o_depth;
+#endif
+#ifdef AOV_NORMAL
+layout(location = AOV_NORMAL) out vec4 o_normal;
+#endif
+#ifdef AOV_PRIMID
+layout(location = AOV_PRIMID) out uint o_prim_id;
+#endif
+
+#define TEX(SLOT) sample_slot(u_tex[SLOT], m.tex[SLOT], v_st)
+
+#ifndef DIFFUSE_SRC
+#define DIFFUSE_SRC SRC_CONST
+#endif
+#ifndef OPACITY_SRC
+#define OPACITY_SRC SRC_CONST
+#endif
+
+void main() {
+    // No local copy of the whole block: llvmpipe would gather all of it per fragment.
+#define m materials[v_material]
+#ifdef TRANSLUCENT_PASS
+    bool front = gl_FrontFacing != ((v_flags & FLAG_MIRRORED) != 0u);
+    if (!front && (v_flags & FLAG_SINGLE_SIDED) != 0u) discard;
+#else
+    bool front = gl_FrontFacing;
+#endif
+    vec3 to_camera = u_exposure.y > 0.5 ? -u_view_dir.xyz : u_camera_pos.xyz - v_world_pos;
+    vec3 v = safe_normalize(to_camera, vec3(0.0, 0.0, 1.0));
+    vec3 ng = safe_normalize(v_normal, v);
+    if (!front) ng = -ng;
+
+    // ---- inputs
+#if DIFFUSE_SRC == SRC_TEX
+    vec3 diffuse_color = pick3(TEX(DIFFUSE_TEX), DIFFUSE_CH);
+#elif DIFFUSE_SRC == SRC_COLOR
+    vec3 diffuse_color = v_color.rgb;
+#else
+    vec3 diffuse_color = m.diffuse_opacity.rgb;
+#endif
+#if OPACITY_SRC == SRC_TEX
+    float opacity = pick1(TEX(OPACITY_TEX), OPACITY_CH);
+#elif OPACITY_SRC == SRC_OPACITY
+    float opacity = v_color.a;
+#else
+    float opacity = m.diffuse_opacity.a;
+#endif
+#if defined(ROUGHNESS_SRC) && ROUGHNESS_SRC == SRC_TEX
+    float roughness = pick1(TEX(ROUGHNESS_TEX), ROUGHNESS_CH);
+#else
+    float roughness = m.params0.y;
+#endif
+#if defined(METALLIC_SRC) && METALLIC_SRC == SRC_TEX
+    float metallic = pick1(TEX(METALLIC_TEX), METALLIC_CH);
+#else
+    float metallic = m.params0.x;
+#endif
+#if defined(SPECULAR_SRC) && SPECULAR_SRC == SRC_TEX
+    vec3 specular_color = pick3(TEX(SPECULAR_TEX), SPECULAR_CH);
+#else
+    vec3 specular_color = m.specular_workflow.rgb;
+#endif
+#if defined(CLEARCOAT_SRC) && CLEARCOAT_SRC == SRC_TEX
+    float clearcoat = pick1(TEX(CLEARCOAT_TEX), CLEARCOAT_CH);
+#else
+    float clearcoat = m.params0.z;
+#endif
+#if defined(CLEARCOAT_ROUGHNESS_SRC) && CLEARCOAT_ROUGHNESS_SRC == SRC_TEX
+    float clearcoat_roughness = pick1(TEX(CLEARCOAT_ROUGHNESS_TEX), CLEARCOAT_ROUGHNESS_CH);
+#else
+    float clearcoat_roughness = m.params0.w;
+#endif
+#if defined(IOR_SRC) && IOR_SRC == SRC_TEX
+    float ior = pick1(TEX(IOR_TEX), IOR_CH);
+#else
+    float ior = m.params1.x;
+#endif
+
+    // ---- opacity classes
+    opacity = clamp(isnan(opacity) ? 1.0 : opacity, 0.0, 1.0);
+#ifdef OPACITY_MASKED
+    if (opacity < m.params1.y) discard;
+    opacity = 1.0;
+#endif
+
+    // ---- normal
+    vec3 n = ng;
+#ifdef HAS_NORMAL_MAP
+    {
+        vec3 nt = pick3(TEX(NORMAL_TEX), 4);
+        float len2 = dot(nt, nt);
+        // (0.5,0.5,0.5) texels decode to ~0 and NaN texels to NaN: keep the geometric normal.
+        if (len2 > 1e-6 && !isnan(len2) && !isinf(len2)) {
+            vec3 t = v_tangent.xyz;
+            float sgn = v_tangent.w < 0.0 ? -1.0 : 1.0;
+            t = t - ng * dot(ng, t);
+            if (dot(t, t) < 1e-12 || any(isnan(t))) {
+                // No usable vertex tangent (zero-area UVs): derivative frame from st.
+                vec3 dp1 = dFdx(v_world_pos), dp2 = dFdy(v_world_pos);
+                vec2 du1 = dFdx(v_st), du2 = dFdy(v_st);
+                t = dp1 * du2.y - dp2 * du1.y;
+                t = t - ng * dot(ng, t);
+            }
+            if (dot(t, t) > 1e-12 && !any(isnan(t))) {
+                t = normalize(t);
+                vec3 b = cross(ng, t) * sgn;
+                if (!front) b = -b;
+                n = safe_normalize(t * nt.x + b * nt.y + ng * nt.z, ng);
+            }
+        }
+    }
+    // A perturbed normal facing away from the viewer: bend it back to the horizon.
+    float nv = dot(n, v);
+    if (nv < 1e-3) n = safe_normalize(n + v * (1e-3 - nv), ng);
+#endif
+
+#ifdef SHADING_UNLIT
+    // --shading unlit: the surface colour as authored, no lights (geometry checks, previews).
+    vec3 diffuse_part = max(diffuse_color, vec3(0.0)), specular_part = vec3(0.0);
+    vec3 emissive = vec3(0.0);
+#else
+    Surface surf = make_surface(diffuse_color, m.specular_workflow.w > 0.5, specular_color,
+                                metallic, roughness, clearcoat, clearcoat_roughness, ior);
+    vec3 diffuse_part, specular_part;
+    shade_lights(surf, v_world_pos, n, v, diffuse_part, specular_part);
+    vec3 emissive = vec3(0.0);
+#ifdef HAS_EMISSIVE
+#if defined(EMISSIVE_SRC) && EMISSIVE_SRC == SRC_TEX
+    emissive = pick3(TEX(EMISSIVE_TEX), EMISSIVE_CH);
+#else
+    emissive = m.emissive_occlusion.rgb;
+#endif
+    emissive = max(emissive, vec3(0.0));
+#endif
+#endif
+    // Premultiplied output. opacityMode transparent: a clear surface still reflects (glass),
+    // so only the diffuse and emitted light fade with opacity; presence fades everything.
+    vec3 radiance;
+    if (m.params1.z > 0.5) {
+        radiance = (diffuse_part + specular_part + emissive) * opacity;
+    } else {
+        radiance = (diffuse_part + emissive) * opacity + specular_part;
+    }
+    vec4 result = vec4(radiance * u_exposure.x, opacity);
+    o_color = clamp_to_half(result);
+#ifdef AOV_DEPTH
+    o_depth = length(u_camera_pos.xyz - v_world_pos);
+#endif
+#ifdef AOV_NORMAL
+    o_normal = vec4(n, 1.0);
+#endif
+#ifdef AOV_PRIMID
+    o_prim_id = v_prim_id;
+#endif
+}
