@@ -39,7 +39,7 @@ def test_include_cycle_detected(tmp_path):
 
 
 def test_real_shaders_assemble():
-    for name in ("mesh.vert.glsl", "fallback_surface.frag.glsl", "resolve.frag.glsl"):
+    for name in ("mesh.vert.glsl", "preview_surface.frag.glsl", "resolve.frag.glsl"):
         src = assemble(name, {"SAMPLES": 4})
         assert "#include" not in src.text
         assert src.text.count("#version") == 1
@@ -50,17 +50,18 @@ def test_compile_error_shows_source_lines(gl):
     from hdfx.gl.resource_registry import ResourceRegistry, ShaderError, ShaderKey
 
     reg = ResourceRegistry(gl)
-    key = ShaderKey("mesh.vert.glsl", "fallback_surface.frag.glsl", (("AOV_DEPTH", "oops"),))
+    key = ShaderKey("mesh.vert.glsl", "preview_surface.frag.glsl", (("AOV_DEPTH", "oops"),
+                                                                   ("NUM_DISTANT_LIGHTS", 1)))
     with pytest.raises(ShaderError) as info:
         reg.program(key)
     text = str(info.value)
-    assert "fallback_surface.frag.glsl" in text and ">>" in text
+    assert "preview_surface.frag.glsl" in text and ">>" in text
     reg.release()
 
 
 def test_format_compile_error_context():
-    src = assemble("fallback_surface.frag.glsl")
-    file_no = src.files.index("fallback_surface.frag.glsl")
+    src = assemble("preview_surface.frag.glsl")
+    file_no = src.files.index("preview_surface.frag.glsl")
     out = format_compile_error(f"{file_no}:5(1): error: boom", {"fragment": src})
-    assert "fallback_surface.frag.glsl:5" in out
+    assert "preview_surface.frag.glsl:5" in out
     assert sum(1 for ln in out.splitlines() if ln.startswith(">>")) == 1
