@@ -245,6 +245,11 @@ def run_render(args) -> int:
         "frames_skipped": skipped,
         "median_ms_per_frame": round(_median(totals), 3),
         "warnings": engine.warnings,
+        "programs": [{"key": rec.key.describe(), "link_ms": round(rec.link_ms, 2),
+                      "first_draw_ms": None if rec.first_draw_ms is None
+                      else round(rec.first_draw_ms, 2)}
+                     for rec in engine.registry.programs.values()],
+        "shader_cache_dir": engine.gl.shader_cache_dir,
         "frames": records,
     }
     if records:

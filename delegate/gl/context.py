@@ -21,7 +21,7 @@ def cache_dir() -> Path:
     return Path(root)
 
 
-def _point_driver_caches() -> None:
+def _point_driver_caches() -> str:
     shader_cache = cache_dir() / "driver_shader_cache"
     shader_cache.mkdir(parents=True, exist_ok=True)
     # Mesa (llvmpipe and hardware drivers) and NVIDIA's driver read these at load time.
@@ -30,6 +30,7 @@ def _point_driver_caches() -> None:
     os.environ["__GL_SHADER_DISK_CACHE_PATH"] = str(shader_cache)
     os.environ["__GL_SHADER_DISK_CACHE"] = "1"
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    return str(shader_cache)
 
 
 @dataclass
@@ -42,13 +43,14 @@ class GLContext:
     vendor: str
     max_samples: int
     clip_control: bool
+    shader_cache_dir: str = ""
 
     def release(self) -> None:
         self.ctx.release()
 
 
 def create_context(require: int = 450) -> GLContext:
-    _point_driver_caches()
+    shader_cache = _point_driver_caches()
     try:
         import moderngl
     except ImportError as exc:  # pragma: no cover - dependency missing
@@ -70,4 +72,5 @@ def create_context(require: int = 450) -> GLContext:
             clip = False
     return GLContext(ctx=ctx, renderer=info.get("GL_RENDERER", "?"),
                      version=info.get("GL_VERSION", "?"), vendor=info.get("GL_VENDOR", "?"),
-                     max_samples=int(ctx.max_samples), clip_control=clip)
+                     max_samples=int(ctx.max_samples), clip_control=clip,
+                     shader_cache_dir=shader_cache)
