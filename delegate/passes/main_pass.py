@@ -181,12 +181,7 @@ class MainPass:
             rec = reg.program(g.key)
             self.programs_used.add(g.key)
             self._bind_textures(g.textures)
-            if g.cull:
-                ctx.enable(moderngl.CULL_FACE)
-                ctx.cull_face = "back"
-            else:
-                ctx.disable(moderngl.CULL_FACE)
-            ctx.front_face = "cw" if g.mirrored else "ccw"
+            self._face_state(g)
             self._draw(rec, g.count, g.start)
             stats.draw_calls += 1
         ctx.front_face = "ccw"
@@ -215,6 +210,15 @@ class MainPass:
         ctx.disable(moderngl.CULL_FACE)
         return stats
 
+    def _face_state(self, g: Group) -> None:
+        ctx = self.registry.ctx
+        if g.cull:
+            ctx.enable(moderngl.CULL_FACE)
+            ctx.cull_face = "back"
+        else:
+            ctx.disable(moderngl.CULL_FACE)
+        ctx.front_face = "cw" if g.mirrored else "ccw"
+
     def _prepass(self, fbo, opaque_count: np.ndarray) -> None:
         """Depth of every opaque, unmasked group, colour writes off."""
         reg, ctx = self.registry, self.registry.ctx
@@ -225,12 +229,7 @@ class MainPass:
                 continue
             if not opaque_count[g.start:g.start + g.count].any():
                 continue
-            if g.cull:
-                ctx.enable(moderngl.CULL_FACE)
-                ctx.cull_face = "back"
-            else:
-                ctx.disable(moderngl.CULL_FACE)
-            ctx.front_face = "cw" if g.mirrored else "ccw"
+            self._face_state(g)
             self._draw(rec, g.count, g.start)
         fbo.color_mask = (True, True, True, True)
 
