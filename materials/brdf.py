@@ -520,9 +520,14 @@ def albedo_estimate(params: SurfaceParams, n: ArrayLike, v: ArrayLike,
 
     v_loc = np.stack([_dot(t, vv), _dot(b, vv), _dot(nn, vv)], axis=-1)[..., 0, :]
     nov = np.maximum(v_loc[..., 2], 1e-300)[..., None]
+    # The cap coordinate is graded towards 1 - the GGX tail, where l crosses the horizon at
+    # 1 - u ~ alpha^2 for a normal view: u = 1 - (1 - s)^4, weight du/ds, so that crossing is
+    # resolved for every roughness instead of falling inside the last uniform cell.
+    u_cap = 1.0 - (1.0 - u1) ** 4
+    w_cap = 4.0 * (1.0 - u1) ** 3
     for alpha, which in ((r.alpha, 1), (r.alpha_cc, 2)):
         a = np.broadcast_to(alpha[..., 0], np.broadcast_shapes(alpha.shape[:-1], lead))
-        h = to_world_local(_sample_vndf(v_loc, a, u1, u2), t, b, nn)
+        h = _to_world_local(_sample_vndf(v_loc, a, u2, u_cap), t, b, nn)
         voh = _dot(vv, h)
         l_dir = 2.0 * voh[..., None] * h - vv
         lobe = _lobes(ex, nn, vv, l_dir)[which]
@@ -534,11 +539,11 @@ def albedo_estimate(params: SurfaceParams, n: ArrayLike, v: ArrayLike,
         pdf = g1 * ggx_d(_dot(nn, h), a1, _dot(c, c)) / (4.0 * nov)
         with np.errstate(invalid="ignore", divide="ignore"):
             contrib = np.where((pdf > 0.0)[..., None], lobe / pdf[..., None], 0.0)
-        total = total + np.mean(contrib, axis=-2)
+        total = total + np.mean(contrib * w_cap[:, None], axis=-2)
     return total
 
 
-def to_world_local(x: np.ndarray, t: np.ndarray, b: np.ndarray, n: np.ndarray) -> np.ndarray:
+def _to_world_local(x: np.ndarray, t: np.ndarray, b: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Local (tangent, bitangent, normal) coordinates -> world."""
     return x[..., 0:1] * t + x[..., 1:2] * b + x[..., 2:3] * n
 

@@ -14,13 +14,16 @@ Pure Python + numpy: no GL, no USD.
 """
 from __future__ import annotations
 
+import hashlib
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from hdfx.materials.network import (
     SURFACE_FALLBACK,
+    SURFACE_GLSLFX,
     InputValue,
     MaterialNetwork,
     TextureNode,
@@ -68,9 +71,13 @@ class SurfaceFeatures:
     occlusion: bool
     opacity: str                                    # "opaque" | "masked" | "translucent"
     textures: tuple[TextureNode, ...]               # slot order
+    external: tuple[str, str] | None = None         # external effect file: (path, sha1)
+    params: tuple[str, ...] = ()                    # external effect parameter names, by index
 
     def defines(self) -> list[tuple[str, object]]:
         d: list[tuple[str, object]] = []
+        if self.external is not None:
+            return [(f"PARAM_{name}", i) for i, name in enumerate(self.params)]
         for name, src, slot, ch in self.sources:
             prefix = TEXTURABLE[name]
             d.append((f"{prefix}_SRC", src))
@@ -103,6 +110,8 @@ def surface_features(network: MaterialNetwork, display_translucent: bool = False
                      warn=None) -> SurfaceFeatures:
     """Classify ``network``. A fallback network reads displayColor/displayOpacity; its
     opacity class then comes from the mesh (``display_translucent``)."""
+    if network.surface == SURFACE_GLSLFX:
+        return _external_features(network, warn)
     if network.surface == SURFACE_FALLBACK:
         return SurfaceFeatures(
             sources=(("diffuseColor", SRC_COLOR, -1, 4), ("opacity", SRC_OPACITY, -1, 0)),
@@ -150,6 +159,52 @@ def surface_features(network: MaterialNetwork, display_translucent: bool = False
     return SurfaceFeatures(sources=tuple(sources), clearcoat=clearcoat, emissive=emissive,
                            normal_map=normal_map, occlusion=occlusion, opacity=opacity,
                            textures=tuple(slots))
+
+
+MAX_EFFECT_PARAMS = 16
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def _external_features(network: MaterialNetwork, warn) -> SurfaceFeatures:
+    """An external effect file: its content hash is part of the key (an edit recompiles);
+    its numeric parameters are named by index (PARAM_<name>) and live in a data block."""
+    path = network.glslfx_source
+    try:
+        with open(path, "rb") as f:
+            digest = hashlib.sha1(f.read()).hexdigest()
+    except OSError as exc:
+        if warn:
+            warn(f"{network.path}: effect file {path!r} cannot be read ({exc.strerror or exc}); "
+                 f"displayColor is used")
+        return surface_features(fallback_network(network.path))
+    names = []
+    for name, value in network.glslfx_params:
+        numeric = value.kind == "constant" and all(isinstance(x, (int, float))
+                                                   for x in value.value)
+        if not numeric or not _IDENT.match(name):
+            if warn:
+                warn(f"{network.path}: effect parameter {name!r} is not a number or vector; "
+                     f"ignored")
+            continue
+        if len(names) == MAX_EFFECT_PARAMS - 1:      # the last slot stays zero (default)
+            if warn:
+                warn(f"{network.path}: more than {MAX_EFFECT_PARAMS - 1} effect parameters; "
+                     f"{name!r} and later ones are ignored")
+            break
+        names.append(name)
+    return SurfaceFeatures(sources=(), clearcoat=False, emissive=False, normal_map=False,
+                           occlusion=False, opacity="opaque", textures=(),
+                           external=(path, digest), params=tuple(names))
+
+
+def effect_params_block(network: MaterialNetwork, features: SurfaceFeatures) -> np.ndarray:
+    """(MAX_EFFECT_PARAMS, 4) float32: an external effect's parameters by index."""
+    block = np.zeros((MAX_EFFECT_PARAMS, 4), np.float32)
+    values = dict(network.glslfx_params)
+    for i, name in enumerate(features.params):
+        v = [float(x) for x in values[name].value][:4]
+        block[i, :len(v)] = v
+    return block
 
 
 def effect_defines(features: SurfaceFeatures, lights: LightConfig, aovs: tuple[str, ...],

@@ -38,6 +38,9 @@ class ShaderKey:
     vertex: str
     fragment: str
     defines: tuple[tuple[str, object], ...] = ()
+    # External effect files: (include name, path, sha1 of the content) - the hash makes an
+    # edited effect file a new program.
+    externals: tuple[tuple[str, str, str], ...] = ()
 
     def describe(self) -> str:
         d = ",".join(f"{k}={v}" for k, v in self.defines)
@@ -176,6 +179,8 @@ class ResourceRegistry:
         self._material_dirty: set = set()
         self._material_capacity = 1
         self.material_buffer = self.ctx.buffer(reserve=self._material_bytes)
+        self._effect_bytes = 16 * 16
+        self.effect_param_buffer = self.ctx.buffer(reserve=self._effect_bytes)
         self._networks: dict = {}
         self._features: dict = {}
         self._texture_files: dict = {}
@@ -207,6 +212,7 @@ class ResourceRegistry:
         if self._dummy is not None:
             self._dummy.release()
         self.material_buffer.release()
+        self.effect_param_buffer.release()
         for rec in self.programs.values():
             rec.program.release()
         for vao in self._vaos.values():
@@ -237,9 +243,10 @@ class ResourceRegistry:
         if rec is not None:
             return rec
         defines = dict(key.defines)
+        ext = {name: path for name, path, _ in key.externals}
         sources: dict[str, AssembledSource] = {
-            "vertex": assemble(key.vertex, defines),
-            "fragment": assemble(key.fragment, defines),
+            "vertex": assemble(key.vertex, defines, externals=ext),
+            "fragment": assemble(key.fragment, defines, externals=ext),
         }
         t0 = time.perf_counter()
         try:
@@ -494,6 +501,12 @@ class ResourceRegistry:
                                                    self._material_bytes)
             if data:
                 self.material_buffer.write(data)
+            params = self.effect_param_buffer.read()
+            self.effect_param_buffer.release()
+            self.effect_param_buffer = self.ctx.buffer(reserve=self._material_capacity *
+                                                       self._effect_bytes)
+            self.effect_param_buffer.write(params)
+        from hdfx.materials.effect import effect_params_block
         from hdfx.materials.network import fallback_network
 
         for path in sorted(self._material_dirty, key=str):
@@ -509,6 +522,9 @@ class ResourceRegistry:
                 loaded[node] = (rec["ok"], rec["wrap"])
             block = material_block(network, feats, loaded)
             self.material_buffer.write(block.tobytes(), offset=slot * self._material_bytes)
+            if feats.external is not None:
+                self.effect_param_buffer.write(effect_params_block(network, feats).tobytes(),
+                                               offset=slot * self._effect_bytes)
             self.counters["material_updates"] += 1
         self._material_dirty.clear()
 

@@ -39,8 +39,12 @@ class AssembledSource:
 
 
 def assemble(name: str, defines: dict[str, object] | None = None,
-             root: Path | None = None) -> AssembledSource:
+             root: Path | None = None,
+             externals: dict[str, str] | None = None) -> AssembledSource:
+    """``externals`` maps include names to files outside shaders/ (external effect files:
+    ``#include "hdfx_user_effect.glsl"`` pulls in the material's own GLSL)."""
     root = root or shader_dir()
+    externals = externals or {}
     out = AssembledSource(text="")
     parts = [GLSL_VERSION]
     for key, value in sorted((defines or {}).items()):
@@ -54,12 +58,12 @@ def assemble(name: str, defines: dict[str, object] | None = None,
     def include(fname: str, stack: tuple[str, ...]) -> None:
         if fname in stack:
             raise ShaderSourceError("include cycle: " + " -> ".join(stack + (fname,)))
-        path = root / fname
+        path = Path(externals[fname]) if fname in externals else root / fname
         if not path.is_file():
             where = f" (included from {stack[-1]})" if stack else ""
             raise ShaderSourceError(f"unknown shader file {fname!r}{where}")
         file_no = len(out.files)
-        out.files.append(fname)
+        out.files.append(str(path) if fname in externals else fname)
         parts.append(f"#line 1 {file_no}")
         for i, line in enumerate(path.read_text().splitlines(), start=1):
             m = INCLUDE_RE.match(line)
@@ -94,7 +98,8 @@ def format_compile_error(log: str, sources: dict[str, AssembledSource], context:
             seen.add((stage, file_no, line_no))
             name = src.files[file_no]
             try:
-                text = (shader_dir() / name).read_text().splitlines()
+                text = (Path(name) if Path(name).is_absolute() else shader_dir() / name
+                        ).read_text().splitlines()
             except OSError:
                 continue
             lo, hi = max(1, line_no - context), min(len(text), line_no + context)

@@ -28,6 +28,21 @@ SURFACE_FRAG = "preview_surface.frag.glsl"
 TEXTURE_UNIT0 = 4          # material.glsl: layout(binding = 4) uniform sampler2D u_tex[...]
 
 
+EXTERNAL_FRAG = "external_surface.frag.glsl"
+
+
+def surface_program_key(features, lights: LightConfig, aovs: tuple[str, ...],
+                        translucent_pass: bool, unlit: bool) -> ShaderKey:
+    """The program of one material in one pass: the emulated standard material, or the host
+    of an external effect file (its path and content hash in the key)."""
+    defines = effect_defines(features, lights, aovs, translucent_pass, unlit)
+    if features.external is not None and not unlit:
+        path, digest = features.external
+        return ShaderKey(SURFACE_VERT, EXTERNAL_FRAG, defines,
+                         (("hdfx_user_effect.glsl", path, digest),))
+    return ShaderKey(SURFACE_VERT, SURFACE_FRAG, defines)
+
+
 @dataclass
 class DrawStats:
     items: int = 0
@@ -69,8 +84,7 @@ class MainPass:
         feats = [reg.features(items.item_material[i], items.meshes[i].translucent)
                  for i in range(n)]
         translucent = np.array([f.opacity == "translucent" for f in feats], bool)
-        self._item_keys = [ShaderKey(SURFACE_VERT, SURFACE_FRAG,
-                                     effect_defines(f, lights, aovs, bool(t), unlit))
+        self._item_keys = [surface_program_key(f, lights, aovs, bool(t), unlit)
                            for f, t in zip(feats, translucent)]
         self._item_textures = [reg.textures_of(items.item_material[i],
                                                items.meshes[i].translucent) for i in range(n)]
@@ -113,6 +127,7 @@ class MainPass:
         reg.uniform_buffer("lights", light_block).bind_to_uniform_block(1)
         reg.instances.buffer.bind_to_storage_buffer(0)
         reg.material_buffer.bind_to_storage_buffer(1)
+        reg.effect_param_buffer.bind_to_storage_buffer(2)
 
         fbo = targets["fbo"]
         fbo.use()
