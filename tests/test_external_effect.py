@@ -33,7 +33,7 @@ def test_mixed_stage_uses_both_kinds_of_program(make_engine):
     # the warm side, while the emulated red plastic is red overall.
     cool = (gooch[:, 2] > gooch[:, 0]).mean()
     assert 0.1 < cool < 0.9
-    assert len(red) > 50 and red[:, 0].mean() > 2 * red[:, 2].mean()
+    assert len(red) > 50 and np.median(red[:, 0]) > 2 * np.median(red[:, 2])
 
 
 def test_edit_of_the_effect_file_recompiles_and_params_do_not(make_engine, tmp_path):
