@@ -208,7 +208,8 @@ def effect_params_block(network: MaterialNetwork, features: SurfaceFeatures) -> 
 
 
 def effect_defines(features: SurfaceFeatures, lights: LightConfig, aovs: tuple[str, ...],
-                   translucent_pass: bool, unlit: bool = False) -> tuple[tuple[str, object], ...]:
+                   translucent_pass: bool, unlit: bool = False,
+                   msaa: bool = False) -> tuple[tuple[str, object], ...]:
     """Every define of a surface program, filtered: nothing that cannot change the code.
     ``unlit`` (the ``--shading unlit`` mode) shows the surface colour without lights, so the
     light configuration and the lighting features drop out of the key."""
@@ -217,12 +218,16 @@ def effect_defines(features: SurfaceFeatures, lights: LightConfig, aovs: tuple[s
         d = [x for x in features.defines() if x[0].split("_")[0] in keep
              or x[0] in ("OPACITY_MASKED", "OPACITY_TRANSLUCENT")]
         d.append(("SHADING_UNLIT", True))
+        if msaa and features.opacity == "masked":
+            d.append(("ALPHA_TO_COVERAGE", True))
         names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
         d += [(f"AOV_{n.upper()}", i) for i, n in enumerate(names[1:], start=1)]
         if translucent_pass:
             d.append(("TRANSLUCENT_PASS", True))
         return tuple(sorted(d))
     d = features.defines() + list(lights.defines())
+    if msaa and features.opacity == "masked":
+        d.append(("ALPHA_TO_COVERAGE", True))
     if not lights.dome:
         # Occlusion only darkens indirect (dome) light in hdfx: without a dome it is inert.
         d = [x for x in d if x[0] != "HAS_OCCLUSION"]

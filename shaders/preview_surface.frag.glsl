@@ -103,7 +103,16 @@ void main() {
     // ---- opacity classes
     opacity = clamp(isnan(opacity) ? 1.0 : opacity, 0.0, 1.0);
 #ifdef OPACITY_MASKED
+#ifdef ALPHA_TO_COVERAGE
+    // Under MSAA the cut-out edge becomes sample coverage (alpha-to-coverage with
+    // alpha-to-one), antialiased over one pixel of the opacity gradient.
+    float coverage = clamp((opacity - m.params1.y) / max(fwidth(opacity), 1e-4) + 0.5,
+                           0.0, 1.0);
+    if (coverage <= 0.0) discard;
+#else
     if (opacity < m.params1.y) discard;
+    float coverage = 1.0;
+#endif
     opacity = 1.0;
 #endif
 
@@ -166,6 +175,9 @@ void main() {
         radiance = (diffuse_part + emissive) * opacity + specular_part;
     }
     vec4 result = vec4(radiance * u_exposure.x, opacity);
+#ifdef OPACITY_MASKED
+    result.a = coverage;     // read by alpha-to-coverage; alpha-to-one stores 1 per sample
+#endif
     o_color = clamp_to_half(result);
 #ifdef AOV_DEPTH
     o_depth = length(u_camera_pos.xyz - v_world_pos);

@@ -32,10 +32,10 @@ EXTERNAL_FRAG = "external_surface.frag.glsl"
 
 
 def surface_program_key(features, lights: LightConfig, aovs: tuple[str, ...],
-                        translucent_pass: bool, unlit: bool) -> ShaderKey:
+                        translucent_pass: bool, unlit: bool, msaa: bool = False) -> ShaderKey:
     """The program of one material in one pass: the emulated standard material, or the host
     of an external effect file (its path and content hash in the key)."""
-    defines = effect_defines(features, lights, aovs, translucent_pass, unlit)
+    defines = effect_defines(features, lights, aovs, translucent_pass, unlit, msaa)
     if features.external is not None and not unlit:
         path, digest = features.external
         return ShaderKey(SURFACE_VERT, EXTERNAL_FRAG, defines,
@@ -75,8 +75,8 @@ class MainPass:
         self.depth_prepass = False
 
     def _plan(self, items: DrawItems, lights: LightConfig, aovs: tuple[str, ...],
-              materials_version: int, unlit: bool) -> None:
-        key = (items.layout_version, lights, aovs, materials_version, unlit)
+              materials_version: int, unlit: bool, msaa: bool) -> None:
+        key = (items.layout_version, lights, aovs, materials_version, unlit, msaa)
         if key == self._plan_key:
             return
         reg = self.registry
@@ -84,7 +84,7 @@ class MainPass:
         feats = [reg.features(items.item_material[i], items.meshes[i].translucent)
                  for i in range(n)]
         translucent = np.array([f.opacity == "translucent" for f in feats], bool)
-        self._item_keys = [surface_program_key(f, lights, aovs, bool(t), unlit)
+        self._item_keys = [surface_program_key(f, lights, aovs, bool(t), unlit, msaa)
                            for f, t in zip(feats, translucent)]
         self._item_textures = [reg.textures_of(items.item_material[i],
                                                items.meshes[i].translucent) for i in range(n)]
@@ -111,7 +111,7 @@ class MainPass:
         reg = self.registry
         ctx = reg.ctx
         stats = DrawStats(items=len(items))
-        self._plan(items, lights, aovs, materials_version, unlit)
+        self._plan(items, lights, aovs, materials_version, unlit, targets["samples"] > 1)
         proj = camera.reversed_z_projection() if reversed_z else camera.projection
         view_proj = proj @ camera.view
         cam_to_world = np.linalg.inv(camera.view)
@@ -197,7 +197,12 @@ class MainPass:
             self.programs_used.add(g.key)
             self._bind_textures(g.textures)
             self._face_state(g)
+            a2c = ("ALPHA_TO_COVERAGE", True) in g.key.defines
+            if a2c:
+                self._alpha_to_coverage(True)
             self._draw(rec, g.count, g.start)
+            if a2c:
+                self._alpha_to_coverage(False)
             stats.draw_calls += 1
         ctx.front_face = "ccw"
         if len(t_slots):
@@ -224,6 +229,13 @@ class MainPass:
             ctx.disable(moderngl.BLEND)
         ctx.disable(moderngl.CULL_FACE)
         return stats
+
+    @staticmethod
+    def _alpha_to_coverage(on: bool) -> None:
+        from OpenGL import GL
+
+        for cap in (GL.GL_SAMPLE_ALPHA_TO_COVERAGE, GL.GL_SAMPLE_ALPHA_TO_ONE):
+            (GL.glEnable if on else GL.glDisable)(cap)
 
     def _face_state(self, g: Group) -> None:
         ctx = self.registry.ctx
