@@ -47,6 +47,7 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "tests/visibility_anim.usda": {"/cam"},
     "tests/purposes.usda": {"/cam"},
     "tests/many_prims.usda": {"/cam"},
+    "effects/mixed_effects.usda": {"/main_cam"},
 }
 
 
