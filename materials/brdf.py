@@ -63,10 +63,15 @@ F_cc(mu))`` and ``T_avg`` its cosine-weighted hemispherical mean (closed form, n
     specular colour's in the specular workflow.
   * Why not Storm's ``(1 - F(v.h))``: it is reciprocal but barely dims the diffuse when the
     viewer is at grazing incidence while the mirror lobe reflects ~90 %; measured white furnace
-    of a smooth white dielectric at 89 deg: 1.84. The in/out form keeps every white furnace
-    <= 1 (to < 1e-5 at low roughness, where a narrow Schlick lobe averages slightly above
-    F(n.v)); renormalising by T_avg makes the smooth white dielectric furnace exactly 1 instead
-    of ~0.88 (so it renders as bright as Lambert at normal incidence, ~0.96 * albedo).
+    of a smooth white dielectric at 89 deg with these lobes: 1.84. With the in/out form the
+    diffuse albedo seen from v is exactly ``diffuse * T(n.v)``, so a white furnace is at most
+    ``1 + (E_spec(v) - F(n.v))``: <= 1 wherever the specular lobe reflects no more than
+    F(n.v), and at most 1.8e-3 above 1 where a mid-roughness Schlick lobe averages a little
+    more (F is convex over the visible normals; worst at F0 = 0.02, roughness 0.33, 54 deg;
+    1.3e-3 for ior 1.5; metals and specularColor 0/1 stay <= 1). Renormalising by T_avg makes
+    the smooth white dielectric furnace 1 instead of ~0.92 and renders as bright as Lambert at
+    normal incidence (diffuse albedo 0.96 * diffuseColor); without it every dielectric would be
+    ~9 % darker than Storm and hdEmbree.
   * Known limitation: single scattering, no multiple-scattering (Kulla-Conty) compensation.
     Rough metals lose energy (white furnace ~0.3 at roughness 1, normal view) and rough
     dielectrics darken at grazing view (F(n.v) is the macro-surface Fresnel; roughness 0.5:
@@ -199,9 +204,8 @@ def f0_from_ior(ior: ArrayLike) -> np.ndarray:
 
 
 def f90_from_f0(f0: ArrayLike) -> np.ndarray:
-    """Grazing reflectance: 1 for any real interface, fading to 0 below 2 % reflectance
-    (module docstring). Takes the largest channel of a colour (last axis of size 3 when
-    ``colour``-shaped input is given by the caller); here applied elementwise."""
+    """Grazing reflectance clamp(F90_SCALE * f0, 0, 1), elementwise: 1 for any real interface,
+    fading to 0 below 2 % reflectance (module docstring). Colours use their largest channel."""
     return np.clip(F90_SCALE * np.asarray(f0, dtype=np.float64), 0.0, 1.0)
 
 

@@ -101,7 +101,7 @@ def cone_irradiance(sin2_sigma: ArrayLike, cos_theta: ArrayLike) -> np.ndarray:
     axis makes angle theta with the receiver's normal, clipped by the receiver's horizon
     (sigma <= 90 deg): ``pi sin^2(sigma) cos(theta)`` when fully above, 0 when fully below,
     Snyder's closed form in between. Continuous, in [0, pi]."""
-    s2 = np.clip(np.asarray(sin2_sigma, dtype=np.float64), 0.0, 1.0)
+    s2 = np.clip(np.nan_to_num(np.asarray(sin2_sigma, dtype=np.float64)), 0.0, 1.0)
     c = np.clip(np.nan_to_num(np.asarray(cos_theta, dtype=np.float64)), -1.0, 1.0)
     s2, c = np.broadcast_arrays(s2, c)
     full = np.pi * s2 * np.maximum(c, 0.0)
@@ -211,7 +211,8 @@ def sphere_light(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike,
 
     p = np.asarray(points, dtype=np.float64)
     w = centre - p
-    dist = np.sqrt(np.sum(w * w, axis=-1))
+    # A non-finite point is unlit (and reports shadow distance 0), never NaN.
+    dist = np.nan_to_num(np.sqrt(np.sum(w * w, axis=-1)), nan=np.inf, posinf=np.inf)
     lead = np.broadcast_shapes(p.shape, np.shape(normals))[:-1]
     n_raw = np.asarray(normals, dtype=np.float64)
     n_try, n_ok = safe_normalize(np.broadcast_to(n_raw, lead + (3,)), (0.0, 0.0, 1.0))
@@ -225,7 +226,8 @@ def sphere_light(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike,
         i_point = L0 / 4.0 if normalize else L0 * (np.pi * r * r)
         d_min = max(r, POINT_MIN_DISTANCE)
         e = i_point * (np.maximum(cos_t, 0.0) / np.maximum(dist, d_min) ** 2)[..., None]
-        return LightSample(direction=l_c, irradiance=e, distance=dist.copy())
+        return LightSample(direction=l_c, irradiance=e,
+                           distance=np.where(np.isfinite(dist), dist, 0.0))
 
     L = L0 / area if normalize else L0
     factor = sphere_irradiance(1.0, r, dist, cos_t)
@@ -234,7 +236,7 @@ def sphere_light(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike,
     sigma = np.arcsin(np.clip(r / d_c, 0.0, 1.0))
     direction = np.where(inside[..., None], n, _representative_direction(n, l_c, sigma))
     return LightSample(direction=direction, irradiance=L * factor[..., None],
-                       distance=np.maximum(dist - r, 0.0))
+                       distance=np.where(np.isfinite(dist), np.maximum(dist - r, 0.0), 0.0))
 
 
 def sphere_light_power(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLike,

@@ -64,6 +64,8 @@ float sphere_form_factor(float cos_theta, float sin_sigma_sq) {
 // A sphere light at a shading point: the diffuse irradiance E (exact, horizon-aware), the
 // representative-point direction for the specular lobe (Karis 2013) and its energy factor.
 struct LightHit {
+    vec3 l_diffuse;     // direction for the diffuse lobe: the centre, raised to the middle
+                        // of the visible elevations while the sphere straddles the horizon
     vec3 e_diffuse;     // irradiance for the diffuse lobe (cosine included)
     vec3 l_specular;    // direction used for the specular lobe
     vec3 e_specular;    // irradiance-like factor for the specular lobe (cosine included)
@@ -79,6 +81,7 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     vec3 L = light.radiance.rgb * sphere_shaping(light, -lc);
     if (!any(greaterThan(L, vec3(0.0)))) {       // outside the cone: skip the rest
         hit.e_diffuse = vec3(0.0);
+        hit.l_diffuse = lc;
         hit.l_specular = lc;
         hit.e_specular = vec3(0.0);
         return hit;
@@ -86,16 +89,29 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     if (d <= r * (1.0 + 1e-5)) {
         // Inside (or touching) the emitter: the whole hemisphere glows.
         hit.e_diffuse = PI * L;
+        hit.l_diffuse = n;
         hit.l_specular = n;
         hit.e_specular = PI * L * max(dot(n, n), 0.0);
         return hit;
     }
     float sin_sigma_sq = r > 0.0 ? (r * r) / d2 : 0.0;
     float cos_theta = dot(n, lc);
+    hit.l_diffuse = lc;
+    if (r > 0.0) {
+        float sigma = asin(clamp(r / d, 0.0, 1.0));
+        float beta = asin(clamp(cos_theta, -1.0, 1.0));
+        if (beta < sigma) {
+            float beta_rep = min(max(beta, 0.5 * (beta + sigma)), 0.5 * PI);
+            vec3 t = safe_normalize(lc - n * cos_theta, abs(n.z) < 0.9 ? cross(n, vec3(0, 0, 1))
+                                                                       : cross(n, vec3(1, 0, 0)));
+            hit.l_diffuse = n * sin(beta_rep) + t * cos(beta_rep);
+        }
+    }
     if (r > 0.0) {
         hit.e_diffuse = L * sphere_form_factor(cos_theta, sin_sigma_sq);
     } else {
-        hit.e_diffuse = L * max(cos_theta, 0.0) / d2;   // a point: L is its intensity
+        // A point: L is its radiant intensity; 1e-4 bounds 1/d^2 (NUMERICS.md).
+        hit.e_diffuse = L * max(cos_theta, 0.0) / max(d2, 1e-8);
     }
     // Representative point: the point of the sphere closest to the reflected ray.
     vec3 refl = reflect(-v, n);
@@ -103,7 +119,7 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float ctr = length(centre_to_ray);
     vec3 closest = to_c + centre_to_ray * clamp(r / max(ctr, 1e-12), 0.0, 1.0);
     vec3 ls = safe_normalize(closest, lc);
-    float solid = r > 0.0 ? PI * sin_sigma_sq : 1.0 / d2;
+    float solid = r > 0.0 ? PI * sin_sigma_sq : 1.0 / max(d2, 1e-8);
     float alpha_wide = clamp(alpha + (r > 0.0 ? 0.5 * r / d : 0.0), 0.0, 1.0);
     float norm = (alpha / max(alpha_wide, 1e-6));
     hit.l_specular = ls;

@@ -4,7 +4,10 @@
 //   alpha = max(roughness, 0.045)^2; GGX D with 1-(n.h)^2 computed as |n x h|^2;
 //   height-correlated Smith visibility with n.v, n.l floored at 1e-4;
 //   Schlick Fresnel with F90 = clamp(50 * max(F0), 0, 1);
-//   diffuse = Lambert * (1 - F); clearcoat: white GGX lobe, base scaled by (1 - cc * F_cc).
+//   diffuse = Lambert * T(n.v) T(n.l) / T_avg with T(mu) = (1 - F_t(mu)) (1 - cc F_cc(mu)),
+//   F_t the dielectric interface over the diffuse body (Fresnel-coupled Lambert, Shirley et
+//   al. 1997, renormalised by its hemispherical mean so a smooth white furnace is 1);
+//   clearcoat: a white GGX lobe; the base specular scaled by (1 - cc F_cc(n.v))(1 - cc F_cc(n.l)).
 const float PI = 3.14159265358979;
 const float ROUGHNESS_FLOOR = 0.045;
 const float NOV_FLOOR = 1e-4;
@@ -13,6 +16,9 @@ struct Surface {
     vec3 diffuse;          // diffuse albedo, already (1 - metallic) scaled
     vec3 f0;
     vec3 f90;
+    vec3 f0_t;             // the interface the diffuse light crosses (dielectric)
+    vec3 f90_t;
+    vec3 t_avg;            // hemispherical mean of T, for the diffuse renormalisation
     float alpha;
     float clearcoat;
     float cc_alpha;
@@ -61,15 +67,20 @@ Surface make_surface(vec3 diffuse_color, bool specular_workflow, vec3 specular_c
     metallic = clamp(isnan(metallic) ? 0.0 : metallic, 0.0, 1.0);
     diffuse_color = max(diffuse_color, vec3(0.0));
     float f0_d = f0_from_ior(ior);
+    float f90_d = f90_from_f0(vec3(f0_d));
     if (specular_workflow) {
         s.f0 = clamp(specular_color, 0.0, 1.0);
         s.f90 = vec3(f90_from_f0(s.f0));
         s.diffuse = diffuse_color;
+        s.f0_t = s.f0;
+        s.f90_t = s.f90;
     } else {
-        float f90_d = f90_from_f0(vec3(f0_d));
-        s.f0 = mix(vec3(f0_d), diffuse_color, metallic);
-        s.f90 = mix(vec3(f90_d), diffuse_color, metallic);
+        vec3 dc = min(diffuse_color, vec3(1.0));
+        s.f0 = mix(vec3(f0_d), dc, metallic);
+        s.f90 = mix(vec3(f90_d), dc, metallic);
         s.diffuse = diffuse_color * (1.0 - metallic);
+        s.f0_t = vec3(f0_d);
+        s.f90_t = vec3(f90_d);
     }
     float r = max(roughness, ROUGHNESS_FLOOR);
     s.alpha = r * r;
@@ -77,24 +88,39 @@ Surface make_surface(vec3 diffuse_color, bool specular_workflow, vec3 specular_c
     float rc = max(clamp(clearcoat_roughness, 0.0, 1.0), ROUGHNESS_FLOOR);
     s.cc_alpha = rc * rc;
     s.cc_f0 = f0_d;
-    s.cc_f90 = f90_from_f0(vec3(f0_d));
+    s.cc_f90 = f90_d;
+    // Mean of T over the cosine-weighted hemisphere, in closed form with x = 1 - mu:
+    // T = (a0 - a1 x^5)(b0 - b1 x^5), 2 int x^5 mu dmu = 1/21, 2 int x^10 mu dmu = 1/66.
+    vec3 a0 = vec3(1.0) - s.f0_t, a1 = s.f90_t - s.f0_t;
+#ifdef HAS_CLEARCOAT
+    float b0 = 1.0 - s.clearcoat * s.cc_f0, b1 = s.clearcoat * (s.cc_f90 - s.cc_f0);
+#else
+    float b0 = 1.0, b1 = 0.0;
+#endif
+    s.t_avg = a0 * b0 - (a0 * b1 + a1 * b0) / 21.0 + a1 * b1 / 66.0;
     return s;
 }
 
-// The diffuse lobe alone, for a light whose diffuse and specular directions differ (sphere
-// lights: the centre for diffuse, the representative point for specular).
-vec3 brdf_diffuse(Surface s, vec3 n, vec3 v, vec3 l) {
-    if (dot(n, l) <= 0.0 || dot(n, v) <= 0.0) return vec3(0.0);
-    vec3 h = v + l;
-    float hl = dot(h, h);
-    h = hl > 1e-20 ? h * inversesqrt(hl) : n;
-    float v_dot_h = clamp(dot(v, h), 0.0, 1.0);
-    vec3 f = s.diffuse * (1.0 / PI) * (vec3(1.0) - fresnel(s.f0, s.f90, v_dot_h));
+float coat_transmission(Surface s, float mu) {
 #ifdef HAS_CLEARCOAT
-    float f_cc = s.cc_f0 + (s.cc_f90 - s.cc_f0) * pow5(clamp(1.0 - v_dot_h, 0.0, 1.0));
-    f *= 1.0 - s.clearcoat * f_cc;
+    return 1.0 - s.clearcoat * (s.cc_f0 + (s.cc_f90 - s.cc_f0) * pow5(clamp(1.0 - mu, 0.0, 1.0)));
+#else
+    return 1.0;
 #endif
-    return f;
+}
+
+// The diffuse lobe alone (no cosine), for a light whose diffuse and specular directions
+// differ (sphere lights: the centre for diffuse, the representative point for specular).
+vec3 brdf_diffuse(Surface s, vec3 n, vec3 v, vec3 l) {
+    float n_dot_l = dot(n, l);
+    float n_dot_v = dot(n, v);
+    if (n_dot_l <= 0.0 || n_dot_v <= 0.0) return vec3(0.0);
+    vec3 t_v = (vec3(1.0) - fresnel(s.f0_t, s.f90_t, clamp(n_dot_v, 0.0, 1.0)))
+               * coat_transmission(s, n_dot_v);
+    vec3 t_l = (vec3(1.0) - fresnel(s.f0_t, s.f90_t, clamp(n_dot_l, 0.0, 1.0)))
+               * coat_transmission(s, n_dot_l);
+    vec3 t_avg = max(s.t_avg, vec3(1e-12));
+    return s.diffuse * (1.0 / PI) * t_v * t_l / t_avg;
 }
 
 // f(v, l): the BRDF value (no cosine), split into diffuse and specular parts so lights can
@@ -110,13 +136,12 @@ void brdf(Surface s, vec3 n, vec3 v, vec3 l, out vec3 f_diffuse, out vec3 f_spec
     h = hl > 1e-20 ? h * inversesqrt(hl) : n;
     float v_dot_h = clamp(dot(v, h), 0.0, 1.0);
     vec3 F = fresnel(s.f0, s.f90, v_dot_h);
-    f_diffuse = s.diffuse * (1.0 / PI) * (vec3(1.0) - F);
+    f_diffuse = brdf_diffuse(s, n, v, l);
     f_specular = F * (ggx_d(n, h, s.alpha) * smith_visibility(n_dot_v, n_dot_l, s.alpha));
 #ifdef HAS_CLEARCOAT
-    float f_cc = s.cc_f0 + (s.cc_f90 - s.cc_f0) * pow5(clamp(1.0 - v_dot_h, 0.0, 1.0));
-    float base = 1.0 - s.clearcoat * f_cc;
-    f_diffuse *= base;
-    f_specular = f_specular * base + vec3(s.clearcoat * f_cc * ggx_d(n, h, s.cc_alpha)
-                 * smith_visibility(n_dot_v, n_dot_l, s.cc_alpha));
+    f_specular *= coat_transmission(s, n_dot_v) * coat_transmission(s, n_dot_l);
+    float f_cc = s.cc_f0 + (s.cc_f90 - s.cc_f0) * pow5(1.0 - v_dot_h);
+    f_specular += vec3(s.clearcoat * f_cc * ggx_d(n, h, s.cc_alpha)
+                       * smith_visibility(n_dot_v, n_dot_l, s.cc_alpha));
 #endif
 }

@@ -13,10 +13,9 @@
     SphereLight sl = u_sphere[i]; \
     LightHit hit = eval_sphere(sl, p, n, v, surf.alpha); \
     if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-        vec3 lc = safe_normalize(sl.position.xyz - p, n); \
         vec3 fd, fs; \
         brdf(surf, n, v, hit.l_specular, fd, fs); \
-        direct_d += brdf_diffuse(surf, n, v, lc) * hit.e_diffuse * sl.params.x; \
+        direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * sl.params.x; \
         direct_s += fs * hit.e_specular * sl.params.y; } }
 
 // Direct light split into the diffuse lobe and the specular lobes (opacityMode transparent

@@ -9,10 +9,10 @@ from hdfx.materials import brdf
 from hdfx.materials.brdf import SurfaceParams, albedo_estimate, evaluate
 
 N_UP = np.array([0.0, 0.0, 1.0])
-VIEW_DEG = np.array([0.0, 30.0, 60.0, 80.0, 85.0, 89.0, 89.9])
+VIEW_DEG = np.array([0.0, 30.0, 54.0, 60.0, 80.0, 85.0, 89.0, 89.9])
 ROUGHNESS = np.linspace(0.0, 1.0, 11)
-# albedo_estimate's quadrature error at 96x96 is below 2e-4 on these cases (checked against
-# 512x512); the tolerance on "<= 1" is that error, not slack in the model.
+# albedo_estimate's quadrature error at 96x96 is below 2.5e-4 on these cases (checked against
+# 384x384); the tolerance on "<= 1" is that error, not slack in the model.
 QUAD_SAMPLES = 96
 QUAD_TOL = 5e-4
 
@@ -25,15 +25,16 @@ def direction(theta_deg, phi_deg=0.0) -> np.ndarray:
 
 
 def furnace(**kw) -> np.ndarray:
-    """White-furnace albedo over (roughness, view angle), (11, 7, 3)."""
+    """White-furnace albedo over (roughness, view angle), (11, 8, 3)."""
     params = SurfaceParams(roughness=ROUGHNESS[:, None], **kw)
     return albedo_estimate(params, N_UP, direction(VIEW_DEG)[None], samples=QUAD_SAMPLES)
 
 
 # Single-scatter GGX cannot gain energy, but the coupled diffuse assumes the specular lobe
-# reflects F(n.v); a rough Schlick lobe averages slightly more (convexity of F over the visible
-# normals), at most 1.8e-3 (F0 0.02, roughness 0.33, 54 deg; 1.3e-3 for ior 1.5). Cases with a
-# dielectric interface get that allowance, the others only the quadrature's.
+# reflects F(n.v); a mid-roughness Schlick lobe averages slightly more (F is convex over the
+# visible normals): at most 1.8e-3 (F0 0.02, roughness 0.33, 54 deg; 1.3e-3 for ior 1.5,
+# measured at 128x128 over a fine roughness/angle grid). Cases with a dielectric interface get
+# that allowance, the others only the quadrature's.
 DIELECTRIC_TOL = 2e-3
 FURNACE_CASES = {
     "dielectric white": (dict(diffuse_color=1.0), DIELECTRIC_TOL),
@@ -65,7 +66,7 @@ def test_white_furnace_never_exceeds_one(case):
 def test_smooth_white_dielectric_furnace_is_one_at_normal_incidence():
     # The T_avg renormalisation of the diffuse: no energy lost where nothing can be lost.
     a = furnace(diffuse_color=1.0)
-    np.testing.assert_allclose(a[0, :3, 0], 1.0, atol=QUAD_TOL)
+    np.testing.assert_allclose(a[0, :4, 0], 1.0, atol=QUAD_TOL)
     # Grazing: the mirror lobe's G2 shadowing loses a little, never gains.
     assert 0.85 < a[0, -1, 0] < 1.0
 
@@ -291,6 +292,7 @@ def test_clearcoat_attenuates_the_base_and_adds_a_white_lobe():
 def test_opacity_weights():
     a, wd, ws = brdf.opacity_weights(SurfaceParams(opacity=np.array([0.0, 0.3, 1.0])))
     np.testing.assert_array_equal(a, [0.0, 0.3, 1.0])
+    np.testing.assert_array_equal(wd, a)
     np.testing.assert_array_equal(ws, [1.0, 1.0, 1.0])   # glass keeps its specular
     a, wd, ws = brdf.opacity_weights(SurfaceParams(opacity=np.array([0.0, 0.3, 1.0]),
                                                    opacity_mode="presence"))

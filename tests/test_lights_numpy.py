@@ -335,11 +335,12 @@ def test_light_radiance_units():
 def test_broken_inputs_stay_finite():
     pts = np.array([[0.0, 0.0, -2.0], [np.nan, 0.0, 0.0], [0.0, 0.0, 0.0]])
     nrm = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [np.nan, np.nan, np.nan]])
-    for s in (sphere_light(1.0, 0.0, WHITE, 1.0, False, False, np.eye(4), pts[[0, 2]],
-                           nrm[[0, 2]]),
+    for s in (sphere_light(1.0, 0.0, WHITE, 1.0, False, False, np.eye(4), pts, nrm),
+              sphere_light(1.0, 0.0, WHITE, 1.0, True, True, np.eye(4), pts, nrm),
               distant_light(1.0, 0.0, WHITE, 0.53, True, np.eye(4), pts, nrm)):
         assert np.all(np.isfinite(s.irradiance)) and np.all(s.irradiance >= 0.0)
         assert np.all(np.isfinite(s.direction))
+        assert not np.any(np.isnan(s.distance))
     # An invalid normal faces the light.
     s = sphere_light(1.0, 0.0, WHITE, 1.0, False, False, np.eye(4), pts[0], nrm[0])
     np.testing.assert_allclose(s.irradiance, np.pi * 0.25, rtol=1e-12)

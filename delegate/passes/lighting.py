@@ -2,11 +2,11 @@
 
 Conventions (the UsdLux clarification proposal, as hdEmbree implements it; README "Lights"):
 - radiance L = intensity * 2^exposure * color * blackbody(colorTemperature) if enabled, nits;
-- SphereLight: ``normalize`` divides L by the world-space surface area 4 pi r^2 (r scaled by
-  the transform); ``treatAsPoint`` (or radius 0) makes it a point of radiant intensity
+- SphereLight: ``normalize`` divides L by the world-space surface area (a scaled sphere is an
+  ellipsoid, shaded as the sphere of equal area: materials/lights.py); ``treatAsPoint`` (or radius 0) makes it a point of radiant intensity
   I = L * pi r^2 (L / 4 when normalized: the same power as the sphere);
-- DistantLight shines along its -Z; its irradiance is L * pi sin^2(angle / 2), or the
-  intensity itself (lux) with ``normalize``;
+- DistantLight shines along its -Z; its irradiance is L * pi sin^2(angle / 2) (for angles
+  beyond 180 degrees L * pi (2 - sin^2)), or L itself (lux) with ``normalize`` or angle 0;
 - ShapingAPI cone: zero beyond coneAngle off the light's -Z, smoothstep edge over the outer
   ``coneSoftness`` fraction of the angle; focus: mix(focusTint, 1, cos^focus);
 - an invisible light emits nothing;
@@ -25,6 +25,7 @@ import numpy as np
 
 from hdfx.index.prims import CameraState, Light
 from hdfx.materials.effect import LightConfig
+from hdfx.materials.lights import sphere_world_area
 
 MAX_DISTANT = 8
 MAX_SPHERE = 16
@@ -50,11 +51,6 @@ def light_radiance(params: dict) -> np.ndarray:
     return np.where(np.isfinite(rad), np.maximum(rad, 0.0), 0.0)
 
 
-def _uniform_scale(m: np.ndarray) -> float:
-    """World scale of a light's radius: the mean length of the transform's axes."""
-    return float(np.mean(np.linalg.norm(m[:3, :3], axis=0)))
-
-
 @dataclass
 class PackedLights:
     config: LightConfig
@@ -75,17 +71,22 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> Pa
             toward = m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)   # the light shines along -Z
             angle = math.radians(float(_f(p, "inputs:angle", 0.53)))
             L = light_radiance(p)
-            if bool(_f(p, "inputs:normalize", False)):
-                e = L
+            half = 0.5 * min(max(angle, 0.0), 2.0 * math.pi)
+            s2 = math.sin(half) ** 2
+            if bool(_f(p, "inputs:normalize", False)) or half == 0.0:
+                e = L        # lux; an angle-0 light is a delta of normal irradiance L
             else:
-                e = L * math.pi * math.sin(0.5 * angle) ** 2
+                # The disc's solid-angle factor; beyond a hemisphere its complement.
+                e = L * math.pi * (s2 if half <= 0.5 * math.pi else 2.0 - s2)
             distant.append((toward, 0.5 * angle, e, p))
         elif light.type_name == "SphereLight":
-            r = abs(float(_f(p, "inputs:radius", 0.5))) * _uniform_scale(m)
+            # A scaled sphere is an ellipsoid: shaded as the sphere of the same world area
+            # (the numpy twin's rule, so power is exact under any scale).
+            area = sphere_world_area(abs(float(_f(p, "inputs:radius", 0.5))), m)
+            r = math.sqrt(area / (4.0 * math.pi))
             L = light_radiance(p)
             normalize = bool(_f(p, "inputs:normalize", False))
             point = bool(_f(p, "treatAsPoint", False)) or r <= 0.0
-            area = 4.0 * math.pi * r * r
             if point:
                 # Same power as the sphere: radiant intensity I = L * A / 4.
                 intensity = L / 4.0 if normalize else L * math.pi * r * r
@@ -119,7 +120,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> Pa
         block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 9] = float(_f(p, "inputs:specular", 1.0))
         axis = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)       # emission axis -Z
-        cone = min(max(float(_f(p, "inputs:shaping:cone:angle", 90.0)), 0.0), 180.0)
+        # Without ShapingAPI there is no cone; with it, the schema's fallback (90) applies.
+        cone = min(max(float(_f(p, "inputs:shaping:cone:angle", 180.0)), 0.0), 180.0)
         softness = min(max(float(_f(p, "inputs:shaping:cone:softness", 0.0)), 0.0), 1.0)
         focus = max(float(_f(p, "inputs:shaping:focus", 0.0)), 0.0)
         tint = np.array(_f(p, "inputs:shaping:focusTint", (0.0, 0.0, 0.0)), np.float64)

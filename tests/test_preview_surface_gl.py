@@ -1,0 +1,152 @@
+"""The GL effect against the numpy BRDF (materials/brdf.py, written separately from the
+spec): a flat plate under one normalized distant light, seen by an orthographic camera, so
+every pixel has the same n, v, l and the linear colour AOV must equal f(v,l) * E * cos."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+
+from hdfx.materials.brdf import SurfaceParams, evaluate
+
+E_LUX = 2.0
+
+
+def plate_stage(path, inputs: dict, light_dir_deg: float, view_tilt_deg: float = 0.0,
+                extra=None) -> str:
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    mesh = UsdGeom.Mesh.Define(stage, "/World/Plate")
+    mesh.CreatePointsAttr([(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)])
+    mesh.CreateFaceVertexCountsAttr([4])
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    mesh.CreateSubdivisionSchemeAttr("none")
+    mesh.AddRotateXOp().Set(-view_tilt_deg)      # tilt the plate away from the camera
+    mat = UsdShade.Material.Define(stage, "/Looks/M")
+    sh = UsdShade.Shader.Define(stage, "/Looks/M/PS")
+    sh.CreateIdAttr("UsdPreviewSurface")
+    for name, (tname, value) in inputs.items():
+        sh.CreateInput(name, getattr(Sdf.ValueTypeNames, tname)).Set(value)
+    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    light = UsdLux.DistantLight.Define(stage, "/World/Sun")
+    light.CreateIntensityAttr(E_LUX)
+    light.CreateNormalizeAttr(True)
+    light.AddRotateYOp().Set(light_dir_deg)       # rotate the -Z beam about Y
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.CreateProjectionAttr("orthographic")
+    cam.CreateHorizontalApertureAttr(10.0)
+    cam.CreateVerticalApertureAttr(10.0)
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 10))
+    if extra:
+        extra(stage)
+    stage.GetRootLayer().Save()
+    return str(path)
+
+
+def gl_value(make_engine, path) -> np.ndarray:
+    engine = make_engine(path, samples=1, color_target="f4")
+    f = engine.render(None, camera="/cam", width=16, height=16)
+    px = f.aovs["color"][6:10, 6:10].reshape(-1, 4)
+    assert (px[:, 3] == 1).all()
+    return px[:, :3].mean(axis=0)
+
+
+def numpy_value(params: SurfaceParams, light_dir_deg: float, view_tilt_deg: float):
+    t = math.radians(view_tilt_deg)
+    n = np.array([0.0, -math.sin(t), math.cos(t)])        # rotateX(-tilt) of +Z
+    v = np.array([0.0, 0.0, 1.0])                          # orthographic camera on +Z
+    a = math.radians(light_dir_deg)
+    l = np.array([math.sin(a), 0.0, math.cos(a)])           # rotateY(a) of +Z (towards light)
+    return evaluate(params, n, v, l) * E_LUX
+
+
+CASES = [
+    # (USD inputs, numpy params, light angle, view tilt)
+    ({}, SurfaceParams(), 30, 0),
+    ({"roughness": ("Float", 0.2)}, SurfaceParams(roughness=0.2), 10, 10),
+    ({"roughness": ("Float", 1.0), "diffuseColor": ("Color3f", (0.8, 0.3, 0.1))},
+     SurfaceParams(roughness=1.0, diffuse_color=(0.8, 0.3, 0.1)), 45, 20),
+    ({"metallic": ("Float", 1.0), "diffuseColor": ("Color3f", (0.9, 0.6, 0.2)),
+      "roughness": ("Float", 0.35)},
+     SurfaceParams(metallic=1.0, diffuse_color=(0.9, 0.6, 0.2), roughness=0.35), 20, 5),
+    ({"ior": ("Float", 2.5), "roughness": ("Float", 0.4)},
+     SurfaceParams(ior=2.5, roughness=0.4), 60, 30),
+    ({"useSpecularWorkflow": ("Int", 1), "specularColor": ("Color3f", (0.5, 0.5, 0.5)),
+      "roughness": ("Float", 0.3)},
+     SurfaceParams(use_specular_workflow=1, specular_color=(0.5, 0.5, 0.5), roughness=0.3),
+     25, 0),
+    ({"clearcoat": ("Float", 1.0), "clearcoatRoughness": ("Float", 0.1),
+      "roughness": ("Float", 0.7)},
+     SurfaceParams(clearcoat=1.0, clearcoat_roughness=0.1, roughness=0.7), 15, 8),
+    ({"roughness": ("Float", 0.5)}, SurfaceParams(), 75, 40),            # grazing-ish
+]
+
+
+@pytest.mark.parametrize("inputs,params,light,tilt", CASES)
+def test_gl_matches_numpy_brdf(make_engine, tmp_path, inputs, params, light, tilt):
+    path = plate_stage(tmp_path / "p.usda", inputs, light, tilt)
+    got = gl_value(make_engine, path)
+    want = numpy_value(params, light, tilt)
+    assert want.max() > 1e-3
+    assert np.allclose(got, want, rtol=0.01, atol=1e-4), (got, want)
+
+
+def test_roughness_sweep_is_bounded_and_smooth(make_engine, tmp_path):
+    """Roughness 0..1 near the mirror direction: finite, bounded, no jumps between steps."""
+    values = []
+    for i, r in enumerate(np.linspace(0.0, 1.0, 11)):
+        path = plate_stage(tmp_path / f"r{i}.usda", {"roughness": ("Float", float(r))}, 0, 0)
+        values.append(gl_value(make_engine, path).mean())
+    values = np.array(values)
+    assert np.isfinite(values).all() and (values >= 0).all()
+    assert values.max() < 65000          # the fp16-safe clamp is never needed at E = 2
+    want = np.array([numpy_value(SurfaceParams(roughness=float(r)), 0, 0).mean()
+                     for r in np.linspace(0.0, 1.0, 11)])
+    assert np.allclose(values, want, rtol=0.02)
+
+
+@pytest.mark.parametrize("ior", [-1.0, 0.0, 1.0, 1.0001, 100.0])
+def test_extreme_ior_is_finite(make_engine, tmp_path, ior):
+    path = plate_stage(tmp_path / "i.usda", {"ior": ("Float", ior)}, 30, 10)
+    got = gl_value(make_engine, path)
+    assert np.isfinite(got).all() and (got >= 0).all() and got.max() < 10
+
+
+def sphere_stage(path, elevation_deg: float, distance: float, radius: float) -> str:
+    """A Lambert plate (specular workflow, specularColor 0) under a normalized sphere light
+    at ``elevation_deg`` above the plate's horizon."""
+    def extra(stage):
+        stage.RemovePrim("/World/Sun")
+        light = UsdLux.SphereLight.Define(stage, "/World/Bulb")
+        light.CreateIntensityAttr(3.0)
+        light.CreateRadiusAttr(radius)
+        light.CreateNormalizeAttr(True)
+        e = math.radians(elevation_deg)
+        light.AddTranslateOp().Set(Gf.Vec3d(distance * math.cos(e), 0, distance * math.sin(e)))
+    return plate_stage(path, {"useSpecularWorkflow": ("Int", 1),
+                              "specularColor": ("Color3f", (0, 0, 0)),
+                              "diffuseColor": ("Color3f", (1, 1, 1))}, 0, 0, extra=extra)
+
+
+@pytest.mark.parametrize("elevation", [90, 45, 10, 2, 0, -3])
+def test_sphere_light_irradiance_matches_numpy(make_engine, tmp_path, elevation):
+    """Horizon-aware sphere irradiance: GL equals the numpy light model, also while the
+    sphere sinks below the plate's horizon (elevation <= angular radius)."""
+    from hdfx.materials.lights import sphere_light
+
+    path = sphere_stage(tmp_path / "s.usda", elevation, 1.0, 0.1)
+    engine = make_engine(path, samples=1, color_target="f4")
+    f = engine.render(None, camera="/cam", width=16, height=16)
+    got = f.aovs["color"][8, 8, :3]       # the pixel at the plate's centre (0,0,0) +- 1/3 px
+    e = math.radians(elevation)
+    m = np.eye(4)
+    m[:3, 3] = (math.cos(e), 0, math.sin(e))
+    # The orthographic view is 1 unit wide: pixel (8, 8) is centred at x = -y = 1/32.
+    x = (8.5 / 16 - 0.5) * 1.0
+    s = sphere_light(3.0, 0.0, (1, 1, 1), 0.1, True, False, m,
+                     np.array([x, -x, 0.0]), np.array([0.0, 0.0, 1.0]))
+    want = s.irradiance / math.pi
+    assert np.allclose(got, want, rtol=0.02, atol=1e-5), (got, want)
