@@ -89,6 +89,75 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class FrameWriter:
+    """Writes frames, on a worker thread while the next frame renders when the machine has
+    cores to spare (at most two frames queued, so memory stays bounded). Each file is still
+    written atomically; an error stops the render at the next submit. ``record["ms"]["write"]``
+    is the time spent writing the frame's files; ``first_on_disk`` the first frame's
+    completion. On 2 cores the thread only competes with llvmpipe's render threads: measured
+    on the sample shot, 155-174 ms per frame threaded against 150-158 ms in line, so it is
+    used only with more than 2 cores."""
+
+    def __init__(self, write_image, write_json, threaded: bool | None = None) -> None:
+        import queue
+        import threading
+
+        self._write_image, self._write_json = write_image, write_json
+        self.error: BaseException | None = None
+        self.first_on_disk: float | None = None
+        self.threaded = (os.cpu_count() or 1) > 2 if threaded is None else threaded
+        self._queue: "queue.Queue" = queue.Queue(maxsize=2)
+        self._thread = None
+        if self.threaded:
+            self._thread = threading.Thread(target=self._run, name="hdfx-writer", daemon=True)
+            self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            if self.error is not None:
+                continue
+            self._write(job)
+
+    def _write(self, job) -> None:
+        jobs, meta, sidecar, record = job
+        t0 = time.perf_counter()
+        try:
+            for path, pixels, kind, transform in jobs:
+                if transform is not None:
+                    pixels = transform.apply(pixels)
+                self._write_image(path, pixels, kind=kind, metadata=meta)
+            if sidecar is not None:
+                self._write_json(*sidecar)
+        except BaseException as exc:   # handed to the render thread, raised there
+            self.error = exc
+            return
+        record["ms"]["write"] = round((time.perf_counter() - t0) * 1e3, 3)
+        if self.first_on_disk is None:
+            self.first_on_disk = _process_age_s()
+
+    def submit(self, jobs, meta, sidecar, record) -> None:
+        if self.error is not None:
+            raise self.error
+        if self._thread is None:
+            self._write((jobs, meta, sidecar, record))
+            if self.error is not None:
+                raise self.error
+        else:
+            self._queue.put((jobs, meta, sidecar, record))
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err
+
+
 class Progress:
     """A one-line progress bar on a terminal; silent otherwise."""
 
@@ -185,41 +254,46 @@ def run_render(args) -> int:
     gpu_display = args.colorCorrectionMode if (not is_exr and args.colorCorrectionMode in (
         "sRGB", "disabled")) else None
     progress = Progress(len(times), not args.quiet)
-    records, first_on_disk, skipped = [], None, 0
-    for t, path in zip(times, names):
-        files = {a: (path if a == "color" else aov_path(path, a)) for a in aovs}
-        if args.skip_existing and all(os.path.exists(f) for f in files.values()):
-            skipped += 1
-            progress.step(f"skip {os.path.basename(path)}")
-            continue
-        frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
-                              display=gpu_display)
-        tw = time.perf_counter()
-        meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
-                "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
-                "renderer": f"hdfx (GL: {engine.gl.renderer})"}
-        for aov in reversed(aovs):      # colour last: its presence marks the frame complete
-            pixels = frame.aovs[aov]
-            if aov == "color":
-                if frame.display is not None:
-                    pixels = frame.display
-                elif not is_exr:
-                    pixels = color.apply(pixels)
-                write_image(files[aov], pixels, kind="color", metadata=meta)
-            else:
-                write_image(files[aov], pixels.astype("float32"), kind="data", metadata=meta)
-        if "primId" in aovs:
-            sidecar = files["primId"] + ".json"
-            _write_json_atomic(sidecar, {str(k): v for k, v in engine.prim_id_map().items()})
-        frame.ms["write"] = (time.perf_counter() - tw) * 1e3
-        frame.ms["total"] += frame.ms["write"]
-        if first_on_disk is None:
-            first_on_disk = _process_age_s()
-        records.append({"frame": None if t is None else t, "ms": {k: round(v, 3) for k, v in
-                        frame.ms.items()}, "rebuilt": frame.rebuilt,
-                        "counters": frame.counters, "draw_calls": frame.draw_calls,
-                        "instances_drawn": frame.instances_drawn})
-        progress.step(os.path.basename(path))
+    records, skipped = [], 0
+    writer = FrameWriter(write_image, _write_json_atomic)
+    try:
+        for t, path in zip(times, names):
+            files = {a: (path if a == "color" else aov_path(path, a)) for a in aovs}
+            if args.skip_existing and all(os.path.exists(f) for f in files.values()):
+                skipped += 1
+                progress.step(f"skip {os.path.basename(path)}")
+                continue
+            frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
+                                  display=gpu_display)
+            tw = time.perf_counter()
+            meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
+                    "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
+                    "renderer": f"hdfx (GL: {engine.gl.renderer})"}
+            record = {"frame": None if t is None else t, "ms": {k: round(v, 3) for k, v in
+                      frame.ms.items()}, "rebuilt": frame.rebuilt,
+                      "counters": frame.counters, "draw_calls": frame.draw_calls,
+                      "instances_drawn": frame.instances_drawn}
+            jobs = []
+            for aov in reversed(aovs):      # colour last: its presence marks the frame complete
+                pixels = frame.aovs[aov]
+                if aov == "color":
+                    if frame.display is not None:
+                        jobs.append((files[aov], frame.display, "color", None))
+                    else:
+                        jobs.append((files[aov], pixels, "color", None if is_exr else color))
+                else:
+                    jobs.append((files[aov], pixels.astype("float32"), "data", None))
+            sidecar = None
+            if "primId" in aovs:
+                sidecar = (files["primId"] + ".json",
+                           {str(k): v for k, v in engine.prim_id_map().items()})
+            writer.submit(jobs, meta, sidecar, record)
+            record["ms"]["total"] = round((time.perf_counter() - tw) * 1e3 + frame.ms["total"], 3)
+            records.append(record)
+            progress.step(os.path.basename(path))
+    finally:
+        writer.close()      # frames already rendered still reach the disk
+    first_on_disk = writer.first_on_disk
     for w in engine.warnings:
         print(f"hdfx: warning: {w}", file=sys.stderr)
     totals = [r["ms"]["total"] for r in records]

@@ -205,3 +205,30 @@ def test_frame_spec_and_fractional_names(cube_stage, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in tmp_path.glob("o.*.png")) == [
         "o.001.00.png", "o.001.50.png", "o.002.00.png"]
+
+
+@pytest.mark.parametrize("threaded", [True, False])
+def test_frame_writer_writes_every_frame_and_reports_errors(tmp_path, threaded):
+    from hdfx.cli import FrameWriter, _write_json_atomic
+    from hdfx.errors import OutputError
+    from hdfx.output.writers import write_image
+
+    writer = FrameWriter(write_image, _write_json_atomic, threaded=threaded)
+    records = []
+    for i in range(4):
+        px = np.full((8, 8, 4), i / 4, np.float32)
+        rec = {"ms": {}}
+        writer.submit([(str(tmp_path / f"f{i}.exr"), px, "color", None)], {}, None, rec)
+        records.append(rec)
+    writer.close()
+    for i, rec in enumerate(records):
+        got = oiio.ImageBuf(str(tmp_path / f"f{i}.exr")).get_pixels(oiio.FLOAT)
+        assert np.allclose(got, i / 4, atol=1e-3) and rec["ms"]["write"] > 0
+    assert writer.first_on_disk is not None
+    bad = FrameWriter(write_image, _write_json_atomic, threaded=threaded)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("x")
+    with pytest.raises(OutputError):
+        bad.submit([(str(blocker / "x.exr"), np.zeros((2, 2, 4), np.float32), "color", None)],
+                   {}, None, {"ms": {}})
+        bad.close()
