@@ -99,10 +99,13 @@ def bench_idle(args) -> dict:
         reg.commit(idx, report.changed)
         samples.append((time.perf_counter() - t0) * 1e3)
     meshes = sum(1 for p in idx.rprims.values() if p.kind == "mesh")
-    out = {"stage": args.stage, "meshes": meshes, "repeats": args.repeats,
+    varying = len(dlg.time_index)
+    out = {"stage": args.stage, "meshes": meshes, "time_varying_prims": varying,
+           "repeats": args.repeats,
            "median_sync_commit_ms": statistics.median(samples),
            "p90_sync_commit_ms": sorted(samples)[int(0.9 * len(samples))]}
-    print(f"{meshes} meshes: sync+commit of an unchanged frame: median "
+    what = "an unchanged frame" if varying == 0 else f"a new time ({varying} time-varying prims)"
+    print(f"{meshes} meshes: sync+commit of {what}: median "
           f"{out['median_sync_commit_ms']:.4f} ms, p90 {out['p90_sync_commit_ms']:.4f} ms "
           f"over {args.repeats} repeats")
     engine.close()
