@@ -9,10 +9,6 @@
 #define SRC_COLOR 2      // the displayColor primvar (vertex attribute a_color.rgb)
 #define SRC_OPACITY 3    // the displayOpacity primvar (a_color.a)
 
-#define WRAP_BLACK 0
-#define WRAP_CLAMP 1
-#define WRAP_REPEAT 2
-#define WRAP_MIRROR 3
 
 struct TextureSlot {
     vec4 scale;
@@ -20,7 +16,7 @@ struct TextureSlot {
     vec4 fallback;
     vec4 xf0;            // st' = (xf0.x * s + xf0.y * t + xf0.z, xf1.x * s + xf1.y * t + xf1.z)
     vec4 xf1;
-    ivec4 mode;          // x: wrapS, y: wrapT, z: 1 = the file failed, use the fallback
+    ivec4 mode;          // z: 1 = the file failed, use the fallback (x, y: wrap, for reference)
 };
 
 struct Material {
@@ -39,26 +35,17 @@ layout(std430, binding = 1) readonly buffer Materials {
 
 layout(binding = 4) uniform sampler2D u_tex[MAX_TEXTURES];
 
-float wrap_coord(float x, int mode) {
-    if (mode == WRAP_REPEAT) return fract(x);
-    if (mode == WRAP_MIRROR) return 1.0 - abs(mod(x, 2.0) - 1.0);
-    return clamp(x, 0.0, 1.0);
-}
-
-// UsdUVTexture: wrap, filter, fallback, then texel * scale + bias.
+// UsdUVTexture: fallback, filter, then texel * scale + bias. Wrapping (black, clamp, repeat,
+// mirror) is the bound sampler object's hardware wrap mode (black = clamp-to-border with a
+// transparent black border), so filtering and mip selection stay right at the edges.
 vec4 sample_slot(sampler2D s, TextureSlot slot, vec2 st) {
-    vec2 uv = vec2(dot(slot.xf0.xyz, vec3(st, 1.0)), dot(slot.xf1.xyz, vec3(st, 1.0)));
-    vec4 t;
-    if (slot.mode.z != 0) {
-        t = slot.fallback;
-    } else {
-        vec2 w = vec2(wrap_coord(uv.x, slot.mode.x), wrap_coord(uv.y, slot.mode.y));
-        // Derivatives of the unwrapped coordinate: no mip seam where repeat/mirror fold.
-        t = textureGrad(s, w, dFdx(uv), dFdy(uv));
-        bool outside_s = slot.mode.x == WRAP_BLACK && (uv.x < 0.0 || uv.x > 1.0);
-        bool outside_t = slot.mode.y == WRAP_BLACK && (uv.y < 0.0 || uv.y > 1.0);
-        if (outside_s || outside_t) t = vec4(0.0);
-    }
+    mat2 m = mat2(slot.xf0.x, slot.xf1.x, slot.xf0.y, slot.xf1.y);
+    vec2 uv = m * st + vec2(slot.xf0.z, slot.xf1.z);
+    // Derivatives of the interpolated st, mapped by the UsdTransform2d matrix: never of
+    // values loaded from the material buffer, which helper invocations outside the
+    // triangle do not load (llvmpipe masks their memory reads), so their uv is garbage.
+    vec4 texel = textureGrad(s, uv, m * dFdx(st), m * dFdy(st));
+    vec4 t = slot.mode.z != 0 ? slot.fallback : texel;
     return t * slot.scale + slot.bias;
 }
 

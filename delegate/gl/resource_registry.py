@@ -186,6 +186,7 @@ class ResourceRegistry:
         self._texture_files: dict = {}
         self._texture_records: dict = {}
         self._dummy = None
+        self._samplers: dict = {}
         self.texture_max_size: int | None = None
         self.materials_version = 0
         self.anisotropy = 16.0
@@ -211,6 +212,11 @@ class ResourceRegistry:
         self._texture_files.clear()
         if self._dummy is not None:
             self._dummy.release()
+        if self._samplers:
+            from OpenGL import GL
+
+            GL.glDeleteSamplers(len(self._samplers), list(self._samplers.values()))
+        self._samplers.clear()
         self.material_buffer.release()
         self.effect_param_buffer.release()
         for rec in self.programs.values():
@@ -416,14 +422,41 @@ class ResourceRegistry:
         return f
 
     def textures_of(self, path: str | None, display_translucent: bool) -> tuple:
-        """The GL textures bound to a material's slots (dummy for failed ones)."""
+        """(texture, sampler) per slot of a material (a dummy texture for failed ones); the
+        sampler carries the slot's wrap modes (useMetadata: the file's own, else black)."""
         f = self.features(path, display_translucent)
         out = []
         for n in f.textures:
             rec = self._texture_records.get(n)
             tex = rec["texture"] if rec is not None else None
-            out.append(tex if tex is not None else self._dummy_texture())
+            meta = rec["wrap"] if rec is not None else None
+            ws = n.wrap_s if n.wrap_s != "useMetadata" else ((meta or ("black",))[0] or "black")
+            wt = n.wrap_t if n.wrap_t != "useMetadata" else ((meta or (None, "black"))[1]
+                                                             or "black")
+            out.append((tex if tex is not None else self._dummy_texture(),
+                        self.sampler(ws, wt)))
         return tuple(out)
+
+    WRAP_GL = {"black": 0x812D, "clamp": 0x812F, "repeat": 0x2901, "mirror": 0x8370}
+
+    def sampler(self, wrap_s: str, wrap_t: str):
+        """A sampler object per wrap pair: trilinear, the registry's anisotropy, and the
+        UsdUVTexture wrap modes as GL wrap modes (black: clamp to a transparent border)."""
+        key = (wrap_s, wrap_t, self.anisotropy)
+        smp = self._samplers.get(key)
+        if smp is None:
+            from OpenGL import GL
+
+            # moderngl's Sampler cannot mirror and hides its GL name: a GL sampler object.
+            smp = int(GL.glGenSamplers(1))
+            GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_LINEAR)
+            GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MAG_FILTER, GL.GL_LINEAR)
+            GL.glSamplerParameterf(smp, 0x84FE, float(self.anisotropy))  # MAX_ANISOTROPY
+            GL.glSamplerParameterfv(smp, GL.GL_TEXTURE_BORDER_COLOR, (0.0, 0.0, 0.0, 0.0))
+            for axis, mode in ((GL.GL_TEXTURE_WRAP_S, wrap_s), (GL.GL_TEXTURE_WRAP_T, wrap_t)):
+                GL.glSamplerParameteri(smp, axis, self.WRAP_GL.get(mode, 0x812D))
+            self._samplers[key] = smp
+        return smp
 
     def _dummy_texture(self):
         if self._dummy is None:

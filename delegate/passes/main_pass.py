@@ -92,7 +92,7 @@ class MainPass:
         opaque = np.flatnonzero(~translucent)
         sort_keys = {}
         for i in opaque:
-            k = (self._item_keys[i], tuple(id(t) for t in self._item_textures[i]),
+            k = (self._item_keys[i], tuple((id(t), sm) for t, sm in self._item_textures[i]),
                  bool(cull[i]), bool(items.item_mirrored[i]))
             sort_keys.setdefault(k, []).append(int(i))
         order, groups = [], []
@@ -215,7 +215,7 @@ class MainPass:
             start = 0
             for i in range(1, len(t_item) + 1):
                 if i < len(t_item) and self._item_keys[t_item[i]] == self._item_keys[
-                        t_item[start]] and self._item_textures[t_item[i]] is \
+                        t_item[start]] and self._item_textures[t_item[i]] == \
                         self._item_textures[t_item[start]]:
                     continue
                 it = t_item[start]
@@ -279,5 +279,8 @@ class MainPass:
                                 first=first)
 
     def _bind_textures(self, textures: tuple) -> None:
-        for i, tex in enumerate(textures):
+        from OpenGL import GL
+
+        for i, (tex, smp) in enumerate(textures):
             tex.use(location=TEXTURE_UNIT0 + i)
+            GL.glBindSampler(TEXTURE_UNIT0 + i, smp)
