@@ -30,7 +30,8 @@ from hdfx.gl.resource_registry import ResourceRegistry
 from hdfx.index.prims import Camera, CameraState, Light
 from hdfx.index.render_index import RenderIndex
 from hdfx.passes.color_pass import ColorPass
-from hdfx.passes.lighting import pack_lights
+from hdfx.passes.lighting import MAX_SHADOWS, pack_lights
+from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
 from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
@@ -92,6 +93,7 @@ class Engine:
         self.main_pass = MainPass(self.registry)
         self.resolve_pass = ResolvePass(self.registry)
         self.color_pass = ColorPass(self.registry)
+        self.shadow_pass = ShadowPass(self.registry)
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -189,7 +191,13 @@ class Engine:
         ms["commit"] = (t2 - t1) * 1e3
         cam, w, h = self._camera(camera, width, height)
         packed = self._lights(cam)
-        ms["shadows"] = 0.0     # no shadow maps yet (the lights issue)
+        ts = _time.perf_counter()
+        if self.settings.shading != "unlit":
+            versions = {p.path: id(p.state) for p in self._light_prims or []}
+            self.shadow_pass.execute(self.index.draw_items, packed.shadows, versions,
+                                     MAX_SHADOWS)
+            self.gl.ctx.finish()
+        ms["shadows"] = (_time.perf_counter() - ts) * 1e3
         targets = self.registry.render_targets(w, h, self.samples, internal,
                                                self.settings.color_target)
         t3 = _time.perf_counter()
@@ -222,13 +230,17 @@ class Engine:
         if lights is None or self.index.version != self._light_index_version:
             lights = self._light_prims = list(self.index.prims_of(Light))
             self._light_index_version = self.index.version
-        key = (tuple(id(p.state) for p in lights), self.settings.headlight)
+        key = (tuple(id(p.state) for p in lights), self.settings.headlight,
+               self.index.draw_items.layout_version)
         if self._packed is not None and key == self._packed_key and not (
                 self._packed.headlight and not np.array_equal(self._packed_view, cam.view)):
             return self._packed
-        packed = pack_lights(lights, cam, self.settings.headlight)
+        packed = pack_lights(lights, cam, self.settings.headlight,
+                             self.index.draw_items.scene_bounds())
         for u in packed.unsupported:
             self.delegate.warn(f"{u}: this light type is not shaded yet; it emits nothing")
+        for u in packed.unshadowed:
+            self.delegate.warn(f"{u}: lights without shadows")
         self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
         return packed
 

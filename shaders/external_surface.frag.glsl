@@ -57,7 +57,7 @@ struct EffectInput {
 vec3 hdfx_irradiance(vec3 p, vec3 n) {
     Surface white = make_surface(vec3(1.0), true, vec3(0.0), 0.0, 1.0, 0.0, 0.0, 1.5);
     vec3 d, s;
-    shade_lights(white, p, n, n, d, s);
+    shade_lights(white, p, n, n, d, s, n);
     return d * PI;
 }
 
@@ -66,7 +66,7 @@ vec3 hdfx_shade_preview(vec3 p, vec3 n, vec3 v, vec3 diffuse_color, float roughn
     Surface surf = make_surface(diffuse_color, false, vec3(0.0), metallic, roughness, 0.0,
                                 0.0, 1.5);
     vec3 d, s;
-    shade_lights(surf, p, n, v, d, s);
+    shade_lights(surf, p, n, v, d, s, n);
     return d + s;
 }
 

@@ -24,7 +24,36 @@ struct SphereLight {
     vec4 axis;          // xyz: emission axis (the light's -Z, world); w: 1 if shaped
     vec4 cone;          // x: cos(coneAngle), y: cos(coneAngle * (1 - softness)), z: focus
     vec4 focus_tint;    // rgb: focusTint
+    vec4 shadow_color;  // rgb: shadow:color; w: shadow map slot
+    vec4 shadow_params; // x: shadow-map texel size per unit distance, y: resolution
+    mat4 shadow_matrix; // world -> the light's reversed-Z clip space
 };
+
+#ifndef SPHERE_SHADOW_MASK
+#define SPHERE_SHADOW_MASK 0
+#endif
+layout(binding = 12) uniform sampler2DShadow u_shadow[MAX_SPHERE_LIGHTS];
+
+// Shadow-map visibility of a sphere light at p (1 lit, 0 shadowed): normal-offset bias of
+// about a texel at this distance, more at grazing light (NUMERICS.md), and 2x2 bilinear PCF
+// taps at quarter-texel offsets. Points outside the map are lit.
+float shadow_visibility(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng, vec3 l) {
+    float dist = length(light.position.xyz - p);
+    float texel = light.shadow_params.x * dist;
+    float n_dot_l = clamp(dot(ng, l), 0.0, 1.0);
+    vec3 po = p + ng * texel * (1.0 + 2.0 * (1.0 - n_dot_l)) + l * texel * 0.5;
+    vec4 c = light.shadow_matrix * vec4(po, 1.0);
+    if (c.w <= 0.0) return 1.0;
+    vec3 ndc = c.xyz / c.w;
+    vec2 uv = ndc.xy * 0.5 + 0.5;
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;
+    float d = 0.25 / light.shadow_params.y;
+    float v = texture(map, vec3(uv + vec2(-d, -d), ndc.z))
+            + texture(map, vec3(uv + vec2(d, -d), ndc.z))
+            + texture(map, vec3(uv + vec2(-d, d), ndc.z))
+            + texture(map, vec3(uv + vec2(d, d), ndc.z));
+    return v * 0.25;
+}
 
 // ShapingAPI: the cone cuts emission beyond coneAngle with a smooth edge over the outer
 // softness fraction; focus tints off-axis emission towards focusTint.
@@ -72,6 +101,7 @@ struct LightHit {
 };
 
 LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
+    // (shadows are applied by the caller, which knows the constant map index)
     LightHit hit;
     vec3 to_c = light.position.xyz - p;
     float d2 = max(dot(to_c, to_c), 1e-20);

@@ -155,7 +155,7 @@ void main() {
     Surface surf = make_surface(diffuse_color, m.specular_workflow.w > 0.5, specular_color,
                                 metallic, roughness, clearcoat, clearcoat_roughness, ior);
     vec3 diffuse_part, specular_part;
-    shade_lights(surf, v_world_pos, n, v, diffuse_part, specular_part);
+    shade_lights(surf, v_world_pos, n, v, diffuse_part, specular_part, ng);
     vec3 emissive = vec3(0.0);
 #ifdef HAS_EMISSIVE
 #if defined(EMISSIVE_SRC) && EMISSIVE_SRC == SRC_TEX

@@ -12,6 +12,11 @@
 #define SHADE_SPHERE(i) { \
     SphereLight sl = u_sphere[i]; \
     LightHit hit = eval_sphere(sl, p, n, v, surf.alpha); \
+    if (((SPHERE_SHADOW_MASK >> i) & 1) != 0 \
+            && any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
+        vec3 tint = mix(sl.shadow_color.rgb, vec3(1.0), \
+                        shadow_visibility(u_shadow[i], sl, p, n_geom, hit.l_diffuse)); \
+        hit.e_diffuse *= tint; hit.e_specular *= tint; } \
     if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
         vec3 fd, fs; \
         brdf(surf, n, v, hit.l_specular, fd, fs); \
@@ -20,7 +25,8 @@
 
 // Direct light split into the diffuse lobe and the specular lobes (opacityMode transparent
 // scales only the former by opacity).
-void shade_lights(Surface surf, vec3 p, vec3 n, vec3 v, out vec3 direct_d, out vec3 direct_s) {
+void shade_lights(Surface surf, vec3 p, vec3 n, vec3 v, out vec3 direct_d, out vec3 direct_s,
+                  vec3 n_geom) {
     direct_d = vec3(0.0);
     direct_s = vec3(0.0);
 #if NUM_DISTANT_LIGHTS > 0

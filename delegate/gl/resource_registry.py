@@ -187,6 +187,8 @@ class ResourceRegistry:
         self._texture_records: dict = {}
         self._dummy = None
         self._samplers: dict = {}
+        self._shadow_maps: dict[int, tuple] = {}
+        self._dummy_shadow = None
         self.texture_max_size: int | None = None
         self.materials_version = 0
         self.anisotropy = 16.0
@@ -212,6 +214,12 @@ class ResourceRegistry:
         self._texture_files.clear()
         if self._dummy is not None:
             self._dummy.release()
+        for tex, fbo in self._shadow_maps.values():
+            fbo.release()
+            tex.release()
+        self._shadow_maps.clear()
+        if self._dummy_shadow is not None:
+            self._dummy_shadow.release()
         if self._samplers:
             from OpenGL import GL
 
@@ -669,6 +677,35 @@ class ResourceRegistry:
             self._display_targets[(width, height)] = fbo
             self.counters["render_targets"] += 1
         return fbo
+
+    def shadow_map(self, slot: int, resolution: int):
+        """(depth texture, framebuffer) of a shadow slot, comparison-sampled (GEQUAL: with
+        reversed-Z a point is lit when it is at least as near the light as the map)."""
+        rec = self._shadow_maps.get(slot)
+        if rec is None or rec[0].size != (resolution, resolution):
+            if rec is not None:
+                self._bind_default_framebuffer()
+                rec[1].release()
+                rec[0].release()
+            tex = self.ctx.depth_texture((resolution, resolution))
+            tex.compare_func = ">="
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            tex.repeat_x = tex.repeat_y = False
+            fbo = self.ctx.framebuffer(depth_attachment=tex)
+            rec = (tex, fbo)
+            self._shadow_maps[slot] = rec
+            self.counters["render_targets"] += 1
+        return rec
+
+    def shadow_texture(self, slot: int):
+        return self._shadow_maps[slot][0]
+
+    def dummy_shadow_map(self):
+        if self._dummy_shadow is None:
+            tex = self.ctx.depth_texture((1, 1), np.zeros(1, np.float32).tobytes())
+            tex.compare_func = ">="
+            self._dummy_shadow = tex
+        return self._dummy_shadow
 
     def _actual_samples(self, fbo, requested: int) -> int:
         """The sample count the driver really allocated (llvmpipe rounds 1-4 up to 4)."""

@@ -19,7 +19,7 @@ reported once and emit nothing: never silently approximated.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,31 @@ MAX_DISTANT = 8
 MAX_SPHERE = 16
 LIGHT_FLOATS = 12       # three vec4 per light
 SHAPING_FLOATS = 12     # three extra vec4 per sphere light: axis, cone/focus, focus tint
+SHADOW_FLOATS = 24      # shadow colour, shadow params, shadow matrix (mat4)
+MAX_SHADOWS = 16        # shadow-mapped lights (map slot = sphere light index)
+SHADOW_RESOLUTION = 1024
+
+
+@dataclass(frozen=True)
+class ShadowView:
+    """One shadow map: the light's view and reversed-Z projection (clip z in [0,1])."""
+
+    light: str
+    slot: int
+    view: np.ndarray
+    projection: np.ndarray
+    resolution: int
+
+
+def _spot_projection(cone_deg: float, near: float, far: float) -> np.ndarray:
+    """A square perspective frustum covering the cone, reversed-Z like the camera."""
+    half = math.radians(min(max(cone_deg, 1.0), 89.0)) * 1.05    # a small margin for PCF
+    f = 1.0 / math.tan(half)
+    p = np.zeros((4, 4))
+    p[0, 0] = p[1, 1] = f
+    p[2, 2], p[2, 3] = near / (far - near), near * far / (far - near)
+    p[3, 2] = -1.0
+    return p
 
 
 def _f(params: dict, name: str, default):
@@ -57,9 +82,12 @@ class PackedLights:
     block: bytes
     headlight: bool
     unsupported: list[str]
+    shadows: list[ShadowView] = field(default_factory=list)
+    unshadowed: list[str] = field(default_factory=list)   # casters past the cap / no method
 
 
-def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> PackedLights:
+def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
+                scene_bounds: np.ndarray | None = None) -> PackedLights:
     distant, sphere, unsupported = [], [], []
     for light in lights:
         st = light.state
@@ -90,9 +118,9 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> Pa
             if point:
                 # Same power as the sphere: radiant intensity I = L * A / 4.
                 intensity = L / 4.0 if normalize else L * math.pi * r * r
-                sphere.append((m[:3, 3], 0.0, intensity, p, m))
+                sphere.append((m[:3, 3], 0.0, intensity, p, m, light.path))
             else:
-                sphere.append((m[:3, 3], r, L / area if normalize else L, p, m))
+                sphere.append((m[:3, 3], r, L / area if normalize else L, p, m, light.path))
         else:
             unsupported.append(f"{light.path} ({light.type_name})")
     used_headlight = False
@@ -103,8 +131,11 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> Pa
         used_headlight = True
     distant = distant[:MAX_DISTANT]
     sphere = sphere[:MAX_SPHERE]
-    block = np.zeros(MAX_DISTANT * LIGHT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS),
-                     np.float32)
+    block = np.zeros(MAX_DISTANT * LIGHT_FLOATS
+                     + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS + SHADOW_FLOATS), np.float32)
+    shadows: list[ShadowView] = []
+    unshadowed: list[str] = []
+    shadow_mask = 0
     for i, (toward, half_angle, e, p) in enumerate(distant):
         o = i * LIGHT_FLOATS
         block[o:o + 3], block[o + 3] = toward, half_angle
@@ -112,8 +143,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> Pa
         block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 9] = float(_f(p, "inputs:specular", 1.0))
     base = MAX_DISTANT * LIGHT_FLOATS
-    stride = LIGHT_FLOATS + SHAPING_FLOATS
-    for i, (pos, r, L, p, m) in enumerate(sphere):
+    stride = LIGHT_FLOATS + SHAPING_FLOATS + SHADOW_FLOATS
+    for i, (pos, r, L, p, m, path) in enumerate(sphere):
         o = base + i * stride
         block[o:o + 3], block[o + 3] = pos, r
         block[o + 4:o + 7] = L
@@ -132,6 +163,44 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool) -> Pa
         block[o + 17] = math.cos(math.radians(cone * (1.0 - softness)))
         block[o + 18] = focus
         block[o + 20:o + 23] = tint
-    return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere)),
+        # Shadows: on by default (the ShadowAPI fallback), also without the API applied.
+        if not bool(_f(p, "inputs:shadow:enable", True)):
+            continue
+        if cone > 89.0:
+            unshadowed.append(f"{path} (omnidirectional shadows need cube maps: not yet)")
+            continue
+        if len(shadows) >= MAX_SHADOWS:
+            unshadowed.append(f"{path} (more than {MAX_SHADOWS} shadowed lights)")
+            continue
+        slot = i
+        view, proj = _spot_view(m, cone, pos, scene_bounds)
+        shadows.append(ShadowView(path, slot, view, proj, SHADOW_RESOLUTION))
+        shadow_mask |= 1 << i
+        block[o + 24:o + 27] = np.array(_f(p, "inputs:shadow:color", (0.0, 0.0, 0.0)), float)
+        block[o + 27] = float(slot)
+        texel_angle = 2.0 * math.tan(math.radians(cone) * 1.05) / SHADOW_RESOLUTION
+        block[o + 28] = texel_angle            # world texel size per unit distance
+        block[o + 29] = float(SHADOW_RESOLUTION)
+        block[o + 32:o + 48] = (proj @ view).T.ravel()
+    return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
+                                           shadow_mask=shadow_mask),
                         block=block.tobytes(), headlight=used_headlight,
-                        unsupported=unsupported)
+                        unsupported=unsupported, shadows=shadows, unshadowed=unshadowed)
+
+
+def _spot_view(m: np.ndarray, cone: float, pos: np.ndarray,
+               bounds: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The light's rigid view (scale removed) and a projection whose near/far enclose the
+    scene bounds seen from the light."""
+    rot = m[:3, :3] / np.maximum(np.linalg.norm(m[:3, :3], axis=0), 1e-30)
+    to_world = np.eye(4)
+    to_world[:3, :3], to_world[:3, 3] = rot, pos
+    view = np.linalg.inv(to_world)
+    far = 100.0
+    if bounds is not None:
+        corners = np.array([[x, y, z] for x in bounds[:, 0] for y in bounds[:, 1]
+                            for z in bounds[:, 2]])
+        depth = -(corners @ view[:3, :3].T + view[:3, 3])[:, 2]
+        far = max(float(depth.max()) * 1.01, 1e-3)
+    near = max(far * 1e-4, 1e-3)
+    return view, _spot_projection(cone, near, far)

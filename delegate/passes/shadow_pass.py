@@ -1,0 +1,104 @@
+"""The shadow pass: one depth map per shadow-casting spot light, rendered before the main
+pass with the same instance tables, culled against the light's frustum.
+
+A map is re-rendered only when something it can see may have changed: the light itself
+(its synced state), or any drawn geometry (the draw items' data or layout versions). Static
+lights over static casters are therefore rendered once for a whole frame range; each render
+is counted under ``shadow_maps``.
+"""
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
+from hdfx.index.draw_items import DrawItems
+from hdfx.passes.lighting import ShadowView
+
+SHADOW_UNIT0 = 12            # lights.glsl: layout(binding = 12) uniform sampler2DShadow ...
+
+
+class ShadowPass:
+    def __init__(self, registry: ResourceRegistry) -> None:
+        self.registry = registry
+        self._seen: dict[int, tuple] = {}       # slot -> what the map was rendered from
+        self.last_rendered = 0
+
+    def execute(self, items: DrawItems, shadows: list[ShadowView], light_versions: dict,
+                max_slots: int) -> int:
+        reg = self.registry
+        ctx = reg.ctx
+        rendered = 0
+        scene_key = (items.layout_version, items.data_version)
+        for sv in shadows:
+            key = (scene_key, light_versions.get(sv.light), sv.resolution)
+            tex, fbo = reg.shadow_map(sv.slot, sv.resolution)
+            if self._seen.get(sv.slot) == key:
+                continue
+            self._render(items, sv, fbo)
+            self._seen[sv.slot] = key
+            rendered += 1
+        live = {sv.slot for sv in shadows}
+        for slot in list(self._seen):
+            if slot not in live:
+                del self._seen[slot]
+        # Bind every slot: a real map where there is one, the dummy elsewhere.
+        for slot in range(max_slots):
+            tex = reg.shadow_texture(slot) if slot in live else reg.dummy_shadow_map()
+            tex.use(location=SHADOW_UNIT0 + slot)
+        from OpenGL import GL
+
+        for slot in range(max_slots):
+            GL.glBindSampler(SHADOW_UNIT0 + slot, 0)
+        reg.counters["shadow_maps"] += rendered
+        self.last_rendered = rendered
+        ctx.disable(moderngl.CULL_FACE)
+        return rendered
+
+    def _render(self, items: DrawItems, sv: ShadowView, fbo) -> None:
+        reg, ctx = self.registry, self.registry.ctx
+        view_proj = sv.projection @ sv.view
+        frame = np.zeros(64, np.float32)
+        frame[0:16] = sv.view.T.ravel()
+        frame[16:32] = sv.projection.T.ravel()
+        frame[32:48] = view_proj.T.ravel()
+        reg.uniform_buffer("frame", frame.tobytes()).bind_to_uniform_block(0)
+        reg.instances.buffer.bind_to_storage_buffer(0)
+        fbo.use()
+        fbo.clear(depth=0.0)                 # reversed-Z, as the camera
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = ">"
+        ctx.disable(moderngl.BLEND)
+        # Both faces cast: single-sided walls must not leak light.
+        ctx.disable(moderngl.CULL_FACE)
+        n_items = len(items)
+        if n_items == 0:
+            return
+        # The standard GL clip volume of the light's frustum (projection in [-1,1] z).
+        gl_proj = sv.projection.copy()
+        n, f = _near_far(sv.projection)
+        gl_proj[2, :] = (0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n))
+        visible = items.frustum_visible(gl_proj @ sv.view)
+        opaque = np.array([not m.translucent for m in items.meshes], bool)
+        visible &= opaque[items.instance_item]
+        slots = np.flatnonzero(visible)
+        counts = np.bincount(items.instance_item[slots], minlength=n_items)
+        cmds = np.zeros((n_items, 5), np.uint32)
+        cmds[:, 0] = reg.item_index_count
+        cmds[:, 1] = counts
+        cmds[:, 2] = reg.item_first_index
+        cmds[:, 3] = reg.item_base_vertex
+        cmds[:, 4] = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        reg.upload_slots(slots)
+        reg.upload_commands(cmds)
+        rec = reg.program(ShaderKey("mesh.vert.glsl", "depth_only.frag.glsl"))
+        reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
+                                          count=n_items, first=0)
+
+
+def _near_far(p: np.ndarray) -> tuple[float, float]:
+    # Reversed-Z perspective: p[2,2] = n/(f-n), p[2,3] = n f/(f-n).
+    a, b = p[2, 2], p[2, 3]
+    f = b / a
+    n = a * f / (1.0 + a)
+    return n, f
