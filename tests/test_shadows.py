@@ -1,0 +1,89 @@
+"""Spot-light shadow maps: the shadow lands where geometry predicts, shadow:enable off renders
+no map, shadow:color tints, and a static scene renders its maps once."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pxr import Gf, Usd, UsdGeom, UsdLux
+
+
+def build(tmp_path, shadow=True, color=None, name="s.usda") -> str:
+    p = tmp_path / name
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    floor = UsdGeom.Mesh.Define(stage, "/Floor")
+    floor.CreatePointsAttr([(-3, 0, 3), (3, 0, 3), (3, 0, -3), (-3, 0, -3)])
+    floor.CreateFaceVertexCountsAttr([4])
+    floor.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    floor.CreateSubdivisionSchemeAttr("none")
+    box = UsdGeom.Cube.Define(stage, "/Box")        # size 1: y in [0.5, 1.5] after the move
+    box.GetSizeAttr().Set(1.0)
+    box.AddTranslateOp().Set(Gf.Vec3d(0, 1.0, 0))
+    spot = UsdLux.SphereLight.Define(stage, "/Spot")
+    spot.CreateIntensityAttr(500.0)
+    spot.CreateNormalizeAttr(True)
+    spot.CreateRadiusAttr(0.01)
+    spot.AddTranslateOp().Set(Gf.Vec3d(0, 5, 0))
+    spot.AddRotateXOp().Set(-90.0)                  # -Z now points down
+    shaping = UsdLux.ShapingAPI.Apply(spot.GetPrim())
+    shaping.CreateShapingConeAngleAttr(45.0)
+    sh = UsdLux.ShadowAPI.Apply(spot.GetPrim())
+    sh.CreateShadowEnableAttr(shadow)
+    if color is not None:
+        sh.CreateShadowColorAttr(Gf.Vec3f(*color))
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.CreateProjectionAttr("orthographic")
+    cam.CreateHorizontalApertureAttr(40.0)
+    cam.CreateVerticalApertureAttr(40.0)
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 100))
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 10, 0))
+    cam.AddRotateXOp().Set(-90.0)                   # looking straight down
+    stage.GetRootLayer().Save()
+    return str(p)
+
+
+def floor_row(frame):
+    """Luminance along the floor's x axis through z = 0 (image row 100 of 200)."""
+    return frame.aovs["color"][100, :, :3].mean(axis=1)
+
+
+def px(x):
+    return int(100 + 50 * x)        # 4 units across 200 px, x = 0 at the centre
+
+
+def test_shadow_lands_where_geometry_predicts(make_engine, tmp_path):
+    engine = make_engine(build(tmp_path), samples=1)
+    f = engine.render(None, camera="/cam", width=200, height=200)
+    assert f.rebuilt["shadow_maps"] == 1
+    row = floor_row(f)
+    # The box top (y = 1.5, half-width 0.5) shadows the floor out to 0.5 * 5 / 3.5 = 0.714
+    # from a light 5 above the floor; its bottom edge to 0.556. Seen from above the box hides
+    # |x| < 0.5, so the floor shows shadow for 0.5 < |x| < 0.714 and light beyond.
+    shadow = row[px(0.6)], row[px(-0.6)]
+    lit = row[px(0.85)], row[px(-0.85)]
+    assert max(shadow) < 0.05 * min(lit)
+    assert min(lit) > 0.1
+    edge = np.flatnonzero(row[px(0.52):px(1.0)] > 0.5 * min(lit))[0] / 50 + 0.52
+    assert edge == pytest.approx(0.714, abs=0.05)
+
+
+def test_shadow_disabled_renders_no_map(make_engine, tmp_path):
+    engine = make_engine(build(tmp_path, shadow=False), samples=1)
+    f = engine.render(None, camera="/cam", width=200, height=200)
+    assert f.rebuilt["shadow_maps"] == 0
+    row = floor_row(f)
+    assert row[px(0.6)] > 0.5 * row[px(0.85)]        # lit where the shadow would be
+
+
+def test_shadow_color_tints(make_engine, tmp_path):
+    engine = make_engine(build(tmp_path, color=(1.0, 0.0, 0.0)), samples=1)
+    f = engine.render(None, camera="/cam", width=200, height=200)
+    c = f.aovs["color"][100, px(0.6), :3]
+    assert c[0] > 5 * max(c[1], c[2], 1e-6)            # the shadow is red, not black
+
+
+def test_static_scene_renders_maps_once(make_engine, tmp_path):
+    engine = make_engine(build(tmp_path), samples=1)
+    counts = [engine.render(t, camera="/cam", width=64, height=64).rebuilt["shadow_maps"]
+              for t in (1, 2, 3)]
+    assert counts == [1, 0, 0]
