@@ -47,12 +47,16 @@ float shadow_visibility(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng,
     vec3 ndc = c.xyz / c.w;
     vec2 uv = ndc.xy * 0.5 + 0.5;
     if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;
+#if defined(SHADOW_PCF_TAPS) && SHADOW_PCF_TAPS == 1
+    return texture(map, vec3(uv, ndc.z));          // one bilinear 2x2 comparison
+#else
     float d = 0.25 / light.shadow_params.y;
     float v = texture(map, vec3(uv + vec2(-d, -d), ndc.z))
             + texture(map, vec3(uv + vec2(d, -d), ndc.z))
             + texture(map, vec3(uv + vec2(-d, d), ndc.z))
             + texture(map, vec3(uv + vec2(d, d), ndc.z));
     return v * 0.25;
+#endif
 }
 
 // ShapingAPI: the cone cuts emission beyond coneAngle with a smooth edge over the outer

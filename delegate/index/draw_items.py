@@ -46,6 +46,9 @@ class DrawItems:
         self.aabbs = np.zeros((0, 2, 3), np.float64)
         self.layout_version = 0   # bumped when item ranges change
         self.data_version = 0     # bumped when any instance row changes
+        # World boxes (before and after) of the instances changed since the layout, per data
+        # version: a shadow map re-renders only if one of them touches its frustum.
+        self.change_log: list[tuple[int, np.ndarray]] = []
         self.dirty_slots: set[int] | None = None  # None = everything
         self._valid = False
         self._slots_of: dict[str, list[np.ndarray]] = {}
@@ -85,11 +88,15 @@ class DrawItems:
             mirrored = np.linalg.det(copies[:, :3, :3]) < 0
             for s, m in zip(slots, self._mirror_of[mesh.path]):
                 sel = copies[mirrored == m]
+                before = self.aabbs[s].copy()
                 self.models[s] = sel
                 self.aabbs[s] = world_aabbs(sel, mesh.geometry.local_extent)
+                self.change_log.append((self.data_version + 1,
+                                        np.concatenate([before, self.aabbs[s]])))
                 if self.dirty_slots is not None:
                     self.dirty_slots.update(s.tolist())
             self.data_version += 1
+        del self.change_log[:-256]      # bounded: older entries force a full re-render
         return False
 
     @staticmethod
@@ -163,6 +170,7 @@ class DrawItems:
         self.prim_ids = np.concatenate(ids) if ids else np.zeros(0, np.uint32)
         self.aabbs = np.concatenate(boxes) if boxes else np.zeros((0, 2, 3))
         self.layout_version += 1
+        self.change_log = []
         self.data_version += 1
         self.dirty_slots = None
         self._valid = True
@@ -173,14 +181,26 @@ class DrawItems:
             return None
         return np.stack([self.aabbs[:, 0].min(0), self.aabbs[:, 1].max(0)])
 
-    def frustum_visible(self, view_proj: np.ndarray) -> np.ndarray:
-        """Boolean mask over instances whose world AABB intersects the clip volume."""
-        if len(self.aabbs) == 0:
+    def changes_since(self, data_version: int) -> np.ndarray | None:
+        """World boxes (N,2,3) changed after ``data_version`` (None: unknown, assume all)."""
+        if data_version == self.data_version:
+            return np.zeros((0, 2, 3))
+        entries = [b for v, b in self.change_log if v > data_version]
+        if not self.change_log or self.change_log[0][0] > data_version + 1:
+            return None
+        return np.concatenate(entries) if entries else np.zeros((0, 2, 3))
+
+    def frustum_visible(self, view_proj: np.ndarray, boxes: np.ndarray | None = None
+                        ) -> np.ndarray:
+        """Boolean mask over instances (or ``boxes``) whose world AABB intersects the clip
+        volume."""
+        boxes = self.aabbs if boxes is None else boxes
+        if len(boxes) == 0:
             return np.zeros(0, bool)
         m = view_proj
         planes = np.stack([m[3] + m[0], m[3] - m[0], m[3] + m[1], m[3] - m[1],
                            m[3] + m[2], m[3] - m[2]])          # (6,4) GL clip planes
-        lo, hi = self.aabbs[:, 0], self.aabbs[:, 1]
+        lo, hi = boxes[:, 0], boxes[:, 1]
         n = planes[:, :3]
         # The AABB corner farthest along each plane normal.
         p = np.where(n[None] >= 0, hi[:, None, :], lo[:, None, :])   # (N,6,3)

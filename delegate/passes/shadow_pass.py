@@ -1,10 +1,12 @@
 """The shadow pass: one depth map per shadow-casting spot light, rendered before the main
 pass with the same instance tables, culled against the light's frustum.
 
-A map is re-rendered only when something it can see may have changed: the light itself
-(its synced state), or any drawn geometry (the draw items' data or layout versions). Static
-lights over static casters are therefore rendered once for a whole frame range; each render
-is counted under ``shadow_maps``.
+A map is re-rendered only when something it can see may have changed: the light itself (its
+synced state or projection), the layout of the drawn items, or an instance whose world box -
+before or after it moved - touches the light's frustum. Static lights over static casters are
+therefore rendered once for a whole frame range, and a moving object re-renders only the maps
+whose frusta it crosses (and stops doing so once it has left them); each render is counted
+under ``shadow_maps``.
 """
 from __future__ import annotations
 
@@ -29,14 +31,19 @@ class ShadowPass:
         reg = self.registry
         ctx = reg.ctx
         rendered = 0
-        scene_key = (items.layout_version, items.data_version)
         for sv in shadows:
-            key = (scene_key, light_versions.get(sv.light), sv.resolution)
+            key = (items.layout_version, light_versions.get(sv.light), sv.resolution,
+                   sv.view.tobytes(), sv.projection.tobytes())
             tex, fbo = reg.shadow_map(sv.slot, sv.resolution)
-            if self._seen.get(sv.slot) == key:
-                continue
+            seen = self._seen.get(sv.slot)
+            if seen is not None and seen[0] == key:
+                changed = items.changes_since(seen[1])
+                if changed is not None and not items.frustum_visible(
+                        _gl_view_proj(sv), changed).any():
+                    self._seen[sv.slot] = (key, items.data_version)
+                    continue
             self._render(items, sv, fbo)
-            self._seen[sv.slot] = key
+            self._seen[sv.slot] = (key, items.data_version)
             rendered += 1
         live = {sv.slot for sv in shadows}
         for slot in list(self._seen):
@@ -74,11 +81,7 @@ class ShadowPass:
         n_items = len(items)
         if n_items == 0:
             return
-        # The standard GL clip volume of the light's frustum (projection in [-1,1] z).
-        gl_proj = sv.projection.copy()
-        n, f = _near_far(sv.projection)
-        gl_proj[2, :] = (0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n))
-        visible = items.frustum_visible(gl_proj @ sv.view)
+        visible = items.frustum_visible(_gl_view_proj(sv))
         opaque = np.array([not m.translucent for m in items.meshes], bool)
         visible &= opaque[items.instance_item]
         slots = np.flatnonzero(visible)
@@ -94,6 +97,14 @@ class ShadowPass:
         rec = reg.program(ShaderKey("mesh.vert.glsl", "depth_only.frag.glsl"))
         reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
                                           count=n_items, first=0)
+
+
+def _gl_view_proj(sv: ShadowView) -> np.ndarray:
+    """The light's frustum as a standard GL clip volume (z in [-1,1]) for culling."""
+    gl_proj = sv.projection.copy()
+    n, f = _near_far(sv.projection)
+    gl_proj[2, :] = (0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n))
+    return gl_proj @ sv.view
 
 
 def _near_far(p: np.ndarray) -> tuple[float, float]:
