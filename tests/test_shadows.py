@@ -87,3 +87,35 @@ def test_static_scene_renders_maps_once(make_engine, tmp_path):
     counts = [engine.render(t, camera="/cam", width=64, height=64).rebuilt["shadow_maps"]
               for t in (1, 2, 3)]
     assert counts == [1, 0, 0]
+
+
+def test_moving_object_rerenders_only_the_maps_it_crosses(make_engine, tmp_path):
+    p = tmp_path / "mover.usda"
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    floor = UsdGeom.Mesh.Define(stage, "/Floor")
+    floor.CreatePointsAttr([(-30, 0, 5), (30, 0, 5), (30, 0, -5), (-30, 0, -5)])
+    floor.CreateFaceVertexCountsAttr([4])
+    floor.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    box = UsdGeom.Cube.Define(stage, "/Mover")
+    box.GetSizeAttr().Set(1.0)
+    op = box.AddTranslateOp()
+    for t, x in ((1, -2.0), (2, -2.5), (3, 20.0), (4, 21.0), (5, 22.0)):
+        op.Set(Gf.Vec3d(x, 1.0, 0), Usd.TimeCode(t))
+    for name, x in (("Left", -2.0), ("Right", 2.0)):
+        spot = UsdLux.SphereLight.Define(stage, f"/{name}")
+        spot.CreateIntensityAttr(500.0)
+        spot.CreateNormalizeAttr(True)
+        spot.CreateRadiusAttr(0.01)
+        spot.AddTranslateOp().Set(Gf.Vec3d(x, 5, 0))
+        spot.AddRotateXOp().Set(-90.0)
+        UsdLux.ShapingAPI.Apply(spot.GetPrim()).CreateShapingConeAngleAttr(15.0)
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 3, 15))
+    stage.GetRootLayer().Save()
+    engine = make_engine(p, samples=1)
+    counts = [engine.render(t, camera="/cam", width=32, height=32).rebuilt["shadow_maps"]
+              for t in (1, 2, 3, 4, 5)]
+    # Both maps at first; then only the left one while the box moves under it; once more
+    # as it leaves (its old box is in the frustum); none while it moves far away.
+    assert counts == [2, 1, 1, 0, 0]
