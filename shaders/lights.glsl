@@ -131,10 +131,12 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float sin_sigma_sq = r > 0.0 ? (r * r) / d2 : 0.0;
     float cos_theta = dot(n, lc);
     hit.l_diffuse = lc;
-    if (r > 0.0) {
+    // beta < sigma  <=>  cos_theta < r / d: the inverse sines only where the sphere
+    // straddles the horizon.
+    if (r > 0.0 && cos_theta < r / d) {
         float sigma = asin(clamp(r / d, 0.0, 1.0));
         float beta = asin(clamp(cos_theta, -1.0, 1.0));
-        if (beta < sigma) {
+        {
             float beta_rep = min(max(beta, 0.5 * (beta + sigma)), 0.5 * PI);
             vec3 t = safe_normalize(lc - n * cos_theta, abs(n.z) < 0.9 ? cross(n, vec3(0, 0, 1))
                                                                        : cross(n, vec3(1, 0, 0)));
