@@ -86,6 +86,9 @@ class DrawItems:
                 continue
             copies = copies_of[mesh.path]
             mirrored = np.linalg.det(copies[:, :3, :3]) < 0
+            if all(np.array_equal(self.models[s], copies[mirrored == m])
+                   for s, m in zip(slots, self._mirror_of[mesh.path])):
+                continue        # a held key: sampled, but equal to what is drawn
             for s, m in zip(slots, self._mirror_of[mesh.path]):
                 sel = copies[mirrored == m]
                 before = self.aabbs[s].copy()

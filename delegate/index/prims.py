@@ -106,6 +106,9 @@ class Mesh(Prim):
                     delegate.warn(f"{self.path}: skipped: {exc}")
                 self.error = str(exc)
             geo = self.geometry
+            if old is not None and geo is not None and _same_geometry(old, geo):
+                self.geometry = old     # a held key: nothing to upload
+                return
             if geo is not None:
                 self.translucent = bool(np.any(geo.colors[:, 3] < 1.0))
             if (old is None or geo is None or old.positions.shape != geo.positions.shape
@@ -116,6 +119,12 @@ class Mesh(Prim):
     @property
     def drawable(self) -> bool:
         return self.geometry is not None and len(self.geometry.triangles) > 0
+
+
+def _same_geometry(a: MeshGeometry, b: MeshGeometry) -> bool:
+    return (a.groups == b.groups and all(
+        np.array_equal(getattr(a, f), getattr(b, f))
+        for f in ("triangles", "positions", "normals", "colors", "st", "tangents")))
 
 
 class Instancer(Prim):
