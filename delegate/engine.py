@@ -115,6 +115,7 @@ class Engine:
         for w in opened:
             self.delegate.warn(w)
         self.populate_report = self.delegate.populate()
+        self.delegate.listen()
         return self.delegate
 
     @property
@@ -162,6 +163,7 @@ class Engine:
     # ------------------------------------------------------------------ render
     def sync(self, time: float | None) -> tuple:
         t = _time_code(time)
+        self.delegate.apply_edits()
         self.delegate.set_time(t)
         report = self.index.sync(self.delegate, t)
         return report, t

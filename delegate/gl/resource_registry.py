@@ -134,6 +134,7 @@ class MeshResource:
     index_count: int = 0
     geometry_version: int = -1
     topology_version: int = -1
+    owner: int = 0              # id() of the Mesh prim the data came from
 
 
 @dataclass
@@ -303,10 +304,18 @@ class ResourceRegistry:
         for prim in changed:
             if not isinstance(prim, Mesh):
                 continue
-            if not prim.drawable or index.rprims.get(prim.path) is not prim:
+            if index.rprims.get(prim.path) is not prim:
+                res = self.meshes.get(prim.path)
+                if res is not None and res.owner == id(prim):     # a removed prim's data
+                    self._release_mesh(prim.path)
+                continue
+            if not prim.drawable:
                 self._release_mesh(prim.path)
                 continue
             res = self.meshes.get(prim.path)
+            if res is not None and res.owner != id(prim):         # re-created at this path
+                self._release_mesh(prim.path)
+                res = None
             geo = prim.geometry
             nv, ni = len(geo.positions), int(geo.triangles.size)
             if res is not None and res.geometry_version == prim.geometry_version:
@@ -314,7 +323,8 @@ class ResourceRegistry:
             if res is None or res.vertex_count != nv or res.index_count != ni:
                 self._release_mesh(prim.path)
                 res = MeshResource(vertex_start=self.vertices.allocate(nv), vertex_count=nv,
-                                   index_start=self.indices.allocate(ni), index_count=ni)
+                                   index_start=self.indices.allocate(ni), index_count=ni,
+                                   owner=id(prim))
                 self.meshes[prim.path] = res
                 self._mesh_layout_version += 1
                 self.indices.write(res.index_start, geo.triangles.astype(np.uint32).tobytes())

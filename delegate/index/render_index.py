@@ -45,6 +45,7 @@ class RenderIndex:
         self.prim_id_paths: dict[int, str] = {}
         self.draw_items = DrawItems()
         self.version = 0           # bumped when prims are inserted or removed
+        self.removed: list[Prim] = []   # since the last sync: their GPU data is released
 
     # ----------------------------------------------------------------- insertion
     def insert(self, prim: Prim) -> Prim:
@@ -66,6 +67,7 @@ class RenderIndex:
                 self._dirty.pop(path, None)
                 if isinstance(prim, Mesh):
                     self.prim_id_paths.pop(prim.prim_id, None)
+                self.removed.append(prim)
                 self.version += 1
                 self.draw_items.invalidate()
 
@@ -102,7 +104,8 @@ class RenderIndex:
     # ----------------------------------------------------------------- sync
     def sync(self, delegate: "SceneDelegate", time: float) -> SyncReport:
         report = SyncReport()
-        if not self._dirty:
+        removed, self.removed = self.removed, []
+        if not self._dirty and not removed:
             return report
         dirty = list(self._dirty.values())
         self._dirty.clear()
@@ -118,8 +121,8 @@ class RenderIndex:
             for b in DirtyBits:
                 if b and bits & b:
                     report.bits[b.name] += 1
-        report.changed = instancers + others
+        report.changed = removed + instancers + others     # releases before new uploads
         changed_meshes = [p for p in others if isinstance(p, Mesh)]
         report.draw_items_rebuilt = self.draw_items.update(self, changed_meshes,
-                                                           bool(instancers))
+                                                           bool(instancers) or bool(removed))
         return report

@@ -118,27 +118,7 @@ class SceneDelegate:
 
         roots = [stage.GetPseudoRoot()] + list(stage.GetPrototypes())
         for root in roots:
-            it = iter(Usd.PrimRange(root))
-            for prim in it:
-                if prim.IsInstance():
-                    proto = prim.GetPrototype().GetPath().pathString
-                    self._native_protos.setdefault(proto, []).append(prim.GetPath().pathString)
-                    continue  # children live in the prototype, visited from `roots`
-                if prim.IsA(UsdShade.Material):
-                    self._insert_material(prim)
-                    it.PruneChildren()
-                    continue
-                if self._is_light(prim):
-                    self._insert_light(prim)
-                    continue
-                if prim.IsA(UsdGeom.Camera):
-                    self._insert_camera(prim)
-                    continue
-                if prim.IsA(UsdGeom.PointInstancer):
-                    self._insert_point_instancer(prim)
-                    continue
-                if prim.IsA(UsdGeom.Gprim):
-                    self._insert_mesh(prim)
+            self._visit_subtree(root)
         for proto, instances in self._native_protos.items():
             inst = Instancer(proto, native=True)
             self.index.insert(inst)
@@ -155,6 +135,136 @@ class SceneDelegate:
                 report.prims[prim.kind] = report.prims.get(prim.kind, 0) + 1
         report.time_varying = len(self.time_index)
         return report
+
+    def _visit_subtree(self, root) -> None:
+        it = iter(Usd.PrimRange(root))
+        for prim in it:
+            if prim.IsInstance():
+                proto = prim.GetPrototype().GetPath().pathString
+                self._native_protos.setdefault(proto, []).append(prim.GetPath().pathString)
+                continue  # children live in the prototype, visited from the roots
+            if prim.IsA(UsdShade.Material):
+                self._insert_material(prim)
+                it.PruneChildren()
+                continue
+            if self._is_light(prim):
+                self._insert_light(prim)
+                continue
+            if prim.IsA(UsdGeom.Camera):
+                self._insert_camera(prim)
+                continue
+            if prim.IsA(UsdGeom.PointInstancer):
+                self._insert_point_instancer(prim)
+                continue
+            if prim.IsA(UsdGeom.Gprim):
+                self._insert_mesh(prim)
+
+    # ------------------------------------------------------------------ live edits
+    GEOMETRY_PROPS = {"points", "normals", "faceVertexCounts", "faceVertexIndices",
+                      "holeIndices", "orientation", "subdivisionScheme", "radius", "size",
+                      "height", "axis", "width", "length", "radiusTop", "radiusBottom",
+                      "extent"}
+
+    def listen(self) -> None:
+        """Feed Usd.Notice.ObjectsChanged into the dirty bits: edits through the USD API (or
+        a reloaded layer) reach the next render with only the work they need."""
+        import threading
+
+        from pxr import Tf
+
+        self._edit_lock = threading.Lock()
+        self._pending_resync: list[str] = []
+        self._pending_info: list[str] = []
+        self._listener = Tf.Notice.Register(Usd.Notice.ObjectsChanged, self._on_objects_changed,
+                                            self.stage)
+
+    def _on_objects_changed(self, notice, sender) -> None:
+        with self._edit_lock:
+            self._pending_resync += [p.pathString for p in notice.GetResyncedPaths()]
+            self._pending_info += [p.pathString for p in notice.GetChangedInfoOnlyPaths()]
+
+    def _under(self, path: str) -> list[str]:
+        """Index prim paths at or below ``path``."""
+        if path == "/":
+            return [p for t in (self.index.rprims, self.index.sprims) for p in t]
+        prefix = path.rstrip("/") + "/"
+        return [p for t in (self.index.rprims, self.index.sprims) for p in t
+                if p == path or p.startswith(prefix)]
+
+    def apply_edits(self) -> int:
+        """Turn the notices received since the last call into dirty bits (or a repopulated
+        subtree for resyncs); returns the number of index prims touched."""
+        lock = getattr(self, "_edit_lock", None)
+        if lock is None:
+            return 0
+        with lock:
+            resync, info = self._pending_resync, self._pending_info
+            self._pending_resync, self._pending_info = [], []
+        if not resync and not info:
+            return 0
+        self._xform_cache.Clear()          # the transform cache holds pre-edit values
+        self._cache_time = None
+        touched = 0
+        for path in sorted(set(resync), key=len):
+            if any(path.startswith(r.rstrip("/") + "/") for r in resync if r != path):
+                continue
+            prim = self.stage.GetPrimAtPath(path)
+            instancing = bool(self._native_protos or self._proto_roots) or (
+                prim and (prim.IsInstance() or prim.IsA(UsdGeom.PointInstancer)))
+            for p in self._under(path):
+                self.index.remove(p)
+                self.time_index.pop(p, None)
+                touched += 1
+            if instancing:
+                # Instancing contexts span the stage: rebuild them whole (rare in practice).
+                for p in self._under("/"):
+                    self.index.remove(p)
+                self.time_index.clear()
+                self._native_protos.clear()
+                self._proto_roots.clear()
+                self.populate()
+                return touched + len(self._under("/"))
+            if prim and prim.IsActive():
+                self._visit_subtree(prim)
+                touched += len(self._under(path))
+        for prop_path in info:
+            prim_path, _, prop = prop_path.partition(".")
+            touched += self._dirty_for_property(prim_path, prop)
+        return touched
+
+    def _dirty_for_property(self, prim_path: str, prop: str) -> int:
+        idx = self.index
+        prim = idx.get(prim_path)
+        # A shader or node input under a material: that material's parameters.
+        if prim is None:
+            p = self.stage.GetPrimAtPath(prim_path)
+            while p and not p.IsPseudoRoot():
+                if p.IsA(UsdShade.Material) and idx.get(p.GetPath().pathString):
+                    idx.mark_dirty(p.GetPath().pathString, DirtyBits.PARAMS)
+                    return 1
+                p = p.GetParent()
+        if prop.startswith("xformOp") or prop == "xformOpOrder":
+            bits, subtree = DirtyBits.TRANSFORM, True
+        elif prop in ("visibility", "purpose"):
+            bits, subtree = DirtyBits.VISIBILITY | DirtyBits.PURPOSE, True
+        elif prop.startswith("material:binding"):
+            bits, subtree = DirtyBits.MATERIAL_ID, True
+        elif prop == "doubleSided":
+            bits, subtree = DirtyBits.DOUBLE_SIDED, False
+        elif prop in self.GEOMETRY_PROPS or prop.startswith("primvars:"):
+            bits = DirtyBits.POINTS | DirtyBits.NORMALS | DirtyBits.PRIMVARS | DirtyBits.TOPOLOGY
+            subtree = prop.startswith("primvars:")      # constant primvars inherit
+        else:
+            bits, subtree = DirtyBits.PARAMS | DirtyBits.TRANSFORM | DirtyBits.INSTANCER, False
+        paths = self._under(prim_path) if subtree else ([prim_path] if prim else [])
+        for p in paths:
+            target = idx.get(p)
+            if target is not None:
+                idx.mark_dirty(p, bits & target.initial_dirty_bits())
+        if bits & (DirtyBits.TRANSFORM | DirtyBits.VISIBILITY):
+            for inst in idx.prims_of(Instancer):      # their copies may sit under the edit
+                idx.mark_dirty(inst.path, DirtyBits.INSTANCER)
+        return len(paths)
 
     def _set_varying(self, path: str, bits: DirtyBits) -> None:
         if bits:
@@ -278,7 +388,9 @@ class SceneDelegate:
     # ------------------------------------------------------------------ time
     def set_time(self, time: float) -> int:
         """Mark the time-varying prims dirty for ``time``; returns how many were marked."""
-        if self._time is not None and time == self._time:
+        same = self._time is not None and (time == self._time or (
+            math.isnan(time) and math.isnan(self._time)))
+        if same:
             return 0
         first = self._time is None
         self._time = time
