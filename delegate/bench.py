@@ -32,6 +32,15 @@ def add_parser(sub) -> None:
     f.add_argument("--aa", type=int, default=4)
     f.add_argument("--aov", nargs="+", default=["color"])
     f.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    k = bsub.add_parser("tracking", help="median ms per frame with change tracking and "
+                        "with everything rebuilt each frame (the 2004 paper), and the ratio")
+    k.add_argument("stage")
+    k.add_argument("--frames", help="FrameSpec (default: the stage's start:end)")
+    k.add_argument("--runs", type=int, default=2)
+    k.add_argument("--imageWidth", type=int, default=640)
+    k.add_argument("--imageHeight", type=int)
+    k.add_argument("--aa", type=int, default=4)
+    k.add_argument("--json", metavar="FILE")
     i = bsub.add_parser("idle", help="sync + commit of frames in which nothing changed")
     i.add_argument("stage")
     i.add_argument("--repeats", type=int, default=200)
@@ -112,8 +121,41 @@ def bench_idle(args) -> dict:
     return out
 
 
+def bench_tracking(args) -> dict:
+    """Both modes in one process, alternating runs, so machine noise hits both alike."""
+    from hdfx.engine import Engine, RenderSettings
+    from hdfx.output.frames import parse_frame_spec
+
+    medians: dict[str, list[float]] = {"tracked": [], "untracked": []}
+    renderer = ""
+    for r in range(args.runs):
+        for mode in ("tracked", "untracked"):
+            engine = Engine(settings=RenderSettings(samples=args.aa,
+                                                    change_tracking=mode == "tracked"))
+            engine.open(args.stage)
+            if args.frames:
+                frames = parse_frame_spec(args.frames)
+            else:
+                s, e = engine.delegate.frame_range()
+                frames = [float(x) for x in range(int(s), int(e) + 1)]
+            engine.prepare_range(frames)
+            per = [engine.render(t, width=args.imageWidth, height=args.imageHeight).ms["total"]
+                   for t in frames]
+            medians[mode].append(statistics.median(per[1:] if len(per) > 1 else per))
+            renderer = engine.gl.renderer
+            engine.close()
+            print(f"run {r + 1} {mode}: median {medians[mode][-1]:.1f} ms/frame over "
+                  f"{len(frames)} frames (first frame excluded)")
+    t, u = statistics.median(medians["tracked"]), statistics.median(medians["untracked"])
+    print(f"tracked {t:.1f} ms/frame, untracked {u:.1f} ms/frame: untracked/tracked = "
+          f"{u / t:.2f}x on {renderer}")
+    return {"stage": args.stage, "gl_renderer": renderer, "tracked_ms": t, "untracked_ms": u,
+            "ratio": u / t, "runs": medians}
+
+
 def run_bench(args: argparse.Namespace) -> int:
-    out = bench_frames(args) if args.bench == "frames" else bench_idle(args)
+    out = {"frames": bench_frames, "idle": bench_idle, "tracking": bench_tracking}[
+        args.bench](args)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)

@@ -71,6 +71,9 @@ def _render_parser(sub) -> None:
                    help="anisotropic texture filtering (default 16 on GPUs, 1 on llvmpipe)")
     p.add_argument("--textureMaxSize", type=int, metavar="PX",
                    help="cap every texture's largest side (faster loads, less memory)")
+    p.add_argument("--specialisation", default="union", choices=("union", "segment"),
+                   help="animated materials: one program for the union of the range's "
+                   "features (default), or a new program where the features change")
     p.add_argument("--shading", default="full", choices=("full", "unlit"),
                    help="full: materials and lights; unlit: surface colours without lighting")
     p.add_argument("--no-headlight", action="store_true",
@@ -216,7 +219,8 @@ def run_render(args) -> int:
 
     settings = RenderSettings(samples=args.aa, purposes=purposes,
                               headlight=not args.no_headlight, shading=args.shading,
-                              anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize)
+                              anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
+                              specialisation=args.specialisation)
     mask = [m.strip() for m in args.mask.split(",")] if args.mask else None
     engine = Engine(settings=settings)
     delegate = engine.open(args.stage, mask)
@@ -245,6 +249,7 @@ def run_render(args) -> int:
         frames = frames_given if frames_given is not None else [delegate.frame_range()[0]]
         pattern.validate(frames)
         times, names = frames, pattern.paths(frames)
+    specialisation = engine.prepare_range(times)
     aovs = tuple(dict.fromkeys(["color"] + list(args.aov)))
     check_output_writable(names[0])
     _remove_stale_temporaries(os.path.dirname(os.path.abspath(names[0])))
@@ -319,6 +324,7 @@ def run_render(args) -> int:
         "frames_skipped": skipped,
         "median_ms_per_frame": round(_median(totals), 3),
         "warnings": engine.warnings,
+        "specialisation": specialisation,
         "programs": [{"key": rec.key.describe(), "link_ms": round(rec.link_ms, 2),
                       "first_draw_ms": None if rec.first_draw_ms is None
                       else round(rec.first_draw_ms, 2)}

@@ -53,6 +53,12 @@ class RenderSettings:
     # anisotropic filter measured 37 s per sample-shot frame at 4x against 57 ms at 1x.
     anisotropy: float | None = None
     texture_max_size: int | None = None   # cap on a texture's largest side (None: no cap)
+    # "union": an animated material's feature set is decided over the frame range being
+    # rendered (one program); "segment": per time (a new program when features change).
+    specialisation: str = "union"
+    # False: every prim, program, texture, buffer and shadow map is rebuilt each frame
+    # (the 2004 paper's behaviour; the baseline of `hdfx bench tracking`).
+    change_tracking: bool = True
 
 
 @dataclass
@@ -128,6 +134,27 @@ class Engine:
         n = max(1, int(self.settings.samples))
         return min(n, self.gl.max_samples) if n > 1 else 1
 
+    def prepare_range(self, times: list[float | None]) -> list[dict]:
+        """Decide animated materials' feature sets over ``times`` (settings.specialisation);
+        returns the ``specialisation`` stats entries, one per animated material."""
+        from hdfx.index.prims import Material
+
+        entries = []
+        animated = [p for p in self.index.prims_of(Material)
+                    if self.delegate.time_index.get(p.path)]
+        for prim in animated:
+            mode = self.settings.specialisation
+            if mode == "union" and len(times) > 1:
+                self.registry.range_networks[prim.path] = [
+                    self.delegate.get_material(prim.path, _time_code(t)) for t in times]
+            else:
+                self.registry.range_networks.pop(prim.path, None)
+            entries.append({"material": prim.path, "mode": mode if len(times) > 1 else
+                            "single frame", "times": len(times)})
+        self.registry._features.clear()
+        self.registry.materials_version += 1        # the main pass re-plans its programs
+        return entries
+
     # ------------------------------------------------------------------ camera
     def resolve_camera(self, camera: str | None) -> str | None:
         path = self.delegate.resolve_camera(camera)
@@ -165,6 +192,13 @@ class Engine:
         t = _time_code(time)
         self.delegate.apply_edits()
         self.delegate.set_time(t)
+        if not self.settings.change_tracking:
+            for table in (self.index.rprims, self.index.sprims):
+                for prim in table.values():
+                    self.index.mark_dirty(prim.path, prim.initial_dirty_bits())
+            self.index.draw_items.invalidate()
+            self.registry.drop_caches()
+            self.shadow_pass.forget()
         report = self.index.sync(self.delegate, t)
         return report, t
 

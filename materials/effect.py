@@ -164,6 +164,25 @@ def surface_features(network: MaterialNetwork, display_translucent: bool = False
                            textures=tuple(slots))
 
 
+OPACITY_ORDER = ("opaque", "masked", "translucent")
+
+
+def union_features(features: list[SurfaceFeatures]) -> SurfaceFeatures:
+    """The feature set that serves every sample of an animated material over a frame range:
+    a feature is compiled in if any sample needs it (clearcoat animated from 0 to 0.5 is
+    compiled in from the first frame). Connections do not animate, so sources and textures
+    are those of the first sample."""
+    base = features[0]
+    from dataclasses import replace
+
+    return replace(base,
+                   clearcoat=any(f.clearcoat for f in features),
+                   emissive=any(f.emissive for f in features),
+                   normal_map=any(f.normal_map for f in features),
+                   occlusion=any(f.occlusion for f in features),
+                   opacity=max((f.opacity for f in features), key=OPACITY_ORDER.index))
+
+
 MAX_EFFECT_PARAMS = 16
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 

@@ -188,6 +188,9 @@ class ResourceRegistry:
         self._texture_records: dict = {}
         self._dummy = None
         self._samplers: dict = {}
+        # Specialisation over a frame range: path -> the material's networks at every time of
+        # the range (animated materials only); their union of features is compiled once.
+        self.range_networks: dict[str | None, list] = {}
         self._shadow_maps: dict[int, tuple] = {}
         self._dummy_shadow = None
         self.texture_max_size: int | None = None
@@ -202,6 +205,29 @@ class ResourceRegistry:
         if self._default_fbo is None:
             self._default_fbo = self.ctx.detect_framebuffer(0)
         self._default_fbo.use()
+
+    def drop_caches(self) -> None:
+        """Forget every program, texture and mesh upload (the untracked mode of the change
+        tracking benchmark: rebuild everything each frame, as the 2004 paper did)."""
+        self._bind_default_framebuffer()
+        for rec in self.programs.values():
+            rec.program.release()
+        for vao in self._vaos.values():
+            vao.release()
+        self.programs.clear()
+        self._vaos.clear()
+        for rec in self._texture_files.values():
+            if rec.get("texture") is not None:
+                rec["texture"].release()
+        self._texture_files.clear()
+        self._texture_records.clear()
+        for path in list(self.meshes):
+            self._release_mesh(path)
+        self._material_dirty.update(self._material_slots)
+        self._features.clear()
+        self._instance_layout_version = -1
+        self._item_range_key = None
+        self.materials_version += 1
 
     def _warn(self, message: str) -> None:
         if message not in self.warnings:
@@ -436,6 +462,12 @@ class ResourceRegistry:
         if f is None:
             network = self._networks.get(path) or fallback_network(path or "<none>")
             f = surface_features(network, display_translucent, warn=self._warn)
+            samples = self.range_networks.get(path)
+            if samples:
+                from hdfx.materials.effect import union_features
+
+                f = union_features([f] + [surface_features(n, display_translucent)
+                                          for n in samples])
             self._features[key] = f
         return f
 

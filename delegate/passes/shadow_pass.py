@@ -26,6 +26,10 @@ class ShadowPass:
         self._seen: dict[int, tuple] = {}       # slot -> what the map was rendered from
         self.last_rendered = 0
 
+    def forget(self) -> None:
+        """Treat every map as stale (untracked benchmark mode)."""
+        self._seen.clear()
+
     def execute(self, items: DrawItems, shadows: list[ShadowView], light_versions: dict,
                 max_slots: int) -> int:
         reg = self.registry
