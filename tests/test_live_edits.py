@@ -63,3 +63,18 @@ def test_added_and_removed_prims(make_engine, tmp_path):
     g = engine.render(None, camera="/cam", width=48, height=48)
     assert "/W/New" not in engine.index.rprims and "/W/New" not in engine.registry.meshes
     assert np.array_equal(g.aovs["color"], before.aovs["color"])
+
+
+def test_layer_reloaded_from_disk_updates_the_next_render(make_engine, tmp_path):
+    path = build(tmp_path)
+    engine = make_engine(path, samples=1)
+    before = engine.render(None, camera="/cam", width=48, height=48)
+    text = path.read_text().replace("(2, 0, 0)", "(2, 2, 0)")     # move /W/C2 up on disk
+    assert text != path.read_text()
+    path.write_text(text)
+    engine.stage.Reload()
+    after = engine.render(None, camera="/cam", width=48, height=48)
+    assert not np.array_equal(before.aovs["color"], after.aovs["color"])
+    assert after.rebuilt["programs"] == 0
+    fresh = make_engine(path, samples=1).render(None, camera="/cam", width=48, height=48)
+    assert np.array_equal(after.aovs["color"], fresh.aovs["color"])

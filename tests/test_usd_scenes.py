@@ -48,6 +48,8 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "tests/purposes.usda": {"/cam"},
     "tests/many_prims.usda": {"/cam"},
     "effects/mixed_effects.usda": {"/main_cam"},
+    "bench/one_mover.usda": {"/cam"},
+    "bench/clearcoat_anim.usda": {"/World/main_cam"},
 }
 
 
