@@ -26,6 +26,9 @@ def one_mover(path: Path) -> None:
     stage.SetTimeCodesPerSecond(24)
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    # /World is authored here too, so the file is the same whether or not the sublayer
+    # resolves while it is written (the rebuild test writes it elsewhere).
+    UsdGeom.Xform.Define(stage, "/World")
     mover = UsdGeom.Cube.Define(stage, "/World/Mover")
     mover.GetSizeAttr().Set(1.5)
     UsdGeom.PrimvarsAPI(mover).CreatePrimvar(
