@@ -20,14 +20,13 @@ HERE = Path(__file__).resolve().parent
 
 def one_mover(path: Path) -> None:
     stage = Usd.Stage.CreateNew(str(path))
-    stage.GetRootLayer().subLayerPaths.append("../tests/many_prims.usda")
     stage.SetStartTimeCode(1)
     stage.SetEndTimeCode(22)
     stage.SetTimeCodesPerSecond(24)
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
-    # /World is authored here too, so the file is the same whether or not the sublayer
-    # resolves while it is written (the rebuild test writes it elsewhere).
+    # The sublayer is added last, so what is authored here does not depend on whether it
+    # resolves while the file is written (the rebuild test writes it elsewhere).
     UsdGeom.Xform.Define(stage, "/World")
     mover = UsdGeom.Cube.Define(stage, "/World/Mover")
     mover.GetSizeAttr().Set(1.5)
@@ -45,6 +44,7 @@ def one_mover(path: Path) -> None:
     UsdLux.ShapingAPI.Apply(spot.GetPrim()).CreateShapingConeAngleAttr(40.0)
     UsdLux.ShadowAPI.Apply(spot.GetPrim()).CreateShadowEnableAttr(True)
     stage.SetDefaultPrim(stage.GetPrimAtPath("/World"))
+    stage.GetRootLayer().subLayerPaths.append("../tests/many_prims.usda")
     stage.GetRootLayer().Save()
 
 
