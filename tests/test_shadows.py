@@ -119,3 +119,23 @@ def test_moving_object_rerenders_only_the_maps_it_crosses(make_engine, tmp_path)
     # Both maps at first; then only the left one while the box moves under it; once more
     # as it leaves (its old box is in the frustum); none while it moves far away.
     assert counts == [2, 1, 1, 0, 0]
+
+
+def test_deforming_caster_rerenders_its_light_map(make_engine, tmp_path):
+    """Points animate, the transform does not: the map must still follow the caster."""
+    from pxr import Vt
+
+    p = build(tmp_path, name="deform.usda")
+    stage = Usd.Stage.Open(p)
+    blob = UsdGeom.Mesh.Define(stage, "/Blob")
+    blob.CreateFaceVertexCountsAttr([4])
+    blob.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    pts = blob.CreatePointsAttr()
+    for t in (1, 2, 3):
+        s = 0.2 * t
+        pts.Set(Vt.Vec3fArray([(-s, 2, -s), (s, 2, -s), (s, 2, s), (-s, 2, s)]), Usd.TimeCode(t))
+    stage.GetRootLayer().Save()
+    engine = make_engine(p, samples=1)
+    counts = [engine.render(t, camera="/cam", width=32, height=32).rebuilt["shadow_maps"]
+              for t in (1, 2, 3)]
+    assert counts == [1, 1, 1]

@@ -54,6 +54,7 @@ class DrawItems:
         self._slots_of: dict[str, list[np.ndarray]] = {}
         self._mirror_of: dict[str, list[bool]] = {}
         self._signatures: dict[str, tuple | None] = {}
+        self._geometry_seen: dict[str, int] = {}
 
     def invalidate(self) -> None:
         self._valid = False
@@ -86,18 +87,22 @@ class DrawItems:
                 continue
             copies = copies_of[mesh.path]
             mirrored = np.linalg.det(copies[:, :3, :3]) < 0
-            if all(np.array_equal(self.models[s], copies[mirrored == m])
-                   for s, m in zip(slots, self._mirror_of[mesh.path])):
+            same_shape = self._geometry_seen.get(mesh.path) == mesh.geometry_version
+            same_place = all(np.array_equal(self.models[s], copies[mirrored == m])
+                             for s, m in zip(slots, self._mirror_of[mesh.path]))
+            if same_shape and same_place:
                 continue        # a held key: sampled, but equal to what is drawn
+            self._geometry_seen[mesh.path] = mesh.geometry_version
             for s, m in zip(slots, self._mirror_of[mesh.path]):
                 sel = copies[mirrored == m]
                 before = self.aabbs[s].copy()
-                self.models[s] = sel
                 self.aabbs[s] = world_aabbs(sel, mesh.geometry.local_extent)
                 self.change_log.append((self.data_version + 1,
                                         np.concatenate([before, self.aabbs[s]])))
-                if self.dirty_slots is not None:
-                    self.dirty_slots.update(s.tolist())
+                if not same_place:      # a deformation alone moves boxes, not instance rows
+                    self.models[s] = sel
+                    if self.dirty_slots is not None:
+                        self.dirty_slots.update(s.tolist())
             self.data_version += 1
         del self.change_log[:-256]      # bounded: older entries force a full re-render
         return False
@@ -134,6 +139,7 @@ class DrawItems:
         meshes, firsts, counts, mirrors, models, ids, boxes = [], [], [], [], [], [], []
         groups, mats = [], []
         self._slots_of, self._mirror_of, self._signatures = {}, {}, {}
+        self._geometry_seen: dict[str, int] = {}
         start = 0
         for mesh in index.rprims.values():
             if not isinstance(mesh, Mesh) or not (mesh.drawable and mesh.visible):
@@ -142,6 +148,7 @@ class DrawItems:
             if len(copies) == 0:
                 continue
             self._signatures[mesh.path] = self._signature(mesh, copies)
+            self._geometry_seen[mesh.path] = mesh.geometry_version
             mirrored = np.linalg.det(copies[:, :3, :3]) < 0
             for material, tri_first, tri_count in mesh.geometry.groups:
                 for m in (False, True):
