@@ -30,7 +30,7 @@ from hdfx.gl.resource_registry import ResourceRegistry
 from hdfx.index.prims import Camera, CameraState, Light
 from hdfx.index.render_index import RenderIndex
 from hdfx.passes.color_pass import ColorPass
-from hdfx.passes.lighting import MAX_SHADOWS, pack_lights
+from hdfx.passes.lighting import MAX_DISTANT_SHADOWS, MAX_SHADOWS, pack_lights
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
@@ -231,7 +231,7 @@ class Engine:
         if self.settings.shading != "unlit":
             versions = {p.path: id(p.state) for p in self._light_prims or []}
             self.shadow_pass.execute(self.index.draw_items, packed.shadows, versions,
-                                     MAX_SHADOWS)
+                                     MAX_SHADOWS + MAX_DISTANT_SHADOWS)
             self.gl.ctx.finish()
         ms["shadows"] = (_time.perf_counter() - ts) * 1e3
         targets = self.registry.render_targets(w, h, self.samples, internal,

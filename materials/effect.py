@@ -53,11 +53,14 @@ class LightConfig:
     sphere: int = 0
     dome: bool = False
     shadow_mask: int = 0          # bit i: sphere light i samples its shadow map
+    distant_mask: int = 0         # bit i: distant light i samples its shadow map
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         d = [("NUM_DISTANT_LIGHTS", self.distant), ("NUM_SPHERE_LIGHTS", self.sphere)]
         if self.shadow_mask:
             d.append(("SPHERE_SHADOW_MASK", self.shadow_mask))
+        if self.distant_mask:
+            d.append(("DISTANT_SHADOW_MASK", self.distant_mask))
         if self.dome:
             d.append(("HAS_DOME_LIGHT", True))
         return tuple(d)

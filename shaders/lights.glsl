@@ -14,6 +14,9 @@ struct DistantLight {
     vec4 direction;     // xyz: unit vector towards the light (world); w: angular radius (rad)
     vec4 irradiance;    // rgb: irradiance on a surface facing the light
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
+    vec4 shadow_color;  // rgb: shadow:color; w: shadow map slot
+    vec4 shadow_params; // x: world size of a map texel, y: resolution
+    mat4 shadow_matrix; // world -> the map's reversed-Z orthographic clip space
 };
 
 struct SphereLight {
@@ -32,17 +35,20 @@ struct SphereLight {
 #ifndef SPHERE_SHADOW_MASK
 #define SPHERE_SHADOW_MASK 0
 #endif
+#ifndef DISTANT_SHADOW_MASK
+#define DISTANT_SHADOW_MASK 0
+#endif
 layout(binding = 12) uniform sampler2DShadow u_shadow[MAX_SPHERE_LIGHTS];
+layout(binding = 28) uniform sampler2DShadow u_dshadow[4];
 
-// Shadow-map visibility of a sphere light at p (1 lit, 0 shadowed): normal-offset bias of
-// about a texel at this distance, more at grazing light (NUMERICS.md), and 2x2 bilinear PCF
+// Shadow-map visibility at p (1 lit, 0 shadowed): normal-offset bias of about a texel
+// (``texel``: its world size at p), more at grazing light (NUMERICS.md), and 2x2 bilinear PCF
 // taps at quarter-texel offsets. Points outside the map are lit.
-float shadow_visibility(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng, vec3 l) {
-    float dist = length(light.position.xyz - p);
-    float texel = light.shadow_params.x * dist;
+float shadow_lookup(sampler2DShadow map, mat4 shadow_matrix, float texel, float resolution,
+                    vec3 p, vec3 ng, vec3 l) {
     float n_dot_l = clamp(dot(ng, l), 0.0, 1.0);
     vec3 po = p + ng * texel * (1.0 + 2.0 * (1.0 - n_dot_l)) + l * texel * 0.5;
-    vec4 c = light.shadow_matrix * vec4(po, 1.0);
+    vec4 c = shadow_matrix * vec4(po, 1.0);
     if (c.w <= 0.0) return 1.0;
     vec3 ndc = c.xyz / c.w;
     vec2 uv = ndc.xy * 0.5 + 0.5;
@@ -50,13 +56,23 @@ float shadow_visibility(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng,
 #if defined(SHADOW_PCF_TAPS) && SHADOW_PCF_TAPS == 1
     return texture(map, vec3(uv, ndc.z));          // one bilinear 2x2 comparison
 #else
-    float d = 0.25 / light.shadow_params.y;
+    float d = 0.25 / resolution;
     float v = texture(map, vec3(uv + vec2(-d, -d), ndc.z))
             + texture(map, vec3(uv + vec2(d, -d), ndc.z))
             + texture(map, vec3(uv + vec2(-d, d), ndc.z))
             + texture(map, vec3(uv + vec2(d, d), ndc.z));
     return v * 0.25;
 #endif
+}
+
+float shadow_visibility(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng, vec3 l) {
+    float texel = light.shadow_params.x * length(light.position.xyz - p);
+    return shadow_lookup(map, light.shadow_matrix, texel, light.shadow_params.y, p, ng, l);
+}
+
+float distant_shadow(sampler2DShadow map, DistantLight light, vec3 p, vec3 ng) {
+    return shadow_lookup(map, light.shadow_matrix, light.shadow_params.x,
+                         light.shadow_params.y, p, ng, light.direction.xyz);
 }
 
 // ShapingAPI: the cone cuts emission beyond coneAngle with a smooth edge over the outer

@@ -5,6 +5,9 @@
     DistantLight dl = u_distant[i]; \
     vec3 l = dl.direction.xyz; \
     float nl = max(dot(n, l), 0.0); \
+    if (((DISTANT_SHADOW_MASK >> i) & 1) != 0 && nl > 0.0) \
+        dl.irradiance.rgb *= mix(dl.shadow_color.rgb, vec3(1.0), \
+                                 distant_shadow(u_dshadow[min(i, 3)], dl, p, n_geom)); \
     vec3 fd, fs; brdf(surf, n, v, l, fd, fs); \
     direct_d += fd * dl.params.x * dl.irradiance.rgb * nl; \
     direct_s += fs * dl.params.y * dl.irradiance.rgb * nl; }

@@ -139,3 +139,84 @@ def test_deforming_caster_rerenders_its_light_map(make_engine, tmp_path):
     counts = [engine.render(t, camera="/cam", width=32, height=32).rebuilt["shadow_maps"]
               for t in (1, 2, 3)]
     assert counts == [1, 1, 1]
+
+
+def distant_stage(tmp_path, name="d.usda"):
+    p = tmp_path / name
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    floor = UsdGeom.Mesh.Define(stage, "/Floor")
+    floor.CreatePointsAttr([(-3, 0, 3), (3, 0, 3), (3, 0, -3), (-3, 0, -3)])
+    floor.CreateFaceVertexCountsAttr([4])
+    floor.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    box = UsdGeom.Cube.Define(stage, "/Box")
+    box.GetSizeAttr().Set(1.0)
+    box.AddTranslateOp().Set(Gf.Vec3d(0, 1.0, 0))
+    sun = UsdLux.DistantLight.Define(stage, "/Sun")
+    sun.CreateIntensityAttr(2.0)
+    sun.CreateNormalizeAttr(True)
+    # Toward the light: +Z rotated -45 degrees about Z after -90 about X: (sin45, cos45, 0)...
+    sun.AddRotateXYZOp().Set(Gf.Vec3f(-90, 0, -45))
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.CreateProjectionAttr("orthographic")
+    cam.CreateHorizontalApertureAttr(60.0)
+    cam.CreateVerticalApertureAttr(60.0)
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 100))
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 10, 0))
+    cam.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+    return str(p)
+
+
+def test_distant_light_shadow_falls_away_from_the_light(make_engine, tmp_path):
+    engine = make_engine(distant_stage(tmp_path), samples=1)
+    f = engine.render(None, camera="/cam", width=200, height=200)
+    assert f.rebuilt["shadow_maps"] == 1
+    toward = engine._light_prims[0].state.transform[:3, 2]
+    # The box (y 0.5..1.5) casts onto the floor along -toward: the shadow centre lies at
+    # -(toward_x, toward_z) / toward_y * 1.0 from the box's foot, on the side away from the
+    # light; the side facing the light stays lit.
+    dx, dz = -toward[0] / toward[1], -toward[2] / toward[1]
+    c = f.aovs["color"][..., :3].mean(axis=2)
+
+    def pix(x, z):          # 6 units across 200 px, looking down -Y (image up = -Z)
+        return c[int(100 + z * 200 / 6), int(100 + x * 200 / 6)]
+
+    shadow = pix(1.2 * dx, 1.2 * dz)
+    lit = pix(-1.2 * dx, -1.2 * dz)
+    assert lit > 0.05 and shadow < 0.1 * lit
+
+
+def test_external_effect_receives_a_shadow(make_engine, tmp_path):
+    """The example effect shades the floor; the box's shadow must darken it there."""
+    from conftest import ROOT
+    from pxr import Sdf, UsdShade
+
+    results = []
+    for on in (True, False):
+        p = distant_stage(tmp_path, name=f"fx_{on}.usda")
+        stage = Usd.Stage.Open(p)
+        mat = UsdShade.Material.Define(stage, "/Looks/Gooch")
+        fx = UsdShade.Shader.Define(stage, "/Looks/Gooch/Effect")
+        fx.GetImplementationSourceAttr().Set(UsdShade.Tokens.sourceAsset)
+        fx.GetPrim().CreateAttribute("info:glslfx:sourceAsset", Sdf.ValueTypeNames.Asset).Set(
+            str(ROOT / "materials" / "effects" / "gooch_bands.glsl"))
+        for n, v in (("warmColor", (1.0, 0.6, 0.2)), ("coolColor", (0.1, 0.2, 0.6))):
+            fx.CreateInput(n, Sdf.ValueTypeNames.Color3f).Set(v)
+        fx.CreateInput("bands", Sdf.ValueTypeNames.Float).Set(4.0)
+        fx.CreateInput("scale", Sdf.ValueTypeNames.Float).Set(1.0)
+        out = fx.CreateOutput("surface", Sdf.ValueTypeNames.Token)
+        mat.CreateSurfaceOutput("hdfx").ConnectToSource(out)
+        UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath("/Floor")).Bind(mat)
+        UsdLux.ShadowAPI.Apply(stage.GetPrimAtPath("/Sun")).CreateShadowEnableAttr(on)
+        stage.GetRootLayer().Save()
+        engine = make_engine(p, samples=1)
+        f = engine.render(None, camera="/cam", width=200, height=200)
+        assert any(r.key.fragment == "external_surface.frag.glsl"
+                   for r in engine.registry.programs.values())
+        toward = engine._light_prims[0].state.transform[:3, 2]
+        dx, dz = -toward[0] / toward[1], -toward[2] / toward[1]
+        c = f.aovs["color"][..., :3].mean(axis=2)
+        results.append(c[int(100 + 1.2 * dz * 200 / 6), int(100 + 1.2 * dx * 200 / 6)])
+    shadowed, unshadowed = results
+    assert unshadowed > 0.02 and shadowed < 0.8 * unshadowed

@@ -32,7 +32,9 @@ MAX_SPHERE = 16
 LIGHT_FLOATS = 12       # three vec4 per light
 SHAPING_FLOATS = 12     # three extra vec4 per sphere light: axis, cone/focus, focus tint
 SHADOW_FLOATS = 24      # shadow colour, shadow params, shadow matrix (mat4)
-MAX_SHADOWS = 16        # shadow-mapped lights (map slot = sphere light index)
+MAX_SHADOWS = 16        # shadow-mapped sphere lights (map slot = sphere light index)
+MAX_DISTANT_SHADOWS = 4  # shadow-mapped distant lights (slots 16..19; 32 texture units)
+DISTANT_FLOATS = 36     # 3 vec4 + shadow colour, params and matrix (6 vec4)
 SHADOW_RESOLUTION = 1024
 
 
@@ -106,7 +108,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
             else:
                 # The disc's solid-angle factor; beyond a hemisphere its complement.
                 e = L * math.pi * (s2 if half <= 0.5 * math.pi else 2.0 - s2)
-            distant.append((toward, 0.5 * angle, e, p))
+            distant.append((toward, 0.5 * angle, e, p, light.path))
         elif light.type_name == "SphereLight":
             # A scaled sphere is an ellipsoid: shaded as the sphere of the same world area
             # (the numpy twin's rule, so power is exact under any scale).
@@ -127,22 +129,39 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     if not distant and not sphere and headlight:
         cam_to_world = np.linalg.inv(camera.view)
         toward = cam_to_world[:3, 2] / np.linalg.norm(cam_to_world[:3, 2])
-        distant.append((toward, 0.0, np.array([math.pi] * 3), {}))
+        distant.append((toward, 0.0, np.array([math.pi] * 3), {"inputs:shadow:enable": False},
+                        "<headlight>"))
         used_headlight = True
     distant = distant[:MAX_DISTANT]
     sphere = sphere[:MAX_SPHERE]
-    block = np.zeros(MAX_DISTANT * LIGHT_FLOATS
+    block = np.zeros(MAX_DISTANT * DISTANT_FLOATS
                      + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS + SHADOW_FLOATS), np.float32)
     shadows: list[ShadowView] = []
     unshadowed: list[str] = []
     shadow_mask = 0
-    for i, (toward, half_angle, e, p) in enumerate(distant):
-        o = i * LIGHT_FLOATS
+    distant_mask = 0
+    for i, (toward, half_angle, e, p, path) in enumerate(distant):
+        o = i * DISTANT_FLOATS
         block[o:o + 3], block[o + 3] = toward, half_angle
         block[o + 4:o + 7] = e
         block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 9] = float(_f(p, "inputs:specular", 1.0))
-    base = MAX_DISTANT * LIGHT_FLOATS
+        if not bool(_f(p, "inputs:shadow:enable", True)) or scene_bounds is None:
+            continue
+        if i >= MAX_DISTANT_SHADOWS:
+            unshadowed.append(f"{path} (more than {MAX_DISTANT_SHADOWS} shadowed distant "
+                              f"lights)")
+            continue
+        view, proj, texel = _distant_view(toward, scene_bounds, SHADOW_RESOLUTION)
+        slot = MAX_SHADOWS + i
+        shadows.append(ShadowView(path, slot, view, proj, SHADOW_RESOLUTION))
+        distant_mask |= 1 << i
+        block[o + 12:o + 15] = np.array(_f(p, "inputs:shadow:color", (0.0, 0.0, 0.0)), float)
+        block[o + 15] = float(slot)
+        block[o + 16] = texel                    # world size of a map texel
+        block[o + 17] = float(SHADOW_RESOLUTION)
+        block[o + 20:o + 36] = (proj @ view).T.ravel()
+    base = MAX_DISTANT * DISTANT_FLOATS
     stride = LIGHT_FLOATS + SHAPING_FLOATS + SHADOW_FLOATS
     for i, (pos, r, L, p, m, path) in enumerate(sphere):
         o = base + i * stride
@@ -183,9 +202,32 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         block[o + 29] = float(SHADOW_RESOLUTION)
         block[o + 32:o + 48] = (proj @ view).T.ravel()
     return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
-                                           shadow_mask=shadow_mask),
+                                           shadow_mask=shadow_mask, distant_mask=distant_mask),
                         block=block.tobytes(), headlight=used_headlight,
                         unsupported=unsupported, shadows=shadows, unshadowed=unshadowed)
+
+
+def _distant_view(toward: np.ndarray, bounds: np.ndarray,
+                  resolution: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """An orthographic map along the light, fitted to the scene bounds (reversed-Z); returns
+    (view, projection, world size of a texel). Re-fitted whenever the bounds change."""
+    centre = 0.5 * (bounds[0] + bounds[1])
+    radius = max(0.5 * float(np.linalg.norm(bounds[1] - bounds[0])), 1e-3)
+    z = toward / max(np.linalg.norm(toward), 1e-30)          # camera looks along -z = -toward
+    up = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    eye = centre + z * radius * 2.0
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = x, y, z
+    view[:3, 3] = -view[:3, :3] @ eye
+    near, far = radius * 0.5, radius * 3.5
+    p = np.zeros((4, 4))
+    p[0, 0] = p[1, 1] = 1.0 / radius
+    p[2, 2], p[2, 3] = 1.0 / (far - near), far / (far - near)     # z_view -near -> 1, -far -> 0
+    p[3, 3] = 1.0
+    return view, p, 2.0 * radius / resolution
 
 
 def _spot_view(m: np.ndarray, cone: float, pos: np.ndarray,

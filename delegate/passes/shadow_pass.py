@@ -105,9 +105,16 @@ class ShadowPass:
 
 def _gl_view_proj(sv: ShadowView) -> np.ndarray:
     """The light's frustum as a standard GL clip volume (z in [-1,1]) for culling."""
-    gl_proj = sv.projection.copy()
-    n, f = _near_far(sv.projection)
-    gl_proj[2, :] = (0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n))
+    p = sv.projection
+    gl_proj = p.copy()
+    if abs(p[3, 3] - 1.0) < 1e-12:          # orthographic (distant lights)
+        a, b = p[2, 2], p[2, 3]              # 1/(f-n), f/(f-n)
+        f = b / a
+        n = f - 1.0 / a
+        gl_proj[2, :] = (0.0, 0.0, -2.0 / (f - n), -(f + n) / (f - n))
+    else:
+        n, f = _near_far(p)
+        gl_proj[2, :] = (0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n))
     return gl_proj @ sv.view
 
 
