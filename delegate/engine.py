@@ -109,6 +109,7 @@ class Engine:
         self._packed = None
         self._packed_key = None
         self._packed_view = None
+        self._dome_means: dict = {}
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
@@ -272,13 +273,41 @@ class Engine:
                 self._packed.headlight and not np.array_equal(self._packed_view, cam.view)):
             return self._packed
         packed = pack_lights(lights, cam, self.settings.headlight,
-                             self.index.draw_items.scene_bounds())
+                             self.index.draw_items.scene_bounds(), self._dome_mean)
+        for note in packed.notes:
+            self.delegate.warn(note)
         for u in packed.unsupported:
             self.delegate.warn(f"{u}: this light type is not shaded yet; it emits nothing")
         for u in packed.unshadowed:
             self.delegate.warn(f"{u}: lights without shadows")
         self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
         return packed
+
+    def _dome_mean(self, light) -> tuple:
+        """A textured dome's mean radiance (solid-angle weighted lat-long mean), until the
+        prefiltered environment lands; said once as an approximation, never silently."""
+        from hdfx.textures.loader import TextureError, TextureRequest, load
+
+        tex = light.state.params.get("inputs:texture:file")
+        key = (light.path, getattr(tex, "resolvedPath", "") or getattr(tex, "path", ""))
+        if key in self._dome_means:
+            return self._dome_means[key]
+        try:
+            img = load(TextureRequest(tex.path, self.delegate.layer_of(light.path,
+                                                                     "inputs:texture:file"),
+                                      "raw"))
+            px = img.pixels[..., :3] if img.pixels.shape[2] >= 3 else np.repeat(
+                img.pixels[..., :1], 3, axis=2)
+            h = px.shape[0]
+            lat = (np.arange(h) + 0.5) / h * np.pi - 0.5 * np.pi
+            w = np.cos(lat)[:, None, None]
+            mean = (px * w).sum(axis=(0, 1)) / (w.sum() * px.shape[1])
+            result = (mean, f"{light.path}: dome texture prefiltering is not implemented yet; "
+                            f"lit uniformly with the map's mean radiance {np.round(mean, 3)}")
+        except TextureError as exc:
+            result = (None, f"{light.path}: {exc}; the dome lights with its colour only")
+        self._dome_means[key] = result
+        return result
 
     def _read_back(self, targets: dict, aovs: tuple[str, ...], w: int, h: int) -> dict:
         out = {}

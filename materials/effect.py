@@ -40,7 +40,7 @@ TEXTURABLE = {
     "diffuseColor": "DIFFUSE", "opacity": "OPACITY", "roughness": "ROUGHNESS",
     "metallic": "METALLIC", "specularColor": "SPECULAR", "clearcoat": "CLEARCOAT",
     "clearcoatRoughness": "CLEARCOAT_ROUGHNESS", "ior": "IOR", "emissiveColor": "EMISSIVE",
-    "normal": "NORMAL",
+    "normal": "NORMAL", "occlusion": "OCCLUSION",
 }
 MATERIAL_FLOATS = 24 + MAX_TEXTURES * 24      # std430 Material block, see material.glsl
 

@@ -90,7 +90,37 @@ vec3 sphere_shaping(SphereLight light, vec3 from_light) {
 layout(std140, binding = 1) uniform LightConstants {
     DistantLight u_distant[MAX_DISTANT_LIGHTS];
     SphereLight u_sphere[MAX_SPHERE_LIGHTS];
+    vec4 u_dome_radiance;   // rgb: the dome's radiance (uniform; a texture's mean for now)
+    vec4 u_dome_params;     // x: diffuse multiplier, y: specular multiplier
 };
+
+// Split-sum table of the specular lobe under uniform light (materials/dfg.py, computed by
+// the numpy BRDF): (A, B) with E_spec = F0 A + F90 B, rows roughness, columns n.v.
+layout(binding = 3) uniform sampler2D u_dfg;
+
+vec2 dfg_lookup(float n_dot_v, float roughness) {
+    // Texel i holds mu, r = (i + 0.5) / size, exactly where GL puts texel centres: the
+    // coordinates are the values themselves (clamp-to-edge beyond the outer centres).
+    return texture(u_dfg, vec2(clamp(n_dot_v, 0.0, 1.0), clamp(roughness, 0.0, 1.0))).rg;
+}
+
+// A uniform environment of radiance L (the dome): diffuse d * T(n.v) * L (the Fresnel-coupled
+// Lambert integrates to that, since T_avg is T's cosine-weighted mean), specular
+// (F0 A + F90 B) L from the split-sum table, clearcoat likewise on top.
+void dome_response(Surface s, vec3 n, vec3 v, float roughness, float cc_roughness, vec3 L,
+                   out vec3 d, out vec3 sp) {
+    float nv = clamp(dot(n, v), 1e-4, 1.0);
+    vec3 t_v = (vec3(1.0) - fresnel(s.f0_t, s.f90_t, nv)) * coat_transmission(s, nv);
+    d = s.diffuse * t_v * L;
+    vec2 ab = dfg_lookup(nv, roughness);
+    sp = (s.f0 * ab.x + s.f90 * ab.y) * L;
+#ifdef HAS_CLEARCOAT
+    float ct = coat_transmission(s, nv);
+    vec2 abc = dfg_lookup(nv, cc_roughness);
+    sp = sp * ct * ct + s.clearcoat * (s.cc_f0 * abc.x + s.cc_f90 * abc.y) * L;
+#endif
+}
+
 
 // Illuminance factor of a sphere of angular radius sigma (sin^2 sigma = r^2/d^2) seen at
 // elevation cos_theta above the horizon, for a Lambertian receiver: pi sin^2(sigma) cos(theta)

@@ -156,6 +156,23 @@ void main() {
                                 metallic, roughness, clearcoat, clearcoat_roughness, ior);
     vec3 diffuse_part, specular_part;
     shade_lights(surf, v_world_pos, n, v, diffuse_part, specular_part, ng);
+#ifdef HAS_DOME_LIGHT
+    {
+        vec3 dd, ds;
+        dome_response(surf, n, v, roughness, clearcoat_roughness, u_dome_radiance.rgb, dd, ds);
+#ifdef HAS_OCCLUSION
+#if defined(OCCLUSION_SRC) && OCCLUSION_SRC == SRC_TEX
+        float occlusion = clamp(pick1(TEX(OCCLUSION_TEX), OCCLUSION_CH), 0.0, 1.0);
+#else
+        float occlusion = clamp(m.emissive_occlusion.w, 0.0, 1.0);
+#endif
+        dd *= occlusion;
+        ds *= occlusion;
+#endif
+        diffuse_part += dd * u_dome_params.x;
+        specular_part += ds * u_dome_params.y;
+    }
+#endif
     vec3 emissive = vec3(0.0);
 #ifdef HAS_EMISSIVE
 #if defined(EMISSIVE_SRC) && EMISSIVE_SRC == SRC_TEX

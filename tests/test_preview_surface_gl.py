@@ -150,3 +150,52 @@ def test_sphere_light_irradiance_matches_numpy(make_engine, tmp_path, elevation)
                      np.array([x, -x, 0.0]), np.array([0.0, 0.0, 1.0]))
     want = s.irradiance / math.pi
     assert np.allclose(got, want, rtol=0.02, atol=1e-5), (got, want)
+
+
+def dome_sphere(tmp_path, name, inputs, dome_color=(1.0, 1.0, 1.0)):
+    p = tmp_path / name
+    stage = Usd.Stage.CreateNew(str(p))
+    ball = UsdGeom.Sphere.Define(stage, "/Ball")
+    mat = UsdShade.Material.Define(stage, "/M")
+    sh = UsdShade.Shader.Define(stage, "/M/PS")
+    sh.CreateIdAttr("UsdPreviewSurface")
+    for k, (tname, value) in inputs.items():
+        sh.CreateInput(k, getattr(Sdf.ValueTypeNames, tname)).Set(value)
+    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(ball.GetPrim()).Bind(mat)
+    dome = UsdLux.DomeLight.Define(stage, "/Dome")
+    dome.CreateColorAttr(Gf.Vec3f(*dome_color))
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.CreateProjectionAttr("orthographic")
+    cam.CreateHorizontalApertureAttr(30.0)
+    cam.CreateVerticalApertureAttr(30.0)
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 10))
+    stage.GetRootLayer().Save()
+    return str(p)
+
+
+def test_uniform_white_dome_white_lambert_sphere_is_one(make_engine, tmp_path):
+    """The issue's furnace: specular off (specular workflow, specularColor 0): 1 within 2%."""
+    path = dome_sphere(tmp_path, "furnace.usda", {
+        "useSpecularWorkflow": ("Int", 1), "specularColor": ("Color3f", (0, 0, 0)),
+        "diffuseColor": ("Color3f", (1, 1, 1))})
+    f = make_engine(path, samples=1, color_target="f4").render(None, camera="/cam", width=30,
+                                                                height=30)
+    assert f.aovs["color"][15, 15, :3] == pytest.approx([1.0, 1.0, 1.0], rel=0.02)
+
+
+@pytest.mark.parametrize("roughness", [0.1, 0.5, 0.9])
+def test_dome_metal_matches_numpy_albedo(make_engine, tmp_path, roughness):
+    from hdfx.materials.brdf import albedo_estimate
+
+    color = (0.9, 0.6, 0.3)
+    path = dome_sphere(tmp_path, f"metal{roughness}.usda", {
+        "metallic": ("Float", 1.0), "roughness": ("Float", roughness),
+        "diffuseColor": ("Color3f", color)})
+    f = make_engine(path, samples=1, color_target="f4").render(None, camera="/cam", width=30,
+                                                                height=30)
+    got = f.aovs["color"][15, 15, :3]          # the sphere's centre faces the camera
+    want = albedo_estimate(SurfaceParams(metallic=1.0, roughness=roughness,
+                                         diffuse_color=color), np.array([0, 0, 1.0]),
+                           np.array([0, 0, 1.0]), samples=64)
+    assert np.allclose(got, want, rtol=0.02), (got, want)

@@ -193,6 +193,7 @@ class ResourceRegistry:
         self.range_networks: dict[str | None, list] = {}
         self._shadow_maps: dict[int, tuple] = {}
         self._dummy_shadow = None
+        self._dfg = None
         self.texture_max_size: int | None = None
         self.materials_version = 0
         self.anisotropy = 16.0
@@ -247,6 +248,8 @@ class ResourceRegistry:
         self._shadow_maps.clear()
         if self._dummy_shadow is not None:
             self._dummy_shadow.release()
+        if self._dfg is not None:
+            self._dfg.release()
         if self._samplers:
             from OpenGL import GL
 
@@ -738,6 +741,20 @@ class ResourceRegistry:
             self._shadow_maps[slot] = rec
             self.counters["render_targets"] += 1
         return rec
+
+    def dfg_texture(self):
+        """The split-sum table (materials/dfg.py) as an RG32F texture, built once."""
+        if self._dfg is None:
+            from hdfx.materials import dfg
+
+            t = dfg.table()
+            tex = self.ctx.texture((t.shape[1], t.shape[0]), 2,
+                                   np.ascontiguousarray(t, np.float32).tobytes(), dtype="f4")
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            tex.repeat_x = tex.repeat_y = False
+            self._dfg = tex
+            self.counters["luts"] += 1
+        return self._dfg
 
     def shadow_texture(self, slot: int):
         return self._shadow_maps[slot][0]

@@ -86,11 +86,15 @@ class PackedLights:
     unsupported: list[str]
     shadows: list[ShadowView] = field(default_factory=list)
     unshadowed: list[str] = field(default_factory=list)   # casters past the cap / no method
+    notes: list[str] = field(default_factory=list)        # approximations, said once
 
 
 def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
-                scene_bounds: np.ndarray | None = None) -> PackedLights:
+                scene_bounds: np.ndarray | None = None, dome_mean=None) -> PackedLights:
+    """``dome_mean(light)`` -> (mean radiance rgb of its texture or None, note or None)."""
     distant, sphere, unsupported = [], [], []
+    dome = None
+    notes: list[str] = []
     for light in lights:
         st = light.state
         if st is None or not st.visible:
@@ -123,10 +127,24 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 sphere.append((m[:3, 3], 0.0, intensity, p, m, light.path))
             else:
                 sphere.append((m[:3, 3], r, L / area if normalize else L, p, m, light.path))
+        elif light.type_name in ("DomeLight", "DomeLight_1"):
+            L = light_radiance(p)
+            tex = p.get("inputs:texture:file")
+            if tex is not None and getattr(tex, "path", "") and dome_mean is not None:
+                mean, note = dome_mean(light)
+                if mean is not None:
+                    L = L * np.asarray(mean, float)
+                if note:
+                    notes.append(note)
+            if dome is None:
+                dome = (L, float(_f(p, "inputs:diffuse", 1.0)),
+                        float(_f(p, "inputs:specular", 1.0)))
+            else:
+                dome = (dome[0] + L, dome[1], dome[2])
         else:
             unsupported.append(f"{light.path} ({light.type_name})")
     used_headlight = False
-    if not distant and not sphere and headlight:
+    if not distant and not sphere and dome is None and headlight:
         cam_to_world = np.linalg.inv(camera.view)
         toward = cam_to_world[:3, 2] / np.linalg.norm(cam_to_world[:3, 2])
         distant.append((toward, 0.0, np.array([math.pi] * 3), {"inputs:shadow:enable": False},
@@ -134,8 +152,12 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         used_headlight = True
     distant = distant[:MAX_DISTANT]
     sphere = sphere[:MAX_SPHERE]
-    block = np.zeros(MAX_DISTANT * DISTANT_FLOATS
-                     + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS + SHADOW_FLOATS), np.float32)
+    dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS
+                                                               + SHADOW_FLOATS)
+    block = np.zeros(dome_offset + 8, np.float32)
+    if dome is not None:
+        block[dome_offset:dome_offset + 3] = dome[0]
+        block[dome_offset + 4:dome_offset + 6] = dome[1], dome[2]
     shadows: list[ShadowView] = []
     unshadowed: list[str] = []
     shadow_mask = 0
@@ -202,9 +224,11 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         block[o + 29] = float(SHADOW_RESOLUTION)
         block[o + 32:o + 48] = (proj @ view).T.ravel()
     return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
-                                           shadow_mask=shadow_mask, distant_mask=distant_mask),
+                                           dome=dome is not None, shadow_mask=shadow_mask,
+                                           distant_mask=distant_mask),
                         block=block.tobytes(), headlight=used_headlight,
-                        unsupported=unsupported, shadows=shadows, unshadowed=unshadowed)
+                        unsupported=unsupported, shadows=shadows, unshadowed=unshadowed,
+                        notes=notes)
 
 
 def _distant_view(toward: np.ndarray, bounds: np.ndarray,

@@ -125,6 +125,11 @@ class MainPass:
         frame[56:59] = -cam_to_world[:3, 2]
         reg.uniform_buffer("frame", frame.tobytes()).bind_to_uniform_block(0)
         reg.uniform_buffer("lights", light_block).bind_to_uniform_block(1)
+        if lights.dome:
+            from OpenGL import GL
+
+            reg.dfg_texture().use(location=3)
+            GL.glBindSampler(3, 0)
         reg.instances.buffer.bind_to_storage_buffer(0)
         reg.material_buffer.bind_to_storage_buffer(1)
         reg.effect_param_buffer.bind_to_storage_buffer(2)

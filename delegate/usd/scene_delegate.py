@@ -451,6 +451,13 @@ class SceneDelegate:
             scale = float(cam.ComputeLinearExposureScale(Usd.TimeCode(time)))
         return gf_cam, scale
 
+    def layer_of(self, path: str, attr_name: str) -> str | None:
+        """The identifier of the strongest layer with an opinion on an attribute (the anchor
+        for relative asset paths)."""
+        attr = self._prim(path).GetAttribute(attr_name)
+        stack = attr.GetPropertyStack(Usd.TimeCode.Default()) if attr else []
+        return stack[0].layer.identifier if stack else None
+
     def get_light(self, path: str, time: float) -> LightParams:
         prim = self._prim(path)
         params = {}

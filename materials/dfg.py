@@ -1,0 +1,66 @@
+"""The split-sum table of the UsdPreviewSurface specular lobe under uniform light, computed by
+the numpy BRDF itself (so the GL dome lighting and the CPU reference share one definition).
+
+E_spec(n.v, roughness) = F0 * A + F90 * B, where A and B integrate the GGX lobe (D V cos)
+weighted by 1 - (1 - v.h)^5 and (1 - v.h)^5: two furnace evaluations of
+``brdf.albedo_estimate`` (specular workflow, no diffuse) separate them. The table is cached
+under ``$HDFX_CACHE_DIR/luts`` keyed by a hash of brdf.py and the table size.
+
+Pure numpy; no GL.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numpy as np
+
+from hdfx.materials import brdf
+
+SIZE = 32
+
+
+def _cache_path(size: int) -> Path:
+    root = os.environ.get("HDFX_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
+                                                            "hdfx")
+    digest = hashlib.sha1(Path(brdf.__file__).read_bytes()).hexdigest()[:12]
+    return Path(root) / "luts" / f"dfg_{size}_{digest}.npy"
+
+
+def compute(size: int = SIZE, samples: int = 24) -> np.ndarray:
+    """(size, size, 2) float32: [roughness row, n.v column] -> (A, B), at texel centres.
+    24x24 quadrature per lobe: 3.5 s here, within 0.0036 of a 64x64 quadrature (47 s)."""
+    mu = (np.arange(size) + 0.5) / size
+    rough = (np.arange(size) + 0.5) / size
+    nv, rr = np.meshgrid(mu, rough, indexing="xy")          # (size rough, size mu)
+    v = np.stack([np.sqrt(np.maximum(1.0 - nv * nv, 0.0)), np.zeros_like(nv), nv], axis=-1)
+    n = np.array([0.0, 0.0, 1.0])
+
+    def furnace(s: float) -> np.ndarray:
+        p = brdf.SurfaceParams(diffuse_color=(0.0, 0.0, 0.0), use_specular_workflow=1,
+                               specular_color=(s, s, s), roughness=rr)
+        return brdf.albedo_estimate(p, n, v, samples=samples)[..., 0]
+
+    e1 = furnace(1.0)                 # F0 = F90 = 1: A + B
+    e2 = furnace(0.02)                # F0 = 0.02, F90 = clamp(50 * 0.02) = 1: 0.02 A + B
+    a = (e1 - e2) / 0.98
+    b = e1 - a
+    return np.stack([a, b], axis=-1).astype(np.float32)
+
+
+def table(size: int = SIZE) -> np.ndarray:
+    path = _cache_path(size)
+    if path.is_file():
+        try:
+            t = np.load(path)
+            if t.shape == (size, size, 2) and np.isfinite(t).all():
+                return t
+        except (OSError, ValueError):
+            pass
+    t = compute(size)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp-{os.getpid()}.npy")
+    np.save(tmp, t)
+    os.replace(tmp, path)
+    return t
