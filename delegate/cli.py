@@ -76,6 +76,8 @@ def _render_parser(sub) -> None:
                    "features (default), or a new program where the features change")
     p.add_argument("--shading", default="full", choices=("full", "unlit"),
                    help="full: materials and lights; unlit: surface colours without lighting")
+    p.add_argument("--enableDomeLightVisibility", action="store_true",
+                   help="show the dome light in the background (alpha 1), like usdrecord")
     p.add_argument("--no-headlight", action="store_true",
                    help="no camera headlight for stages without lights")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
@@ -220,7 +222,8 @@ def run_render(args) -> int:
     settings = RenderSettings(samples=args.aa, purposes=purposes,
                               headlight=not args.no_headlight, shading=args.shading,
                               anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
-                              specialisation=args.specialisation)
+                              specialisation=args.specialisation,
+                              dome_visible=args.enableDomeLightVisibility)
     mask = [m.strip() for m in args.mask.split(",")] if args.mask else None
     engine = Engine(settings=settings)
     delegate = engine.open(args.stage, mask)

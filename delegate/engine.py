@@ -59,6 +59,7 @@ class RenderSettings:
     # False: every prim, program, texture, buffer and shadow map is rebuilt each frame
     # (the 2004 paper's behaviour; the baseline of `hdfx bench tracking`).
     change_tracking: bool = True
+    dome_visible: bool = False            # usdrecord's --enableDomeLightVisibility
 
 
 @dataclass
@@ -241,7 +242,8 @@ class Engine:
         stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
                                        self.gl.clip_control, packed.config, packed.block,
                                        self.registry.materials_version,
-                                       unlit=self.settings.shading == "unlit")
+                                       unlit=self.settings.shading == "unlit",
+                                       background=self._background(packed, cam))
         self.gl.ctx.finish()
         t4 = _time.perf_counter()
         ms["draw"] = (t4 - t3) * 1e3
@@ -282,6 +284,18 @@ class Engine:
             self.delegate.warn(f"{u}: lights without shadows")
         self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
         return packed
+
+    def _background(self, packed, cam: CameraState) -> tuple:
+        """Transparent black, or with a visible dome its radiance at alpha 1 (a textureless
+        dome only: a textured one is not drawn until the environment map lands)."""
+        if not self.settings.dome_visible or packed.dome_radiance is None:
+            return (0.0, 0.0, 0.0, 0.0)
+        if packed.dome_textured:
+            self.delegate.warn("a visible textured dome is not drawn yet (its map is not "
+                               "prefiltered); the background stays transparent")
+            return (0.0, 0.0, 0.0, 0.0)
+        c = np.minimum(np.asarray(packed.dome_radiance, float) * cam.exposure_scale, 65000.0)
+        return (float(c[0]), float(c[1]), float(c[2]), 1.0)
 
     def _dome_mean(self, light) -> tuple:
         """A textured dome's mean radiance (solid-angle weighted lat-long mean), until the

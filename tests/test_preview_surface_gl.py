@@ -199,3 +199,13 @@ def test_dome_metal_matches_numpy_albedo(make_engine, tmp_path, roughness):
                                          diffuse_color=color), np.array([0, 0, 1.0]),
                            np.array([0, 0, 1.0]), samples=64)
     assert np.allclose(got, want, rtol=0.02), (got, want)
+
+
+def test_visible_dome_fills_the_background_with_alpha_one(make_engine, tmp_path):
+    path = dome_sphere(tmp_path, "visible.usda", {}, dome_color=(0.25, 0.5, 1.0))
+    hidden = make_engine(path, samples=1).render(None, camera="/cam", width=20, height=20)
+    shown = make_engine(path, samples=1, dome_visible=True).render(None, camera="/cam",
+                                                                    width=20, height=20)
+    assert hidden.aovs["color"][0, 0, 3] == 0
+    assert shown.aovs["color"][0, 0] == pytest.approx([0.25, 0.5, 1.0, 1.0], abs=1e-3)
+    assert (shown.aovs["color"][..., 3] == 1).all()

@@ -87,6 +87,8 @@ class PackedLights:
     shadows: list[ShadowView] = field(default_factory=list)
     unshadowed: list[str] = field(default_factory=list)   # casters past the cap / no method
     notes: list[str] = field(default_factory=list)        # approximations, said once
+    dome_radiance: np.ndarray | None = None
+    dome_textured: bool = False
 
 
 def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
@@ -94,6 +96,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     """``dome_mean(light)`` -> (mean radiance rgb of its texture or None, note or None)."""
     distant, sphere, unsupported = [], [], []
     dome = None
+    dome_textured = False
     notes: list[str] = []
     for light in lights:
         st = light.state
@@ -136,11 +139,13 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                     L = L * np.asarray(mean, float)
                 if note:
                     notes.append(note)
+            textured = tex is not None and bool(getattr(tex, "path", ""))
             if dome is None:
                 dome = (L, float(_f(p, "inputs:diffuse", 1.0)),
                         float(_f(p, "inputs:specular", 1.0)))
             else:
                 dome = (dome[0] + L, dome[1], dome[2])
+            dome_textured = dome_textured or textured
         else:
             unsupported.append(f"{light.path} ({light.type_name})")
     used_headlight = False
@@ -228,7 +233,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                                            distant_mask=distant_mask),
                         block=block.tobytes(), headlight=used_headlight,
                         unsupported=unsupported, shadows=shadows, unshadowed=unshadowed,
-                        notes=notes)
+                        notes=notes, dome_radiance=None if dome is None else dome[0],
+                        dome_textured=dome_textured)
 
 
 def _distant_view(toward: np.ndarray, bounds: np.ndarray,

@@ -107,7 +107,9 @@ class MainPass:
 
     def execute(self, items: DrawItems, camera: CameraState, targets: dict,
                 aovs: tuple[str, ...], reversed_z: bool, lights: LightConfig,
-                light_block: bytes, materials_version: int, unlit: bool = False) -> DrawStats:
+                light_block: bytes, materials_version: int, unlit: bool = False,
+                background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+                ) -> DrawStats:
         reg = self.registry
         ctx = reg.ctx
         stats = DrawStats(items=len(items))
@@ -137,7 +139,7 @@ class MainPass:
         fbo = targets["fbo"]
         fbo.use()
         fbo.depth_mask = True
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=0.0 if reversed_z else 1.0)
+        fbo.clear(*background, depth=0.0 if reversed_z else 1.0)
         if "primId" in targets["names"]:
             from OpenGL import GL
 
