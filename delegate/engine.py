@@ -281,7 +281,7 @@ class Engine:
         for u in packed.unsupported:
             self.delegate.warn(f"{u}: this light type is not shaded yet; it emits nothing")
         for u in packed.unshadowed:
-            self.delegate.warn(f"{u}: lights without shadows")
+            self.delegate.warn(u)
         self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
         return packed
 

@@ -54,9 +54,12 @@ class LightConfig:
     dome: bool = False
     shadow_mask: int = 0          # bit i: sphere light i samples its shadow map
     distant_mask: int = 0         # bit i: distant light i samples its shadow map
+    rect: int = 0
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         d = [("NUM_DISTANT_LIGHTS", self.distant), ("NUM_SPHERE_LIGHTS", self.sphere)]
+        if self.rect:
+            d.append(("NUM_RECT_LIGHTS", self.rect))
         if self.shadow_mask:
             d.append(("SPHERE_SHADOW_MASK", self.shadow_mask))
         if self.distant_mask:

@@ -245,3 +245,58 @@ def sphere_light_power(intensity: ArrayLike, exposure: ArrayLike, color: ArrayLi
     area = sphere_world_area(radius, light_to_world)
     L0 = light_radiance(intensity, exposure, color)
     return np.pi * (L0 if normalize else L0 * area)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rect lights: the exact irradiance of a polygon (Lambert's form factor), horizon-clipped
+
+
+def clip_polygon_to_hemisphere(verts: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman clip of a polygon (K,3), relative to the shading point, against
+    the plane n.x >= 0. Returns (M,3), M possibly 0."""
+    out = []
+    k = len(verts)
+    for i in range(k):
+        a, b = verts[i], verts[(i + 1) % k]
+        da, db = float(np.dot(n, a)), float(np.dot(n, b))
+        if da >= 0.0:
+            out.append(a)
+        if (da >= 0.0) != (db >= 0.0):
+            t = da / (da - db)
+            out.append(a + t * (b - a))
+    return np.asarray(out, dtype=np.float64).reshape(-1, 3)
+
+
+def polygon_form_factor(verts: np.ndarray, n: np.ndarray) -> float:
+    """pi times the form factor of a polygon seen from the origin, for a receiver with normal
+    n (Lambert): E / L = 1/2 sum_i acos(u_i . u_{i+1}) n . normalize(u_i x u_{i+1}), u the unit
+    vectors to the vertices, counter-clockwise as seen from the receiver... either winding:
+    the absolute value is taken."""
+    m = len(verts)
+    if m < 3:
+        return 0.0
+    u = verts / np.maximum(np.linalg.norm(verts, axis=1, keepdims=True), 1e-30)
+    total = 0.0
+    for i in range(m):
+        a, b = u[i], u[(i + 1) % m]
+        c = np.cross(a, b)
+        s = np.linalg.norm(c)
+        if s < 1e-15:
+            continue
+        theta = np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))
+        total += theta * float(np.dot(n, c / s))
+    return abs(0.5 * total)
+
+
+def rect_light_irradiance(L: float, centre: ArrayLike, half_u: ArrayLike, half_v: ArrayLike,
+                          emit_dir: ArrayLike, point: ArrayLike, normal: ArrayLike) -> float:
+    """Irradiance from a one-sided rectangle (UsdLux RectLight: emits along ``emit_dir``, its
+    -Z) of radiance L at a point with normal ``normal``; 0 behind the light."""
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    u, v = np.asarray(half_u, float), np.asarray(half_v, float)
+    if np.dot(np.asarray(emit_dir, float), -c) <= 0.0:       # the point is behind the light
+        return 0.0
+    verts = np.array([c - u - v, c + u - v, c + u + v, c - u + v])
+    n = np.asarray(normal, float)
+    n = n / max(np.linalg.norm(n), 1e-30)
+    return L * polygon_form_factor(clip_polygon_to_hemisphere(verts, n), n)

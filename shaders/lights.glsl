@@ -87,12 +87,28 @@ vec3 sphere_shaping(SphereLight light, vec3 from_light) {
     return cone * focus;
 }
 
+#ifndef MAX_RECT_LIGHTS
+#define MAX_RECT_LIGHTS 8
+#endif
+
+struct RectLight {
+    vec4 centre;        // xyz: centre (world)
+    vec4 half_u;        // xyz: half the width along the light's X (world, scaled)
+    vec4 half_v;        // xyz: half the height along the light's Y
+    vec4 emit;          // xyz: emission direction (the light's -Z); w: unused
+    vec4 radiance;      // rgb: radiance L (normalize applied)
+    vec4 params;        // x: diffuse multiplier, y: specular multiplier
+};
+
 layout(std140, binding = 1) uniform LightConstants {
     DistantLight u_distant[MAX_DISTANT_LIGHTS];
     SphereLight u_sphere[MAX_SPHERE_LIGHTS];
     vec4 u_dome_radiance;   // rgb: the dome's radiance (uniform; a texture's mean for now)
     vec4 u_dome_params;     // x: diffuse multiplier, y: specular multiplier
+    RectLight u_rect[MAX_RECT_LIGHTS];
 };
+
+
 
 // Split-sum table of the specular lobe under uniform light (materials/dfg.py, computed by
 // the numpy BRDF): (A, B) with E_spec = F0 A + F90 B, rows roughness, columns n.v.
@@ -206,5 +222,69 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float norm = (alpha / max(alpha_wide, 1e-6));
     hit.l_specular = ls;
     hit.e_specular = L * solid * max(dot(n, ls), 0.0) * norm * norm;
+    return hit;
+}
+
+// Lambert's polygon form factor (times pi) of a quad seen from the origin, clipped to the
+// hemisphere of n (Sutherland-Hodgman: a quad becomes at most a pentagon): the exact
+// irradiance of a rect light per unit radiance, horizon included. numpy twin:
+// materials/lights.py rect_light_irradiance.
+float edge_term(vec3 a, vec3 b, vec3 n) {
+    vec3 c = cross(a, b);
+    float s = length(c);
+    if (s < 1e-12) return 0.0;
+    float theta = acos(clamp(dot(a, b), -1.0, 1.0));
+    return theta * dot(n, c / s);
+}
+
+float quad_form_factor(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n) {
+    vec3 q[5];
+    int m = 0;
+    vec3 src[4] = vec3[4](p0, p1, p2, p3);
+    for (int i = 0; i < 4; ++i) {
+        vec3 a = src[i], b = src[(i + 1) % 4];
+        float da = dot(n, a), db = dot(n, b);
+        if (da >= 0.0 && m < 5) { q[m] = a; m++; }
+        if ((da >= 0.0) != (db >= 0.0) && m < 5) { q[m] = a + (da / (da - db)) * (b - a); m++; }
+    }
+    if (m < 3) return 0.0;
+    float total = 0.0;
+    for (int i = 0; i < 5; ++i) {
+        if (i >= m) break;
+        vec3 a = normalize(q[i]);
+        vec3 b = normalize(q[(i + 1) % m]);
+        total += edge_term(a, b, n);
+    }
+    return abs(0.5 * total);
+}
+
+LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
+    LightHit hit;
+    vec3 c = light.centre.xyz - p;
+    vec3 u = light.half_u.xyz, w = light.half_v.xyz;
+    hit.l_diffuse = safe_normalize(c, n);
+    if (dot(light.emit.xyz, -c) <= 0.0) {           // behind the one-sided emitter
+        hit.e_diffuse = vec3(0.0); hit.l_specular = hit.l_diffuse; hit.e_specular = vec3(0.0);
+        return hit;
+    }
+    float ff = quad_form_factor(c - u - w, c + u - w, c + u + w, c - u + w, n);
+    hit.e_diffuse = light.radiance.rgb * ff;
+    // Representative point: where the reflected ray meets the light's plane, clamped to the
+    // rectangle (Karis 2013), with the energy of the whole area.
+    vec3 r = reflect(-v, n);
+    vec3 ln = light.emit.xyz;
+    float denom = dot(r, ln);
+    vec3 hitp = c;
+    if (denom < -1e-6) hitp = r * (dot(c, ln) / denom);
+    vec3 d = hitp - c;
+    float lu = dot(u, u), lw = dot(w, w);
+    vec3 cl = c + u * clamp(dot(d, u) / max(lu, 1e-20), -1.0, 1.0)
+                + w * clamp(dot(d, w) / max(lw, 1e-20), -1.0, 1.0);
+    hit.l_specular = safe_normalize(cl, hit.l_diffuse);
+    float dist = length(cl);
+    float radius = sqrt(length(cross(u, w)) * 4.0 / PI);   // the disc of equal area
+    float alpha_wide = clamp(alpha + 0.5 * radius / max(dist, 1e-6), 0.0, 1.0);
+    float norm = alpha / max(alpha_wide, 1e-6);
+    hit.e_specular = light.radiance.rgb * ff * norm * norm;
     return hit;
 }

@@ -26,6 +26,15 @@
         direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * sl.params.x; \
         direct_s += fs * hit.e_specular * sl.params.y; } }
 
+#define SHADE_RECT(i) { \
+    RectLight rl = u_rect[i]; \
+    LightHit hit = eval_rect(rl, p, n, v, surf.alpha); \
+    if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
+        vec3 fd, fs; \
+        brdf(surf, n, v, hit.l_specular, fd, fs); \
+        direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * rl.params.x; \
+        direct_s += fs * hit.e_specular * rl.params.y; } }
+
 // Direct light split into the diffuse lobe and the specular lobes (opacityMode transparent
 // scales only the former by opacity).
 void shade_lights(Surface surf, vec3 p, vec3 n, vec3 v, out vec3 direct_d, out vec3 direct_s,
@@ -103,5 +112,29 @@ void shade_lights(Surface surf, vec3 p, vec3 n, vec3 v, out vec3 direct_d, out v
 #endif
 #if NUM_SPHERE_LIGHTS > 15
     SHADE_SPHERE(15)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 0
+    SHADE_RECT(0)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 1
+    SHADE_RECT(1)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 2
+    SHADE_RECT(2)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 3
+    SHADE_RECT(3)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 4
+    SHADE_RECT(4)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 5
+    SHADE_RECT(5)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 6
+    SHADE_RECT(6)
+#endif
+#if defined(NUM_RECT_LIGHTS) && NUM_RECT_LIGHTS > 7
+    SHADE_RECT(7)
 #endif
 }

@@ -209,3 +209,30 @@ def test_visible_dome_fills_the_background_with_alpha_one(make_engine, tmp_path)
     assert hidden.aovs["color"][0, 0, 3] == 0
     assert shown.aovs["color"][0, 0] == pytest.approx([0.25, 0.5, 1.0, 1.0], abs=1e-3)
     assert (shown.aovs["color"][..., 3] == 1).all()
+
+
+@pytest.mark.parametrize("tilt", [0.0, 50.0, 80.0, 100.0])
+def test_rect_light_irradiance_matches_numpy(make_engine, tmp_path, tilt):
+    """A 1x0.5 rect light 0.6 above a Lambert plate, tilted about X so that it straddles and
+    then crosses the plate's horizon: GL equals the numpy polygon form factor."""
+    from hdfx.materials.lights import rect_light_irradiance
+
+    def extra(stage):
+        stage.RemovePrim("/World/Sun")
+        light = UsdLux.RectLight.Define(stage, "/World/Panel")
+        light.CreateIntensityAttr(2.0)
+        light.CreateWidthAttr(1.0)
+        light.CreateHeightAttr(0.5)
+        light.AddTranslateOp().Set(Gf.Vec3d(0.3, 0.0, 0.6))
+        light.AddRotateXOp().Set(tilt)
+    path = plate_stage(tmp_path / f"rect{tilt}.usda", {
+        "useSpecularWorkflow": ("Int", 1), "specularColor": ("Color3f", (0, 0, 0)),
+        "diffuseColor": ("Color3f", (1, 1, 1))}, 0, 0, extra=extra)
+    engine = make_engine(path, samples=1, color_target="f4")
+    got = engine.render(None, camera="/cam", width=16, height=16).aovs["color"][8, 8, :3]
+    x = (8.5 / 16 - 0.5) * 1.0
+    t = math.radians(tilt)
+    rot = np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
+    e = rect_light_irradiance(2.0, (0.3, 0.0, 0.6), rot @ [0.5, 0, 0], rot @ [0, 0.25, 0],
+                              -(rot @ [0, 0, 1.0]), (x, -x, 0.0), (0, 0, 1.0))
+    assert np.allclose(got, e / math.pi, rtol=0.01, atol=1e-5), (got, e / math.pi)

@@ -33,6 +33,8 @@ LIGHT_FLOATS = 12       # three vec4 per light
 SHAPING_FLOATS = 12     # three extra vec4 per sphere light: axis, cone/focus, focus tint
 SHADOW_FLOATS = 24      # shadow colour, shadow params, shadow matrix (mat4)
 MAX_SHADOWS = 16        # shadow-mapped sphere lights (map slot = sphere light index)
+MAX_RECT = 8
+RECT_FLOATS = 24        # six vec4 per rect light
 MAX_DISTANT_SHADOWS = 4  # shadow-mapped distant lights (slots 16..19; 32 texture units)
 DISTANT_FLOATS = 36     # 3 vec4 + shadow colour, params and matrix (6 vec4)
 SHADOW_RESOLUTION = 1024
@@ -98,6 +100,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     dome = None
     dome_textured = False
     notes: list[str] = []
+    rect: list = []
+    unshadowed: list[str] = []
     for light in lights:
         st = light.state
         if st is None or not st.visible:
@@ -130,6 +134,22 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 sphere.append((m[:3, 3], 0.0, intensity, p, m, light.path))
             else:
                 sphere.append((m[:3, 3], r, L / area if normalize else L, p, m, light.path))
+        elif light.type_name == "RectLight":
+            w = abs(float(_f(p, "inputs:width", 1.0)))
+            h = abs(float(_f(p, "inputs:height", 1.0)))
+            half_u, half_v = m[:3, 0] * 0.5 * w, m[:3, 1] * 0.5 * h
+            area = 4.0 * float(np.linalg.norm(np.cross(half_u, half_v)))
+            L = light_radiance(p)
+            if bool(_f(p, "inputs:normalize", False)):
+                L = L / area if area > 0 else L * 0.0
+            emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
+            rect.append((m[:3, 3], half_u, half_v, emit, L, p))
+            tex = p.get("inputs:texture:file")
+            if tex is not None and getattr(tex, "path", ""):
+                notes.append(f"{light.path}: rect light textures are not used yet; it emits "
+                             f"its colour uniformly")
+            if bool(_f(p, "inputs:shadow:enable", True)):
+                unshadowed.append(f"{light.path}: rect lights do not cast shadows yet")
         elif light.type_name in ("DomeLight", "DomeLight_1"):
             L = light_radiance(p)
             tex = p.get("inputs:texture:file")
@@ -149,7 +169,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         else:
             unsupported.append(f"{light.path} ({light.type_name})")
     used_headlight = False
-    if not distant and not sphere and dome is None and headlight:
+    if not distant and not sphere and not rect and dome is None and headlight:
         cam_to_world = np.linalg.inv(camera.view)
         toward = cam_to_world[:3, 2] / np.linalg.norm(cam_to_world[:3, 2])
         distant.append((toward, 0.0, np.array([math.pi] * 3), {"inputs:shadow:enable": False},
@@ -159,12 +179,18 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     sphere = sphere[:MAX_SPHERE]
     dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS
                                                                + SHADOW_FLOATS)
-    block = np.zeros(dome_offset + 8, np.float32)
+    rect = rect[:MAX_RECT]
+    block = np.zeros(dome_offset + 8 + MAX_RECT * RECT_FLOATS, np.float32)
+    for i, (centre, hu, hv, emit, L, p) in enumerate(rect):
+        o = dome_offset + 8 + i * RECT_FLOATS
+        block[o:o + 3], block[o + 4:o + 7], block[o + 8:o + 11] = centre, hu, hv
+        block[o + 12:o + 15], block[o + 16:o + 19] = emit, L
+        block[o + 20] = float(_f(p, "inputs:diffuse", 1.0))
+        block[o + 21] = float(_f(p, "inputs:specular", 1.0))
     if dome is not None:
         block[dome_offset:dome_offset + 3] = dome[0]
         block[dome_offset + 4:dome_offset + 6] = dome[1], dome[2]
     shadows: list[ShadowView] = []
-    unshadowed: list[str] = []
     shadow_mask = 0
     distant_mask = 0
     for i, (toward, half_angle, e, p, path) in enumerate(distant):
@@ -176,8 +202,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         if not bool(_f(p, "inputs:shadow:enable", True)) or scene_bounds is None:
             continue
         if i >= MAX_DISTANT_SHADOWS:
-            unshadowed.append(f"{path} (more than {MAX_DISTANT_SHADOWS} shadowed distant "
-                              f"lights)")
+            unshadowed.append(f"{path}: no shadow (more than {MAX_DISTANT_SHADOWS} shadowed "
+                              f"distant lights)")
             continue
         view, proj, texel = _distant_view(toward, scene_bounds, SHADOW_RESOLUTION)
         slot = MAX_SHADOWS + i
@@ -213,10 +239,11 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         if not bool(_f(p, "inputs:shadow:enable", True)):
             continue
         if cone > 89.0:
-            unshadowed.append(f"{path} (omnidirectional shadows need cube maps: not yet)")
+            unshadowed.append(f"{path}: omnidirectional sphere lights do not cast shadows "
+                              f"yet (cube maps)")
             continue
         if len(shadows) >= MAX_SHADOWS:
-            unshadowed.append(f"{path} (more than {MAX_SHADOWS} shadowed lights)")
+            unshadowed.append(f"{path}: no shadow (more than {MAX_SHADOWS} shadowed lights)")
             continue
         slot = i
         view, proj = _spot_view(m, cone, pos, scene_bounds)
@@ -229,6 +256,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         block[o + 29] = float(SHADOW_RESOLUTION)
         block[o + 32:o + 48] = (proj @ view).T.ravel()
     return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
+                                           rect=len(rect),
                                            dome=dome is not None, shadow_mask=shadow_mask,
                                            distant_mask=distant_mask),
                         block=block.tobytes(), headlight=used_headlight,
