@@ -300,3 +300,27 @@ def rect_light_irradiance(L: float, centre: ArrayLike, half_u: ArrayLike, half_v
     n = np.asarray(normal, float)
     n = n / max(np.linalg.norm(n), 1e-30)
     return L * polygon_form_factor(clip_polygon_to_hemisphere(verts, n), n)
+
+
+DISK_SIDES = 16
+
+
+def disk_light_irradiance(L: float, centre: ArrayLike, radius_u: ArrayLike, radius_v: ArrayLike,
+                          emit_dir: ArrayLike, point: ArrayLike, normal: ArrayLike) -> float:
+    """Irradiance from a one-sided disc (UsdLux DiskLight) as the regular 16-gon of equal area,
+    horizon-clipped (within about 0.3% of the disc; see disk_on_axis_irradiance)."""
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    if np.dot(np.asarray(emit_dir, float), -c) <= 0.0:
+        return 0.0
+    k = np.sqrt(2.0 * np.pi / (DISK_SIDES * np.sin(2.0 * np.pi / DISK_SIDES)))
+    a = 2.0 * np.pi * np.arange(DISK_SIDES) / DISK_SIDES
+    verts = (c + np.outer(np.cos(a), np.asarray(radius_u, float) * k)
+             + np.outer(np.sin(a), np.asarray(radius_v, float) * k))
+    n = np.asarray(normal, float)
+    n = n / max(np.linalg.norm(n), 1e-30)
+    return L * polygon_form_factor(clip_polygon_to_hemisphere(verts, n), n)
+
+
+def disk_on_axis_irradiance(L: float, radius: float, distance: float) -> float:
+    """The exact irradiance on the axis of a disc facing the receiver: pi L r^2 / (r^2 + d^2)."""
+    return float(np.pi * L * radius * radius / (radius * radius + distance * distance))

@@ -95,7 +95,7 @@ struct RectLight {
     vec4 centre;        // xyz: centre (world)
     vec4 half_u;        // xyz: half the width along the light's X (world, scaled)
     vec4 half_v;        // xyz: half the height along the light's Y
-    vec4 emit;          // xyz: emission direction (the light's -Z); w: unused
+    vec4 emit;          // xyz: emission direction (the light's -Z); w: 1 for a DiskLight
     vec4 radiance;      // rgb: radiance L (normalize applied)
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
 };
@@ -284,6 +284,61 @@ LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float dist = length(cl);
     float radius = sqrt(length(cross(u, w)) * 4.0 / PI);   // the disc of equal area
     float alpha_wide = clamp(alpha + 0.5 * radius / max(dist, 1e-6), 0.0, 1.0);
+    float norm = alpha / max(alpha_wide, 1e-6);
+    hit.e_specular = light.radiance.rgb * ff * norm * norm;
+    return hit;
+}
+
+// A DiskLight as the regular 16-gon of the same area (its form factor is within about 0.3%
+// of the disc's; exact on-axis values are tested), clipped to the hemisphere like the rect.
+#define DISK_SIDES 16
+float disk_form_factor(vec3 c, vec3 e1, vec3 e2, vec3 n) {
+    vec3 q[DISK_SIDES + 1];
+    int m = 0;
+    vec3 prev = c + e1;
+    float dprev = dot(n, prev);
+    for (int i = 1; i <= DISK_SIDES; ++i) {
+        float a = 6.28318530718 * float(i) / float(DISK_SIDES);
+        vec3 cur = c + e1 * cos(a) + e2 * sin(a);
+        float dcur = dot(n, cur);
+        if (dprev >= 0.0 && m <= DISK_SIDES) { q[m] = prev; m++; }
+        if ((dprev >= 0.0) != (dcur >= 0.0) && m <= DISK_SIDES) {
+            q[m] = prev + (dprev / (dprev - dcur)) * (cur - prev); m++;
+        }
+        prev = cur;
+        dprev = dcur;
+    }
+    if (m < 3) return 0.0;
+    float total = 0.0;
+    for (int i = 0; i <= DISK_SIDES; ++i) {
+        if (i >= m) break;
+        total += edge_term(normalize(q[i]), normalize(q[(i + 1) % m]), n);
+    }
+    return abs(0.5 * total);
+}
+
+LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
+    // Packed like a rect: half_u, half_v are the radius vectors (scaled axes).
+    LightHit hit;
+    vec3 c = light.centre.xyz - p;
+    hit.l_diffuse = safe_normalize(c, n);
+    if (dot(light.emit.xyz, -c) <= 0.0) {
+        hit.e_diffuse = vec3(0.0); hit.l_specular = hit.l_diffuse; hit.e_specular = vec3(0.0);
+        return hit;
+    }
+    // Equal area: the polygon's circumradius is r * sqrt(2 pi / (N sin(2 pi / N))).
+    const float k = 1.01300;    // sqrt(2 pi / (16 sin(2 pi / 16)))
+    float ff = disk_form_factor(c, light.half_u.xyz * k, light.half_v.xyz * k, n);
+    hit.e_diffuse = light.radiance.rgb * ff;
+    vec3 r = reflect(-v, n);
+    float denom = dot(r, light.emit.xyz);
+    vec3 hitp = denom < -1e-6 ? r * (dot(c, light.emit.xyz) / denom) : c;
+    vec3 d = hitp - c;
+    float radius = length(light.half_u.xyz);
+    float dl = length(d);
+    vec3 cl = c + (dl > radius ? d * (radius / dl) : d);
+    hit.l_specular = safe_normalize(cl, hit.l_diffuse);
+    float alpha_wide = clamp(alpha + 0.5 * radius / max(length(cl), 1e-6), 0.0, 1.0);
     float norm = alpha / max(alpha_wide, 1e-6);
     hit.e_specular = light.radiance.rgb * ff * norm * norm;
     return hit;

@@ -236,3 +236,42 @@ def test_rect_light_irradiance_matches_numpy(make_engine, tmp_path, tilt):
     e = rect_light_irradiance(2.0, (0.3, 0.0, 0.6), rot @ [0.5, 0, 0], rot @ [0, 0.25, 0],
                               -(rot @ [0, 0, 1.0]), (x, -x, 0.0), (0, 0, 1.0))
     assert np.allclose(got, e / math.pi, rtol=0.01, atol=1e-5), (got, e / math.pi)
+
+
+def disk_plate(tmp_path, name, translate, tilt):
+    def extra(stage):
+        stage.RemovePrim("/World/Sun")
+        light = UsdLux.DiskLight.Define(stage, "/World/Disk")
+        light.CreateIntensityAttr(2.0)
+        light.CreateRadiusAttr(0.4)
+        light.AddTranslateOp().Set(Gf.Vec3d(*translate))
+        light.AddRotateXOp().Set(tilt)
+    return plate_stage(tmp_path / name, {
+        "useSpecularWorkflow": ("Int", 1), "specularColor": ("Color3f", (0, 0, 0)),
+        "diffuseColor": ("Color3f", (1, 1, 1))}, 0, 0, extra=extra)
+
+
+def test_disk_light_on_axis_matches_the_closed_form(make_engine, tmp_path):
+    from hdfx.materials.lights import disk_on_axis_irradiance
+
+    engine = make_engine(disk_plate(tmp_path, "disk_axis.usda", (0, 0, 0.5), 0.0), samples=1,
+                         color_target="f4")
+    c = engine.render(None, camera="/cam", width=16, height=16).aovs["color"]
+    got = c[7:9, 7:9, 0].mean()                   # the four pixels around the axis
+    want = disk_on_axis_irradiance(2.0, 0.4, 0.5) / math.pi
+    assert got == pytest.approx(want, rel=0.01)
+
+
+@pytest.mark.parametrize("tilt", [30.0, 80.0, 95.0])
+def test_disk_light_matches_numpy_across_the_horizon(make_engine, tmp_path, tilt):
+    from hdfx.materials.lights import disk_light_irradiance
+
+    engine = make_engine(disk_plate(tmp_path, f"disk{tilt}.usda", (0.2, 0, 0.3), tilt),
+                         samples=1, color_target="f4")
+    got = engine.render(None, camera="/cam", width=16, height=16).aovs["color"][8, 8, :3]
+    x = (8.5 / 16 - 0.5) * 1.0
+    t = math.radians(tilt)
+    rot = np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
+    e = disk_light_irradiance(2.0, (0.2, 0, 0.3), rot @ [0.4, 0, 0], rot @ [0, 0.4, 0],
+                              -(rot @ [0, 0, 1.0]), (x, -x, 0.0), (0, 0, 1.0))
+    assert np.allclose(got, e / math.pi, rtol=0.01, atol=1e-5), (got, e / math.pi)

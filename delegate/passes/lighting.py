@@ -143,13 +143,24 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
             if bool(_f(p, "inputs:normalize", False)):
                 L = L / area if area > 0 else L * 0.0
             emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
-            rect.append((m[:3, 3], half_u, half_v, emit, L, p))
+            rect.append((m[:3, 3], half_u, half_v, emit, L, p, 0.0))
             tex = p.get("inputs:texture:file")
             if tex is not None and getattr(tex, "path", ""):
                 notes.append(f"{light.path}: rect light textures are not used yet; it emits "
                              f"its colour uniformly")
             if bool(_f(p, "inputs:shadow:enable", True)):
                 unshadowed.append(f"{light.path}: rect lights do not cast shadows yet")
+        elif light.type_name == "DiskLight":
+            r = abs(float(_f(p, "inputs:radius", 0.5)))
+            ru, rv = m[:3, 0] * r, m[:3, 1] * r
+            area = math.pi * float(np.linalg.norm(np.cross(ru, rv)))
+            L = light_radiance(p)
+            if bool(_f(p, "inputs:normalize", False)):
+                L = L / area if area > 0 else L * 0.0
+            emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
+            rect.append((m[:3, 3], ru, rv, emit, L, p, 1.0))
+            if bool(_f(p, "inputs:shadow:enable", True)):
+                unshadowed.append(f"{light.path}: disk lights do not cast shadows yet")
         elif light.type_name in ("DomeLight", "DomeLight_1"):
             L = light_radiance(p)
             tex = p.get("inputs:texture:file")
@@ -181,10 +192,10 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                                                                + SHADOW_FLOATS)
     rect = rect[:MAX_RECT]
     block = np.zeros(dome_offset + 8 + MAX_RECT * RECT_FLOATS, np.float32)
-    for i, (centre, hu, hv, emit, L, p) in enumerate(rect):
+    for i, (centre, hu, hv, emit, L, p, disk) in enumerate(rect):
         o = dome_offset + 8 + i * RECT_FLOATS
         block[o:o + 3], block[o + 4:o + 7], block[o + 8:o + 11] = centre, hu, hv
-        block[o + 12:o + 15], block[o + 16:o + 19] = emit, L
+        block[o + 12:o + 15], block[o + 15], block[o + 16:o + 19] = emit, disk, L
         block[o + 20] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 21] = float(_f(p, "inputs:specular", 1.0))
     if dome is not None:
