@@ -324,3 +324,21 @@ def disk_light_irradiance(L: float, centre: ArrayLike, radius_u: ArrayLike, radi
 def disk_on_axis_irradiance(L: float, radius: float, distance: float) -> float:
     """The exact irradiance on the axis of a disc facing the receiver: pi L r^2 / (r^2 + d^2)."""
     return float(np.pi * L * radius * radius / (radius * radius + distance * distance))
+
+
+def cylinder_light_irradiance(L: float, centre: ArrayLike, half_axis: ArrayLike,
+                              radius: float, point: ArrayLike, normal: ArrayLike) -> float:
+    """Irradiance from a CylinderLight's side as its silhouette from ``point``: the rectangle
+    through the axis, length x diameter, facing the point (the GLSL's model); pi L inside."""
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    axis = np.asarray(half_axis, float)
+    a = axis / max(np.linalg.norm(axis), 1e-30)
+    w = c - a * np.dot(a, c)
+    if np.linalg.norm(w) <= radius:
+        return float(np.pi * L)
+    side = np.cross(a, w)
+    side = side / max(np.linalg.norm(side), 1e-30) * radius
+    verts = np.array([c - axis - side, c + axis - side, c + axis + side, c - axis + side])
+    n = np.asarray(normal, float)
+    n = n / max(np.linalg.norm(n), 1e-30)
+    return L * polygon_form_factor(clip_polygon_to_hemisphere(verts, n), n)

@@ -95,7 +95,7 @@ struct RectLight {
     vec4 centre;        // xyz: centre (world)
     vec4 half_u;        // xyz: half the width along the light's X (world, scaled)
     vec4 half_v;        // xyz: half the height along the light's Y
-    vec4 emit;          // xyz: emission direction (the light's -Z); w: 1 for a DiskLight
+    vec4 emit;          // xyz: emission direction (the light's -Z); w: 1 disk, 2 cylinder
     vec4 radiance;      // rgb: radiance L (normalize applied)
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
 };
@@ -337,6 +337,42 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float radius = length(light.half_u.xyz);
     float dl = length(d);
     vec3 cl = c + (dl > radius ? d * (radius / dl) : d);
+    hit.l_specular = safe_normalize(cl, hit.l_diffuse);
+    float alpha_wide = clamp(alpha + 0.5 * radius / max(length(cl), 1e-6), 0.0, 1.0);
+    float norm = alpha / max(alpha_wide, 1e-6);
+    hit.e_specular = light.radiance.rgb * ff * norm * norm;
+    return hit;
+}
+
+// A CylinderLight (emitting from its side, along its X axis) as its silhouette seen from the
+// shading point: the rectangle through the axis, length x diameter, facing the point. It has
+// the cylinder's radiance, so its form factor is the cylinder's for a receiver that sees the
+// whole side (the caps do not emit); numpy twin: materials/lights.py.
+LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
+    // Packed like a rect: half_u = half the length along the axis, half_v.x = radius.
+    LightHit hit;
+    vec3 c = light.centre.xyz - p;
+    vec3 axis = light.half_u.xyz;
+    float radius = light.half_v.x;
+    vec3 a = safe_normalize(axis, vec3(1.0, 0.0, 0.0));
+    vec3 w = c - a * dot(a, c);                       // from the point to the axis, across it
+    vec3 side = safe_normalize(cross(a, w), cross(a, vec3(0.0, 1.0, 0.0))) * radius;
+    hit.l_diffuse = safe_normalize(c, n);
+    if (length(w) <= radius) {                        // inside the emitter
+        hit.e_diffuse = PI * light.radiance.rgb; hit.l_specular = n;
+        hit.e_specular = PI * light.radiance.rgb;
+        return hit;
+    }
+    float ff = quad_form_factor(c - axis - side, c + axis - side, c + axis + side,
+                                c - axis + side, n);
+    hit.e_diffuse = light.radiance.rgb * ff;
+    // Representative point: the closest point of the axis segment to the reflected ray.
+    vec3 r = reflect(-v, n);
+    float rr = dot(r, a);
+    float denom = 1.0 - rr * rr;
+    float t = denom > 1e-6 ? (dot(c, r) * rr - dot(c, a)) / denom : -dot(c, a);
+    t = clamp(t, -length(axis), length(axis));
+    vec3 cl = c + a * t;
     hit.l_specular = safe_normalize(cl, hit.l_diffuse);
     float alpha_wide = clamp(alpha + 0.5 * radius / max(length(cl), 1e-6), 0.0, 1.0);
     float norm = alpha / max(alpha_wide, 1e-6);

@@ -28,7 +28,8 @@
 
 #define SHADE_RECT(i) { \
     RectLight rl = u_rect[i]; \
-    LightHit hit = rl.emit.w > 0.5 ? eval_disk(rl, p, n, v, surf.alpha) \
+    LightHit hit = rl.emit.w > 1.5 ? eval_cylinder(rl, p, n, v, surf.alpha) \
+                 : rl.emit.w > 0.5 ? eval_disk(rl, p, n, v, surf.alpha) \
                                    : eval_rect(rl, p, n, v, surf.alpha); \
     if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
         vec3 fd, fs; \

@@ -275,3 +275,31 @@ def test_disk_light_matches_numpy_across_the_horizon(make_engine, tmp_path, tilt
     e = disk_light_irradiance(2.0, (0.2, 0, 0.3), rot @ [0.4, 0, 0], rot @ [0, 0.4, 0],
                               -(rot @ [0, 0, 1.0]), (x, -x, 0.0), (0, 0, 1.0))
     assert np.allclose(got, e / math.pi, rtol=0.01, atol=1e-5), (got, e / math.pi)
+
+
+@pytest.mark.parametrize("height,angle", [(0.5, 0.0), (0.3, 60.0), (0.1, 0.0)])
+def test_cylinder_light_matches_numpy(make_engine, tmp_path, height, angle):
+    """A cylinder light lying above the plate (its axis along X, turned about Z): GL equals
+    the silhouette model of the numpy twin, also when it nearly touches the plate."""
+    from hdfx.materials.lights import cylinder_light_irradiance
+
+    def extra(stage):
+        stage.RemovePrim("/World/Sun")
+        light = UsdLux.CylinderLight.Define(stage, "/World/Tube")
+        light.CreateIntensityAttr(2.0)
+        light.CreateLengthAttr(1.0)
+        light.CreateRadiusAttr(0.05)
+        light.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.1, height))
+        light.AddRotateZOp().Set(angle)
+    path = plate_stage(tmp_path / f"cyl{height}_{angle}.usda", {
+        "useSpecularWorkflow": ("Int", 1), "specularColor": ("Color3f", (0, 0, 0)),
+        "diffuseColor": ("Color3f", (1, 1, 1))}, 0, 0, extra=extra)
+    engine = make_engine(path, samples=1, color_target="f4")
+    got = engine.render(None, camera="/cam", width=16, height=16).aovs["color"][8, 8, :3]
+    x = (8.5 / 16 - 0.5) * 1.0
+    a = math.radians(angle)
+    e = cylinder_light_irradiance(2.0, (0.0, 0.1, height), (0.5 * math.cos(a), 0.5 * math.sin(a),
+                                                             0.0), 0.05, (x, -x, 0.0),
+                                  (0, 0, 1.0))
+    assert e > 0
+    assert np.allclose(got, e / math.pi, rtol=0.01, atol=1e-5), (got, e / math.pi)

@@ -161,6 +161,21 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
             rect.append((m[:3, 3], ru, rv, emit, L, p, 1.0))
             if bool(_f(p, "inputs:shadow:enable", True)):
                 unshadowed.append(f"{light.path}: disk lights do not cast shadows yet")
+        elif light.type_name == "CylinderLight":
+            length = abs(float(_f(p, "inputs:length", 1.0)))
+            r0 = abs(float(_f(p, "inputs:radius", 0.5)))
+            half_axis = m[:3, 0] * 0.5 * length
+            # The radius scales with the mean of the cross-axis scales.
+            r = r0 * 0.5 * float(np.linalg.norm(m[:3, 1]) + np.linalg.norm(m[:3, 2]))
+            area = 2.0 * math.pi * r * 2.0 * float(np.linalg.norm(half_axis))
+            L = light_radiance(p)
+            if bool(_f(p, "inputs:normalize", False)):
+                L = L / area if area > 0 else L * 0.0
+            if bool(_f(p, "treatAsLine", False)):
+                notes.append(f"{light.path}: treatAsLine is shaded with the light's radius")
+            rect.append((m[:3, 3], half_axis, np.array([r, 0.0, 0.0]), np.zeros(3), L, p, 2.0))
+            if bool(_f(p, "inputs:shadow:enable", True)):
+                unshadowed.append(f"{light.path}: cylinder lights do not cast shadows yet")
         elif light.type_name in ("DomeLight", "DomeLight_1"):
             L = light_radiance(p)
             tex = p.get("inputs:texture:file")
