@@ -111,6 +111,8 @@ class Engine:
         self._packed_key = None
         self._packed_view = None
         self._dome_means: dict = {}
+        self._links_key = None
+        self._casters: dict = {}
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
@@ -229,11 +231,12 @@ class Engine:
         ms["commit"] = (t2 - t1) * 1e3
         cam, w, h = self._camera(camera, width, height)
         packed = self._lights(cam)
+        casters = self._apply_links(packed)
         ts = _time.perf_counter()
         if self.settings.shading != "unlit":
             versions = {p.path: id(p.state) for p in self._light_prims or []}
             self.shadow_pass.execute(self.index.draw_items, packed.shadows, versions,
-                                     MAX_SHADOWS + MAX_DISTANT_SHADOWS)
+                                     MAX_SHADOWS + MAX_DISTANT_SHADOWS, casters)
             self.gl.ctx.finish()
         ms["shadows"] = (_time.perf_counter() - ts) * 1e3
         targets = self.registry.render_targets(w, h, self.samples, internal,
@@ -284,6 +287,34 @@ class Engine:
             self.delegate.warn(u)
         self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
         return packed
+
+    def _apply_links(self, packed) -> dict:
+        """Light linking and shadow linking (the lights' collection:lightLink and
+        collection:shadowLink): per-item light masks for the instance rows, and per-light
+        caster masks for the shadow pass. Computed only when a light or the layout changes,
+        and only for lights whose collections are not the default (everything)."""
+        items = self.index.draw_items
+        key = (id(packed), items.layout_version)
+        if key == self._links_key:
+            return self._casters
+        lights = {p.path: p for p in self._light_prims or []}
+        masks = np.full(len(items), 0xFFFFFFFF, np.uint32)
+        casters: dict[str, np.ndarray] = {}
+        paths = [m.path for m in items.meshes]
+        from pxr import Sdf
+
+        for bit, path in packed.light_bits:
+            light_q, shadow_q = lights[path].links if path in lights else (None, None)
+            if light_q is not None:
+                off = np.array([not light_q.IsPathIncluded(Sdf.Path(p)) for p in paths], bool)
+                masks[off] &= np.uint32(~np.uint32(1 << bit))
+            if shadow_q is not None:
+                casters[path] = np.array([shadow_q.IsPathIncluded(Sdf.Path(p)) for p in paths],
+                                         bool)
+        if self.registry.set_light_masks(masks):
+            self.registry.commit_instances(items)       # this frame already sees them
+        self._links_key, self._casters = key, casters
+        return casters
 
     def _background(self, packed, cam: CameraState) -> tuple:
         """Transparent black, or with a visible dome its radiance at alpha 1 (a textureless

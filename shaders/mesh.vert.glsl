@@ -16,6 +16,7 @@ out vec2 v_st;
 flat out uint v_prim_id;
 flat out uint v_flags;
 flat out uint v_material;
+flat out uint v_light_mask;
 out vec4 v_tangent;
 
 void main() {
@@ -28,6 +29,7 @@ void main() {
     v_prim_id = inst.ids.x;
     v_flags = inst.ids.y;
     v_material = inst.ids.z;
+    v_light_mask = inst.ids.w;
     v_tangent = vec4(mat3(inst.model) * a_tangent.xyz, a_tangent.w);
     gl_Position = u_view_proj * world;
 }

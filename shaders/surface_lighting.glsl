@@ -1,8 +1,13 @@
 // The light loop of the single-pass effect, unrolled with constant indices (a dynamically
 // indexed sampler array inside loops crashed llvmpipe's compiler): each light is one block
 // compiled in only when its index is below the per-type count of the shader key.
+// Light linking: bit b of the instance's mask says whether light b lights it.
+flat in uint v_light_mask;
+#define LINKED(b) float((v_light_mask >> uint(b)) & 1u)
+
 #define SHADE_DISTANT(i) { \
     DistantLight dl = u_distant[i]; \
+    dl.irradiance.rgb *= LINKED(i); \
     vec3 l = dl.direction.xyz; \
     float nl = max(dot(n, l), 0.0); \
     if (((DISTANT_SHADOW_MASK >> i) & 1) != 0 && nl > 0.0) \
@@ -14,6 +19,7 @@
 
 #define SHADE_SPHERE(i) { \
     SphereLight sl = u_sphere[i]; \
+    sl.radiance.rgb *= LINKED(8 + i); \
     LightHit hit = eval_sphere(sl, p, n, v, surf.alpha); \
     if (((SPHERE_SHADOW_MASK >> i) & 1) != 0 \
             && any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
@@ -28,6 +34,7 @@
 
 #define SHADE_RECT(i) { \
     RectLight rl = u_rect[i]; \
+    rl.radiance.rgb *= LINKED(24 + i); \
     LightHit hit = rl.emit.w > 1.5 ? eval_cylinder(rl, p, n, v, surf.alpha) \
                  : rl.emit.w > 0.5 ? eval_disk(rl, p, n, v, surf.alpha) \
                                    : eval_rect(rl, p, n, v, surf.alpha); \

@@ -220,3 +220,47 @@ def test_external_effect_receives_a_shadow(make_engine, tmp_path):
         results.append(c[int(100 + 1.2 * dz * 200 / 6), int(100 + 1.2 * dx * 200 / 6)])
     shadowed, unshadowed = results
     assert unshadowed > 0.02 and shadowed < 0.8 * unshadowed
+
+
+def test_light_linking_and_shadow_linking(make_engine, tmp_path):
+    """collection:lightLink limits what a light lights; collection:shadowLink what casts."""
+    p = build(tmp_path, name="links.usda")
+    stage = Usd.Stage.Open(p)
+    other = UsdGeom.Mesh.Define(stage, "/Other")           # a second floor patch, far right
+    other.CreatePointsAttr([(3.5, 0, 1), (5.5, 0, 1), (5.5, 0, -1), (3.5, 0, -1)])
+    other.CreateFaceVertexCountsAttr([4])
+    other.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    fill = UsdLux.DistantLight.Define(stage, "/Fill")
+    fill.CreateIntensityAttr(1.0)
+    fill.CreateNormalizeAttr(True)
+    fill.AddRotateXOp().Set(-90.0)                          # straight down
+    UsdLux.ShadowAPI.Apply(fill.GetPrim()).CreateShadowEnableAttr(False)
+    links = UsdLux.LightAPI(fill.GetPrim()).GetLightLinkCollectionAPI()
+    links.GetIncludeRootAttr().Set(False)
+    links.GetIncludesRel().AddTarget("/Other")              # the fill lights /Other only
+    shadows = UsdLux.LightAPI(stage.GetPrimAtPath("/Spot")).GetShadowLinkCollectionAPI()
+    shadows.GetExcludesRel().AddTarget("/Box")              # the box casts no spot shadow
+    stage.GetRootLayer().Save()
+    engine = make_engine(p, samples=1)
+    cam = engine.stage.GetPrimAtPath("/cam")
+    assert cam
+    f = engine.render(None, camera="/cam", width=200, height=200)
+    row = floor_row(f)
+    # The spot's shadow of the box is gone (the box is excluded from its shadow link).
+    assert row[px(0.6)] > 0.5 * row[px(0.85)]
+    # The fill light reaches /Other (x > 3.5, outside the spot's cone) but not /Floor.
+    engine2 = make_engine(p, samples=1)
+    wide = engine2.render(None, camera=None, width=160, height=120)
+    assert np.isfinite(wide.aovs["color"]).all()
+    masks = engine.registry.item_light_mask
+    items = engine.index.draw_items
+    by_path = {m.path: int(masks[i]) for i, m in enumerate(items.meshes)}
+    fill_bit = 1 << 0                                        # the only distant light
+    assert by_path["/Other"] & fill_bit and not by_path["/Floor"] & fill_bit
+    assert by_path["/Box"] & fill_bit == 0
+    # In the image: with the link, the floor gets the spot only; unlinked, the fill adds to it.
+    links.GetIncludeRootAttr().Set(True)
+    links.GetIncludesRel().ClearTargets(True)
+    stage.GetRootLayer().Save()
+    unlinked = make_engine(p, samples=1).render(None, camera="/cam", width=200, height=200)
+    assert floor_row(unlinked)[px(-1.5)] > floor_row(f)[px(-1.5)] + 0.01

@@ -165,6 +165,7 @@ class ResourceRegistry:
         self.item_index_count = np.zeros(0, np.uint32)
         self.item_base_vertex = np.zeros(0, np.uint32)
         self.item_material_slot = np.zeros(0, np.uint32)
+        self.item_light_mask = np.zeros(0, np.uint32)     # light linking, per draw item
         self.slot_buffer = self.ctx.buffer(reserve=4)
         self._slot_capacity = 1
         self.command_buffer = self.ctx.buffer(reserve=20)
@@ -405,6 +406,21 @@ class ResourceRegistry:
         self.counters["instance_uploads"] += 1
         return len(slots)
 
+    def set_light_masks(self, masks: np.ndarray) -> bool:
+        """Per-item light-link masks; a change re-uploads the instance rows."""
+        masks = np.asarray(masks, np.uint32)
+        uploaded = self.item_light_mask if len(self.item_light_mask) == len(masks) else \
+            np.full(len(masks), 0xFFFFFFFF, np.uint32)    # what rows without masks carry
+        self.item_light_mask = masks
+        if not np.array_equal(masks, uploaded):
+            self._instance_layout_version = -1
+            return True
+        return False
+
+    def commit_instances(self, items) -> int:
+        """Re-upload instance rows now (after a light-link mask change in this frame)."""
+        return self._commit_instances(items)
+
     def _instance_rows(self, items, slots: np.ndarray | None) -> np.ndarray:
         sel = slice(None) if slots is None else slots
         models = items.models[sel]
@@ -431,6 +447,8 @@ class ResourceRegistry:
             if len(items.meshes) else np.zeros(n, bool)
         ids[:, 1] = single * FLAG_SINGLE_SIDED + items.item_mirrored[item] * FLAG_MIRRORED
         ids[:, 2] = self.item_material_slot[item] if len(self.item_material_slot) else 0
+        ids[:, 3] = self.item_light_mask[item] if len(self.item_light_mask) == len(
+            items.meshes) else 0xFFFFFFFF
         return rows
 
     def _refresh_item_ranges(self, items) -> None:

@@ -214,12 +214,14 @@ class Light(Prim):
         super().__init__(path)
         self.type_name = type_name
         self.state: LightParams | None = None
+        self.links: tuple = (None, None)
 
     def initial_dirty_bits(self) -> DirtyBits:
         return DirtyBits.TRANSFORM | DirtyBits.PARAMS | DirtyBits.VISIBILITY
 
     def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
         self.state = delegate.get_light(self.path, time)
+        self.links = delegate.get_light_links(self.path)   # (light link, shadow link) or None
 
 
 class Material(Prim):

@@ -91,6 +91,8 @@ class PackedLights:
     notes: list[str] = field(default_factory=list)        # approximations, said once
     dome_radiance: np.ndarray | None = None
     dome_textured: bool = False
+    # Light linking: (bit of the light in the per-instance mask, light path) per packed light.
+    light_bits: list[tuple[int, str]] = field(default_factory=list)
 
 
 def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
@@ -102,6 +104,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     notes: list[str] = []
     rect: list = []
     unshadowed: list[str] = []
+    bits_of: list[tuple[str, int, str]] = []
     for light in lights:
         st = light.state
         if st is None or not st.visible:
@@ -120,6 +123,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 # The disc's solid-angle factor; beyond a hemisphere its complement.
                 e = L * math.pi * (s2 if half <= 0.5 * math.pi else 2.0 - s2)
             distant.append((toward, 0.5 * angle, e, p, light.path))
+            bits_of.append(("distant", len(distant) - 1, light.path))
         elif light.type_name == "SphereLight":
             # A scaled sphere is an ellipsoid: shaded as the sphere of the same world area
             # (the numpy twin's rule, so power is exact under any scale).
@@ -134,6 +138,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 sphere.append((m[:3, 3], 0.0, intensity, p, m, light.path))
             else:
                 sphere.append((m[:3, 3], r, L / area if normalize else L, p, m, light.path))
+            bits_of.append(("sphere", len(sphere) - 1, light.path))
         elif light.type_name == "RectLight":
             w = abs(float(_f(p, "inputs:width", 1.0)))
             h = abs(float(_f(p, "inputs:height", 1.0)))
@@ -144,6 +149,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 L = L / area if area > 0 else L * 0.0
             emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
             rect.append((m[:3, 3], half_u, half_v, emit, L, p, 0.0))
+            bits_of.append(("rect", len(rect) - 1, light.path))
             tex = p.get("inputs:texture:file")
             if tex is not None and getattr(tex, "path", ""):
                 notes.append(f"{light.path}: rect light textures are not used yet; it emits "
@@ -159,6 +165,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 L = L / area if area > 0 else L * 0.0
             emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
             rect.append((m[:3, 3], ru, rv, emit, L, p, 1.0))
+            bits_of.append(("rect", len(rect) - 1, light.path))
             if bool(_f(p, "inputs:shadow:enable", True)):
                 unshadowed.append(f"{light.path}: disk lights do not cast shadows yet")
         elif light.type_name == "CylinderLight":
@@ -174,6 +181,7 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
             if bool(_f(p, "treatAsLine", False)):
                 notes.append(f"{light.path}: treatAsLine is shaded with the light's radius")
             rect.append((m[:3, 3], half_axis, np.array([r, 0.0, 0.0]), np.zeros(3), L, p, 2.0))
+            bits_of.append(("rect", len(rect) - 1, light.path))
             if bool(_f(p, "inputs:shadow:enable", True)):
                 unshadowed.append(f"{light.path}: cylinder lights do not cast shadows yet")
         elif light.type_name in ("DomeLight", "DomeLight_1"):
@@ -288,7 +296,12 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                         block=block.tobytes(), headlight=used_headlight,
                         unsupported=unsupported, shadows=shadows, unshadowed=unshadowed,
                         notes=notes, dome_radiance=None if dome is None else dome[0],
-                        dome_textured=dome_textured)
+                        dome_textured=dome_textured,
+                        light_bits=[({"distant": 0, "sphere": MAX_DISTANT,
+                                      "rect": MAX_DISTANT + MAX_SPHERE}[kind] + i, path)
+                                    for kind, i, path in bits_of
+                                    if i < {"distant": MAX_DISTANT, "sphere": MAX_SPHERE,
+                                            "rect": MAX_RECT}[kind]])
 
 
 def _distant_view(toward: np.ndarray, bounds: np.ndarray,

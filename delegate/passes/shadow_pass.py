@@ -31,13 +31,17 @@ class ShadowPass:
         self._seen.clear()
 
     def execute(self, items: DrawItems, shadows: list[ShadowView], light_versions: dict,
-                max_slots: int) -> int:
+                max_slots: int, casters: dict | None = None) -> int:
+        """``casters[light]``: per draw item, whether it casts (shadow linking)."""
+        casters = casters or {}
         reg = self.registry
         ctx = reg.ctx
         rendered = 0
         for sv in shadows:
+            cast = casters.get(sv.light)
             key = (items.layout_version, light_versions.get(sv.light), sv.resolution,
-                   sv.view.tobytes(), sv.projection.tobytes())
+                   sv.view.tobytes(), sv.projection.tobytes(),
+                   None if cast is None else cast.tobytes())
             tex, fbo = reg.shadow_map(sv.slot, sv.resolution)
             seen = self._seen.get(sv.slot)
             if seen is not None and seen[0] == key:
@@ -46,7 +50,7 @@ class ShadowPass:
                         _gl_view_proj(sv), changed).any():
                     self._seen[sv.slot] = (key, items.data_version)
                     continue
-            self._render(items, sv, fbo)
+            self._render(items, sv, fbo, cast)
             self._seen[sv.slot] = (key, items.data_version)
             rendered += 1
         live = {sv.slot for sv in shadows}
@@ -66,7 +70,7 @@ class ShadowPass:
         ctx.disable(moderngl.CULL_FACE)
         return rendered
 
-    def _render(self, items: DrawItems, sv: ShadowView, fbo) -> None:
+    def _render(self, items: DrawItems, sv: ShadowView, fbo, cast=None) -> None:
         reg, ctx = self.registry, self.registry.ctx
         view_proj = sv.projection @ sv.view
         frame = np.zeros(64, np.float32)
@@ -87,6 +91,8 @@ class ShadowPass:
             return
         visible = items.frustum_visible(_gl_view_proj(sv))
         opaque = np.array([not m.translucent for m in items.meshes], bool)
+        if cast is not None:
+            opaque &= cast
         visible &= opaque[items.instance_item]
         slots = np.flatnonzero(visible)
         counts = np.bincount(items.instance_item[slots], minlength=n_items)

@@ -451,6 +451,21 @@ class SceneDelegate:
             scale = float(cam.ComputeLinearExposureScale(Usd.TimeCode(time)))
         return gf_cam, scale
 
+    def get_light_links(self, path: str):
+        """(light-link query, shadow-link query) of a light; None where the collection is
+        the default (everything included), so the common case costs nothing."""
+        prim = self._prim(path)
+        api = UsdLux.LightAPI(prim)
+        out = []
+        for coll in (api.GetLightLinkCollectionAPI(), api.GetShadowLinkCollectionAPI()):
+            default = (coll.GetIncludeRootAttr().Get() is not False
+                       and not coll.GetIncludesRel().GetTargets()
+                       and not coll.GetExcludesRel().GetTargets()
+                       and not (coll.GetMembershipExpressionAttr()
+                                and coll.GetMembershipExpressionAttr().HasAuthoredValue()))
+            out.append(None if default else coll.ComputeMembershipQuery())
+        return tuple(out)
+
     def layer_of(self, path: str, attr_name: str) -> str | None:
         """The identifier of the strongest layer with an opinion on an attribute (the anchor
         for relative asset paths)."""
