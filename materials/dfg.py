@@ -28,9 +28,10 @@ def _cache_path(size: int) -> Path:
     return Path(root) / "luts" / f"dfg_{size}_{digest}.npy"
 
 
-def compute(size: int = SIZE, samples: int = 24) -> np.ndarray:
+def compute(size: int = SIZE, samples: int = 16) -> np.ndarray:
     """(size, size, 2) float32: [roughness row, n.v column] -> (A, B), at texel centres.
-    24x24 quadrature per lobe: 3.5 s here, within 0.0036 of a 64x64 quadrature (47 s)."""
+    16x16 quadrature per lobe: 1.4 s here, within 0.0071 of a 64x64 quadrature (47 s); the
+    dome tests hold GL to 2% of the numpy furnace at 64x64."""
     mu = (np.arange(size) + 0.5) / size
     rough = (np.arange(size) + 0.5) / size
     nv, rr = np.meshgrid(mu, rough, indexing="xy")          # (size rough, size mu)
