@@ -18,25 +18,7 @@
 #include "lights.glsl"
 #include "surface_lighting.glsl"
 
-in vec3 v_world_pos;
-in vec3 v_normal;
-in vec4 v_color;
-in vec2 v_st;
-in vec4 v_tangent;
-flat in uint v_prim_id;
-flat in uint v_flags;
-flat in uint v_material;
-
-layout(location = 0) out vec4 o_color;
-#ifdef AOV_DEPTH
-layout(location = AOV_DEPTH) out float o_depth;
-#endif
-#ifdef AOV_NORMAL
-layout(location = AOV_NORMAL) out vec4 o_normal;
-#endif
-#ifdef AOV_PRIMID
-layout(location = AOV_PRIMID) out uint o_prim_id;
-#endif
+#include "surface_io.glsl"
 
 #define MAX_EFFECT_PARAMS 16
 layout(std430, binding = 2) readonly buffer EffectParams {
@@ -91,13 +73,5 @@ void main() {
     vec4 c = hdfx_effect(e);
     c = mix(c, vec4(0.0), isnan(c));
     o_color = clamp_to_half(vec4(c.rgb * u_exposure.x, clamp(c.a, 0.0, 1.0)));
-#ifdef AOV_DEPTH
-    o_depth = length(u_camera_pos.xyz - v_world_pos);
-#endif
-#ifdef AOV_NORMAL
-    o_normal = vec4(e.normal, 1.0);
-#endif
-#ifdef AOV_PRIMID
-    o_prim_id = v_prim_id;
-#endif
+    write_aovs(e.normal);
 }

@@ -11,25 +11,7 @@
 #include "lights.glsl"
 #include "surface_lighting.glsl"
 
-in vec3 v_world_pos;
-in vec3 v_normal;
-in vec4 v_color;
-in vec2 v_st;
-in vec4 v_tangent;
-flat in uint v_prim_id;
-flat in uint v_flags;
-flat in uint v_material;
-
-layout(location = 0) out vec4 o_color;
-#ifdef AOV_DEPTH
-layout(location = AOV_DEPTH) out float o_depth;
-#endif
-#ifdef AOV_NORMAL
-layout(location = AOV_NORMAL) out vec4 o_normal;
-#endif
-#ifdef AOV_PRIMID
-layout(location = AOV_PRIMID) out uint o_prim_id;
-#endif
+#include "surface_io.glsl"
 
 #define TEX(SLOT) sample_slot(u_tex[SLOT], m.tex[SLOT], v_st)
 
@@ -196,13 +178,5 @@ void main() {
     result.a = coverage;     // read by alpha-to-coverage; alpha-to-one stores 1 per sample
 #endif
     o_color = clamp_to_half(result);
-#ifdef AOV_DEPTH
-    o_depth = length(u_camera_pos.xyz - v_world_pos);
-#endif
-#ifdef AOV_NORMAL
-    o_normal = vec4(n, 1.0);
-#endif
-#ifdef AOV_PRIMID
-    o_prim_id = v_prim_id;
-#endif
+    write_aovs(n);
 }
