@@ -144,3 +144,17 @@ def test_lights_near_surfaces_are_bounded(make_engine, tmp_path, height, radius,
     assert c[..., :3].max() * math.pi <= bound * (1 + 1e-3)
     if radius > 0 and height < radius:
         assert c[8, 8, 0] == pytest.approx(1.0, rel=1e-3)    # inside: the hemisphere glows
+
+
+def test_too_many_lights_are_reported_not_silently_dropped(make_engine, tmp_path):
+    def extra(stage):
+        stage.RemovePrim("/World/Sun")
+        for i in range(18):
+            light = UsdLux.SphereLight.Define(stage, f"/World/L{i}")
+            light.CreateIntensityAttr(0.1)
+            light.AddTranslateOp().Set(Gf.Vec3d(0.1 * i - 0.9, 0, 2))
+    engine = make_engine(plate_stage(tmp_path / "many.usda", {}, 0, 0, extra=extra), samples=1)
+    c = engine.render(None, camera="/cam", width=16, height=16).aovs["color"]
+    assert np.isfinite(c).all() and c[..., :3].max() > 0
+    notes = [w for w in engine.warnings if "more than 16 sphere lights" in w]
+    assert len(notes) == 1 and "/World/L16" in notes[0] and "/World/L17" in notes[0]

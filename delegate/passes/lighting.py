@@ -209,6 +209,14 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         distant.append((toward, 0.0, np.array([math.pi] * 3), {"inputs:shadow:enable": False},
                         "<headlight>"))
         used_headlight = True
+    for kind, lst, cap in (("distant", distant, MAX_DISTANT), ("sphere", sphere, MAX_SPHERE),
+                           ("rect/disk/cylinder", rect, MAX_RECT)):
+        if len(lst) > cap:
+            # Distant and sphere entries end with their light's path; area entries do not.
+            dropped = (", ".join(str(x[-1]) for x in lst[cap:])
+                       if kind != "rect/disk/cylinder" else f"{len(lst) - cap} lights")
+            notes.append(f"more than {cap} {kind} lights: the single-pass effect evaluates the "
+                         f"first {cap}; ignored: {dropped}")
     distant = distant[:MAX_DISTANT]
     sphere = sphere[:MAX_SPHERE]
     dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS
