@@ -141,13 +141,15 @@ def surface_features(network: MaterialNetwork, display_translucent: bool = False
             ch = CHANNELS.get(inp.channel, 4)
             sources.append((name, SRC_TEX, slots[inp.texture], ch))
         elif inp.kind == "primvar":
-            if name == "diffuseColor" and inp.primvar == "displayColor":
+            # The mesh's vertex colour carries whatever primvar the diffuseColor reader names
+            # (and its alpha the opacity reader's): see SceneDelegate.material_primvars.
+            if name == "diffuseColor" and inp.primvar:
                 sources.append((name, SRC_COLOR, -1, 4))
-            elif name == "opacity" and inp.primvar == "displayOpacity":
+            elif name == "opacity" and inp.primvar:
                 sources.append((name, SRC_OPACITY, -1, 0))
             elif warn:
-                warn(f"{network.path}: {name} reads primvar {inp.primvar!r}; only displayColor "
-                     f"and displayOpacity readers are supported, its fallback value is used")
+                warn(f"{network.path}: {name} reads primvar {inp.primvar!r}; primvar readers "
+                     f"are supported on diffuseColor and opacity only, its fallback is used")
     live = {n for n, *_ in sources}
 
     def const_is(name, test) -> bool:

@@ -154,3 +154,48 @@ def test_transform2d_rotates_st(make_engine, tmp_path, quadrants):
     assert np.allclose(c[34, 5], (1, 1, 1), atol=2e-3)
     # at st (0.875, 0.875) -> (0.125, 0.875): top-left texel = red.
     assert np.allclose(c[5, 34], (1, 0, 0), atol=2e-3)
+
+
+def test_custom_st_and_colour_primvars(make_engine, tmp_path, quadrants):
+    """A texture reading st from primvar 'uv1' and a diffuseColor reader of primvar 'tint':
+    the vertex data carries what the bound material reads."""
+    stage_path = plate(tmp_path, quadrants, sourceColorSpace=("Token", "raw"))
+    stage = Usd.Stage.Open(str(stage_path))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Plate"))
+    api = UsdGeom.PrimvarsAPI(mesh)
+    st = api.GetPrimvar("st").Get()
+    api.RemovePrimvar("st")
+    # uv1 mirrors u: the red quadrant moves to the top-right.
+    api.CreatePrimvar("uv1", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
+        [(1 - s, t) for s, t in st])
+    UsdShade.Shader(stage.GetPrimAtPath("/M/St")).GetInput("varname").Set("uv1")
+    stage.GetRootLayer().Save()
+    _, c = render(make_engine, stage_path)
+    assert np.allclose(c[5, 34], (1, 0, 0), atol=2e-3)        # red, now top-right
+    # A second material: diffuseColor from primvar 'tint' (uniform per face: green).
+    p2 = tmp_path / "tint.usda"
+    st2 = Usd.Stage.CreateNew(str(p2))
+    m = UsdGeom.Mesh.Define(st2, "/Plate")
+    m.CreatePointsAttr([(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)])
+    m.CreateFaceVertexCountsAttr([4])
+    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    UsdGeom.PrimvarsAPI(m).CreatePrimvar("tint", Sdf.ValueTypeNames.Color3fArray,
+                                         UsdGeom.Tokens.uniform).Set([(0.0, 1.0, 0.0)])
+    mat = UsdShade.Material.Define(st2, "/M")
+    ps = UsdShade.Shader.Define(st2, "/M/PS")
+    ps.CreateIdAttr("UsdPreviewSurface")
+    rd = UsdShade.Shader.Define(st2, "/M/Tint")
+    rd.CreateIdAttr("UsdPrimvarReader_float3")
+    rd.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("tint")
+    ps.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+        rd.CreateOutput("result", Sdf.ValueTypeNames.Float3))
+    mat.CreateSurfaceOutput().ConnectToSource(ps.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)
+    cam = UsdGeom.Camera.Define(st2, "/cam")
+    cam.CreateProjectionAttr("orthographic")
+    cam.CreateHorizontalApertureAttr(20.0)
+    cam.CreateVerticalApertureAttr(20.0)
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 10))
+    st2.GetRootLayer().Save()
+    _, c2 = render(make_engine, p2)
+    assert np.allclose(c2[20, 20], (0, 1, 0), atol=1e-3)

@@ -74,6 +74,7 @@ class Mesh(Prim):
         self.topology_version = 0           # bumped when vertex/triangle counts may change
         self.transform_version = 0
         self.translucent = False
+        self.primvar_needs = ("st", "displayColor", "displayOpacity")
 
     def initial_dirty_bits(self) -> DirtyBits:
         return MESH_BITS
@@ -94,11 +95,17 @@ class Mesh(Prim):
             self.double_sided = delegate.get_double_sided(self.path)
         if dirty & DirtyBits.MATERIAL_ID:
             self.material_id = delegate.get_material_id(self.path)
+            # The primvars the bound material reads (its st set, a colour/opacity reader)
+            # decide what the vertex data carries: new needs mean new geometry.
+            needs = delegate.material_primvars(self.material_id)
+            if needs != self.primvar_needs:
+                self.primvar_needs = needs
+                dirty |= DirtyBits.PRIMVARS
         geo_bits = (DirtyBits.POINTS | DirtyBits.NORMALS | DirtyBits.PRIMVARS | DirtyBits.TOPOLOGY)
         if dirty & geo_bits:
             old = self.geometry
             try:
-                self.geometry = delegate.get_mesh_geometry(self.path, time)
+                self.geometry = delegate.get_mesh_geometry(self.path, time, self.primvar_needs)
                 self.error = None
             except ValueError as exc:  # TopologyError and non-finite data
                 self.geometry = None

@@ -72,6 +72,7 @@ class SceneDelegate:
         self._xform_cache = UsdGeom.XformCache()
         self._cache_time: float | None = None
         self._time: float | None = None
+        self._primvar_needs: dict[str, tuple[str, str, str]] = {}
         self.up_axis = UsdGeom.GetStageUpAxis(stage)
         self.meters_per_unit = UsdGeom.GetStageMetersPerUnit(stage)
 
@@ -241,6 +242,7 @@ class SceneDelegate:
             while p and not p.IsPseudoRoot():
                 if p.IsA(UsdShade.Material) and idx.get(p.GetPath().pathString):
                     idx.mark_dirty(p.GetPath().pathString, DirtyBits.PARAMS)
+                    self._primvar_needs.pop(p.GetPath().pathString, None)
                     return 1
                 p = p.GetParent()
         if prop.startswith("xformOp") or prop == "xformOpOrder":
@@ -563,7 +565,36 @@ class SceneDelegate:
         return base @ gf_to_np(rel)
 
     # -------------------------------------------------------------- geometry
-    def get_mesh_geometry(self, path: str, time: float) -> MeshGeometry:
+    DEFAULT_PRIMVARS = ("st", "displayColor", "displayOpacity")
+
+    def material_primvars(self, material_path: str | None) -> tuple[str, str, str]:
+        """(st set, colour, opacity) primvar names the vertex data must carry for a material:
+        the first texture's st reader, and the primvars its diffuseColor/opacity readers name
+        (default st, displayColor, displayOpacity). Cached per material."""
+        if material_path is None:
+            return self.DEFAULT_PRIMVARS
+        cache = self._primvar_needs
+        if material_path in cache:
+            return cache[material_path]
+        st, color, opacity = self.DEFAULT_PRIMVARS
+        prim = self._prim(material_path)
+        if prim and prim.IsA(UsdShade.Material):
+            net = material_reader.read_material(UsdShade.Material(prim))
+            for tex in net.textures():
+                if tex.st.primvar:
+                    st = tex.st.primvar
+                    break
+            d, o = net.input("diffuseColor"), net.input("opacity")
+            if d.kind == "primvar" and d.primvar:
+                color = d.primvar
+            if o.kind == "primvar" and o.primvar:
+                opacity = o.primvar
+        cache[material_path] = (st, color, opacity)
+        return cache[material_path]
+
+    def get_mesh_geometry(self, path: str, time: float,
+                          primvars: tuple[str, str, str] = DEFAULT_PRIMVARS) -> MeshGeometry:
+        st_name, color_name, opacity_name = primvars
         prim = self._prim(path)
         tc = Usd.TimeCode(time)
         if prim.IsA(UsdGeom.Mesh):
@@ -587,12 +618,12 @@ class SceneDelegate:
             positions = points[indices]
             normals_fv = data.normals_fv
         colors = np.ones((len(indices), 4), np.float32)
-        colors[:, :3] = self._primvar_fv(prim, "displayColor", tc, counts, indices, tri, 3,
+        colors[:, :3] = self._primvar_fv(prim, color_name, tc, counts, indices, tri, 3,
                                          (0.5, 0.5, 0.5))
-        colors[:, 3:] = self._primvar_fv(prim, "displayOpacity", tc, counts, indices, tri, 1,
+        colors[:, 3:] = self._primvar_fv(prim, opacity_name, tc, counts, indices, tri, 1,
                                          (1.0,))
-        st = self._primvar_fv(prim, "st", tc, counts, indices, tri, 2, (0.0, 0.0))
-        has_st = bool(UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance("st"))
+        st = self._primvar_fv(prim, st_name, tc, counts, indices, tri, 2, (0.0, 0.0))
+        has_st = bool(UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(st_name))
         tangents = vertex_tangents(positions, normals_fv, st, tri.tri_fv, indices) if has_st \
             else np.zeros((len(indices), 4), np.float32)
         triangles, tri_face, groups = self._material_groups(prim, tri, len(counts))
