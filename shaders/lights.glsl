@@ -25,10 +25,12 @@ struct SphereLight {
                         // for a point: its radiant intensity
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
     vec4 axis;          // xyz: emission axis (the light's -Z, world); w: 1 if shaped
-    vec4 cone;          // x: cos(coneAngle), y: cos(coneAngle * (1 - softness)), z: focus
+    vec4 cone;          // x: cos(coneAngle), y: cos(coneAngle * (1 - softness)), z: focus,
+                        // w: 1 for an omnidirectional (atlas) shadow map
     vec4 focus_tint;    // rgb: focusTint
     vec4 shadow_color;  // rgb: shadow:color; w: shadow map slot
-    vec4 shadow_params; // x: shadow-map texel size per unit distance, y: resolution
+    vec4 shadow_params; // x: shadow-map texel size per unit distance, y: resolution,
+                        // z, w: omni reversed-Z constants A, B (z = B / t - A)
     mat4 shadow_matrix; // world -> the light's reversed-Z clip space
 };
 
@@ -65,7 +67,41 @@ float shadow_lookup(sampler2DShadow map, mat4 shadow_matrix, float texel, float 
 #endif
 }
 
+// Omnidirectional maps: six 90-degree faces in a 3 x 2 atlas (delegate/passes/lighting.py
+// cube_face_basis: the face of the major axis of p - light; right = forward x ref, ref +Y,
+// or +Z for the +-Y faces; up = right x forward).
+float omni_shadow(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng, vec3 l) {
+    float res = light.shadow_params.y;
+    float texel = light.shadow_params.x * length(light.position.xyz - p);
+    float n_dot_l = clamp(dot(ng, l), 0.0, 1.0);
+    vec3 d = p + ng * texel * (1.0 + 2.0 * (1.0 - n_dot_l)) + l * texel * 0.5
+             - light.position.xyz;
+    vec3 a = abs(d);
+    int face;
+    vec3 f;
+    if (a.x >= a.y && a.x >= a.z) { face = d.x > 0.0 ? 0 : 1; f = vec3(sign(d.x), 0.0, 0.0); }
+    else if (a.y >= a.z) { face = d.y > 0.0 ? 2 : 3; f = vec3(0.0, sign(d.y), 0.0); }
+    else { face = d.z > 0.0 ? 4 : 5; f = vec3(0.0, 0.0, sign(d.z)); }
+    vec3 ref = (face == 2 || face == 3) ? vec3(0.0, 0.0, 1.0) : vec3(0.0, 1.0, 0.0);
+    vec3 r = normalize(cross(f, ref));
+    vec3 u = cross(r, f);
+    float t = max(dot(d, f), 1e-6);
+    vec2 ndc = vec2(dot(d, r), dot(d, u)) / t;
+    float z = light.shadow_params.w / t - light.shadow_params.z;
+    vec2 uv = clamp(ndc * 0.5 + 0.5, vec2(0.75 / res), vec2(1.0 - 0.75 / res));
+    vec2 origin = vec2(float(face % 3), float(face / 3));
+    float q = 0.25 / res;
+    float v = 0.0;
+    for (int i = 0; i < 4; ++i) {
+        vec2 o = vec2((i & 1) == 0 ? -q : q, (i & 2) == 0 ? -q : q);
+        vec2 auv = (origin + uv + o) / vec2(3.0, 2.0);
+        v += texture(map, vec3(auv, z));
+    }
+    return v * 0.25;
+}
+
 float shadow_visibility(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng, vec3 l) {
+    if (light.cone.w > 0.5) return omni_shadow(map, light, p, ng, l);
     float texel = light.shadow_params.x * length(light.position.xyz - p);
     return shadow_lookup(map, light.shadow_matrix, texel, light.shadow_params.y, p, ng, l);
 }

@@ -124,6 +124,9 @@ def sphere_stage(path, elevation_deg: float, distance: float, radius: float) -> 
         light.CreateIntensityAttr(3.0)
         light.CreateRadiusAttr(radius)
         light.CreateNormalizeAttr(True)
+        # The irradiance model alone: a shadow map from the centre would (rightly, for a
+        # point) hide a light below the plate's horizon.
+        UsdLux.ShadowAPI.Apply(light.GetPrim()).CreateShadowEnableAttr(False)
         e = math.radians(elevation_deg)
         light.AddTranslateOp().Set(Gf.Vec3d(distance * math.cos(e), 0, distance * math.sin(e)))
     return plate_stage(path, {"useSpecularWorkflow": ("Int", 1),

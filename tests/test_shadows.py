@@ -264,3 +264,28 @@ def test_light_linking_and_shadow_linking(make_engine, tmp_path):
     stage.GetRootLayer().Save()
     unlinked = make_engine(p, samples=1).render(None, camera="/cam", width=200, height=200)
     assert floor_row(unlinked)[px(-1.5)] > floor_row(f)[px(-1.5)] + 0.01
+
+
+def test_omnidirectional_light_casts_shadows(make_engine, tmp_path):
+    """A sphere light without a cone: its 3 x 2 atlas of 90-degree maps shadows the floor
+    under the box exactly like the spot does (same geometry as the spot test)."""
+    p = build(tmp_path, name="omni.usda")
+    stage = Usd.Stage.Open(p)
+    stage.GetPrimAtPath("/Spot").RemoveAPI(UsdLux.ShapingAPI)
+    for attr in ("inputs:shaping:cone:angle",):
+        stage.GetPrimAtPath("/Spot").RemoveProperty(attr)
+    stage.GetRootLayer().Save()
+    engine = make_engine(p, samples=1)
+    f = engine.render(None, camera="/cam", width=200, height=200)
+    assert f.rebuilt["shadow_maps"] == 1
+    assert not any("omnidirectional" in w for w in engine.warnings)
+    row = floor_row(f)
+    shadow = row[px(0.6)], row[px(-0.6)]
+    lit = row[px(0.85)], row[px(-0.85)]
+    assert max(shadow) < 0.05 * min(lit) and min(lit) > 0.05
+    edge = np.flatnonzero(row[px(0.52):px(1.0)] > 0.5 * min(lit))[0] / 50 + 0.52
+    assert edge == pytest.approx(0.714, abs=0.05)
+    # Faces other than -Y see the box too: a wall beside the light would be shadowed the
+    # same way; here every part of the floor outside the shadow stays lit (no seams).
+    far = row[px(-1.9):px(-1.0)]
+    assert far.min() > 0.3 * far.max()

@@ -741,16 +741,18 @@ class ResourceRegistry:
             self.counters["render_targets"] += 1
         return fbo
 
-    def shadow_map(self, slot: int, resolution: int):
+    def shadow_map(self, slot: int, resolution: int, atlas: tuple[int, int] = (1, 1)):
         """(depth texture, framebuffer) of a shadow slot, comparison-sampled (GEQUAL: with
-        reversed-Z a point is lit when it is at least as near the light as the map)."""
+        reversed-Z a point is lit when it is at least as near the light as the map);
+        ``atlas`` faces across and down (an omni light: 3 x 2)."""
         rec = self._shadow_maps.get(slot)
-        if rec is None or rec[0].size != (resolution, resolution):
+        size = (resolution * atlas[0], resolution * atlas[1])
+        if rec is None or rec[0].size != size:
             if rec is not None:
                 self._bind_default_framebuffer()
                 rec[1].release()
                 rec[0].release()
-            tex = self.ctx.depth_texture((resolution, resolution))
+            tex = self.ctx.depth_texture(size)
             tex.compare_func = ">="
             tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = False

@@ -38,17 +38,49 @@ RECT_FLOATS = 24        # six vec4 per rect light
 MAX_DISTANT_SHADOWS = 4  # shadow-mapped distant lights (slots 16..19; 32 texture units)
 DISTANT_FLOATS = 36     # 3 vec4 + shadow colour, params and matrix (6 vec4)
 SHADOW_RESOLUTION = 1024
+OMNI_FACE_RESOLUTION = 512
 
 
 @dataclass(frozen=True)
 class ShadowView:
-    """One shadow map: the light's view and reversed-Z projection (clip z in [0,1])."""
+    """One shadow map: the light's view and reversed-Z projection (clip z in [0,1]). An
+    omnidirectional light has six ``faces`` (view, projection) laid out 3 x 2 in one atlas of
+    3R x 2R texels; ``view``/``projection`` are then those of face 0."""
 
     light: str
     slot: int
     view: np.ndarray
     projection: np.ndarray
     resolution: int
+    faces: tuple = ()
+
+
+# Cube faces of the omni atlas: the forward axis of face k; the shader picks the same face
+# by the major axis of (point - light), in this order: +X, -X, +Y, -Y, +Z, -Z.
+CUBE_FORWARD = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
+                        float)
+
+
+def cube_face_basis(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(right, up, forward) of face k: right = normalize(forward x ref), up = right x forward,
+    with ref = +Y, or +Z for the +-Y faces (shared with shaders/lights.glsl)."""
+    f = CUBE_FORWARD[k]
+    ref = np.array([0.0, 0.0, 1.0]) if k in (2, 3) else np.array([0.0, 1.0, 0.0])
+    r = np.cross(f, ref)
+    r /= np.linalg.norm(r)
+    return r, np.cross(r, f), f
+
+
+def _omni_faces(pos: np.ndarray, near: float, far: float) -> tuple:
+    proj = _spot_projection(45.0 / 1.05, near, far)     # exactly 90 degrees, no margin
+    faces = []
+    for k in range(6):
+        r, u, f = cube_face_basis(k)
+        view = np.eye(4)
+        view[0, :3], view[1, :3], view[2, :3] = r, u, -f
+        view[:3, 3] = -view[:3, :3] @ pos
+        faces.append((view, proj))
+    return tuple(faces)
 
 
 def _spot_projection(cone_deg: float, near: float, far: float) -> np.ndarray:
@@ -280,14 +312,29 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         # Shadows: on by default (the ShadowAPI fallback), also without the API applied.
         if not bool(_f(p, "inputs:shadow:enable", True)):
             continue
-        if cone > 89.0:
-            unshadowed.append(f"{path}: omnidirectional sphere lights do not cast shadows "
-                              f"yet (cube maps)")
-            continue
         if len(shadows) >= MAX_SHADOWS:
             unshadowed.append(f"{path}: no shadow (more than {MAX_SHADOWS} shadowed lights)")
             continue
         slot = i
+        if cone > 89.0:
+            # Omnidirectional: six 90-degree faces in a 3 x 2 atlas of 512^2 faces.
+            res = OMNI_FACE_RESOLUTION
+            far = 100.0
+            if scene_bounds is not None:
+                far = max(float(np.linalg.norm(scene_bounds - pos, axis=1).max()) * 1.8, 1e-2)
+            near = max(far * 1e-4, 1e-3)
+            faces = _omni_faces(pos, near, far)
+            shadows.append(ShadowView(path, slot, faces[0][0], faces[0][1], res, faces))
+            shadow_mask |= 1 << i
+            block[o + 19] = 1.0                  # cone.w: the omni atlas lookup
+            block[o + 24:o + 27] = np.array(_f(p, "inputs:shadow:color", (0.0, 0.0, 0.0)),
+                                            float)
+            block[o + 27] = float(slot)
+            block[o + 28] = 2.0 / res            # texel size per unit distance (90 degrees)
+            block[o + 29] = float(res)
+            block[o + 30] = near / (far - near)  # reversed-Z: z = B / t - A along the face
+            block[o + 31] = near * far / (far - near)
+            continue
         view, proj = _spot_view(m, cone, pos, scene_bounds)
         shadows.append(ShadowView(path, slot, view, proj, SHADOW_RESOLUTION))
         shadow_mask |= 1 << i

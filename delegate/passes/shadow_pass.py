@@ -42,12 +42,15 @@ class ShadowPass:
             key = (items.layout_version, light_versions.get(sv.light), sv.resolution,
                    sv.view.tobytes(), sv.projection.tobytes(),
                    None if cast is None else cast.tobytes())
-            tex, fbo = reg.shadow_map(sv.slot, sv.resolution)
+            tex, fbo = reg.shadow_map(sv.slot, sv.resolution, (3, 2) if sv.faces else (1, 1))
             seen = self._seen.get(sv.slot)
             if seen is not None and seen[0] == key:
                 changed = items.changes_since(seen[1])
-                if changed is not None and not items.frustum_visible(
-                        _gl_view_proj(sv), changed).any():
+                frusta = [_gl_view_proj(sv)] if not sv.faces else [
+                    _gl_view_proj(ShadowView(sv.light, sv.slot, v, p, sv.resolution))
+                    for v, p in sv.faces]
+                if changed is not None and not any(items.frustum_visible(f, changed).any()
+                                                   for f in frusta):
                     self._seen[sv.slot] = (key, items.data_version)
                     continue
             self._render(items, sv, fbo, cast)
@@ -71,6 +74,21 @@ class ShadowPass:
         return rendered
 
     def _render(self, items: DrawItems, sv: ShadowView, fbo, cast=None) -> None:
+        if sv.faces:
+            fbo.use()
+            fbo.viewport = (0, 0, 3 * sv.resolution, 2 * sv.resolution)
+            fbo.clear(depth=0.0)
+            for k, (view, proj) in enumerate(sv.faces):
+                face = ShadowView(sv.light, sv.slot, view, proj, sv.resolution)
+                vp = ((k % 3) * sv.resolution, (k // 3) * sv.resolution, sv.resolution,
+                      sv.resolution)
+                self._render_one(items, face, fbo, cast, viewport=vp, clear=False)
+            fbo.viewport = (0, 0, 3 * sv.resolution, 2 * sv.resolution)
+            return
+        self._render_one(items, sv, fbo, cast)
+
+    def _render_one(self, items: DrawItems, sv: ShadowView, fbo, cast=None, viewport=None,
+                    clear: bool = True) -> None:
         reg, ctx = self.registry, self.registry.ctx
         view_proj = sv.projection @ sv.view
         frame = np.zeros(64, np.float32)
@@ -80,7 +98,10 @@ class ShadowPass:
         reg.uniform_buffer("frame", frame.tobytes()).bind_to_uniform_block(0)
         reg.instances.buffer.bind_to_storage_buffer(0)
         fbo.use()
-        fbo.clear(depth=0.0)                 # reversed-Z, as the camera
+        if clear:
+            fbo.clear(depth=0.0)             # reversed-Z, as the camera
+        if viewport is not None:
+            fbo.viewport = viewport
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = ">"
         ctx.disable(moderngl.BLEND)
