@@ -305,8 +305,7 @@ def run_render(args) -> int:
     for w in engine.warnings:
         print(f"hdfx: warning: {w}", file=sys.stderr)
     totals = [r["ms"]["total"] for r in records]
-    samples = engine.registry._render_targets and next(
-        iter(engine.registry._render_targets.values()))["actual_samples"]
+    samples = engine.registry.actual_samples
     stats = {
         "gl_renderer": engine.gl.renderer,
         "gl_version": engine.gl.version,

@@ -8,12 +8,11 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from conftest import ROOT, run_cli
+from conftest import run_cli
 
 CUBE = """#usda 1.0
 (

@@ -100,10 +100,9 @@ def test_unknown_aov_is_an_error(make_engine, stage_path):
 def test_msaa_reports_driver_samples(make_engine, stage_path, gl):
     engine = make_engine(stage_path, samples=2)
     engine.render(1, width=32)
-    t = next(iter(engine.registry._render_targets.values()))
-    assert t["actual_samples"] >= 2
+    assert engine.registry.actual_samples >= 2
     if "llvmpipe" in gl.renderer:
-        assert t["actual_samples"] == 4          # llvmpipe rounds 1-4 up to 4
+        assert engine.registry.actual_samples == 4    # llvmpipe rounds 1-4 up to 4
 
 
 @pytest.mark.parametrize("mode", ["sRGB", "disabled"])

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Sdf, UsdGeom, UsdLux, UsdShade
 
 from test_preview_surface_gl import plate_stage
 

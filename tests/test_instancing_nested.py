@@ -3,7 +3,7 @@ native instance. Expected world positions are composed by hand from the authored
 from __future__ import annotations
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Usd, UsdGeom, Vt
 
 
 def build(path):

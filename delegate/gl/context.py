@@ -66,10 +66,11 @@ def create_context(require: int = 450) -> GLContext:
     if clip:
         try:
             from OpenGL import GL
+            from OpenGL.error import Error as GLError
 
             GL.glClipControl(GL.GL_LOWER_LEFT, GL.GL_ZERO_TO_ONE)
-        except Exception:  # PyOpenGL missing its EGL platform: standard depth instead
-            clip = False
+        except (ImportError, GLError):  # no PyOpenGL / no entry point: standard depth
+            clip = False    # reported as reversed_z = false in the stats
     return GLContext(ctx=ctx, renderer=info.get("GL_RENDERER", "?"),
                      version=info.get("GL_VERSION", "?"), vendor=info.get("GL_VENDOR", "?"),
                      max_samples=int(ctx.max_samples), clip_control=clip,

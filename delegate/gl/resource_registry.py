@@ -786,6 +786,12 @@ class ResourceRegistry:
             self._dummy_shadow = tex
         return self._dummy_shadow
 
+    @property
+    def actual_samples(self) -> int | None:
+        """The MSAA sample count of the current render targets (None before a render)."""
+        t = next(iter(self._render_targets.values()), None)
+        return None if t is None else t["actual_samples"]
+
     def _actual_samples(self, fbo, requested: int) -> int:
         """The sample count the driver really allocated (llvmpipe rounds 1-4 up to 4)."""
         if requested <= 1:

@@ -255,7 +255,7 @@ class MainPass:
 
     def _prepass(self, fbo, opaque_count: np.ndarray) -> None:
         """Depth of every opaque, unmasked group, colour writes off."""
-        reg, ctx = self.registry, self.registry.ctx
+        reg = self.registry
         fbo.color_mask = (False, False, False, False)
         rec = reg.program(ShaderKey(SURFACE_VERT, "depth_only.frag.glsl"))
         for g in self._opaque_groups:

@@ -73,6 +73,7 @@ class SceneDelegate:
         self._cache_time: float | None = None
         self._time: float | None = None
         self._primvar_needs: dict[str, tuple[str, str, str]] = {}
+        self._pi_memo: dict[tuple[str, float], dict[int, np.ndarray]] = {}
         self.up_axis = UsdGeom.GetStageUpAxis(stage)
         self.meters_per_unit = UsdGeom.GetStageMetersPerUnit(stage)
 
@@ -205,6 +206,7 @@ class SceneDelegate:
             return 0
         self._xform_cache.Clear()          # the transform cache holds pre-edit values
         self._cache_time = None
+        self._pi_memo.clear()
         touched = 0
         for path in sorted(set(resync), key=len):
             if any(path.startswith(r.rstrip("/") + "/") for r in resync if r != path):
@@ -406,6 +408,7 @@ class SceneDelegate:
         if self._cache_time != time:
             self._xform_cache.SetTime(Usd.TimeCode(time))
             self._cache_time = time
+            self._pi_memo.clear()
         return self._xform_cache
 
     # ------------------------------------------------------------------ queries
@@ -488,9 +491,6 @@ class SceneDelegate:
             prim)), bool(visible), params)
 
     # -------------------------------------------------------------- instancing
-    def instancer_depth(self, path: str) -> int:
-        return path.count("/")
-
     def get_instance_transforms(self, path: str, time: float) -> dict[int, np.ndarray]:
         prim = self._prim(path)
         if prim.IsPrototype():
@@ -500,6 +500,15 @@ class SceneDelegate:
         return self._point_instances(prim, time)
 
     def _point_instances(self, prim, time: float) -> dict[int, np.ndarray]:
+        """Per-prototype world transforms of a point instancer at ``time``, memoised for that
+        time (nested instancing contexts ask for the same instancer once per copy)."""
+        key = (prim.GetPath().pathString, time)
+        hit = self._pi_memo.get(key)
+        if hit is None:
+            hit = self._pi_memo[key] = self._compute_point_instances(prim, time)
+        return hit
+
+    def _compute_point_instances(self, prim, time: float) -> dict[int, np.ndarray]:
         pi = UsdGeom.PointInstancer(prim)
         tc = Usd.TimeCode(time)
         if UsdGeom.Imageable(prim).ComputeVisibility(tc) == UsdGeom.Tokens.invisible:
@@ -791,9 +800,6 @@ class SceneDelegate:
             "aspectRatioConformPolicy": s.GetAspectRatioConformPolicyAttr().Get(),
             "pixelAspectRatio": s.GetPixelAspectRatioAttr().Get(),
         }
-
-    def lights_present(self) -> bool:
-        return any(True for _ in self.index.prims_of(Light))
 
 
 def framing_camera(bounds: np.ndarray | None, aspect: float, up_axis: str,
