@@ -71,6 +71,13 @@ def _render_parser(sub) -> None:
                    help="anisotropic texture filtering (default 16 on GPUs, 1 on llvmpipe)")
     p.add_argument("--textureMaxSize", type=int, metavar="PX",
                    help="cap every texture's largest side (faster loads, less memory)")
+    p.add_argument("--transparency", default="sorted", choices=("sorted", "oit"),
+                   help="translucent surfaces: sorted back to front per object (default) or "
+                        "weighted blended order-independent transparency")
+    p.add_argument("--textureSize", default="full", choices=("full", "auto"),
+                   help="texture upload size: the file's (default) or, with auto, the power "
+                        "of two of the largest screen size it is seen at over the frames "
+                        "(at least 64 px; --textureMaxSize still caps it)")
     p.add_argument("--specialisation", default="union", choices=("union", "segment"),
                    help="animated materials: one program for the union of the range's "
                    "features (default), or a new program where the features change")
@@ -80,6 +87,31 @@ def _render_parser(sub) -> None:
                    help="show the dome light in the background (alpha 1), like usdrecord")
     p.add_argument("--no-headlight", action="store_true",
                    help="no camera headlight for stages without lights")
+    p.add_argument("--shadowResolution", type=int, metavar="N",
+                   help="side of every shadow map (omni: of each face) in texels; default: "
+                        "chosen per light from the screen area it affects over the frames")
+    p.add_argument("--shadowFilter", default="pcss", choices=("pcss", "pcf"),
+                   help="pcss: penumbrae that follow each light's size (default); pcf: hard "
+                        "shadows with 2x2 PCF for every light")
+    p.add_argument("--quality", choices=("draft", "preview", "final"),
+                   help="a GL quality preset from the accuracy benchmark (README 'Accuracy "
+                        "and cost'); explicit flags still win")
+    r = p.add_argument_group("reference renderer (--renderer reference)")
+    r.add_argument("--renderer", default="gl", choices=("gl", "reference"),
+                   help="gl: the single-pass GL effects (default); reference: the CPU Monte "
+                        "Carlo renderer on Embree that the GL path is measured against")
+    r.add_argument("--spp", type=int, default=64, metavar="N",
+                   help="reference: samples per pixel (default 64)")
+    r.add_argument("--seed", type=int, default=0, metavar="S", help="reference: random seed")
+    r.add_argument("--bounces", type=int, default=1, metavar="B",
+                   help="reference: 1 = direct light, the GL transport (default); more add "
+                        "interreflections")
+    r.add_argument("--timeBudget", type=float, metavar="SEC",
+                   help="reference: stop adding samples after SEC seconds per frame")
+    r.add_argument("--crop", metavar="X0,Y0,X1,Y1",
+                   help="reference: render only this window (fractions of the image, y down)")
+    r.add_argument("--threads", type=int, default=os.cpu_count() or 2, metavar="N",
+                   help="reference: worker threads (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -208,6 +240,10 @@ def run_render(args) -> int:
             raise HdfxError(f"--{flag} must be between 1 and 16384, got {v}")
     if args.aa < 1:
         raise HdfxError(f"--aa must be >= 1, got {args.aa}")
+    if args.shadowResolution is not None and not (16 <= args.shadowResolution <= 4096):
+        raise HdfxError(f"--shadowResolution must be between 16 and 4096, got "
+                        f"{args.shadowResolution}")
+    crop = _reference_args(args)
     purposes = tuple(p.strip() for p in args.purposes.split(",") if p.strip())
     bad = [p for p in purposes if p not in ("default", "render", "proxy", "guide")]
     if bad:
@@ -223,7 +259,18 @@ def run_render(args) -> int:
                               headlight=not args.no_headlight, shading=args.shading,
                               anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
                               specialisation=args.specialisation,
-                              dome_visible=args.enableDomeLightVisibility)
+                              dome_visible=args.enableDomeLightVisibility,
+                              transparency=args.transparency, texture_size=args.textureSize,
+                              shadow_resolution=args.shadowResolution,
+                              shadow_filter=args.shadowFilter)
+    if args.quality:
+        from hdfx.quality import apply_preset
+
+        given = {"samples": "--aa", "shadow_filter": "--shadowFilter",
+                 "shadow_resolution": "--shadowResolution", "texture_size": "--textureSize",
+                 "texture_max_size": "--textureMaxSize"}
+        keep = frozenset(f for f, flag in given.items() if _flag_given(args, flag))
+        settings = apply_preset(settings, args.quality, keep)
     mask = [m.strip() for m in args.mask.split(",")] if args.mask else None
     engine = Engine(settings=settings)
     delegate = engine.open(args.stage, mask)
@@ -243,6 +290,11 @@ def run_render(args) -> int:
         if rs["aspectRatioConformPolicy"]:
             settings.conform_policy = str(rs["aspectRatioConformPolicy"])
     engine.resolve_camera(camera)     # unknown camera -> error before any work
+    reference = None
+    if args.renderer == "reference":
+        from hdfx.reference.integrator import ReferenceRenderer
+
+        reference = ReferenceRenderer(engine, bounces=args.bounces, threads=args.threads)
 
     if args.defaultTime:
         if pattern.has_placeholder:
@@ -252,15 +304,16 @@ def run_render(args) -> int:
         frames = frames_given if frames_given is not None else [delegate.frame_range()[0]]
         pattern.validate(frames)
         times, names = frames, pattern.paths(frames)
-    specialisation = engine.prepare_range(times)
+    specialisation = engine.prepare_range(times, camera=camera, width=width, height=height)
     aovs = tuple(dict.fromkeys(["color"] + list(args.aov)))
     check_output_writable(names[0])
     _remove_stale_temporaries(os.path.dirname(os.path.abspath(names[0])))
 
     # 8-bit display-referred files in sRGB/disabled mode: the GPU colour pass encodes them.
     is_exr = names[0].lower().endswith(".exr")
-    gpu_display = args.colorCorrectionMode if (not is_exr and args.colorCorrectionMode in (
-        "sRGB", "disabled")) else None
+    gpu_display = args.colorCorrectionMode if (not is_exr and reference is None and
+                                               args.colorCorrectionMode in ("sRGB",
+                                                                            "disabled")) else None
     progress = Progress(len(times), not args.quiet)
     records, skipped = [], 0
     writer = FrameWriter(write_image, _write_json_atomic)
@@ -271,16 +324,25 @@ def run_render(args) -> int:
                 skipped += 1
                 progress.step(f"skip {os.path.basename(path)}")
                 continue
-            frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
-                                  display=gpu_display)
+            if reference is not None:
+                frame = reference.render(t, camera=camera, width=width, height=height,
+                                         aovs=aovs, spp=args.spp, seed=args.seed,
+                                         time_budget=args.timeBudget, crop=crop)
+                label = (f"hdfx reference (Embree, {frame.counters['reference_spp']} spp, "
+                         f"{args.bounces} bounce{'s' if args.bounces > 1 else ''}, "
+                         f"seed {args.seed})")
+            else:
+                frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
+                                      display=gpu_display)
+                label = f"hdfx (GL: {engine.gl.renderer})"
             tw = time.perf_counter()
             meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
                     "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
-                    "renderer": f"hdfx (GL: {engine.gl.renderer})"}
+                    "renderer": label}
             record = {"frame": None if t is None else t, "ms": {k: round(v, 3) for k, v in
                       frame.ms.items()}, "rebuilt": frame.rebuilt,
                       "counters": frame.counters, "draw_calls": frame.draw_calls,
-                      "instances_drawn": frame.instances_drawn}
+                      "instances_drawn": frame.instances_drawn, "shadows": frame.shadows}
             jobs = []
             for aov in reversed(aovs):      # colour last: its presence marks the frame complete
                 pixels = frame.aovs[aov]
@@ -315,6 +377,7 @@ def run_render(args) -> int:
         "startup_ms": round(first_on_disk * 1e3, 1) if first_on_disk is not None else None,
         "process_age_at_import_ms": round(AGE_AT_IMPORT * 1e3, 1),
         "stage": args.stage,
+        "renderer": args.renderer,
         "up_axis": str(delegate.up_axis),
         "meters_per_unit": delegate.meters_per_unit,
         "camera": records and frame.camera.path,
@@ -325,6 +388,7 @@ def run_render(args) -> int:
         "frames_rendered": len(records),
         "frames_skipped": skipped,
         "median_ms_per_frame": round(_median(totals), 3),
+        "dome_prefilter_ms": engine.dome_prefilter,
         "warnings": engine.warnings,
         "specialisation": specialisation,
         "programs": [{"key": rec.key.describe(), "link_ms": round(rec.link_ms, 2),
@@ -352,6 +416,37 @@ def run_render(args) -> int:
             print("nothing to do", file=sys.stderr)
     engine.close()
     return 0
+
+
+def _flag_given(args, flag: str) -> bool:
+    """Whether ``flag`` was on the command line (argparse defaults cannot tell)."""
+    return any(a == flag or a.startswith(flag + "=") for a in getattr(args, "argv", ()))
+
+
+def _reference_args(args) -> tuple | None:
+    """Check the reference renderer's flags; the crop window as four fractions or None."""
+    from hdfx.errors import HdfxError
+
+    if args.spp < 1:
+        raise HdfxError(f"--spp must be >= 1, got {args.spp}")
+    if args.bounces < 1:
+        raise HdfxError(f"--bounces must be >= 1, got {args.bounces}")
+    if args.threads < 1:
+        raise HdfxError(f"--threads must be >= 1, got {args.threads}")
+    if args.timeBudget is not None and not args.timeBudget > 0:
+        raise HdfxError(f"--timeBudget must be a positive number of seconds, got "
+                        f"{args.timeBudget}")
+    if args.crop is None:
+        return None
+    try:
+        crop = tuple(float(c) for c in args.crop.split(","))
+    except ValueError:
+        crop = ()
+    if len(crop) != 4 or not (0.0 <= crop[0] < crop[2] <= 1.0 and
+                              0.0 <= crop[1] < crop[3] <= 1.0):
+        raise HdfxError(f"--crop {args.crop!r}: expected X0,Y0,X1,Y1 fractions of the image in "
+                        f"[0,1] with X0 < X1 and Y0 < Y1")
+    return crop
 
 
 def _remove_stale_temporaries(folder: str) -> int:
@@ -421,6 +516,7 @@ def _json_default(o):
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         from hdfx.errors import HdfxError
     except ImportError as exc:  # pragma: no cover

@@ -30,7 +30,9 @@ from hdfx.gl.resource_registry import ResourceRegistry
 from hdfx.index.prims import Camera, CameraState, Light
 from hdfx.index.render_index import RenderIndex
 from hdfx.passes.color_pass import ColorPass
-from hdfx.passes.lighting import MAX_DISTANT_SHADOWS, MAX_SHADOWS, pack_lights
+from hdfx.passes.dome_pass import DomeBackgroundPass
+from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, pack_lights
+from hdfx.passes.shadow_maps import RECORD_FLOATS, plan_shadows
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
@@ -60,6 +62,22 @@ class RenderSettings:
     # (the 2004 paper's behaviour; the baseline of `hdfx bench tracking`).
     change_tracking: bool = True
     dome_visible: bool = False            # usdrecord's --enableDomeLightVisibility
+    # Textured domes (materials/environment.py): the width of the prefiltered lat-long's
+    # mip 0 (a power of two, no finer than the map) and the GGX samples per texel of each
+    # rougher mip; both key the $HDFX_CACHE_DIR/environments cache.
+    dome_resolution: int = 512
+    dome_prefilter_samples: int = 64
+    # Shadow maps: the side of every map (omni: of each face); None = chosen per light from
+    # the screen area it affects over the frame range (passes/shadow_maps.py).
+    shadow_resolution: int | None = None
+    shadow_filter: str = "pcss"           # "pcss" (penumbrae from the light's size) | "pcf"
+    # Translucent surfaces: "sorted" back to front per instance, or "oit" (weighted blended
+    # order-independent transparency, McGuire & Bavoil 2013; passes/main_pass.py).
+    transparency: str = "sorted"
+    # Texture upload size: "full" (the file, capped by texture_max_size), or "auto": per
+    # texture the power of two at or above the largest screen size it is seen at over the
+    # frame range given to Engine.prepare_range (at least 64 px; the cap still applies).
+    texture_size: str = "full"
 
 
 @dataclass
@@ -77,6 +95,8 @@ class Frame:
     draw_calls: int = 0
     instances_drawn: int = 0
     display: np.ndarray | None = None     # (H,W,4) uint8 from the GPU colour pass
+    # Per shadow map: light, kind, resolution, filter, rendered (this frame) and its ms.
+    shadows: list[dict] = field(default_factory=list)
 
     @property
     def world_to_ndc(self) -> np.ndarray:
@@ -89,6 +109,13 @@ def _time_code(t: float | None) -> float:
 
 class Engine:
     def __init__(self, gl: GLContext | None = None, settings: RenderSettings | None = None):
+        for name, allowed in (("transparency", ("sorted", "oit")),
+                              ("texture_size", ("full", "auto")),
+                              ("shadow_filter", ("pcss", "pcf"))):
+            value = getattr(settings or RenderSettings(), name)
+            if value not in allowed:
+                raise HdfxError(f"RenderSettings.{name} must be one of {', '.join(allowed)}, "
+                                f"not {value!r}")
         self._owns_gl = gl is None
         self.gl = gl or create_context()
         self.settings = settings or RenderSettings()
@@ -98,6 +125,7 @@ class Engine:
                                          is not None else (1.0 if software else 16.0))
         self.registry.texture_max_size = self.settings.texture_max_size
         self.main_pass = MainPass(self.registry)
+        self.main_pass.transparency = self.settings.transparency
         self.resolve_pass = ResolvePass(self.registry)
         self.color_pass = ColorPass(self.registry)
         self.shadow_pass = ShadowPass(self.registry)
@@ -110,9 +138,21 @@ class Engine:
         self._packed = None
         self._packed_key = None
         self._packed_view = None
-        self._dome_means: dict = {}
+        self._dome_envs: dict = {}                 # (light, file, format) -> environment
+        self._dome_ms = 0.0                        # prefilter ms not yet reported in a frame
+        # Per textured dome: {"ms", "cached", "resolution", "samples"} of its prefiltering.
+        self.dome_prefilter: dict[str, dict] = {}
+        self.dome_pass = DomeBackgroundPass(self.registry)
         self._links_key = None
         self._casters: dict = {}
+        self._shadow_range: tuple | None = None    # (times, camera, width, height)
+        self._shadow_cams: tuple | None = None     # (key, [CameraState] of the range)
+        self._shadow_fits: dict = {}               # distant light -> DistantFit
+        self._shadow_res: dict = {}                # light -> its last automatic resolution
+        self._plan = None
+        self._plan_key = None
+        self._planned = None
+        self._planned_config = None
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
@@ -138,11 +178,16 @@ class Engine:
         n = max(1, int(self.settings.samples))
         return min(n, self.gl.max_samples) if n > 1 else 1
 
-    def prepare_range(self, times: list[float | None]) -> list[dict]:
-        """Decide animated materials' feature sets over ``times`` (settings.specialisation);
-        returns the ``specialisation`` stats entries, one per animated material."""
+    def prepare_range(self, times: list[float | None], camera: Any = None,
+                      width: int | None = None, height: int | None = None) -> list[dict]:
+        """Decide, once for the frame range ``times``, what must not change within it:
+        animated materials' feature sets (settings.specialisation) and, with
+        ``texture_size = "auto"``, every texture's upload size for the ``camera`` and image
+        size the range is rendered with. Returns the ``specialisation`` stats entries, one
+        per animated material."""
         from hdfx.index.prims import Material
 
+        self._shadow_range = (list(times), camera, width, height)
         entries = []
         animated = [p for p in self.index.prims_of(Material)
                     if self.delegate.time_index.get(p.path)]
@@ -157,7 +202,72 @@ class Engine:
                             "single frame", "times": len(times)})
         self.registry._features.clear()
         self.registry.materials_version += 1        # the main pass re-plans its programs
+        if self.settings.texture_size == "auto" and times:
+            self._decide_texture_sizes(times, camera, width, height)
         return entries
+
+    def _decide_texture_sizes(self, times: list[float | None], camera: Any,
+                              width: int | None, height: int | None) -> None:
+        """``texture_size = "auto"``: per texture file, the power of two at or above the
+        largest screen size it is seen at over ``times`` (at least AUTO_TEXTURE_MIN px), so
+        camera motion within the range never re-uploads. The screen size of a draw item is
+        the pixel extent of its world box projected by each frame's camera (a box reaching
+        behind the camera: the full file), times the UV span of its mesh's st and the
+        texture's UsdTransform2d scale (the texels per box width). Syncs each time of the
+        range (no GL work), then commits once, so the textures load at their sizes."""
+        rows: list[tuple] = []      # per frame: (world boxes, global item index) of instances
+        cams: list[tuple] = []      # per frame: (view-projection, width, height)
+        pairs: list[tuple] = []     # (global item, texture key id, texels per item width)
+        keys: dict[tuple, int] = {}
+        pending: dict[int, object] = {}
+        base = 0
+        layout_seen, frame_pairs = None, None
+        for t in times:
+            report, _ = self.sync(t)
+            pending.update((id(p), p) for p in report.changed)
+            cam, w, h = self._camera(camera, width, height)
+            items = self.index.draw_items
+            if items.layout_version != layout_seen:
+                frame_pairs = self._texture_pairs(items, keys)
+                layout_seen = items.layout_version
+            rows.append((items.aabbs.copy(), base + items.instance_item))
+            cams.append((cam.projection @ cam.view, w, h))
+            pairs.append((frame_pairs[0] + base, frame_pairs[1], frame_pairs[2]))
+            base += len(items)
+        sizes = _texture_screen_sizes(rows, cams, base, pairs, len(keys))
+        auto = {}
+        for key, k in keys.items():
+            px = sizes[k]
+            if np.isfinite(px):
+                auto[key] = int(max(AUTO_TEXTURE_MIN, 2 ** math.ceil(math.log2(max(px, 1.0)))))
+        self.registry.set_texture_auto_sizes(auto)
+        self.registry.commit(self.index, list(pending.values()))
+
+    def _texture_pairs(self, items, keys: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(item, texture key id, UV span) for every textured draw item: the span is the
+        largest extent of the mesh's st times the texture's Transform2d scale (1 without
+        UVs). Runs when the layout changes, not per frame."""
+        from hdfx.materials.effect import surface_features
+
+        out_i, out_k, out_s = [], [], []
+        spans: dict[int, float] = {}
+        for i, (mesh, mat) in enumerate(zip(items.meshes, items.item_material)):
+            prim = self.index.get(mat) if mat else None
+            network = getattr(prim, "network", None)
+            if network is None:
+                continue
+            for node in surface_features(network).textures:
+                if id(mesh) not in spans:
+                    st = np.nan_to_num(np.asarray(mesh.geometry.st, np.float64))
+                    ext = float((st.max(0) - st.min(0)).max()) if len(st) else 0.0
+                    spans[id(mesh)] = ext if ext > 0 else 1.0
+                xf = node.st.transform
+                scale = max(abs(xf.scale[0]), abs(xf.scale[1])) if xf is not None else 1.0
+                out_i.append(i)
+                out_k.append(keys.setdefault((node.asset_path, node.anchor), len(keys)))
+                out_s.append(spans[id(mesh)] * (scale if scale > 0 else 1.0))
+        return (np.asarray(out_i, np.int64), np.asarray(out_k, np.int64),
+                np.asarray(out_s, np.float64))
 
     # ------------------------------------------------------------------ camera
     def resolve_camera(self, camera: str | None) -> str | None:
@@ -231,13 +341,19 @@ class Engine:
         ms["commit"] = (t2 - t1) * 1e3
         cam, w, h = self._camera(camera, width, height)
         packed = self._lights(cam)
-        casters = self._apply_links(packed)
+        ms["dome_prefilter"], self._dome_ms = self._dome_ms, 0.0
         ts = _time.perf_counter()
+        packed = self._shadow_plan(packed, cam, w, h)
+        casters = self._apply_links(packed)
+        shadow_stats: list[dict] = []
         if self.settings.shading != "unlit":
             versions = {p.path: id(p.state) for p in self._light_prims or []}
-            self.shadow_pass.execute(self.index.draw_items, packed.shadows, versions,
-                                     MAX_SHADOWS + MAX_DISTANT_SHADOWS, casters)
+            self.shadow_pass.execute(self.index.draw_items, self._plan, versions, casters)
             self.gl.ctx.finish()
+            done = self.shadow_pass.last_ms
+            shadow_stats = [dict(e, rendered=e["light"] in done,
+                                 ms=round(done.get(e["light"], 0.0), 3))
+                            for e in self._plan.info]
         ms["shadows"] = (_time.perf_counter() - ts) * 1e3
         targets = self.registry.render_targets(w, h, self.samples, internal,
                                                self.settings.color_target)
@@ -246,7 +362,9 @@ class Engine:
                                        self.gl.clip_control, packed.config, packed.block,
                                        self.registry.materials_version,
                                        unlit=self.settings.shading == "unlit",
-                                       background=self._background(packed, cam))
+                                       background=(0.0, 0.0, 0.0, 0.0),
+                                       light_textures=self._light_textures(packed))
+        self._background(packed, cam, targets)
         self.gl.ctx.finish()
         t4 = _time.perf_counter()
         ms["draw"] = (t4 - t3) * 1e3
@@ -263,7 +381,8 @@ class Engine:
         rebuilt = {k: int(counters.get(k, 0)) for k in REBUILT_KEYS}
         return Frame(time=t, camera=cam, width=w, height=h, aovs=out, ms=ms, rebuilt=rebuilt,
                      counters=dict(counters), draw_calls=stats.draw_calls,
-                     instances_drawn=stats.instances_visible, display=display_px)
+                     instances_drawn=stats.instances_visible, display=display_px,
+                     shadows=shadow_stats)
 
     def _lights(self, cam: CameraState):
         """The packed light block, rebuilt only when a light changed (or, for the camera
@@ -278,7 +397,11 @@ class Engine:
                 self._packed.headlight and not np.array_equal(self._packed_view, cam.view)):
             return self._packed
         packed = pack_lights(lights, cam, self.settings.headlight,
-                             self.index.draw_items.scene_bounds(), self._dome_mean)
+                             self.index.draw_items.scene_bounds(), self._dome_environment)
+        packed = apply_light_textures(packed, lights, self._rect_light_image)
+        if packed.dome is not None and packed.dome.textured:
+            pre = packed.dome.texture.prefiltered
+            self.registry.set_dome_environment(pre.key, pre.levels)
         for note in packed.notes:
             self.delegate.warn(note)
         for u in packed.unsupported:
@@ -287,6 +410,95 @@ class Engine:
             self.delegate.warn(u)
         self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
         return packed
+
+    def _rect_light_image(self, light) -> np.ndarray:
+        """A RectLight's texture:file as linear pixels (row 0 at t = 0), at most
+        RECT_TEXTURE_SIZE texels a side (apply_light_textures resamples it); raises
+        TextureError (the caller warns once, naming the light and the file)."""
+        from hdfx.passes.lighting import RECT_TEXTURE_SIZE
+        from hdfx.textures.loader import TextureRequest, load
+
+        tex = light.state.params.get("inputs:texture:file")
+        img = load(TextureRequest(tex.path, self.delegate.layer_of(light.path,
+                                                                  "inputs:texture:file"),
+                                  "auto", RECT_TEXTURE_SIZE))
+        if isinstance(img, dict):
+            raise HdfxError("<UDIM> textures are not supported on lights")
+        return img.pixels
+
+    def _light_textures(self, packed) -> dict:
+        """Texture unit -> texture of the packed lights' files: the IES table (0), the
+        rect-light texture array (2); empty for scenes without them."""
+        out = {}
+        if packed.ies_table is not None:
+            out[0] = self.registry.light_texture("ies", packed.ies_table)
+        if packed.rect_textures is not None:
+            out[2] = self.registry.light_texture("rect", packed.rect_textures)
+        return out
+
+    def _shadow_cameras(self, cam: CameraState, width: int, height: int) -> list[CameraState]:
+        """The cameras of the frame range given to ``prepare_range`` (the same camera and
+        image size as this render), or this frame's camera alone."""
+        rng = self._shadow_range
+        if rng is None or cam.path.startswith("<") or len(rng[0]) < 2:
+            return [cam]
+        times = rng[0]
+        key = (cam.path, width, height, tuple(times))
+        if self._shadow_cams is None or self._shadow_cams[0] != key:
+            from hdfx.camera import camera_state
+
+            prim = self.index.sprims.get(cam.path)
+            if prim is None:
+                return [cam]
+            cams = []
+            for t in times:
+                gf, scale = self.delegate.get_camera(cam.path, _time_code(t))
+                cams.append(camera_state(gf, width, height, cam.path,
+                                         self.settings.conform_policy, scale))
+            self._shadow_cams = (key, cams)
+        return self._shadow_cams[1]
+
+    def _shadow_plan(self, packed, cam: CameraState, width: int, height: int):
+        """The shadow plan (passes/shadow_maps.py: maps, resolutions, atlas rectangles,
+        distant fits) and the light block's shader configuration with the shadowed lights'
+        bits. Re-planned when the lights or the layout changed, or a distant fit no longer
+        holds this frame's receivers."""
+        from dataclasses import replace
+
+        bounds = self.index.draw_items.scene_bounds()
+        cams = self._shadow_cameras(cam, width, height)
+        key = (id(packed), self.settings.shadow_resolution, self.settings.shadow_filter,
+               id(cams) if len(cams) > 1 else cam.view.tobytes() + cam.projection.tobytes(),
+               width, height, None if bounds is None else bounds.tobytes())
+        if key == self._plan_key:
+            return self._planned
+        plan = plan_shadows(packed.shadow_requests, bounds, cams, width, height,
+                            self.settings.shadow_resolution, self.settings.shadow_filter,
+                            self._shadow_fits, self._shadow_res)
+        for u in plan.unshadowed:
+            self.delegate.warn(u)
+        masks = [0, 0, 0]
+        for r in plan.records:
+            kind = 0 if r < MAX_DISTANT else 1 if r < MAX_DISTANT + MAX_SPHERE else 2
+            masks[kind] |= 1 << (r - (0, MAX_DISTANT, MAX_DISTANT + MAX_SPHERE)[kind])
+        recs = np.frombuffer(plan.block, np.float32).reshape(-1, RECORD_FLOATS)
+        choice = {"omni": 0, "ortho": 0, "pcss": 0, "limited": 0}
+        for r in plan.records:
+            rec = recs[r]
+            choice["omni"] |= (1 << r) if 1.5 < rec[3] < 2.5 else 0
+            choice["ortho"] |= (1 << r) if rec[3] > 2.5 else 0
+            choice["pcss"] |= (1 << r) if rec[15] > 0.5 else 0
+            choice["limited"] |= (1 << r) if rec[16] > 0.0 or rec[19] > 0.5 else 0
+        config = replace(packed.config, distant_mask=masks[0], shadow_mask=masks[1],
+                         rect_shadow_mask=masks[2], shadow_omni=choice["omni"],
+                         shadow_ortho=choice["ortho"], shadow_pcss=choice["pcss"],
+                         shadow_limited=choice["limited"])
+        planned = replace(packed, config=config, shadows=plan.views, shadow_block=plan.block)
+        if config == self._planned_config:
+            planned = replace(planned, config=self._planned_config)
+        self._plan, self._plan_key, self._planned = plan, key, planned
+        self._planned_config = config
+        return planned
 
     def _apply_links(self, packed) -> dict:
         """Light linking and shadow linking (the lights' collection:lightLink and
@@ -316,43 +528,56 @@ class Engine:
         self._links_key, self._casters = key, casters
         return casters
 
-    def _background(self, packed, cam: CameraState) -> tuple:
-        """Transparent black, or with a visible dome its radiance at alpha 1 (a textureless
-        dome only: a textured one is not drawn until the environment map lands)."""
-        if not self.settings.dome_visible or packed.dome_radiance is None:
-            return (0.0, 0.0, 0.0, 0.0)
-        if packed.dome_textured:
-            self.delegate.warn("a visible textured dome is not drawn yet (its map is not "
-                               "prefiltered); the background stays transparent")
-            return (0.0, 0.0, 0.0, 0.0)
-        c = np.minimum(np.asarray(packed.dome_radiance, float) * cam.exposure_scale, 65000.0)
-        return (float(c[0]), float(c[1]), float(c[2]), 1.0)
+    def _background(self, packed, cam: CameraState, targets: dict) -> None:
+        """With a visible dome (--enableDomeLightVisibility), the dome under everything drawn:
+        its uniform radiance plus, for a textured dome, mip 0 of its map, exposure-scaled,
+        at alpha 1 (passes/dome_pass.py); otherwise the background stays transparent."""
+        if self.settings.dome_visible and packed.dome is not None and \
+                self.settings.shading != "unlit":
+            self.dome_pass.execute(targets, cam, packed.dome)
 
-    def _dome_mean(self, light) -> tuple:
-        """A textured dome's mean radiance (solid-angle weighted lat-long mean), until the
-        prefiltered environment lands; said once as an approximation, never silently."""
+    def _dome_environment(self, light, prefilter: bool) -> tuple:
+        """(DomeTexture or None, note or None) of a textured dome: its texture loaded at full
+        resolution (once per file and format), oriented by the light's transform and poleAxis
+        and, when ``prefilter``, prefiltered (or loaded from $HDFX_CACHE_DIR/environments);
+        the time it took goes into the frame's ``ms["dome_prefilter"]`` and
+        ``self.dome_prefilter``."""
+        from hdfx.materials.environment import Environment, dome_to_world
+        from hdfx.passes.lighting import DomeTexture
         from hdfx.textures.loader import TextureError, TextureRequest, load
 
-        tex = light.state.params.get("inputs:texture:file")
-        key = (light.path, getattr(tex, "resolvedPath", "") or getattr(tex, "path", ""))
-        if key in self._dome_means:
-            return self._dome_means[key]
-        try:
-            img = load(TextureRequest(tex.path, self.delegate.layer_of(light.path,
-                                                                     "inputs:texture:file"),
-                                      "raw"))
-            px = img.pixels[..., :3] if img.pixels.shape[2] >= 3 else np.repeat(
-                img.pixels[..., :1], 3, axis=2)
-            h = px.shape[0]
-            lat = (np.arange(h) + 0.5) / h * np.pi - 0.5 * np.pi
-            w = np.cos(lat)[:, None, None]
-            mean = (px * w).sum(axis=(0, 1)) / (w.sum() * px.shape[1])
-            result = (mean, f"{light.path}: dome texture prefiltering is not implemented yet; "
-                            f"lit uniformly with the map's mean radiance {np.round(mean, 3)}")
-        except TextureError as exc:
-            result = (None, f"{light.path}: {exc}; the dome lights with its colour only")
-        self._dome_means[key] = result
-        return result
+        p = light.state.params
+        tex = p.get("inputs:texture:file")
+        fmt = str(p.get("inputs:texture:format") or "automatic")
+        key = (light.path, getattr(tex, "resolvedPath", "") or getattr(tex, "path", ""), fmt)
+        rec = self._dome_envs.get(key)
+        note = None
+        if rec is None:
+            rec = self._dome_envs[key] = {"env": None, "pre": None, "mean": None}
+            try:
+                img = load(TextureRequest(tex.path, self.delegate.layer_of(
+                    light.path, "inputs:texture:file"), "raw"))
+                if isinstance(img, dict):
+                    raise TextureError(f"{tex.path}: <UDIM> is not a dome texture")
+                env = Environment(img.pixels, fmt, name=light.path)
+                rec["env"], rec["mean"] = env, env.mean_radiance()
+                note = "; ".join(env.notes) or None
+            except TextureError as exc:
+                return None, f"{light.path}: {exc}; the dome lights with its colour only"
+        if rec["env"] is None:
+            return None, None
+        env = rec["env"].oriented(dome_to_world(light.state.transform, light.type_name,
+                                                p.get("poleAxis"), str(self.delegate.up_axis)))
+        if prefilter and rec["pre"] is None:
+            pre = rec["pre"] = env.prefiltered(self.settings.dome_resolution,
+                                               self.settings.dome_prefilter_samples)
+            self._dome_ms += pre.ms
+            self.dome_prefilter[light.path] = {
+                "ms": round(pre.ms, 3), "cached": pre.cached,
+                "resolution": int(pre.levels[0].shape[1]), "levels": len(pre.levels),
+                "samples": int(self.settings.dome_prefilter_samples)}
+        return DomeTexture(light.path, env, rec["pre"] if prefilter else None,
+                           rec["mean"]), note
 
     def _read_back(self, targets: dict, aovs: tuple[str, ...], w: int, h: int) -> dict:
         out = {}
@@ -380,6 +605,50 @@ class Engine:
         self.registry.release()
         if self._owns_gl:
             self.gl.release()
+
+
+AUTO_TEXTURE_MIN = 64       # px: the smallest automatic texture size
+
+
+def _texture_screen_sizes(rows: list[tuple], cams: list[tuple], n_items: int,
+                          pairs: list[tuple], n_keys: int) -> np.ndarray:
+    """The largest on-screen size (px) per texture key over all frames, vectorised over
+    frames and instances at once: each instance box's 8 corners projected by its frame's
+    camera, the larger pixel extent of their bounding rectangle (inf when a corner lies
+    behind the camera), 0 when the box is outside the frustum; per item the maximum, then per
+    texture the item's size times its texels per item width."""
+    if not rows or n_keys == 0:
+        return np.zeros(n_keys)
+    boxes = np.concatenate([r[0] for r in rows])                      # (R,2,3)
+    item = np.concatenate([r[1] for r in rows])                       # (R,)
+    frame = np.concatenate([np.full(len(r[0]), f) for f, r in enumerate(rows)])
+    vp = np.stack([c[0] for c in cams])                               # (F,4,4)
+    half_px = np.array([(c[1] * 0.5, c[2] * 0.5) for c in cams])      # (F,2)
+    corner = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)])
+    pts = np.stack([boxes[:, corner[:, 0], 0], boxes[:, corner[:, 1], 1],
+                    boxes[:, corner[:, 2], 2], np.ones((len(boxes), 8))], axis=-1)
+    clip = np.einsum("rij,rkj->rki", vp[frame], pts)                  # (R,8,4)
+    # Frustum test of the box (the GL clip planes; any corner inside each plane's half).
+    planes = np.stack([vp[:, 3] + vp[:, 0], vp[:, 3] - vp[:, 0], vp[:, 3] + vp[:, 1],
+                       vp[:, 3] - vp[:, 1], vp[:, 3] + vp[:, 2], vp[:, 3] - vp[:, 2]], 1)
+    d = np.einsum("rkj,rpj->rpk", pts, planes[frame])                 # (R,6,8)
+    visible = np.all(d.max(axis=2) >= 0, axis=1)
+    w = clip[..., 3]
+    in_front = np.all(w > 1e-9, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc = clip[..., :2] / np.where(w > 1e-9, w, 1.0)[..., None]
+    extent = (ndc.max(axis=1) - ndc.min(axis=1)) * half_px[frame]     # (R,2) px
+    size = np.where(in_front, extent.max(axis=1), np.inf)
+    size = np.where(visible, size, 0.0)
+    per_item = np.zeros(n_items)
+    np.maximum.at(per_item, item, size)
+    needed = np.zeros(n_keys)
+    p_item = np.concatenate([p[0] for p in pairs])
+    p_key = np.concatenate([p[1] for p in pairs])
+    p_span = np.concatenate([p[2] for p in pairs])
+    if len(p_item):
+        np.maximum.at(needed, p_key, per_item[p_item] * p_span)
+    return needed
 
 
 def _near_far_from_projection(p: np.ndarray) -> tuple[float, float]:

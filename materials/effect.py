@@ -1,7 +1,8 @@
 """Material + scene lights -> one immutable shader key, and the material's constant block.
 
 ``surface_features(network)`` classifies a resolved ``MaterialNetwork`` once: which inputs are
-textured or read from display primvars (and from which texture slot and channel), which
+textured or read from primvars (and from which texture slot - 2D or UDIM array - or primvar
+stream, and which channel), which
 features are live (a constant that disables a feature compiles it out: clearcoat 0, emissive
 black, normal (0,0,1), opacity 1), and the opacity class (HdSt's rule: threshold > 0 ->
 masked; opacity < 1 or connected -> translucent; else opaque). ``effect_key`` adds the scene's
@@ -10,6 +11,12 @@ light configuration and the pass, and filters what cannot change the code (three
 they go into ``material_block``, so a value change never recompiles, and texture files never
 enter it either, so a texture swap never recompiles.
 
+``primvar_needs(networks)`` decides what a mesh's vertex data carries for the materials drawn
+on it (the main st set and up to ``MAX_PRIMVAR_STREAMS`` generic streams); the same streams,
+passed back as ``layout``, tell ``surface_features`` which stream each reader reads. External
+effect files declare their parameters in ``// @param`` comment lines
+(``parse_effect_parameters``; ``effect_parameters(path)`` is the listing API).
+
 Pure Python + numpy: no GL, no USD.
 """
 from __future__ import annotations
@@ -17,24 +24,30 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-
 from hdfx.materials.network import (
+    PREVIEW_SURFACE_DEFAULTS,
+    READER_WIDTHS,
     SURFACE_FALLBACK,
     SURFACE_GLSLFX,
+    SURFACE_PREVIEW,
     InputValue,
     MaterialNetwork,
+    PrimvarNeeds,
+    PrimvarStream,
+    StSource,
     TextureNode,
     fallback_network,
-    PREVIEW_SURFACE_DEFAULTS,
 )
 
 MAX_TEXTURES = 8
-SRC_CONST, SRC_TEX, SRC_COLOR, SRC_OPACITY = 0, 1, 2, 3
+MAX_PRIMVAR_STREAMS = 4       # generic primvar vertex streams (vec4 attributes a_pv0..a_pv3)
+SRC_CONST, SRC_TEX, SRC_COLOR, SRC_OPACITY, SRC_PRIMVAR = 0, 1, 2, 3, 4
 CHANNELS = {"r": 0, "g": 1, "b": 2, "a": 3, "rgb": 4, "": 4}
 WRAP = {"black": 0, "clamp": 1, "repeat": 2, "mirror": 3}
+TEX_2D, TEX_UDIM = 1, 2       # TEX<k>_KIND: the sampler type of texture slot k
 # Texture-capable inputs and the define prefix the GLSL uses for each.
 TEXTURABLE = {
     "diffuseColor": "DIFFUSE", "opacity": "OPACITY", "roughness": "ROUGHNESS",
@@ -42,7 +55,10 @@ TEXTURABLE = {
     "clearcoatRoughness": "CLEARCOAT_ROUGHNESS", "ior": "IOR", "emissiveColor": "EMISSIVE",
     "normal": "NORMAL", "occlusion": "OCCLUSION",
 }
-MATERIAL_FLOATS = 24 + MAX_TEXTURES * 24      # std430 Material block, see material.glsl
+# Inputs hdfx evaluates as constants only (a connection uses the constant or fallback).
+CONSTANT_ONLY = ("opacityThreshold", "useSpecularWorkflow", "displacement")
+TEXTURE_SLOT_FLOATS = 28                      # TextureSlot in material.glsl
+MATERIAL_FLOATS = 24 + MAX_TEXTURES * TEXTURE_SLOT_FLOATS   # std430 Material block
 
 
 @dataclass(frozen=True)
@@ -55,6 +71,17 @@ class LightConfig:
     shadow_mask: int = 0          # bit i: sphere light i samples its shadow map
     distant_mask: int = 0         # bit i: distant light i samples its shadow map
     rect: int = 0
+    rect_shadow_mask: int = 0     # bit i: rect/disk/cylinder light i samples its shadow map
+    dome_texture: bool = False    # the dome lights with its prefiltered map (unit 1) + SH9
+    ies: bool = False             # some sphere light has an IES profile (u_ies, unit 0)
+    rect_texture: bool = False    # some rect light has texture:file (u_rect_tex, unit 2)
+    # Per shadow record (bit b: record b, the light's link bit): the map is an omni 3x2
+    # block / orthographic (distant); the light takes PCSS (else hard PCF); ShadowAPI
+    # distance/falloff applies. In the key so each light's lookup compiles only its path.
+    shadow_omni: int = 0
+    shadow_ortho: int = 0
+    shadow_pcss: int = 0
+    shadow_limited: int = 0
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         d = [("NUM_DISTANT_LIGHTS", self.distant), ("NUM_SPHERE_LIGHTS", self.sphere)]
@@ -64,16 +91,50 @@ class LightConfig:
             d.append(("SPHERE_SHADOW_MASK", self.shadow_mask))
         if self.distant_mask:
             d.append(("DISTANT_SHADOW_MASK", self.distant_mask))
+        if self.rect_shadow_mask:
+            d.append(("RECT_SHADOW_MASK", self.rect_shadow_mask))
         if self.dome:
             d.append(("HAS_DOME_LIGHT", True))
+            if self.dome_texture:
+                d.append(("HAS_DOME_TEXTURE", True))
+        if self.ies:
+            d.append(("HAS_IES", True))
+        if self.rect_texture:
+            d.append(("HAS_RECT_TEXTURE", True))
+        for name, mask in (("SHADOW_OMNI_MASK", self.shadow_omni),
+                           ("SHADOW_ORTHO_MASK", self.shadow_ortho),
+                           ("SHADOW_PCSS_MASK", self.shadow_pcss),
+                           ("SHADOW_LIMITED_MASK", self.shadow_limited)):
+            if mask:
+                d.append((name, f"{mask}u"))
         return tuple(d)
+
+
+@dataclass(frozen=True)
+class EffectParameter:
+    """One parameter an external effect file declares (``// @param`` lines, see
+    ``parse_effect_parameters``): what the viewer builds its GUI from."""
+
+    name: str
+    type: str                                   # EFFECT_TYPES key
+    default: tuple[float, ...]                  # texture: its fallback rgba
+    range: tuple[float, float] | None = None
+    doc: str = ""
+
+    @property
+    def is_texture(self) -> bool:
+        return self.type == "texture"
+
+    @property
+    def width(self) -> int:
+        return EFFECT_TYPES[self.type]
 
 
 @dataclass(frozen=True)
 class SurfaceFeatures:
     """What defines a material's code (never its values)."""
 
-    sources: tuple[tuple[str, int, int, int], ...]   # (input, SRC_*, slot, channel), non-const
+    sources: tuple[tuple[str, int, int, int], ...]   # (input, SRC_*, slot/stream, channel)
     clearcoat: bool
     emissive: bool
     normal_map: bool
@@ -82,16 +143,46 @@ class SurfaceFeatures:
     textures: tuple[TextureNode, ...]               # slot order
     external: tuple[str, str] | None = None         # external effect file: (path, sha1)
     params: tuple[str, ...] = ()                    # external effect parameter names, by index
+    tex_st: tuple[int, ...] = ()                    # per slot: st stream, -1 the main st
+    texture_params: tuple[str, ...] = ()            # external effect: sampler name per slot
+    declared: tuple[EffectParameter, ...] = ()      # external effect: its declarations
 
-    def defines(self) -> list[tuple[str, object]]:
+    def _texture_defines(self, slots) -> list[tuple[str, object]]:
+        d: list[tuple[str, object]] = []
+        for k in sorted(slots):
+            d.append((f"TEX{k}_KIND", TEX_UDIM if self.textures[k].is_udim else TEX_2D))
+            st = self.tex_st[k] if k < len(self.tex_st) else -1
+            if st >= 0:
+                d.append((f"TEX{k}_ST", st))
+        return d
+
+    def defines(self, inputs: set[str] | None = None) -> list[tuple[str, object]]:
+        """The key's material defines; ``inputs`` limits the sources to those inputs (the
+        unlit mode) and drops the feature flags."""
         d: list[tuple[str, object]] = []
         if self.external is not None:
-            return [(f"PARAM_{name}", i) for i, name in enumerate(self.params)]
+            if inputs is not None:
+                return d
+            d += [(f"PARAM_{name}", i) for i, name in enumerate(self.params)]
+            d += [(f"TEXTURE_{name}", k) for k, name in enumerate(self.texture_params)]
+            return d + self._texture_defines(range(len(self.textures)))
+        slots, streams = set(), set()
         for name, src, slot, ch in self.sources:
+            if inputs is not None and name not in inputs:
+                continue
             prefix = TEXTURABLE[name]
             d.append((f"{prefix}_SRC", src))
             if src == SRC_TEX:
                 d += [(f"{prefix}_TEX", slot), (f"{prefix}_CH", ch)]
+                slots.add(slot)
+            elif src == SRC_PRIMVAR:
+                d += [(f"{prefix}_PV", slot), (f"{prefix}_CH", ch)]
+                streams.add(slot)
+        d += self._texture_defines(slots)
+        streams |= {self.tex_st[k] for k in slots if k < len(self.tex_st) and self.tex_st[k] >= 0}
+        d += [(f"PV{k}", True) for k in sorted(streams)]
+        if inputs is not None:
+            return d
         if self.clearcoat:
             d.append(("HAS_CLEARCOAT", True))
         if self.emissive:
@@ -115,10 +206,96 @@ def _const(inp: InputValue, name: str = "") -> tuple[float, ...]:
     return vals if len(vals) == len(default) or not name else default
 
 
+# ------------------------------------------------------------------ primvar streams
+_WIDTH_TYPES = {1: "float", 2: "float2", 3: "float3", 4: "float4"}
+
+
+def _pad4(values) -> tuple[float, float, float, float]:
+    v = tuple(float(x) for x in values)[:4]
+    return v + (0.0,) * (4 - len(v))
+
+
+def input_stream(inp: InputValue) -> PrimvarStream:
+    """The vertex stream a primvar-reader input reads: the primvar at the reader's type, with
+    the reader's fallback (what a mesh without the primvar carries)."""
+    kind = inp.primvar_type if inp.primvar_type in READER_WIDTHS else \
+        _WIDTH_TYPES.get(len(inp.value), "float4")
+    return PrimvarStream(inp.primvar, kind, _pad4(inp.primvar_fallback or inp.value))
+
+
+def main_st(network: MaterialNetwork) -> StSource | None:
+    """The texture coordinate set the mesh's ``st`` attribute carries for a material: the
+    normal map's (so tangents are built from it), else the first texture's that reads a
+    primvar; ``None`` without textures."""
+    normal = network.input("normal") if network.surface == SURFACE_PREVIEW else None
+    if normal is not None and normal.kind == "texture" and normal.texture.st.primvar:
+        return normal.texture.st
+    for tex in network.textures():
+        if tex.st.primvar:
+            return tex.st
+    return None
+
+
+def material_streams(network: MaterialNetwork, main: str | None = None
+                     ) -> tuple[PrimvarStream, ...]:
+    """Generic streams a material reads, in a deterministic order: the primvar readers on its
+    inputs (TEXTURABLE order), then the st sets of textures other than the ``main`` set
+    (default: the material's own, ``main_st``). Uncapped."""
+    if network.surface != SURFACE_PREVIEW:
+        return ()
+    if main is None:
+        st = main_st(network)
+        main = st.primvar if st is not None else "st"
+    out: list[PrimvarStream] = []
+    for name in TEXTURABLE:
+        inp = network.input(name)
+        if inp.kind == "primvar" and inp.primvar:
+            s = input_stream(inp)
+            if s not in out:
+                out.append(s)
+    for name in TEXTURABLE:
+        inp = network.input(name)
+        tex = inp.texture if inp.kind == "texture" else None
+        if tex is not None and tex.st.primvar and tex.st.primvar != main:
+            s = PrimvarStream(tex.st.primvar, "float2", _pad4(tex.st.fallback))
+            if s not in out:
+                out.append(s)
+    return tuple(out)
+
+
+def primvar_needs(networks: list[MaterialNetwork], warn=None, where: str = ""
+                  ) -> PrimvarNeeds:
+    """What a mesh drawn with ``networks`` (its own material, then its GeomSubsets') must
+    carry: the first material's main st set, and the union of their streams, at most
+    ``MAX_PRIMVAR_STREAMS`` (later ones warned: their inputs use the reader's fallback)."""
+    st = next((s for s in map(main_st, networks) if s is not None), None)
+    main = st.primvar if st is not None else "st"
+    streams: list[PrimvarStream] = []
+    for net in networks:
+        for s in material_streams(net, main):
+            if s in streams:
+                continue
+            if len(streams) == MAX_PRIMVAR_STREAMS:
+                if warn:
+                    warn(f"{where or net.path}: more than {MAX_PRIMVAR_STREAMS} primvar streams; "
+                         f"{net.path} reading {s.name!r} uses the reader's fallback")
+                continue
+            streams.append(s)
+    feeding = {input_stream(n.input("opacity")) for n in networks
+               if n.surface == SURFACE_PREVIEW and n.input("opacity").kind == "primvar"}
+    return PrimvarNeeds(st=main, st_fallback=tuple(st.fallback) if st is not None else (0.0, 0.0),
+                        streams=tuple(streams),
+                        opacity_streams=tuple(i for i, s in enumerate(streams) if s in feeding))
+
+
 def surface_features(network: MaterialNetwork, display_translucent: bool = False,
-                     warn=None) -> SurfaceFeatures:
+                     warn=None, layout: tuple[PrimvarStream, ...] | None = None
+                     ) -> SurfaceFeatures:
     """Classify ``network``. A fallback network reads displayColor/displayOpacity; its
-    opacity class then comes from the mesh (``display_translucent``)."""
+    opacity class then comes from the mesh (``display_translucent``), as does that of an
+    opacity read from a primvar. ``layout`` is the mesh's stream layout (``PrimvarNeeds
+    .streams``; default: the material's own): a reader whose stream the mesh does not carry
+    uses its fallback constant."""
     if network.surface == SURFACE_GLSLFX:
         return _external_features(network, warn)
     if network.surface == SURFACE_FALLBACK:
@@ -126,6 +303,8 @@ def surface_features(network: MaterialNetwork, display_translucent: bool = False
             sources=(("diffuseColor", SRC_COLOR, -1, 4), ("opacity", SRC_OPACITY, -1, 0)),
             clearcoat=False, emissive=False, normal_map=False, occlusion=False,
             opacity="translucent" if display_translucent else "opaque", textures=())
+    if layout is None:
+        layout = material_streams(network)[:MAX_PRIMVAR_STREAMS]
     slots: dict[TextureNode, int] = {}
     sources = []
     for name in TEXTURABLE:
@@ -140,16 +319,23 @@ def surface_features(network: MaterialNetwork, display_translucent: bool = False
                 slots[inp.texture] = len(slots)
             ch = CHANNELS.get(inp.channel, 4)
             sources.append((name, SRC_TEX, slots[inp.texture], ch))
-        elif inp.kind == "primvar":
-            # The mesh's vertex colour carries whatever primvar the diffuseColor reader names
-            # (and its alpha the opacity reader's): see SceneDelegate.material_primvars.
-            if name == "diffuseColor" and inp.primvar:
-                sources.append((name, SRC_COLOR, -1, 4))
-            elif name == "opacity" and inp.primvar:
-                sources.append((name, SRC_OPACITY, -1, 0))
-            elif warn:
-                warn(f"{network.path}: {name} reads primvar {inp.primvar!r}; primvar readers "
-                     f"are supported on diffuseColor and opacity only, its fallback is used")
+        elif inp.kind == "primvar" and inp.primvar:
+            stream = input_stream(inp)
+            if stream in layout:
+                wide = len(PREVIEW_SURFACE_DEFAULTS[name]) == 3
+                ch = (0 if inp.channel == "r" else 4) if wide else 0
+                sources.append((name, SRC_PRIMVAR, layout.index(stream), ch))
+    for name in CONSTANT_ONLY:
+        if name in PREVIEW_SURFACE_DEFAULTS and not network.input(name).is_constant and warn:
+            warn(f"{network.path}: {name} is connected; hdfx evaluates it as a constant, "
+                 f"its fallback/default {_const(network.input(name), name)} is used")
+    tex_st = []
+    for tex in slots:
+        k = -1
+        for i, s in enumerate(layout):
+            if s.type == "float2" and s.name == tex.st.primvar and tex.st.primvar:
+                k = i if s.fallback[:2] == tuple(tex.st.fallback) or k < 0 else k
+        tex_st.append(k)
     live = {n for n, *_ in sources}
 
     def const_is(name, test) -> bool:
@@ -163,13 +349,14 @@ def surface_features(network: MaterialNetwork, display_translucent: bool = False
     if threshold > 0.0:
         opacity = "masked"
     elif "opacity" in live or _const(network.input("opacity"), "opacity")[0] < 1.0:
-        src = dict((n, s) for n, s, *_ in sources).get("opacity")
-        opacity = "translucent" if src != SRC_OPACITY or display_translucent else "opaque"
+        src = {n: s for n, s, *_ in sources}.get("opacity")
+        mesh_decides = src in (SRC_OPACITY, SRC_PRIMVAR)
+        opacity = "translucent" if not mesh_decides or display_translucent else "opaque"
     else:
         opacity = "opaque"
     return SurfaceFeatures(sources=tuple(sources), clearcoat=clearcoat, emissive=emissive,
                            normal_map=normal_map, occlusion=occlusion, opacity=opacity,
-                           textures=tuple(slots))
+                           textures=tuple(slots), tex_st=tuple(tex_st))
 
 
 OPACITY_ORDER = ("opaque", "masked", "translucent")
@@ -181,8 +368,6 @@ def union_features(features: list[SurfaceFeatures]) -> SurfaceFeatures:
     compiled in from the first frame). Connections do not animate, so sources and textures
     are those of the first sample."""
     base = features[0]
-    from dataclasses import replace
-
     return replace(base,
                    clearcoat=any(f.clearcoat for f in features),
                    emissive=any(f.emissive for f in features),
@@ -191,30 +376,184 @@ def union_features(features: list[SurfaceFeatures]) -> SurfaceFeatures:
                    opacity=max((f.opacity for f in features), key=OPACITY_ORDER.index))
 
 
+# ------------------------------------------------------------------ external effects
 MAX_EFFECT_PARAMS = 16
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: Parameter types an effect file may declare, and their widths (texture: a sampler).
+EFFECT_TYPES = {"float": 1, "float2": 2, "float3": 3, "float4": 4, "color3f": 3,
+                "color4f": 4, "int": 1, "bool": 1, "texture": 0}
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_PARAM_RE = re.compile(r"^\s*//\s*@param\b(.*)$")
+_DECL_RE = re.compile(
+    rf"^\s+(?P<type>\w+)\s+(?P<name>[A-Za-z_]\w*)"
+    rf"(?:\s*=\s*(?P<default>\(\s*{_NUM}(?:\s*,\s*{_NUM})*\s*\)|{_NUM}))?"
+    rf"(?:\s+range\s*\(\s*(?P<lo>{_NUM})\s*,\s*(?P<hi>{_NUM})\s*\))?"
+    rf"\s*(?::\s*(?P<doc>.*))?$")
+
+
+class EffectDeclarationError(ValueError):
+    """A malformed ``// @param`` line; the message names the file and line."""
+
+
+def parse_effect_parameters(text: str, source: str = "<effect>"
+                            ) -> tuple[EffectParameter, ...]:
+    """The parameters an effect file declares, one comment line each::
+
+        // @param color3f warmColor = (0.95, 0.6, 0.2) range(0, 1): tone of the lit side
+        // @param float bands = 4 range(1, 16)
+        // @param texture pattern = (1, 1, 1, 1): multiplied into both tones
+
+    ``type`` is one of ``EFFECT_TYPES``; the default is optional (zeros; a texture's is its
+    fallback, default (0, 0, 0, 1)) and a scalar default of a vector is broadcast. The
+    lines are comments, so the file stays plain GLSL."""
+    out: list[EffectParameter] = []
+    for no, line in enumerate(text.splitlines(), start=1):
+        m = _PARAM_RE.match(line)
+        if not m:
+            continue
+        d = _DECL_RE.match(m.group(1))
+        where = f"{source}:{no}"
+        if not d:
+            raise EffectDeclarationError(f"{where}: cannot parse {line.strip()!r} (expected "
+                                         "'// @param TYPE NAME [= DEFAULT] [range(LO, HI)]"
+                                         " [: DOC]')")
+        kind, name = d.group("type"), d.group("name")
+        if kind not in EFFECT_TYPES:
+            raise EffectDeclarationError(f"{where}: unknown parameter type {kind!r} (one of "
+                                         f"{', '.join(EFFECT_TYPES)})")
+        if any(p.name == name for p in out):
+            raise EffectDeclarationError(f"{where}: parameter {name!r} declared twice")
+        width = EFFECT_TYPES[kind] or 4
+        raw = d.group("default")
+        if raw is None:
+            default = (0.0, 0.0, 0.0, 1.0) if kind == "texture" else (0.0,) * width
+        else:
+            default = tuple(float(x) for x in re.findall(_NUM, raw))
+            if len(default) == 1:
+                default = default * width
+            if kind == "texture" and len(default) == 3:
+                default = default + (1.0,)
+            if len(default) != width:
+                raise EffectDeclarationError(f"{where}: default of {kind} {name!r} has "
+                                             f"{len(default)} components, expected {width}")
+        rng = None
+        if d.group("lo") is not None:
+            rng = (float(d.group("lo")), float(d.group("hi")))
+        out.append(EffectParameter(name, kind, default, rng, (d.group("doc") or "").strip()))
+    return tuple(out)
+
+
+_DECLARED: dict[str, tuple[EffectParameter, ...]] = {}
+
+
+def _declarations(data: bytes, digest: str, source: str) -> tuple[EffectParameter, ...]:
+    cached = _DECLARED.get(digest)
+    if cached is None:
+        cached = parse_effect_parameters(data.decode("utf-8", "replace"), source)
+        _DECLARED[digest] = cached
+    return cached
+
+
+def effect_parameters(path: str) -> tuple[EffectParameter, ...]:
+    """The parameter-listing API: every parameter the effect file at ``path`` declares, with
+    type, default, range and doc, in declaration order (the viewer builds its GUI from it).
+    Raises ``OSError`` for an unreadable file, ``EffectDeclarationError`` for a bad line."""
+    with open(path, "rb") as f:
+        data = f.read()
+    return _declarations(data, hashlib.sha1(data).hexdigest(), path)
+
+
+def _fit_param(value: InputValue, param: EffectParameter) -> tuple[float, ...] | None:
+    """An authored effect input fitted to its declared type (None: unusable)."""
+    if value.kind != "constant" or not value.value or \
+            not all(isinstance(x, (int, float)) for x in value.value):
+        return None
+    v = tuple(float(x) for x in value.value)
+    if len(v) == param.width:
+        return v
+    if len(v) == 1:
+        return v * param.width
+    return None
 
 
 def _external_features(network: MaterialNetwork, warn) -> SurfaceFeatures:
     """An external effect file: its content hash is part of the key (an edit recompiles);
-    its numeric parameters are named by index (PARAM_<name>) and live in a data block."""
+    its numeric parameters are named by index (PARAM_<name>) and live in a data block; its
+    texture parameters take texture slots (TEXTURE_<name>). A file that declares parameters
+    (``// @param``) binds exactly those; one that declares none binds every numeric input
+    by name (no textures)."""
     path = network.glslfx_source
     try:
         with open(path, "rb") as f:
-            digest = hashlib.sha1(f.read()).hexdigest()
+            data = f.read()
+        digest = hashlib.sha1(data).hexdigest()
     except OSError as exc:
         if warn:
             warn(f"{network.path}: effect file {path!r} cannot be read ({exc.strerror or exc}); "
                  f"displayColor is used")
         return surface_features(fallback_network(network.path))
+    try:
+        declared = _declarations(data, digest, path)
+    except EffectDeclarationError as exc:
+        if warn:
+            warn(f"{network.path}: {exc}; its parameter declarations are ignored")
+        declared = ()
+    if not declared:
+        return _legacy_external(network, path, digest, warn)
+    values = dict(network.glslfx_params)
+    names: list[str] = []
+    nodes: list[TextureNode] = []
+    tex_names: list[str] = []
+    for p in declared:
+        value = values.pop(p.name, None)
+        if p.is_texture:
+            node = value.texture if value is not None and value.kind == "texture" else None
+            if value is not None and node is None and warn:
+                warn(f"{network.path}: effect texture {p.name!r} is given a non-asset value; "
+                     f"its fallback {p.default} is used")
+            if node is None:
+                node = TextureNode(prim_path=f"{network.surface_prim}.inputs:{p.name}",
+                                   asset_path="", anchor=None, fallback=p.default)
+            elif value.channel == "":        # a plain asset input: the declared fallback
+                node = replace(node, fallback=p.default)
+            if len(nodes) == MAX_TEXTURES:
+                if warn:
+                    warn(f"{network.path}: more than {MAX_TEXTURES} effect textures; "
+                         f"{p.name!r} is not bound")
+                continue
+            nodes.append(node)
+            tex_names.append(p.name)
+            continue
+        if len(names) == MAX_EFFECT_PARAMS - 1:
+            if warn:
+                warn(f"{network.path}: more than {MAX_EFFECT_PARAMS - 1} effect parameters; "
+                     f"{p.name!r} and later ones are ignored")
+            break
+        names.append(p.name)
+        if value is not None and _fit_param(value, p) is None and warn:
+            warn(f"{network.path}: effect parameter {p.name!r} ({p.type}) gets "
+                 f"{value.value!r}; its default {p.default} is used")
+    for name in sorted(values):
+        if warn:
+            warn(f"{network.path}: input {name!r} is not a parameter {path} declares; ignored")
+    return SurfaceFeatures(sources=(), clearcoat=False, emissive=False, normal_map=False,
+                           occlusion=False, opacity="opaque", textures=tuple(nodes),
+                           external=(path, digest), params=tuple(names),
+                           tex_st=(-1,) * len(nodes), texture_params=tuple(tex_names),
+                           declared=declared)
+
+
+def _legacy_external(network: MaterialNetwork, path: str, digest: str,
+                     warn) -> SurfaceFeatures:
+    """An effect file without declarations: every numeric input by name, no textures."""
     names = []
     for name, value in network.glslfx_params:
         numeric = value.kind == "constant" and all(isinstance(x, (int, float))
                                                    for x in value.value)
         if not numeric or not _IDENT.match(name):
             if warn:
-                warn(f"{network.path}: effect parameter {name!r} is not a number or vector; "
-                     f"ignored")
+                warn(f"{network.path}: effect parameter {name!r} is not a number or vector "
+                     f"(the effect declares no texture parameters); ignored")
             continue
         if len(names) == MAX_EFFECT_PARAMS - 1:      # the last slot stays zero (default)
             if warn:
@@ -228,12 +567,19 @@ def _external_features(network: MaterialNetwork, warn) -> SurfaceFeatures:
 
 
 def effect_params_block(network: MaterialNetwork, features: SurfaceFeatures) -> np.ndarray:
-    """(MAX_EFFECT_PARAMS, 4) float32: an external effect's parameters by index."""
+    """(MAX_EFFECT_PARAMS, 4) float32: an external effect's parameters by index (a declared
+    parameter without a usable authored value takes its declared default)."""
     block = np.zeros((MAX_EFFECT_PARAMS, 4), np.float32)
     values = dict(network.glslfx_params)
+    declared = {p.name: p for p in features.declared}
     for i, name in enumerate(features.params):
-        v = [float(x) for x in values[name].value][:4]
-        block[i, :len(v)] = v
+        p = declared.get(name)
+        if p is not None:
+            v = _fit_param(values[name], p) if name in values else None
+            v = p.default if v is None else v
+        else:
+            v = [float(x) for x in values[name].value]
+        block[i, :len(v[:4])] = v[:4]
     return block
 
 
@@ -243,14 +589,16 @@ def effect_defines(features: SurfaceFeatures, lights: LightConfig, aovs: tuple[s
     """Every define of a surface program, filtered: nothing that cannot change the code.
     ``unlit`` (the ``--shading unlit`` mode) shows the surface colour without lights, so the
     light configuration and the lighting features drop out of the key."""
+    names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
     if unlit:
-        keep = {"DIFFUSE", "OPACITY"}
-        d = [x for x in features.defines() if x[0].split("_")[0] in keep
-             or x[0] in ("OPACITY_MASKED", "OPACITY_TRANSLUCENT")]
+        d = features.defines(inputs={"diffuseColor", "opacity"})
+        if features.opacity == "masked":
+            d.append(("OPACITY_MASKED", True))
+        elif features.opacity == "translucent":
+            d.append(("OPACITY_TRANSLUCENT", True))
         d.append(("SHADING_UNLIT", True))
         if msaa and features.opacity == "masked":
             d.append(("ALPHA_TO_COVERAGE", True))
-        names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
         d += [(f"AOV_{n.upper()}", i) for i, n in enumerate(names[1:], start=1)]
         if translucent_pass:
             d.append(("TRANSLUCENT_PASS", True))
@@ -261,7 +609,6 @@ def effect_defines(features: SurfaceFeatures, lights: LightConfig, aovs: tuple[s
     if not lights.dome:
         # Occlusion only darkens indirect (dome) light in hdfx: without a dome it is inert.
         d = [x for x in d if x[0] != "HAS_OCCLUSION"]
-    names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
     d += [(f"AOV_{n.upper()}", i) for i, n in enumerate(names[1:], start=1)]
     if translucent_pass:
         d.append(("TRANSLUCENT_PASS", True))
@@ -275,7 +622,12 @@ def _wrap_mode(mode: str, metadata: str | None) -> int:
 
 
 def _xf(tex: TextureNode) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """The slot's st transform rows. A constant st (no primvar) is folded in: the rows map
+    any interpolated st to that coordinate (transformed)."""
     t = tex.st.transform
+    if not tex.st.primvar:
+        u, v = t.apply(tex.st.fallback) if t is not None else tex.st.fallback
+        return (0.0, 0.0, float(u)), (0.0, 0.0, float(v))
     if t is None:
         return (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
     c, s = math.cos(math.radians(t.rotation)), math.sin(math.radians(t.rotation))
@@ -283,13 +635,25 @@ def _xf(tex: TextureNode) -> tuple[tuple[float, float, float], tuple[float, floa
     return (c * sx, -s * sy, t.translation[0]), (s * sx, c * sy, t.translation[1])
 
 
+def udim_mask(tiles) -> tuple[int, int, int, int]:
+    """The four 32-bit words of a UDIM slot's tile mask: bit (tile - 1001) set for each
+    present tile (1001..1100); the shader's layer of a tile is the number of set bits below
+    it, so the array layers must be the present tiles in increasing order."""
+    words = [0, 0, 0, 0]
+    for tile in tiles:
+        t = int(tile) - 1001
+        if 0 <= t < 100:
+            words[t >> 5] |= 1 << (t & 31)
+    return tuple(words)
+
+
 def material_block(network: MaterialNetwork, features: SurfaceFeatures,
-                   loaded: dict[TextureNode, tuple[bool, tuple[str, str] | None]] | None = None
-                   ) -> np.ndarray:
+                   loaded: dict[TextureNode, tuple] | None = None) -> np.ndarray:
     """The std430 ``Material`` block (material.glsl) as float32 words.
 
-    ``loaded[node] = (ok, (wrapS, wrapT) from the file's metadata or None)``; a texture that
-    failed to load uses its fallback."""
+    ``loaded[node] = (ok, (wrapS, wrapT) from the file's metadata or None[, udim tiles])``; a
+    texture that failed to load uses its fallback, as does st outside a UDIM texture's
+    present tiles."""
     if network.surface == SURFACE_FALLBACK:
         network = fallback_network(network.path)
     b = np.zeros(MATERIAL_FLOATS, np.float32)
@@ -303,13 +667,17 @@ def material_block(network: MaterialNetwork, features: SurfaceFeatures,
                 1.0 if network.opacity_mode == "presence" else 0.0)
     b[20:23] = get("normal")
     words = b.view(np.int32)
+    uwords = b.view(np.uint32)
     for slot, tex in enumerate(features.textures):
-        o = 24 + slot * 24
+        o = 24 + slot * TEXTURE_SLOT_FLOATS
         b[o:o + 4], b[o + 4:o + 8], b[o + 8:o + 12] = tex.scale, tex.bias, tex.fallback
         r0, r1 = _xf(tex)
         b[o + 12:o + 15], b[o + 16:o + 19] = r0, r1
-        ok, meta = (loaded or {}).get(tex, (False, None))
+        entry = (loaded or {}).get(tex, (False, None))
+        ok, meta = entry[0], entry[1]
         words[o + 20] = _wrap_mode(tex.wrap_s, meta[0] if meta else None)
         words[o + 21] = _wrap_mode(tex.wrap_t, meta[1] if meta else None)
         words[o + 22] = 0 if ok else 1
+        if tex.is_udim and len(entry) > 2:
+            uwords[o + 24:o + 28] = udim_mask(entry[2] or ())
     return b

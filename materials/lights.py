@@ -342,3 +342,159 @@ def cylinder_light_irradiance(L: float, centre: ArrayLike, half_axis: ArrayLike,
     n = np.asarray(normal, float)
     n = n / max(np.linalg.norm(n), 1e-30)
     return L * polygon_form_factor(clip_polygon_to_hemisphere(verts, n), n)
+
+
+# ---------------------------------------------------------------------------------------------
+# ShapingAPI IES profiles (materials/ies.py parses the file)
+#
+# UsdLux (ShapingAPI doc, as hdEmbree): the emission direction in the light's local space
+# gives theta_light, measured here from the light's -Z (the emission axis the cone and focus
+# use, and the nadir of a type C profile) and phi counter-clockwise from its +X towards +Y;
+# ``angleScale`` maps theta_light to the profile's theta (> 0: theta / s, about the nadir;
+# < 0: (theta - pi) / -s + pi, about the zenith; 0: unchanged), clamped to [0, pi]; the
+# candela value scales the radiance, divided by the profile's mean intensity over its
+# (hemi)sphere with ``normalize`` (IESProfile.mean_intensity: a uniform profile gives 1).
+# Without normalize the raw candela value is the factor, as the UsdLux formula writes it.
+
+IES_THETA_SAMPLES = 128      # the GL table: columns over theta in [0, pi], poles included
+IES_PHI_SAMPLES = 32         # rows per light over phi in [0, 2 pi), periodic
+
+
+def ies_angle(theta: ArrayLike, angle_scale: float) -> np.ndarray:
+    """UsdLux ``shaping:ies:angleScale``: theta_light -> theta_ies, clamped to [0, pi]."""
+    t = np.asarray(theta, dtype=np.float64)
+    s = float(angle_scale)
+    if s > 0.0:
+        t = t / s
+    elif s < 0.0:
+        t = (t - np.pi) / -s + np.pi
+    return np.clip(t, 0.0, np.pi)
+
+
+def ies_light_angles(light_to_world: ArrayLike, points: ArrayLike
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, phi) of the emission direction from the light's origin towards ``points`` in
+    the light's frame (scale removed): theta from -Z, phi from +X towards +Y."""
+    m = np.asarray(light_to_world, dtype=np.float64)
+    axes = m[:3, :3] / np.maximum(np.linalg.norm(m[:3, :3], axis=0), 1e-30)
+    d = np.asarray(points, dtype=np.float64) - m[:3, 3]
+    local = np.einsum("ij,...i->...j", axes, d)      # (dot with X, Y, Z)
+    dn, _ = safe_normalize(local, (0.0, 0.0, -1.0))
+    theta = np.arccos(np.clip(-dn[..., 2], -1.0, 1.0))
+    phi = np.mod(np.arctan2(dn[..., 1], dn[..., 0]), 2.0 * np.pi)
+    return theta, phi
+
+
+def ies_factor(profile, light_to_world: ArrayLike, points: ArrayLike,
+               angle_scale: float = 0.0, normalize: bool = False) -> np.ndarray:
+    """The radiance scale of an IES-shaped light towards ``points`` (...,): the profile's
+    candela value in that direction (materials/ies.py, bilinear in the file's samples)."""
+    theta, phi = ies_light_angles(light_to_world, points)
+    value = profile.candela_at(ies_angle(theta, angle_scale), phi)
+    if normalize:
+        mean = profile.mean_intensity()
+        value = value / mean if mean > 0 else value * 0.0
+    return value
+
+
+def ies_table(profile, normalize: bool) -> np.ndarray:
+    """The profile as the GL shader samples it: (IES_PHI_SAMPLES, IES_THETA_SAMPLES),
+    normalisation folded in."""
+    t = profile.table(IES_THETA_SAMPLES, IES_PHI_SAMPLES)
+    if normalize:
+        mean = profile.mean_intensity()
+        t = t / mean if mean > 0 else t * 0.0
+    return t
+
+
+def ies_table_lookup(table: np.ndarray, theta: ArrayLike, phi: ArrayLike) -> np.ndarray:
+    """Bilinear lookup in an ``ies_table`` exactly as shaders/lights.glsl ``ies_lookup``:
+    theta on the column nodes (poles included), phi periodic over the rows."""
+    n_phi, n_theta = table.shape
+    u = np.clip(np.asarray(theta, np.float64) / np.pi, 0.0, 1.0) * (n_theta - 1)
+    v = np.mod(np.asarray(phi, np.float64), 2.0 * np.pi) / (2.0 * np.pi) * n_phi
+    j0 = np.minimum(np.floor(u).astype(np.int64), n_theta - 2)
+    fu = u - j0
+    i0 = np.floor(v).astype(np.int64) % n_phi
+    fv = v - np.floor(v)
+    i1 = (i0 + 1) % n_phi
+    a = table[i0, j0] * (1 - fu) + table[i0, j0 + 1] * fu
+    b = table[i1, j0] * (1 - fu) + table[i1, j0 + 1] * fu
+    return a * (1 - fv) + b * fv
+
+
+def ies_factor_table(table: np.ndarray, light_to_world: ArrayLike, points: ArrayLike,
+                     angle_scale: float = 0.0) -> np.ndarray:
+    """``ies_factor`` through the resampled GL table (the GL-vs-numpy twin)."""
+    theta, phi = ies_light_angles(light_to_world, points)
+    return ies_table_lookup(table, ies_angle(theta, angle_scale), phi)
+
+
+# ------------------------------------------------------------------ ShadowAPI
+def shadow_distance_weight(delta: ArrayLike, distance: float, falloff: float,
+                           falloff_gamma: float = 1.0) -> np.ndarray:
+    """How much of a shadow survives the ShadowAPI distance limit, for an occluder ``delta``
+    away from the receiver (along the ray towards the light). UsdLux: ``shadow:distance``
+    is the largest occluder-receiver distance that still casts (<= 0: no limit);
+    ``shadow:falloff`` is a zone inside it that fades from full shadow at ``distance -
+    falloff`` to none at ``distance`` (<= 0: a hard cut; never wider than the distance);
+    ``shadow:falloffGamma`` is the exponent of the fade over the linear position in the zone:
+    ``w = ((distance - delta) / falloff) ^ gamma``. twin: shaders/shadows.glsl."""
+    d = np.asarray(delta, np.float64)
+    if distance <= 0.0:
+        return np.ones_like(d)
+    f = min(falloff, distance)
+    if f <= 0.0:
+        return np.where(d > distance, 0.0, 1.0)
+    x = np.clip((distance - d) / f, 0.0, 1.0)
+    return np.where(d > distance, 0.0, x ** max(float(falloff_gamma), 1e-6))
+
+
+def shadow_transmission(visibility: ArrayLike, weight: ArrayLike, color: ArrayLike
+                        ) -> np.ndarray:
+    """The factor a shadow-mapped light's contribution is multiplied by: ``shadow:color``
+    where shadowed, 1 where lit, ``visibility`` the unoccluded fraction of the light (1 lit)
+    and ``weight`` the distance weight above."""
+    amount = (1.0 - np.asarray(visibility, np.float64)) * np.asarray(weight, np.float64)
+    c = np.asarray(color, np.float64)
+    return 1.0 + (c - 1.0) * np.asarray(amount)[..., None]
+
+
+# ---------------------------------------------------------------------------------------------
+# RectLight texture:file
+#
+# The schema: in the light's default position the texture's min st (0, 0) is at the light's
+# (+X, +Y) corner and (1, 1) at (-X, -Y). hdfx's GL model (shaders/lights.glsl eval_rect):
+# the diffuse irradiance is the texture's mean times the rect's exact form factor (exact when
+# every texel subtends the same projected solid angle, i.e. for a receiver far from the light;
+# the radiance-weighted form factor otherwise), the specular lobe takes the texel at the
+# representative point.
+
+
+def rect_texture_st(centre: ArrayLike, half_u: ArrayLike, half_v: ArrayLike,
+                    point_on_light: ArrayLike) -> np.ndarray:
+    """st of a point on the rect light (world), per the schema's orientation."""
+    d = np.asarray(point_on_light, float) - np.asarray(centre, float)
+    u, v = np.asarray(half_u, float), np.asarray(half_v, float)
+    su = np.clip(d @ u / max(float(u @ u), 1e-30), -1.0, 1.0)
+    sv = np.clip(d @ v / max(float(v @ v), 1e-30), -1.0, 1.0)
+    return np.stack([0.5 - 0.5 * su, 0.5 - 0.5 * sv], axis=-1)
+
+
+def rect_texture_texel(pixels: np.ndarray, st: ArrayLike) -> np.ndarray:
+    """The texel of (H, W, C) ``pixels`` (row 0 at t = 0) at ``st``: nearest texel."""
+    h, w = pixels.shape[:2]
+    st = np.asarray(st, float)
+    col = np.clip((st[..., 0] * w).astype(int), 0, w - 1)
+    row = np.clip((st[..., 1] * h).astype(int), 0, h - 1)
+    return pixels[row, col]
+
+
+def textured_rect_light_irradiance(L: ArrayLike, pixels: np.ndarray, centre: ArrayLike,
+                                   half_u: ArrayLike, half_v: ArrayLike, emit_dir: ArrayLike,
+                                   point: ArrayLike, normal: ArrayLike) -> np.ndarray:
+    """The diffuse irradiance (rgb) of a textured RectLight: L x the texture's mean x the
+    rect's form factor (rect_light_irradiance with unit radiance)."""
+    mean = np.asarray(pixels, float)[..., :3].reshape(-1, 3).mean(axis=0)
+    ff = rect_light_irradiance(1.0, centre, half_u, half_v, emit_dir, point, normal)
+    return np.asarray(L, float) * mean * ff

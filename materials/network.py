@@ -10,14 +10,19 @@ surface kind, so ``network.input("roughness")`` never fails for a known input na
 
 Conventions
 - Constant values are tuples of floats, scalars as 1-tuples (``useSpecularWorkflow`` as
-  ``(0.0,)``/``(1.0,)``). Only ``glslfx_params`` may hold a 1-tuple of ``str`` for string, token
-  or asset parameters (assets as their resolved path).
+  ``(0.0,)``/``(1.0,)``). Only ``glslfx_params`` may hold a 1-tuple of ``str`` for string or
+  token parameters; asset parameters are textures (``kind == "texture"``).
 - ``InputValue.channel`` names the components taken from the source: for a texture one of the
   UsdUVTexture outputs ``r|g|b|a|rgb``; for a primvar ``""`` (the reader's full value, its width
   matches the input), ``"r"`` (the first component) or ``"rgb"`` (the first three). A 1-wide
   channel feeding a 3-wide input (``diffuseColor`` <- ``r``) is broadcast to all three.
 - For ``kind == "primvar"``, ``value`` is the reader's fallback, already fitted to the input's
-  width (used where the primvar is missing).
+  width (the material constant when no vertex stream carries the primvar);
+  ``primvar_fallback`` is the reader's own fallback at the reader's width (what a mesh that
+  lacks the primvar carries in its stream).
+- Reader values are the primvar's values as authored: USD and the UsdPreviewSurface spec give
+  readers no space conversion, so ``point``/``normal``/``vector`` readers return object-space
+  values, untransformed (as Storm does).
 """
 from __future__ import annotations
 
@@ -122,6 +127,7 @@ class InputValue:
     channel: str = ""               # texture: r|g|b|a|rgb; primvar: ""|r|rgb
     primvar: str = ""               # primvar reader varname
     primvar_type: str = ""          # float|float2|float3|float4|int|normal|point|vector
+    primvar_fallback: tuple = ()    # the reader's fallback at the reader's width
 
     @classmethod
     def constant(cls, value: tuple) -> "InputValue":
@@ -179,6 +185,40 @@ class MaterialNetwork:
             if value.texture is not None and value.texture.st.primvar:
                 names.add(value.texture.st.primvar)
         return tuple(sorted(names))
+
+
+#: Width of each UsdPrimvarReader_<type> result.
+READER_WIDTHS: Mapping[str, int] = MappingProxyType({
+    "float": 1, "float2": 2, "float3": 3, "float4": 4, "int": 1,
+    "normal": 3, "point": 3, "vector": 3})
+
+
+@dataclass(frozen=True)
+class PrimvarStream:
+    """One generic per-face-vertex primvar stream (a vec4 vertex attribute): the primvar
+    ``name`` as a ``UsdPrimvarReader_<type>`` reads it (int converted to float), and the
+    ``fallback`` (padded to 4 with zeros) a mesh without that primvar carries instead."""
+
+    name: str
+    type: str
+    fallback: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def width(self) -> int:
+        return READER_WIDTHS.get(self.type, 4)
+
+
+@dataclass(frozen=True)
+class PrimvarNeeds:
+    """What a mesh's vertex data carries for the materials drawn on it: the main texture
+    coordinate set (``st`` stream, with its reader's fallback) and the generic streams in
+    attribute order; ``opacity_streams`` are the streams feeding an ``opacity`` input (their
+    first component decides whether the mesh is translucent)."""
+
+    st: str = "st"
+    st_fallback: tuple[float, float] = (0.0, 0.0)
+    streams: tuple[PrimvarStream, ...] = ()
+    opacity_streams: tuple[int, ...] = ()
 
 
 def default_inputs() -> tuple[tuple[str, InputValue], ...]:

@@ -4,9 +4,17 @@
 //
 //     vec4 hdfx_effect(EffectInput e);     // premultiplied radiance + alpha, before exposure
 //
+// Its parameters are declared in comment lines the host parses (materials/effect.py,
+// parse_effect_parameters; effect_parameters(path) lists them for a GUI):
+//     // @param float bands = 4 range(1, 16): number of tone bands
+//     // @param texture pattern = (1, 1, 1, 1): a colour map (the value is its fallback)
 // It runs inside hdfx's single pass like the emulated standard material and may use:
 //   hdfx_param(PARAM_<name>)   its shader's inputs:<name> as vec4 (scalars in .x), from the
-//                              material's parameter block (a value change never recompiles)
+//                              material's parameter block (a value change never recompiles);
+//                              a declared parameter not authored has its declared default
+//   hdfx_texture(TEXTURE_<name>, st)   a texture parameter (its asset input, or the
+//                              UsdUVTexture connected to it) sampled at st: mip-mapped,
+//                              fallback when the file fails, scale/bias of a UsdUVTexture
 //   hdfx_irradiance(p, n)      the summed irradiance of every light of the scene at p (rgb)
 //   hdfx_shade_preview(...)    UsdPreviewSurface shading of all lights for given inputs
 //   e.position, e.normal, e.view, e.st, e.display_color, e.front
@@ -25,6 +33,7 @@ layout(std430, binding = 2) readonly buffer EffectParams {
     vec4 effect_params[];
 };
 #define hdfx_param(i) effect_params[v_material * uint(MAX_EFFECT_PARAMS) + uint(i)]
+#define hdfx_texture(SLOT, ST) sample_slot(HDFX_CAT(u_tex, SLOT), materials[v_material].tex[SLOT], ST)
 
 struct EffectInput {
     vec3 position;

@@ -14,9 +14,6 @@ struct DistantLight {
     vec4 direction;     // xyz: unit vector towards the light (world); w: angular radius (rad)
     vec4 irradiance;    // rgb: irradiance on a surface facing the light
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
-    vec4 shadow_color;  // rgb: shadow:color; w: shadow map slot
-    vec4 shadow_params; // x: world size of a map texel, y: resolution
-    mat4 shadow_matrix; // world -> the map's reversed-Z orthographic clip space
 };
 
 struct SphereLight {
@@ -25,13 +22,10 @@ struct SphereLight {
                         // for a point: its radiant intensity
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
     vec4 axis;          // xyz: emission axis (the light's -Z, world); w: 1 if shaped
-    vec4 cone;          // x: cos(coneAngle), y: cos(coneAngle * (1 - softness)), z: focus,
-                        // w: 1 for an omnidirectional (atlas) shadow map
-    vec4 focus_tint;    // rgb: focusTint
-    vec4 shadow_color;  // rgb: shadow:color; w: shadow map slot
-    vec4 shadow_params; // x: shadow-map texel size per unit distance, y: resolution,
-                        // z, w: omni reversed-Z constants A, B (z = B / t - A)
-    mat4 shadow_matrix; // world -> the light's reversed-Z clip space
+    vec4 cone;          // x: cos(coneAngle), y: cos(coneAngle * (1 - softness)), z: focus
+    vec4 focus_tint;    // rgb: focusTint; w: IES profile: 0 none, else +-(band + 1), band
+                        // its rows of u_ies (the light's slot), negative: a mirrored frame
+    vec4 ies;           // xyz: the light's +X axis (world, unit; phi = 0), w: angleScale
 };
 
 #ifndef SPHERE_SHADOW_MASK
@@ -40,87 +34,73 @@ struct SphereLight {
 #ifndef DISTANT_SHADOW_MASK
 #define DISTANT_SHADOW_MASK 0
 #endif
-layout(binding = 12) uniform sampler2DShadow u_shadow[MAX_SPHERE_LIGHTS];
-layout(binding = 28) uniform sampler2DShadow u_dshadow[4];
-
-// Shadow-map visibility at p (1 lit, 0 shadowed): normal-offset bias of about a texel
-// (``texel``: its world size at p), more at grazing light (NUMERICS.md), and 2x2 bilinear PCF
-// taps at quarter-texel offsets. Points outside the map are lit.
-float shadow_lookup(sampler2DShadow map, mat4 shadow_matrix, float texel, float resolution,
-                    vec3 p, vec3 ng, vec3 l) {
-    float n_dot_l = clamp(dot(ng, l), 0.0, 1.0);
-    vec3 po = p + ng * texel * (1.0 + 2.0 * (1.0 - n_dot_l)) + l * texel * 0.5;
-    vec4 c = shadow_matrix * vec4(po, 1.0);
-    if (c.w <= 0.0) return 1.0;
-    vec3 ndc = c.xyz / c.w;
-    vec2 uv = ndc.xy * 0.5 + 0.5;
-    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;
-#if defined(SHADOW_PCF_TAPS) && SHADOW_PCF_TAPS == 1
-    return texture(map, vec3(uv, ndc.z));          // one bilinear 2x2 comparison
-#else
-    float d = 0.25 / resolution;
-    float v = texture(map, vec3(uv + vec2(-d, -d), ndc.z))
-            + texture(map, vec3(uv + vec2(d, -d), ndc.z))
-            + texture(map, vec3(uv + vec2(-d, d), ndc.z))
-            + texture(map, vec3(uv + vec2(d, d), ndc.z));
-    return v * 0.25;
+#ifndef RECT_SHADOW_MASK
+#define RECT_SHADOW_MASK 0
 #endif
+// Shadow maps (one shared atlas, PCF / PCSS, ShadowAPI distance and falloff).
+#include "shadows.glsl"
+
+#ifdef HAS_IES
+// IES profiles (ShapingAPI shaping:ies:*): every IES-shaped sphere light's candela table,
+// resampled (materials/lights.py ies_table), one band of IES_PHI_ROWS rows per sphere-light
+// slot: columns theta in [0, pi] from the light's -Z (poles on the outer texel centres),
+// rows phi in [0, 2 pi) from its +X towards +Y. Bilinear by hand with texelFetch: phi wraps
+// inside the band, and no filter bleeds into a neighbouring light's band.
+#ifndef IES_PHI_ROWS
+#define IES_PHI_ROWS 32
+#endif
+layout(binding = 0) uniform sampler2D u_ies;
+
+float ies_lookup(int band, float theta, float phi) {
+    int n_theta = textureSize(u_ies, 0).x;
+    float u = clamp(theta / PI, 0.0, 1.0) * float(n_theta - 1);
+    int j0 = min(int(floor(u)), n_theta - 2);
+    float fu = u - float(j0);
+    float v = mod(phi, 2.0 * PI) / (2.0 * PI) * float(IES_PHI_ROWS);
+    float fv = v - floor(v);
+    int i0 = int(floor(v)) % IES_PHI_ROWS;
+    int i1 = (i0 + 1) % IES_PHI_ROWS;
+    int r0 = band * IES_PHI_ROWS + i0, r1 = band * IES_PHI_ROWS + i1;
+    float a = mix(texelFetch(u_ies, ivec2(j0, r0), 0).r, texelFetch(u_ies, ivec2(j0 + 1, r0), 0).r,
+                  fu);
+    float b = mix(texelFetch(u_ies, ivec2(j0, r1), 0).r, texelFetch(u_ies, ivec2(j0 + 1, r1), 0).r,
+                  fu);
+    return mix(a, b, fv);
 }
 
-// Omnidirectional maps: six 90-degree faces in a 3 x 2 atlas (delegate/passes/lighting.py
-// cube_face_basis: the face of the major axis of p - light; right = forward x ref, ref +Y,
-// or +Z for the +-Y faces; up = right x forward).
-float omni_shadow(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng, vec3 l) {
-    float res = light.shadow_params.y;
-    float texel = light.shadow_params.x * length(light.position.xyz - p);
-    float n_dot_l = clamp(dot(ng, l), 0.0, 1.0);
-    vec3 d = p + ng * texel * (1.0 + 2.0 * (1.0 - n_dot_l)) + l * texel * 0.5
-             - light.position.xyz;
-    vec3 a = abs(d);
-    int face;
-    vec3 f;
-    if (a.x >= a.y && a.x >= a.z) { face = d.x > 0.0 ? 0 : 1; f = vec3(sign(d.x), 0.0, 0.0); }
-    else if (a.y >= a.z) { face = d.y > 0.0 ? 2 : 3; f = vec3(0.0, sign(d.y), 0.0); }
-    else { face = d.z > 0.0 ? 4 : 5; f = vec3(0.0, 0.0, sign(d.z)); }
-    vec3 ref = (face == 2 || face == 3) ? vec3(0.0, 0.0, 1.0) : vec3(0.0, 1.0, 0.0);
-    vec3 r = normalize(cross(f, ref));
-    vec3 u = cross(r, f);
-    float t = max(dot(d, f), 1e-6);
-    vec2 ndc = vec2(dot(d, r), dot(d, u)) / t;
-    float z = light.shadow_params.w / t - light.shadow_params.z;
-    vec2 uv = clamp(ndc * 0.5 + 0.5, vec2(0.75 / res), vec2(1.0 - 0.75 / res));
-    vec2 origin = vec2(float(face % 3), float(face / 3));
-    float q = 0.25 / res;
-    float v = 0.0;
-    for (int i = 0; i < 4; ++i) {
-        vec2 o = vec2((i & 1) == 0 ? -q : q, (i & 2) == 0 ? -q : q);
-        vec2 auv = (origin + uv + o) / vec2(3.0, 2.0);
-        v += texture(map, vec3(auv, z));
-    }
-    return v * 0.25;
+// UsdLux angleScale: > 0 scales theta about the nadir, < 0 about the zenith; clamped.
+float ies_angle(float theta, float s) {
+    if (s > 0.0) theta = theta / s;
+    else if (s < 0.0) theta = (theta - PI) / -s + PI;
+    return clamp(theta, 0.0, PI);
 }
 
-float shadow_visibility(sampler2DShadow map, SphereLight light, vec3 p, vec3 ng, vec3 l) {
-    if (light.cone.w > 0.5) return omni_shadow(map, light, p, ng, l);
-    float texel = light.shadow_params.x * length(light.position.xyz - p);
-    return shadow_lookup(map, light.shadow_matrix, texel, light.shadow_params.y, p, ng, l);
+float sphere_ies(SphereLight light, vec3 from_light) {
+    int band = int(abs(light.focus_tint.w) + 0.5) - 1;
+    vec3 z = -light.axis.xyz;                       // the light's +Z
+    vec3 x = light.ies.xyz;
+    vec3 y = cross(z, x) * sign(light.focus_tint.w);    // negative: a mirrored light frame
+    float theta = acos(clamp(dot(from_light, light.axis.xyz), -1.0, 1.0));
+    float phi = atan(dot(from_light, y), dot(from_light, x));
+    return ies_lookup(band, ies_angle(theta, light.ies.w), phi);
 }
-
-float distant_shadow(sampler2DShadow map, DistantLight light, vec3 p, vec3 ng) {
-    return shadow_lookup(map, light.shadow_matrix, light.shadow_params.x,
-                         light.shadow_params.y, p, ng, light.direction.xyz);
-}
+#endif
 
 // ShapingAPI: the cone cuts emission beyond coneAngle with a smooth edge over the outer
-// softness fraction; focus tints off-axis emission towards focusTint.
+// softness fraction; focus tints off-axis emission towards focusTint; an IES profile scales
+// by its candela value towards the point (towards the centre, for a sphere of radius > 0).
 vec3 sphere_shaping(SphereLight light, vec3 from_light) {
-    if (light.axis.w < 0.5) return vec3(1.0);
+    vec3 shaped = vec3(1.0);
+#ifdef HAS_IES
+    if (light.focus_tint.w != 0.0) shaped *= sphere_ies(light, from_light);
+#endif
+    if (light.axis.w < 0.5) return shaped;
     float c = dot(light.axis.xyz, from_light);
     float cone = light.cone.y > light.cone.x + 1e-6
         ? smoothstep(light.cone.x, light.cone.y, c) : (c >= light.cone.x ? 1.0 : 0.0);
     vec3 focus = light.cone.z > 0.0
         ? mix(light.focus_tint.rgb, vec3(1.0), pow(max(c, 0.0), light.cone.z)) : vec3(1.0);
-    return cone * focus;
+    return shaped * cone * focus;
 }
 
 #ifndef MAX_RECT_LIGHTS
@@ -134,13 +114,24 @@ struct RectLight {
     vec4 emit;          // xyz: emission direction (the light's -Z); w: 1 disk, 2 cylinder
     vec4 radiance;      // rgb: radiance L (normalize applied)
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
+    vec4 texture;       // RectLight texture:file: rgb its mean, w: array layer + 1 (0: none)
 };
+
+#ifdef HAS_RECT_TEXTURE
+// RectLight textures, one layer per rect-light slot (texture.w - 1), resampled to one size.
+layout(binding = 2) uniform sampler2DArray u_rect_tex;
+#endif
 
 layout(std140, binding = 1) uniform LightConstants {
     DistantLight u_distant[MAX_DISTANT_LIGHTS];
     SphereLight u_sphere[MAX_SPHERE_LIGHTS];
-    vec4 u_dome_radiance;   // rgb: the dome's radiance (uniform; a texture's mean for now)
-    vec4 u_dome_params;     // x: diffuse multiplier, y: specular multiplier
+    // The dome (delegate/passes/lighting.py DomePacking.floats, 15 vec4).
+    vec4 u_dome_radiance;   // rgb: uniform radiance (textureless domes, means of extra maps)
+    vec4 u_dome_params;     // x: diffuse multiplier, y: specular multiplier,
+                            // z: the prefiltered map's last mip, w: 1 with a map
+    vec4 u_dome_scale;      // rgb: the textured dome's intensity x exposure x colour
+    vec4 u_dome_to_map[3];  // rows: world -> the map frame (OpenEXR lat-long, +Y pole)
+    vec4 u_dome_sh[9];      // rgb: cosine-convolved SH9 of the map (map frame), E = sum c Y
     RectLight u_rect[MAX_RECT_LIGHTS];
 };
 
@@ -156,20 +147,102 @@ vec2 dfg_lookup(float n_dot_v, float roughness) {
     return texture(u_dfg, vec2(clamp(n_dot_v, 0.0, 1.0), clamp(roughness, 0.0, 1.0))).rg;
 }
 
-// A uniform environment of radiance L (the dome): diffuse d * T(n.v) * L (the Fresnel-coupled
-// Lambert integrates to that, since T_avg is T's cosine-weighted mean), specular
-// (F0 A + F90 B) L from the split-sum table, clearcoat likewise on top.
+#ifdef HAS_DOME_TEXTURE
+// The textured dome (materials/environment.py is the numpy twin): a lat-long mip chain of
+// GGX-prefiltered radiance, mip k of perceptual roughness k / last mip, repeat in u, clamp
+// in v; directions are turned into the map frame first.
+layout(binding = 1) uniform sampler2D u_dome_env;
+
+vec3 dome_to_map(vec3 d) {
+    return vec3(dot(u_dome_to_map[0].xyz, d), dot(u_dome_to_map[1].xyz, d),
+                dot(u_dome_to_map[2].xyz, d));
+}
+
+// OpenEXR lat-long: u = 0.5 - lon / 2 pi with lon = atan(x, z), t = 0.5 + lat / pi (row 0
+// the bottom); atan(0, 0) at the poles is undefined in GLSL: longitude 0 there.
+vec2 dome_latlong_uv(vec3 m) {
+    float lon = (abs(m.x) + abs(m.z)) > 1e-12 ? atan(m.x, m.z) : 0.0;
+    float lat = asin(clamp(m.y, -1.0, 1.0));
+    return vec2(0.5 - lon * (0.5 / PI), 0.5 + lat / PI);
+}
+
+// Irradiance at world normal n from the SH9 (materials/environment.py sh_basis order),
+// clamped at 0 (the order-2 truncation rings slightly negative opposite a bright sun).
+vec3 dome_sh_irradiance(vec3 n) {
+    vec3 m = dome_to_map(n);
+    vec3 e = u_dome_sh[0].rgb * 0.282095
+           + u_dome_sh[1].rgb * (0.488603 * m.y) + u_dome_sh[2].rgb * (0.488603 * m.z)
+           + u_dome_sh[3].rgb * (0.488603 * m.x)
+           + u_dome_sh[4].rgb * (1.092548 * m.x * m.y) + u_dome_sh[5].rgb * (1.092548 * m.y * m.z)
+           + u_dome_sh[6].rgb * (0.315392 * (3.0 * m.z * m.z - 1.0))
+           + u_dome_sh[7].rgb * (1.092548 * m.x * m.z)
+           + u_dome_sh[8].rgb * (0.546274 * (m.x * m.x - m.y * m.y));
+    return max(e, vec3(0.0)) * u_dome_scale.rgb;
+}
+
+// One mip, continuous over the poles: beyond the outer rows' centres the clamped lookup
+// blends into the mean of four lookups a quarter turn apart (the same four from either side
+// of the pole); materials/environment.py _Pyramid._polar is the twin.
+vec3 dome_level(int k, vec2 uv) {
+    vec3 c = textureLod(u_dome_env, uv, float(k)).rgb;
+    float edge = 0.5 / float(textureSize(u_dome_env, k).y);
+    float over = clamp(max(uv.y - (1.0 - edge), edge - uv.y) / edge, 0.0, 1.0);
+    if (over > 0.0) {
+        float t = clamp(uv.y, edge, 1.0 - edge);
+        vec3 ring = textureLod(u_dome_env, vec2(uv.x, t), float(k)).rgb
+                  + textureLod(u_dome_env, vec2(uv.x + 0.25, t), float(k)).rgb
+                  + textureLod(u_dome_env, vec2(uv.x + 0.5, t), float(k)).rgb
+                  + textureLod(u_dome_env, vec2(uv.x + 0.75, t), float(k)).rgb;
+        c = mix(c, 0.25 * ring, over);
+    }
+    return c;
+}
+
+vec3 dome_prefiltered(vec3 r, float roughness) {
+    float lod = clamp(roughness, 0.0, 1.0) * u_dome_params.z;
+    int k0 = min(int(floor(lod)), int(u_dome_params.z));
+    int k1 = min(k0 + 1, int(u_dome_params.z));
+    vec2 uv = dome_latlong_uv(dome_to_map(r));
+    return mix(dome_level(k0, uv), dome_level(k1, uv), lod - float(k0)) * u_dome_scale.rgb;
+}
+#endif
+
+// The dome: irradiance E(n) (pi L for the uniform part, SH9 for a map) and prefiltered
+// radiance P(r) (L, or the map's mip at the roughness). Diffuse d * T(n.v) * E / pi (the
+// Fresnel-coupled Lambert integrates to that, since T_avg is T's cosine-weighted mean);
+// specular (F0 A + F90 B) P from the split-sum table plus the multiple-scattering
+// compensation of Fdez-Aguera 2019, E_ss F_avg E_ms / (1 - F_avg E_ms) * E / pi (numpy twin:
+// materials/environment.py split_sum); clearcoat likewise on top.
 void dome_response(Surface s, vec3 n, vec3 v, float roughness, float cc_roughness, vec3 L,
                    out vec3 d, out vec3 sp) {
     float nv = clamp(dot(n, v), 1e-4, 1.0);
+    roughness = clamp(isnan(roughness) ? 0.5 : roughness, 0.0, 1.0);
+    vec3 e_pi = L;               // E / pi
+    vec3 p_spec = L;
+    vec3 p_coat = L;
+#ifdef HAS_DOME_TEXTURE
+    vec3 r = reflect(-v, n);
+    // Towards n as the lobe widens (Frostbite's dominant direction, alpha as roughness).
+    float smooth_ = 1.0 - s.alpha;
+    vec3 rd = safe_normalize(mix(n, r, smooth_ * (sqrt(smooth_) + s.alpha)), n);
+    e_pi += dome_sh_irradiance(n) * (1.0 / PI);
+    p_spec += dome_prefiltered(rd, roughness);
+#ifdef HAS_CLEARCOAT
+    p_coat += dome_prefiltered(r, clamp(cc_roughness, 0.0, 1.0));
+#endif
+#endif
     vec3 t_v = (vec3(1.0) - fresnel(s.f0_t, s.f90_t, nv)) * coat_transmission(s, nv);
-    d = s.diffuse * t_v * L;
+    d = s.diffuse * t_v * e_pi;
     vec2 ab = dfg_lookup(nv, roughness);
-    sp = (s.f0 * ab.x + s.f90 * ab.y) * L;
+    vec3 e_ss = s.f0 * ab.x + s.f90 * ab.y;
+    float e_ms = 1.0 - (ab.x + ab.y);
+    vec3 f_avg = s.f0 + (s.f90 - s.f0) * (1.0 / 21.0);
+    vec3 ms = e_ss * f_avg * e_ms / max(vec3(1.0) - f_avg * e_ms, vec3(1e-4));
+    sp = e_ss * p_spec + ms * e_pi;
 #ifdef HAS_CLEARCOAT
     float ct = coat_transmission(s, nv);
     vec2 abc = dfg_lookup(nv, cc_roughness);
-    sp = sp * ct * ct + s.clearcoat * (s.cc_f0 * abc.x + s.cc_f90 * abc.y) * L;
+    sp = sp * ct * ct + s.clearcoat * (s.cc_f0 * abc.x + s.cc_f90 * abc.y) * p_coat;
 #endif
 }
 
@@ -314,14 +387,27 @@ LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     if (denom < -1e-6) hitp = r * (dot(c, ln) / denom);
     vec3 d = hitp - c;
     float lu = dot(u, u), lw = dot(w, w);
-    vec3 cl = c + u * clamp(dot(d, u) / max(lu, 1e-20), -1.0, 1.0)
-                + w * clamp(dot(d, w) / max(lw, 1e-20), -1.0, 1.0);
+    float su = clamp(dot(d, u) / max(lu, 1e-20), -1.0, 1.0);
+    float sw = clamp(dot(d, w) / max(lw, 1e-20), -1.0, 1.0);
+    vec3 cl = c + u * su + w * sw;
     hit.l_specular = safe_normalize(cl, hit.l_diffuse);
     float dist = length(cl);
     float radius = sqrt(length(cross(u, w)) * 4.0 / PI);   // the disc of equal area
     float alpha_wide = clamp(alpha + 0.5 * radius / max(dist, 1e-6), 0.0, 1.0);
     float norm = alpha / max(alpha_wide, 1e-6);
     hit.e_specular = light.radiance.rgb * ff * norm * norm;
+#ifdef HAS_RECT_TEXTURE
+    if (light.texture.w > 0.5) {
+        // texture:file: the diffuse part takes the texture's mean over the area (exact for
+        // a receiver that sees the texture uniformly weighted, i.e. far away), the specular
+        // part the texel at the representative point. The schema puts the texture's min
+        // corner st (0,0) at the light's (+X, +Y) and (1,1) at (-X, -Y).
+        hit.e_diffuse *= light.texture.rgb;
+        vec2 st = vec2(0.5 - 0.5 * su, 0.5 - 0.5 * sw);
+        hit.e_specular *= max(texture(u_rect_tex, vec3(st, light.texture.w - 1.0)).rgb,
+                              vec3(0.0));
+    }
+#endif
     return hit;
 }
 

@@ -8,7 +8,16 @@
 #define SRC_TEX 1
 #define SRC_COLOR 2      // the displayColor primvar (vertex attribute a_color.rgb)
 #define SRC_OPACITY 3    // the displayOpacity primvar (a_color.a)
+#define SRC_PRIMVAR 4    // a generic primvar stream (v_pv<k>, the shader key's X_PV define)
+#define TEX_2D 1
+#define TEX_UDIM 2
 
+#define HDFX_CAT_(a, b) a##b
+#define HDFX_CAT(a, b) HDFX_CAT_(a, b)
+// Its own pasting macro: HDFX_PV is expanded inside HDFX_CAT expansions (TEX below), where
+// a nested HDFX_CAT would not be expanded again.
+#define HDFX_PV_(K) v_pv##K
+#define HDFX_PV(K) HDFX_PV_(K)
 
 struct TextureSlot {
     vec4 scale;
@@ -17,6 +26,7 @@ struct TextureSlot {
     vec4 xf0;            // st' = (xf0.x * s + xf0.y * t + xf0.z, xf1.x * s + xf1.y * t + xf1.z)
     vec4 xf1;
     ivec4 mode;          // z: 1 = the file failed, use the fallback (x, y: wrap, for reference)
+    uvec4 udim;          // UDIM: bit (tile - 1001) set per present tile; layers in tile order
 };
 
 struct Material {
@@ -33,13 +43,114 @@ layout(std430, binding = 1) readonly buffer Materials {
     Material materials[];
 };
 
-layout(binding = 4) uniform sampler2D u_tex[MAX_TEXTURES];
+// One sampler per texture slot the shader key uses (TEX<k>_KIND: 2D or a UDIM array), on
+// units 4..11, and the coordinate set each slot reads (TEX<k>_ST: a primvar stream; else
+// the mesh's main st). Unrolled: no dynamically indexed sampler arrays.
+#ifdef TEX0_KIND
+#if TEX0_KIND == TEX_UDIM
+layout(binding = 4) uniform sampler2DArray u_tex0;
+#else
+layout(binding = 4) uniform sampler2D u_tex0;
+#endif
+#ifdef TEX0_ST
+#define TEX_ST0 HDFX_PV(TEX0_ST).xy
+#else
+#define TEX_ST0 v_st
+#endif
+#endif
+#ifdef TEX1_KIND
+#if TEX1_KIND == TEX_UDIM
+layout(binding = 5) uniform sampler2DArray u_tex1;
+#else
+layout(binding = 5) uniform sampler2D u_tex1;
+#endif
+#ifdef TEX1_ST
+#define TEX_ST1 HDFX_PV(TEX1_ST).xy
+#else
+#define TEX_ST1 v_st
+#endif
+#endif
+#ifdef TEX2_KIND
+#if TEX2_KIND == TEX_UDIM
+layout(binding = 6) uniform sampler2DArray u_tex2;
+#else
+layout(binding = 6) uniform sampler2D u_tex2;
+#endif
+#ifdef TEX2_ST
+#define TEX_ST2 HDFX_PV(TEX2_ST).xy
+#else
+#define TEX_ST2 v_st
+#endif
+#endif
+#ifdef TEX3_KIND
+#if TEX3_KIND == TEX_UDIM
+layout(binding = 7) uniform sampler2DArray u_tex3;
+#else
+layout(binding = 7) uniform sampler2D u_tex3;
+#endif
+#ifdef TEX3_ST
+#define TEX_ST3 HDFX_PV(TEX3_ST).xy
+#else
+#define TEX_ST3 v_st
+#endif
+#endif
+#ifdef TEX4_KIND
+#if TEX4_KIND == TEX_UDIM
+layout(binding = 8) uniform sampler2DArray u_tex4;
+#else
+layout(binding = 8) uniform sampler2D u_tex4;
+#endif
+#ifdef TEX4_ST
+#define TEX_ST4 HDFX_PV(TEX4_ST).xy
+#else
+#define TEX_ST4 v_st
+#endif
+#endif
+#ifdef TEX5_KIND
+#if TEX5_KIND == TEX_UDIM
+layout(binding = 9) uniform sampler2DArray u_tex5;
+#else
+layout(binding = 9) uniform sampler2D u_tex5;
+#endif
+#ifdef TEX5_ST
+#define TEX_ST5 HDFX_PV(TEX5_ST).xy
+#else
+#define TEX_ST5 v_st
+#endif
+#endif
+#ifdef TEX6_KIND
+#if TEX6_KIND == TEX_UDIM
+layout(binding = 10) uniform sampler2DArray u_tex6;
+#else
+layout(binding = 10) uniform sampler2D u_tex6;
+#endif
+#ifdef TEX6_ST
+#define TEX_ST6 HDFX_PV(TEX6_ST).xy
+#else
+#define TEX_ST6 v_st
+#endif
+#endif
+#ifdef TEX7_KIND
+#if TEX7_KIND == TEX_UDIM
+layout(binding = 11) uniform sampler2DArray u_tex7;
+#else
+layout(binding = 11) uniform sampler2D u_tex7;
+#endif
+#ifdef TEX7_ST
+#define TEX_ST7 HDFX_PV(TEX7_ST).xy
+#else
+#define TEX_ST7 v_st
+#endif
+#endif
+
+// A slot's st transform (UsdTransform2d, or a constant st folded in by the block).
+mat2 slot_matrix(TextureSlot slot) { return mat2(slot.xf0.x, slot.xf1.x, slot.xf0.y, slot.xf1.y); }
 
 // UsdUVTexture: fallback, filter, then texel * scale + bias. Wrapping (black, clamp, repeat,
 // mirror) is the bound sampler object's hardware wrap mode (black = clamp-to-border with a
 // transparent black border), so filtering and mip selection stay right at the edges.
 vec4 sample_slot(sampler2D s, TextureSlot slot, vec2 st) {
-    mat2 m = mat2(slot.xf0.x, slot.xf1.x, slot.xf0.y, slot.xf1.y);
+    mat2 m = slot_matrix(slot);
     vec2 uv = m * st + vec2(slot.xf0.z, slot.xf1.z);
     // Derivatives of the interpolated st, mapped by the UsdTransform2d matrix: never of
     // values loaded from the material buffer, which helper invocations outside the
@@ -48,6 +159,36 @@ vec4 sample_slot(sampler2D s, TextureSlot slot, vec2 st) {
     vec4 t = slot.mode.z != 0 ? slot.fallback : texel;
     return t * slot.scale + slot.bias;
 }
+
+// The array layer of the UDIM tile holding uv (tile 1001 + u + 10 v, u and v in 0..9): the
+// number of present tiles below it; -1 outside every present tile.
+int udim_layer(uvec4 mask, vec2 uv) {
+    ivec2 tile = ivec2(floor(uv));
+    if (any(lessThan(tile, ivec2(0))) || any(greaterThan(tile, ivec2(9)))) return -1;
+    int t = tile.x + 10 * tile.y;
+    int w = t >> 5;
+    uint bit = 1u << uint(t & 31);
+    uint word = w == 0 ? mask.x : (w == 1 ? mask.y : (w == 2 ? mask.z : mask.w));
+    if ((word & bit) == 0u) return -1;
+    return bitCount(word & (bit - 1u)) + (w > 0 ? bitCount(mask.x) : 0)
+        + (w > 1 ? bitCount(mask.y) : 0) + (w > 2 ? bitCount(mask.z) : 0);
+}
+
+// A UDIM slot: the tile's layer at the coordinate inside the tile (clamp-to-edge, as Storm:
+// filtering never bleeds into a neighbouring tile), mip-mapped per layer with the
+// derivatives of the continuous st; st outside every present tile gives the fallback.
+vec4 sample_slot(sampler2DArray s, TextureSlot slot, vec2 st) {
+    mat2 m = slot_matrix(slot);
+    vec2 uv = m * st + vec2(slot.xf0.z, slot.xf1.z);
+    int layer = udim_layer(slot.udim, uv);
+    vec4 texel = textureGrad(s, vec3(fract(uv), float(max(layer, 0))), m * dFdx(st),
+                             m * dFdy(st));
+    vec4 t = (slot.mode.z != 0 || layer < 0) ? slot.fallback : texel;
+    return t * slot.scale + slot.bias;
+}
+
+// Texture slot K (a literal or a define) sampled at its own coordinate set.
+#define TEX(K) sample_slot(HDFX_CAT(u_tex, K), materials[v_material].tex[K], HDFX_CAT(TEX_ST, K))
 
 vec3 pick3(vec4 t, int ch) { return ch >= 4 ? t.rgb : vec3(t[min(ch, 3)]); }
 float pick1(vec4 t, int ch) { return t[min(ch, 3)]; }

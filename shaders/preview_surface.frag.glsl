@@ -1,6 +1,7 @@
 // The single-pass UsdPreviewSurface effect: every input either a constant from the material
-// block, a texture, or a display primvar (the shader key's X_SRC / X_TEX / X_CH defines), all
-// of the scene's lights evaluated in this one pass (surface_lighting.glsl), and the AOVs.
+// block, a texture, a primvar stream or a display primvar (the shader key's X_SRC / X_TEX /
+// X_PV / X_CH defines), all of the scene's lights evaluated in this one pass
+// (surface_lighting.glsl), and the AOVs.
 // Features whose inputs are constants that disable them are compiled out by the key:
 // HAS_CLEARCOAT, HAS_EMISSIVE, HAS_NORMAL_MAP, OPACITY_MASKED, OPACITY_TRANSLUCENT.
 #include "frame_constants.glsl"
@@ -13,13 +14,17 @@
 
 #include "surface_io.glsl"
 
-#define TEX(SLOT) sample_slot(u_tex[SLOT], m.tex[SLOT], v_st)
-
 #ifndef DIFFUSE_SRC
 #define DIFFUSE_SRC SRC_CONST
 #endif
 #ifndef OPACITY_SRC
 #define OPACITY_SRC SRC_CONST
+#endif
+// The coordinate set of the normal map: its derivative frame is built from it.
+#if defined(NORMAL_SRC) && NORMAL_SRC == SRC_TEX
+#define NORMAL_ST HDFX_CAT(TEX_ST, NORMAL_TEX)
+#else
+#define NORMAL_ST v_st
 #endif
 
 void main() {
@@ -36,9 +41,11 @@ void main() {
     vec3 ng = safe_normalize(v_normal, v);
     if (!front) ng = -ng;
 
-    // ---- inputs
+    // ---- inputs: a texture channel, a primvar stream, a display primvar or the constant
 #if DIFFUSE_SRC == SRC_TEX
     vec3 diffuse_color = pick3(TEX(DIFFUSE_TEX), DIFFUSE_CH);
+#elif DIFFUSE_SRC == SRC_PRIMVAR
+    vec3 diffuse_color = pick3(HDFX_PV(DIFFUSE_PV), DIFFUSE_CH);
 #elif DIFFUSE_SRC == SRC_COLOR
     vec3 diffuse_color = v_color.rgb;
 #else
@@ -46,6 +53,8 @@ void main() {
 #endif
 #if OPACITY_SRC == SRC_TEX
     float opacity = pick1(TEX(OPACITY_TEX), OPACITY_CH);
+#elif OPACITY_SRC == SRC_PRIMVAR
+    float opacity = pick1(HDFX_PV(OPACITY_PV), OPACITY_CH);
 #elif OPACITY_SRC == SRC_OPACITY
     float opacity = v_color.a;
 #else
@@ -53,31 +62,43 @@ void main() {
 #endif
 #if defined(ROUGHNESS_SRC) && ROUGHNESS_SRC == SRC_TEX
     float roughness = pick1(TEX(ROUGHNESS_TEX), ROUGHNESS_CH);
+#elif defined(ROUGHNESS_SRC) && ROUGHNESS_SRC == SRC_PRIMVAR
+    float roughness = pick1(HDFX_PV(ROUGHNESS_PV), ROUGHNESS_CH);
 #else
     float roughness = m.params0.y;
 #endif
 #if defined(METALLIC_SRC) && METALLIC_SRC == SRC_TEX
     float metallic = pick1(TEX(METALLIC_TEX), METALLIC_CH);
+#elif defined(METALLIC_SRC) && METALLIC_SRC == SRC_PRIMVAR
+    float metallic = pick1(HDFX_PV(METALLIC_PV), METALLIC_CH);
 #else
     float metallic = m.params0.x;
 #endif
 #if defined(SPECULAR_SRC) && SPECULAR_SRC == SRC_TEX
     vec3 specular_color = pick3(TEX(SPECULAR_TEX), SPECULAR_CH);
+#elif defined(SPECULAR_SRC) && SPECULAR_SRC == SRC_PRIMVAR
+    vec3 specular_color = pick3(HDFX_PV(SPECULAR_PV), SPECULAR_CH);
 #else
     vec3 specular_color = m.specular_workflow.rgb;
 #endif
 #if defined(CLEARCOAT_SRC) && CLEARCOAT_SRC == SRC_TEX
     float clearcoat = pick1(TEX(CLEARCOAT_TEX), CLEARCOAT_CH);
+#elif defined(CLEARCOAT_SRC) && CLEARCOAT_SRC == SRC_PRIMVAR
+    float clearcoat = pick1(HDFX_PV(CLEARCOAT_PV), CLEARCOAT_CH);
 #else
     float clearcoat = m.params0.z;
 #endif
 #if defined(CLEARCOAT_ROUGHNESS_SRC) && CLEARCOAT_ROUGHNESS_SRC == SRC_TEX
     float clearcoat_roughness = pick1(TEX(CLEARCOAT_ROUGHNESS_TEX), CLEARCOAT_ROUGHNESS_CH);
+#elif defined(CLEARCOAT_ROUGHNESS_SRC) && CLEARCOAT_ROUGHNESS_SRC == SRC_PRIMVAR
+    float clearcoat_roughness = pick1(HDFX_PV(CLEARCOAT_ROUGHNESS_PV), CLEARCOAT_ROUGHNESS_CH);
 #else
     float clearcoat_roughness = m.params0.w;
 #endif
 #if defined(IOR_SRC) && IOR_SRC == SRC_TEX
     float ior = pick1(TEX(IOR_TEX), IOR_CH);
+#elif defined(IOR_SRC) && IOR_SRC == SRC_PRIMVAR
+    float ior = pick1(HDFX_PV(IOR_PV), IOR_CH);
 #else
     float ior = m.params1.x;
 #endif
@@ -102,7 +123,11 @@ void main() {
     vec3 n = ng;
 #ifdef HAS_NORMAL_MAP
     {
+#if NORMAL_SRC == SRC_TEX
         vec3 nt = pick3(TEX(NORMAL_TEX), 4);
+#else
+        vec3 nt = pick3(HDFX_PV(NORMAL_PV), NORMAL_CH);
+#endif
         float len2 = dot(nt, nt);
         // (0.5,0.5,0.5) texels decode to ~0 and NaN texels to NaN: keep the geometric normal.
         if (len2 > 1e-6 && !isnan(len2) && !isinf(len2)) {
@@ -112,7 +137,7 @@ void main() {
             if (dot(t, t) < 1e-12 || any(isnan(t))) {
                 // No usable vertex tangent (zero-area UVs): derivative frame from st.
                 vec3 dp1 = dFdx(v_world_pos), dp2 = dFdy(v_world_pos);
-                vec2 du1 = dFdx(v_st), du2 = dFdy(v_st);
+                vec2 du1 = dFdx(NORMAL_ST), du2 = dFdy(NORMAL_ST);
                 t = dp1 * du2.y - dp2 * du1.y;
                 t = t - ng * dot(ng, t);
             }
@@ -145,6 +170,8 @@ void main() {
 #ifdef HAS_OCCLUSION
 #if defined(OCCLUSION_SRC) && OCCLUSION_SRC == SRC_TEX
         float occlusion = clamp(pick1(TEX(OCCLUSION_TEX), OCCLUSION_CH), 0.0, 1.0);
+#elif defined(OCCLUSION_SRC) && OCCLUSION_SRC == SRC_PRIMVAR
+        float occlusion = clamp(pick1(HDFX_PV(OCCLUSION_PV), OCCLUSION_CH), 0.0, 1.0);
 #else
         float occlusion = clamp(m.emissive_occlusion.w, 0.0, 1.0);
 #endif
@@ -159,6 +186,8 @@ void main() {
 #ifdef HAS_EMISSIVE
 #if defined(EMISSIVE_SRC) && EMISSIVE_SRC == SRC_TEX
     emissive = pick3(TEX(EMISSIVE_TEX), EMISSIVE_CH);
+#elif defined(EMISSIVE_SRC) && EMISSIVE_SRC == SRC_PRIMVAR
+    emissive = pick3(HDFX_PV(EMISSIVE_PV), EMISSIVE_CH);
 #else
     emissive = m.emissive_occlusion.rgb;
 #endif

@@ -8,6 +8,19 @@ in vec4 v_tangent;
 flat in uint v_prim_id;
 flat in uint v_flags;
 flat in uint v_material;
+// Generic primvar streams the shader key uses (PV<k>), face-varying like the rest.
+#ifdef PV0
+in vec4 v_pv0;
+#endif
+#ifdef PV1
+in vec4 v_pv1;
+#endif
+#ifdef PV2
+in vec4 v_pv2;
+#endif
+#ifdef PV3
+in vec4 v_pv3;
+#endif
 
 layout(location = 0) out vec4 o_color;
 #ifdef AOV_DEPTH

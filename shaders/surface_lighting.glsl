@@ -11,8 +11,7 @@ flat in uint v_light_mask;
     vec3 l = dl.direction.xyz; \
     float nl = max(dot(n, l), 0.0); \
     if (((DISTANT_SHADOW_MASK >> i) & 1) != 0 && nl > 0.0) \
-        dl.irradiance.rgb *= mix(dl.shadow_color.rgb, vec3(1.0), \
-                                 distant_shadow(u_dshadow[min(i, 3)], dl, p, n_geom)); \
+        dl.irradiance.rgb *= shadow_tint(i, p, n_geom, l); \
     vec3 fd, fs; brdf(surf, n, v, l, fd, fs); \
     direct_d += fd * dl.params.x * dl.irradiance.rgb * nl; \
     direct_s += fs * dl.params.y * dl.irradiance.rgb * nl; }
@@ -23,8 +22,7 @@ flat in uint v_light_mask;
     LightHit hit = eval_sphere(sl, p, n, v, surf.alpha); \
     if (((SPHERE_SHADOW_MASK >> i) & 1) != 0 \
             && any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-        vec3 tint = mix(sl.shadow_color.rgb, vec3(1.0), \
-                        shadow_visibility(u_shadow[i], sl, p, n_geom, hit.l_diffuse)); \
+        vec3 tint = shadow_tint(8 + i, p, n_geom, hit.l_diffuse); \
         hit.e_diffuse *= tint; hit.e_specular *= tint; } \
     if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
         vec3 fd, fs; \
@@ -38,6 +36,10 @@ flat in uint v_light_mask;
     LightHit hit = rl.emit.w > 1.5 ? eval_cylinder(rl, p, n, v, surf.alpha) \
                  : rl.emit.w > 0.5 ? eval_disk(rl, p, n, v, surf.alpha) \
                                    : eval_rect(rl, p, n, v, surf.alpha); \
+    if (((RECT_SHADOW_MASK >> i) & 1) != 0 \
+            && any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
+        vec3 tint = shadow_tint(24 + i, p, n_geom, hit.l_diffuse); \
+        hit.e_diffuse *= tint; hit.e_specular *= tint; } \
     if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
         vec3 fd, fs; \
         brdf(surf, n, v, hit.l_specular, fd, fs); \

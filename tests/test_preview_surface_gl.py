@@ -198,9 +198,13 @@ def test_dome_metal_matches_numpy_albedo(make_engine, tmp_path, roughness):
     f = make_engine(path, samples=1, color_target="f4").render(None, camera="/cam", width=30,
                                                                 height=30)
     got = f.aovs["color"][15, 15, :3]          # the sphere's centre faces the camera
+    from hdfx.materials.environment import split_sum
+
     want = albedo_estimate(SurfaceParams(metallic=1.0, roughness=roughness,
                                          diffuse_color=color), np.array([0, 0, 1.0]),
                            np.array([0, 0, 1.0]), samples=64)
+    # Plus the dome's multiple-scattering compensation (Fdez-Aguera 2019, numpy twin).
+    want = want + split_sum(np.array(color), np.array(color), 1.0, roughness)[1]
     assert np.allclose(got, want, rtol=0.02), (got, want)
 
 

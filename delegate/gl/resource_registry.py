@@ -22,9 +22,45 @@ VERTEX_FLOATS = 16          # position 3, normal 3, color 4, st 2, tangent 4
 VERTEX_BYTES = VERTEX_FLOATS * 4
 VERTEX_LAYOUT = (("3f", "a_position"), ("3f", "a_normal"), ("4f", "a_color"), ("2f", "a_st"),
                  ("4f", "a_tangent"))
+PRIMVAR_STREAMS = 4         # hdfx.materials.effect.MAX_PRIMVAR_STREAMS vec4 per vertex
+PRIMVAR_BYTES = PRIMVAR_STREAMS * 16
 INSTANCE_BYTES = 144        # mat4 model, mat4 normal matrix, uvec4 ids (std430)
 FLAG_SINGLE_SIDED = 1
 FLAG_MIRRORED = 2
+
+
+def _rgba(pixels: np.ndarray) -> np.ndarray:
+    """(H, W, C) texels as RGBA by the UsdUVTexture channel rules: grey -> rgb, alpha 1."""
+    px = np.ascontiguousarray(pixels, np.float32)
+    h, w, c = px.shape
+    rgba = np.empty((h, w, 4), np.float32)
+    if c == 1:            # grey: rgb = value, a = 1
+        rgba[..., :3], rgba[..., 3] = px[..., :1], 1.0
+    elif c == 2:          # grey + alpha
+        rgba[..., :3], rgba[..., 3] = px[..., :1], px[..., 1]
+    elif c == 3:
+        rgba[..., :3], rgba[..., 3] = px, 1.0
+    else:
+        rgba[:] = px[..., :4]
+    return rgba
+
+
+def _fit_tile(pixels: np.ndarray, w: int, h: int) -> np.ndarray:
+    """A UDIM tile resized to the array's (w, h) (OIIO, Blackman-Harris: smaller tiles are
+    magnified so every layer covers its whole tile)."""
+    if pixels.shape[1] == w and pixels.shape[0] == h:
+        return pixels
+    import OpenImageIO as oiio
+
+    c = pixels.shape[2]
+    src = oiio.ImageBuf(np.ascontiguousarray(pixels, np.float32))
+    dst = oiio.ImageBufAlgo.resize(src, "blackman-harris", roi=oiio.ROI(0, w, 0, h, 0, 1, 0, c))
+    if dst.has_error:     # nearest texel instead (never seen; kept so a tile never fails)
+        ys = (np.arange(h) * pixels.shape[0]) // h
+        xs = (np.arange(w) * pixels.shape[1]) // w
+        return np.ascontiguousarray(pixels[ys][:, xs])
+    out = dst.get_pixels(oiio.FLOAT).reshape(h, w, c)
+    return np.clip(out, pixels.min(axis=(0, 1)), pixels.max(axis=(0, 1)))
 
 
 class ShaderError(Exception):
@@ -188,14 +224,25 @@ class ResourceRegistry:
         self._texture_files: dict = {}
         self._texture_records: dict = {}
         self._dummy = None
+        self._dummy_array = None
         self._samplers: dict = {}
+        # Generic primvar streams (effect.MAX_PRIMVAR_STREAMS vec4 per vertex), parallel to
+        # the vertex pool (same element index), created when a mesh first carries one.
+        self.primvar_pool = None
+        self._primvar_capacity = 0
         # Specialisation over a frame range: path -> the material's networks at every time of
         # the range (animated materials only); their union of features is compiled once.
         self.range_networks: dict[str | None, list] = {}
-        self._shadow_maps: dict[int, tuple] = {}
-        self._dummy_shadow = None
+        self._shadow_atlas: tuple | None = None        # (depth texture, framebuffer)
+        self._shadow_samplers: tuple[int, int] | None = None   # (comparison, raw depth)
+        self.shadow_atlas_version = 0                  # bumped when the atlas is replaced
         self._dfg = None
+        self._dome_env = None          # (content key, texture) of the textured dome
         self.texture_max_size: int | None = None
+        # --textureSize auto: (asset path, anchor) -> the size decided for the frame range
+        # (Engine.prepare_range); the explicit cap above still applies on top.
+        self.texture_auto_sizes: dict[tuple, int] = {}
+        self._light_textures: dict[str, tuple] = {}     # kind -> (source array, texture)
         self.materials_version = 0
         self.anisotropy = 16.0
         self.warnings: list[str] = []
@@ -243,14 +290,28 @@ class ResourceRegistry:
         self._texture_files.clear()
         if self._dummy is not None:
             self._dummy.release()
-        for tex, fbo in self._shadow_maps.values():
-            fbo.release()
-            tex.release()
-        self._shadow_maps.clear()
-        if self._dummy_shadow is not None:
-            self._dummy_shadow.release()
+        if self._dummy_array is not None:
+            self._dummy_array.release()
+        if self.primvar_pool is not None:
+            self.primvar_pool.release()
+            self.primvar_pool = None
+        if self._shadow_atlas is not None:
+            self._shadow_atlas[1].release()
+            self._shadow_atlas[0].release()
+            self._shadow_atlas = None
+        if self._shadow_samplers is not None:
+            from OpenGL import GL
+
+            GL.glDeleteSamplers(2, list(self._shadow_samplers))
+            self._shadow_samplers = None
         if self._dfg is not None:
             self._dfg.release()
+        for _src, tex in self._light_textures.values():
+            tex.release()
+        self._light_textures.clear()
+        if self._dome_env is not None:
+            self._dome_env[1].release()
+            self._dome_env = None
         if self._samplers:
             from OpenGL import GL
 
@@ -368,6 +429,8 @@ class ResourceRegistry:
             data[:, 10:12] = geo.st
             data[:, 12:16] = geo.tangents
             self.vertices.write(res.vertex_start, data.tobytes())
+            if geo.primvars is not None and geo.primvars.shape[1]:
+                self._write_primvar_streams(res.vertex_start, geo.primvars)
             res.geometry_version = prim.geometry_version
             self.counters["buffers"] += 1
             report.meshes_uploaded += 1
@@ -376,6 +439,23 @@ class ResourceRegistry:
         report.instances_uploaded = self._commit_instances(index.draw_items)
         report.counters = Counter(self.counters)
         return report
+
+    def _write_primvar_streams(self, start: int, streams: np.ndarray) -> None:
+        """A mesh's generic primvar streams into the pool parallel to the vertex pool (grown
+        to the vertex pool's capacity by a GPU-side copy when the range lies beyond it)."""
+        n = len(streams)
+        if start + n > self._primvar_capacity:
+            cap = max(self.vertices.alloc.capacity, start + n)
+            new = self.ctx.buffer(reserve=cap * PRIMVAR_BYTES)
+            if self.primvar_pool is not None:
+                self.ctx.copy_buffer(new, self.primvar_pool,
+                                     size=self._primvar_capacity * PRIMVAR_BYTES)
+                self.primvar_pool.release()
+            self.primvar_pool, self._primvar_capacity = new, cap
+            self.counters["buffer_reallocations"] += 1
+        data = np.zeros((n, PRIMVAR_BYTES // 4), np.float32)
+        data[:, :streams.shape[1]] = streams
+        self.primvar_pool.write(data.tobytes(), offset=start * PRIMVAR_BYTES)
 
     def _commit_instances(self, items) -> int:
         if items.layout_version != self._instance_layout_version:
@@ -473,33 +553,42 @@ class ResourceRegistry:
             self._material_dirty.add(path)
         return slot
 
-    def features(self, path: str | None, display_translucent: bool):
-        """The effect features of a material (cached until the material changes)."""
+    def features(self, path: str | None, display_translucent: bool, layout: tuple | None = None):
+        """The effect features of a material (cached until the material changes) drawn on a
+        mesh whose primvar streams are ``layout`` (``PrimvarNeeds.streams``; None: the
+        material's own)."""
         from hdfx.materials.effect import surface_features
         from hdfx.materials.network import fallback_network
 
-        key = (path, display_translucent)
+        key = (path, display_translucent, layout)
         f = self._features.get(key)
         if f is None:
             network = self._networks.get(path) or fallback_network(path or "<none>")
-            f = surface_features(network, display_translucent, warn=self._warn)
+            f = surface_features(network, display_translucent, warn=self._warn, layout=layout)
             samples = self.range_networks.get(path)
             if samples:
                 from hdfx.materials.effect import union_features
 
-                f = union_features([f] + [surface_features(n, display_translucent)
+                f = union_features([f] + [surface_features(n, display_translucent, layout=layout)
                                           for n in samples])
             self._features[key] = f
         return f
 
-    def textures_of(self, path: str | None, display_translucent: bool) -> tuple:
+    def textures_of(self, path: str | None, display_translucent: bool,
+                    layout: tuple | None = None) -> tuple:
         """(texture, sampler) per slot of a material (a dummy texture for failed ones); the
-        sampler carries the slot's wrap modes (useMetadata: the file's own, else black)."""
-        f = self.features(path, display_translucent)
+        sampler carries the slot's wrap modes (useMetadata: the file's own, else black). A
+        UDIM slot is a 2D array clamped to its edges inside each tile (Storm's UDIM sampler:
+        wrapS/wrapT do not apply; outside the present tiles the shader gives the fallback)."""
+        f = self.features(path, display_translucent, layout)
         out = []
         for n in f.textures:
             rec = self._texture_records.get(n)
             tex = rec["texture"] if rec is not None else None
+            if n.is_udim:
+                out.append((tex if tex is not None else self._dummy_texture_array(),
+                            self.sampler("clamp", "clamp")))
+                continue
             meta = rec["wrap"] if rec is not None else None
             ws = n.wrap_s if n.wrap_s != "useMetadata" else ((meta or ("black",))[0] or "black")
             wt = n.wrap_t if n.wrap_t != "useMetadata" else ((meta or (None, "black"))[1]
@@ -535,12 +624,35 @@ class ResourceRegistry:
                                            dtype="f4")
         return self._dummy
 
+    def texture_size_cap(self, node) -> int | None:
+        """The largest side a texture file is uploaded at: the explicit cap and the
+        automatic size of the range, whichever is smaller (None: the file's own)."""
+        caps = [c for c in (self.texture_max_size,
+                            self.texture_auto_sizes.get((node.asset_path, node.anchor)))
+                if c is not None]
+        return min(caps) if caps else None
+
+    def set_texture_auto_sizes(self, sizes: dict[tuple, int]) -> bool:
+        """New automatic sizes (once per frame range); materials whose textures change size
+        are re-committed, so their textures re-upload at the next commit. True if any did."""
+        if sizes == self.texture_auto_sizes:
+            return False
+        changed = {k for k in set(sizes) | set(self.texture_auto_sizes)
+                   if sizes.get(k) != self.texture_auto_sizes.get(k)}
+        self.texture_auto_sizes = dict(sizes)
+        for path in self._material_slots:
+            feats = self.features(path, False)
+            if any((n.asset_path, n.anchor) in changed for n in feats.textures):
+                self._material_dirty.add(path)
+        return True
+
     def _load_texture(self, node) -> dict:
         """Decode (OIIO via hdfx.textures) and upload one UsdUVTexture file, once per file
         and colour space; every upload is counted under ``textures``."""
         from hdfx.textures.loader import TextureError, TextureRequest, load
 
-        key = (node.asset_path, node.anchor, node.source_color_space, self.texture_max_size)
+        max_size = self.texture_size_cap(node)
+        key = (node.asset_path, node.anchor, node.source_color_space, max_size)
         rec = self._texture_files.get(key)
         if rec is not None:
             return rec
@@ -550,29 +662,19 @@ class ResourceRegistry:
             return rec
         try:
             img = load(TextureRequest(node.asset_path, node.anchor, node.source_color_space,
-                                      self.texture_max_size))
+                                      max_size))
         except TextureError as exc:
             self._warn(f"{node.prim_path}: {exc}; its fallback is used")
             self._texture_files[key] = rec
             return rec
         if isinstance(img, dict):
-            self._warn(f"{node.prim_path}: <UDIM> textures are not drawn by the GL path yet; "
-                       f"its fallback is used")
+            rec = self._upload_udim(node, img)
             self._texture_files[key] = rec
             return rec
         for w in getattr(img, "warnings", []) or []:
             self._warn(f"{node.prim_path}: {w}")
-        px = np.ascontiguousarray(img.pixels, np.float32)
-        h, w, c = px.shape
-        rgba = np.empty((h, w, 4), np.float32)
-        if c == 1:            # grey: rgb = value, a = 1 (UsdUVTexture channel rules)
-            rgba[..., :3], rgba[..., 3] = px[..., :1], 1.0
-        elif c == 2:          # grey + alpha
-            rgba[..., :3], rgba[..., 3] = px[..., :1], px[..., 1]
-        elif c == 3:
-            rgba[..., :3], rgba[..., 3] = px, 1.0
-        else:
-            rgba[:] = px[..., :4]
+        rgba = _rgba(img.pixels)
+        h, w = rgba.shape[:2]
         tex = self.ctx.texture((w, h), 4, rgba.astype(np.float16).tobytes(), dtype="f2")
         tex.build_mipmaps()
         tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
@@ -583,6 +685,35 @@ class ResourceRegistry:
         self._texture_files[key] = rec
         self.counters["textures"] += 1
         return rec
+
+    def _upload_udim(self, node, tiles: dict) -> dict:
+        """A ``<UDIM>`` texture as one 2D array texture: the present tiles in increasing tile
+        order, one layer each (the shader's tile -> layer lookup counts the tiles below, see
+        ``hdfx.materials.effect.udim_mask``), resized to the largest tile's size, mip-mapped
+        per layer. Counted once under ``textures``."""
+        order = sorted(tiles)
+        w = max(tiles[t].width for t in order)
+        h = max(tiles[t].height for t in order)
+        layers = np.empty((len(order), h, w, 4), np.float32)
+        for i, t in enumerate(order):
+            img = tiles[t]
+            for text in getattr(img, "warnings", []) or []:
+                self._warn(f"{node.prim_path}: {text}")
+            layers[i] = _rgba(_fit_tile(img.pixels, w, h))
+        tex = self.ctx.texture_array((w, h, len(order)), 4,
+                                     layers.astype(np.float16).tobytes(), dtype="f2")
+        tex.build_mipmaps()
+        tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        self.counters["textures"] += 1
+        return {"texture": tex, "ok": True, "wrap": None, "tiles": tuple(order),
+                "ms": sum(tiles[t].load_ms for t in order),
+                "path": tiles[order[0]].resolved_path}
+
+    def _dummy_texture_array(self):
+        if self._dummy_array is None:
+            self._dummy_array = self.ctx.texture_array((1, 1, 1), 4, np.zeros(
+                4, np.float32).tobytes(), dtype="f4")
+        return self._dummy_array
 
     def _commit_materials(self, index, changed) -> None:
         from hdfx.index.prims import Material
@@ -623,7 +754,7 @@ class ResourceRegistry:
             for node in feats.textures:
                 rec = self._load_texture(node)
                 self._texture_records[node] = rec
-                loaded[node] = (rec["ok"], rec["wrap"])
+                loaded[node] = (rec["ok"], rec["wrap"], rec.get("tiles"))
             block = material_block(network, feats, loaded)
             self.material_buffer.write(block.tobytes(), offset=slot * self._material_bytes)
             if feats.external is not None:
@@ -653,8 +784,12 @@ class ResourceRegistry:
             self.command_buffer.write(np.ascontiguousarray(commands, np.uint32).tobytes())
 
     def mesh_vao(self, rec: ProgramRecord) -> object:
+        streams = [f"a_pv{k}" for k in range(PRIMVAR_STREAMS) if f"a_pv{k}" in rec.program]
+        if streams and self.primvar_pool is None:     # no mesh carries streams: zeros
+            self._write_primvar_streams(0, np.zeros((1, 4), np.float32))
         key = (rec.key, self.vertices.version, self.indices.version, self._slot_capacity,
-               id(self.vertices.buffer), id(self.indices.buffer), id(self.slot_buffer))
+               id(self.vertices.buffer), id(self.indices.buffer), id(self.slot_buffer),
+               id(self.primvar_pool) if streams else 0)
         vao = self._vaos.get(key)
         if vao is None:
             for k in [k for k in self._vaos if k[0] == rec.key and len(k) > 2]:
@@ -667,11 +802,15 @@ class ResourceRegistry:
                     names.append(name)
                 else:
                     fmt.append(f"{f[0]}x4")
-            vao = self.ctx.vertex_array(
-                rec.program,
-                [(self.vertices.buffer, " ".join(fmt), *names),
-                 (self.slot_buffer, "1u4/i", "a_slot")],
-                index_buffer=self.indices.buffer, index_element_size=4)
+            content = [(self.vertices.buffer, " ".join(fmt), *names),
+                       (self.slot_buffer, "1u4/i", "a_slot")]
+            if streams:
+                pv_fmt = " ".join("4f" if f"a_pv{k}" in streams else "4x4"
+                                  for k in range(PRIMVAR_STREAMS))
+                content.append((self.primvar_pool, pv_fmt, *streams))
+            vao = self.ctx.vertex_array(rec.program, content,
+                                        index_buffer=self.indices.buffer,
+                                        index_element_size=4)
             self._vaos[key] = vao
         return vao
 
@@ -726,6 +865,57 @@ class ResourceRegistry:
         self.counters["render_targets"] += 1
         return t
 
+    def light_texture(self, kind: str, data: np.ndarray):
+        """The texture of a light table, uploaded when ``data`` is a new array (a repack of
+        the lights) and kept otherwise: ``"ies"`` (rows, columns) float -> R32F 2D, read with
+        texelFetch; ``"rect"`` (layers, H, W, 4) -> an RGBA16F mip-mapped 2D array."""
+        rec = self._light_textures.get(kind)
+        if rec is not None and rec[0] is data:
+            return rec[1]
+        if rec is not None:
+            rec[1].release()
+        arr = np.ascontiguousarray(data, np.float32)
+        if kind == "ies":
+            tex = self.ctx.texture((arr.shape[1], arr.shape[0]), 1, arr.tobytes(), dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        else:
+            n, h, w, _ = arr.shape
+            tex = self.ctx.texture_array((w, h, n), 4, np.minimum(arr, 65000.0).astype(
+                np.float16).tobytes(), dtype="f2")
+            tex.build_mipmaps()
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            tex.repeat_x = tex.repeat_y = False
+        self._light_textures[kind] = (data, tex)
+        self.counters["textures"] += 1
+        return tex
+
+    def oit_targets(self, targets: dict) -> dict:
+        """Weighted blended OIT targets beside ``targets`` (created at the first translucent
+        draw in OIT mode, so opaque-only frames allocate nothing): accumulation and
+        revealage, RGBA32F (HDR weights overflow fp16), with the main depth buffer attached
+        for the depth test, plus a framebuffer over the (multisampled) colour to composite
+        into. Released with ``targets``."""
+        oit = targets.get("oit")
+        if oit is not None:
+            return oit
+        self._bind_default_framebuffer()
+        ctx = self.ctx
+        w, h = targets["ms"]["color"].size
+        samples = targets["samples"] if targets["samples"] > 1 else 0
+        accum = ctx.texture((w, h), 4, dtype="f4", samples=samples)
+        reveal = ctx.texture((w, h), 4, dtype="f4", samples=samples)
+        if not samples:
+            for t in (accum, reveal):
+                t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        fbo = ctx.framebuffer(color_attachments=[accum, reveal],
+                              depth_attachment=targets["depth"])
+        composite = ctx.framebuffer(color_attachments=[targets["ms"]["color"]])
+        oit = {"fbo": fbo, "accum": accum, "reveal": reveal, "composite_fbo": composite}
+        targets["release"] += [fbo, composite, accum, reveal]
+        targets["oit"] = oit
+        self.counters["render_targets"] += 1
+        return oit
+
     def display_target(self, width: int, height: int) -> object:
         """An RGBA8 framebuffer for the colour pass, cached by size."""
         fbo = self._display_targets.get((width, height))
@@ -741,26 +931,48 @@ class ResourceRegistry:
             self.counters["render_targets"] += 1
         return fbo
 
-    def shadow_map(self, slot: int, resolution: int, atlas: tuple[int, int] = (1, 1)):
-        """(depth texture, framebuffer) of a shadow slot, comparison-sampled (GEQUAL: with
-        reversed-Z a point is lit when it is at least as near the light as the map);
-        ``atlas`` faces across and down (an omni light: 3 x 2)."""
-        rec = self._shadow_maps.get(slot)
-        size = (resolution * atlas[0], resolution * atlas[1])
-        if rec is None or rec[0].size != size:
+    def shadow_atlas(self, side: int):
+        """(depth texture, framebuffer) of the one shadow atlas every shadow map lives in
+        (passes/shadow_maps.py allocates its rectangles), ``side`` x ``side`` texels; a new
+        size replaces it (the shadow pass then re-renders every map). 24-bit depth,
+        reversed-Z like the camera."""
+        side = max(int(side), 1)
+        rec = self._shadow_atlas
+        if rec is None or rec[0].size != (side, side):
             if rec is not None:
                 self._bind_default_framebuffer()
                 rec[1].release()
                 rec[0].release()
-            tex = self.ctx.depth_texture(size)
-            tex.compare_func = ">="
-            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            tex = self.ctx.depth_texture((side, side))
             tex.repeat_x = tex.repeat_y = False
             fbo = self.ctx.framebuffer(depth_attachment=tex)
-            rec = (tex, fbo)
-            self._shadow_maps[slot] = rec
+            rec = self._shadow_atlas = (tex, fbo)
+            self.shadow_atlas_version += 1
             self.counters["render_targets"] += 1
         return rec
+
+    def bind_shadow_atlas(self, unit_compare: int, unit_depth: int) -> None:
+        """Bind the atlas (a 1-texel one before any map exists) to two units: comparison
+        sampling (GEQUAL: with reversed-Z a point is lit when it is at least as near the light
+        as the map; bilinear, i.e. 2 x 2 PCF per tap) and plain nearest depth reads."""
+        from OpenGL import GL
+
+        tex = self.shadow_atlas(1)[0] if self._shadow_atlas is None else self._shadow_atlas[0]
+        if self._shadow_samplers is None:
+            cmp_s, raw_s = (int(x) for x in GL.glGenSamplers(2))
+            for smp, filt in ((cmp_s, GL.GL_LINEAR), (raw_s, GL.GL_NEAREST)):
+                GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MIN_FILTER, filt)
+                GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MAG_FILTER, filt)
+                GL.glSamplerParameteri(smp, GL.GL_TEXTURE_WRAP_S, GL.GL_CLAMP_TO_EDGE)
+                GL.glSamplerParameteri(smp, GL.GL_TEXTURE_WRAP_T, GL.GL_CLAMP_TO_EDGE)
+            GL.glSamplerParameteri(cmp_s, GL.GL_TEXTURE_COMPARE_MODE,
+                                   GL.GL_COMPARE_REF_TO_TEXTURE)
+            GL.glSamplerParameteri(cmp_s, GL.GL_TEXTURE_COMPARE_FUNC, GL.GL_GEQUAL)
+            GL.glSamplerParameteri(raw_s, GL.GL_TEXTURE_COMPARE_MODE, GL.GL_NONE)
+            self._shadow_samplers = (cmp_s, raw_s)
+        for unit, smp in zip((unit_compare, unit_depth), self._shadow_samplers):
+            tex.use(location=unit)
+            GL.glBindSampler(unit, smp)
 
     def dfg_texture(self):
         """The split-sum table (materials/dfg.py) as an RG32F texture, built once."""
@@ -776,15 +988,39 @@ class ResourceRegistry:
             self.counters["luts"] += 1
         return self._dfg
 
-    def shadow_texture(self, slot: int):
-        return self._shadow_maps[slot][0]
+    def set_dome_environment(self, key: str, levels: list) -> bool:
+        """Upload a textured dome's prefiltered lat-long mip chain (materials/environment.py:
+        level k is mip k, rows bottom to top) as one RGBA32F texture with explicit mips,
+        linear-mip-linear, repeat in u, clamp in v; once per content key (counted under
+        ``textures``). Returns whether it uploaded."""
+        if self._dome_env is not None and self._dome_env[0] == key:
+            return False
+        if self._dome_env is not None:
+            self._dome_env[1].release()
+            self._dome_env = None
+        h, w = levels[0].shape[:2]
+        tex = self.ctx.texture((w, h), 4, self._rgba(levels[0]), dtype="f4")
+        tex.build_mipmaps(0, len(levels) - 1)
+        for k, lv in enumerate(levels[1:], start=1):
+            tex.write(self._rgba(lv), level=k)
+        tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        tex.repeat_x, tex.repeat_y = True, False
+        self._dome_env = (key, tex)
+        self.counters["textures"] += 1
+        return True
 
-    def dummy_shadow_map(self):
-        if self._dummy_shadow is None:
-            tex = self.ctx.depth_texture((1, 1), np.zeros(1, np.float32).tobytes())
-            tex.compare_func = ">="
-            self._dummy_shadow = tex
-        return self._dummy_shadow
+    @staticmethod
+    def _rgba(rgb) -> bytes:
+        rgb = np.asarray(rgb, np.float32)
+        out = np.ones(rgb.shape[:2] + (4,), np.float32)
+        out[..., :3] = rgb[..., :3]
+        return out.tobytes()
+
+    def dome_environment_texture(self):
+        """The texture of the last :meth:`set_dome_environment` (bound to unit 1)."""
+        if self._dome_env is None:
+            raise RuntimeError("no dome environment was uploaded")
+        return self._dome_env[1]
 
     @property
     def actual_samples(self) -> int | None:

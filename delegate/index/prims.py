@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from hdfx.index.dirty_bits import ALL_DIRTY, MESH_BITS, DirtyBits
+from hdfx.materials.network import PrimvarNeeds
 
 if TYPE_CHECKING:  # pragma: no cover
     from hdfx.usd.scene_delegate import SceneDelegate
@@ -51,6 +52,9 @@ class MeshGeometry:
     # Per-face material groups (GeomSubsets of family materialBind): triangles are ordered
     # so each group is contiguous. (material path or None for the mesh's own, first, count)
     groups: tuple[tuple[str | None, int, int], ...] = ()
+    # (K, 4*S) float32: the generic primvar streams of PrimvarNeeds.streams, 4 floats each
+    # (the reader's width, zero-padded; the reader's fallback where the mesh lacks it)
+    primvars: np.ndarray | None = None
 
 
 class Mesh(Prim):
@@ -74,7 +78,7 @@ class Mesh(Prim):
         self.topology_version = 0           # bumped when vertex/triangle counts may change
         self.transform_version = 0
         self.translucent = False
-        self.primvar_needs = ("st", "displayColor", "displayOpacity")
+        self.primvar_needs = PrimvarNeeds()   # what the materials drawn on it read
 
     def initial_dirty_bits(self) -> DirtyBits:
         return MESH_BITS
@@ -95,9 +99,10 @@ class Mesh(Prim):
             self.double_sided = delegate.get_double_sided(self.path)
         if dirty & DirtyBits.MATERIAL_ID:
             self.material_id = delegate.get_material_id(self.path)
-            # The primvars the bound material reads (its st set, a colour/opacity reader)
-            # decide what the vertex data carries: new needs mean new geometry.
-            needs = delegate.material_primvars(self.material_id)
+            # The primvars the bound material (and its GeomSubsets' materials) read - the st
+            # set, the primvar readers' streams - decide what the vertex data carries: new
+            # needs mean new geometry.
+            needs = delegate.material_primvars(self.material_id, self.path)
             if needs != self.primvar_needs:
                 self.primvar_needs = needs
                 dirty |= DirtyBits.PRIMVARS
@@ -117,11 +122,19 @@ class Mesh(Prim):
                 self.geometry = old     # a held key: nothing to upload
                 return
             if geo is not None:
-                self.translucent = bool(np.any(geo.colors[:, 3] < 1.0))
+                self.translucent = self._translucent(geo)
             if (old is None or geo is None or old.positions.shape != geo.positions.shape
                     or old.triangles.shape != geo.triangles.shape):
                 self.topology_version += 1
             self.geometry_version += 1
+
+    def _translucent(self, geo: MeshGeometry) -> bool:
+        """Whether the opacity the material reads from the mesh falls below 1 anywhere: its
+        opacity primvar stream when it has one, else displayOpacity."""
+        idx = self.primvar_needs.opacity_streams
+        if idx and geo.primvars is not None and geo.primvars.shape[1] >= 4 * (max(idx) + 1):
+            return bool(np.any(geo.primvars[:, [4 * k for k in idx]] < 1.0))
+        return bool(np.any(geo.colors[:, 3] < 1.0))
 
     @property
     def drawable(self) -> bool:
@@ -131,7 +144,9 @@ class Mesh(Prim):
 def _same_geometry(a: MeshGeometry, b: MeshGeometry) -> bool:
     return (a.groups == b.groups and all(
         np.array_equal(getattr(a, f), getattr(b, f))
-        for f in ("triangles", "positions", "normals", "colors", "st", "tangents")))
+        for f in ("triangles", "positions", "normals", "colors", "st", "tangents"))
+        and (a.primvars is None) == (b.primvars is None)
+        and (a.primvars is None or np.array_equal(a.primvars, b.primvars)))
 
 
 class Instancer(Prim):

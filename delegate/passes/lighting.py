@@ -26,72 +26,20 @@ import numpy as np
 from hdfx.index.prims import CameraState, Light
 from hdfx.materials.effect import LightConfig
 from hdfx.materials.lights import sphere_world_area
+from hdfx.passes.shadow_maps import (AREA_MAX_CONE, CUBE_FORWARD, ShadowRequest,  # noqa: F401
+                                     ShadowView, cube_face_basis)
 
 MAX_DISTANT = 8
 MAX_SPHERE = 16
 LIGHT_FLOATS = 12       # three vec4 per light
-SHAPING_FLOATS = 12     # three extra vec4 per sphere light: axis, cone/focus, focus tint
-SHADOW_FLOATS = 24      # shadow colour, shadow params, shadow matrix (mat4)
-MAX_SHADOWS = 16        # shadow-mapped sphere lights (map slot = sphere light index)
+SHAPING_FLOATS = 16     # four extra vec4 per sphere light: axis, cone/focus, focus tint, ies
 MAX_RECT = 8
-RECT_FLOATS = 24        # six vec4 per rect light
-MAX_DISTANT_SHADOWS = 4  # shadow-mapped distant lights (slots 16..19; 32 texture units)
-DISTANT_FLOATS = 36     # 3 vec4 + shadow colour, params and matrix (6 vec4)
-SHADOW_RESOLUTION = 1024
-OMNI_FACE_RESOLUTION = 512
-
-
-@dataclass(frozen=True)
-class ShadowView:
-    """One shadow map: the light's view and reversed-Z projection (clip z in [0,1]). An
-    omnidirectional light has six ``faces`` (view, projection) laid out 3 x 2 in one atlas of
-    3R x 2R texels; ``view``/``projection`` are then those of face 0."""
-
-    light: str
-    slot: int
-    view: np.ndarray
-    projection: np.ndarray
-    resolution: int
-    faces: tuple = ()
-
-
-# Cube faces of the omni atlas: the forward axis of face k; the shader picks the same face
-# by the major axis of (point - light), in this order: +X, -X, +Y, -Y, +Z, -Z.
-CUBE_FORWARD = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
-                        float)
-
-
-def cube_face_basis(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(right, up, forward) of face k: right = normalize(forward x ref), up = right x forward,
-    with ref = +Y, or +Z for the +-Y faces (shared with shaders/lights.glsl)."""
-    f = CUBE_FORWARD[k]
-    ref = np.array([0.0, 0.0, 1.0]) if k in (2, 3) else np.array([0.0, 1.0, 0.0])
-    r = np.cross(f, ref)
-    r /= np.linalg.norm(r)
-    return r, np.cross(r, f), f
-
-
-def _omni_faces(pos: np.ndarray, near: float, far: float) -> tuple:
-    proj = _spot_projection(45.0 / 1.05, near, far)     # exactly 90 degrees, no margin
-    faces = []
-    for k in range(6):
-        r, u, f = cube_face_basis(k)
-        view = np.eye(4)
-        view[0, :3], view[1, :3], view[2, :3] = r, u, -f
-        view[:3, 3] = -view[:3, :3] @ pos
-        faces.append((view, proj))
-    return tuple(faces)
-
-
-def _spot_projection(cone_deg: float, near: float, far: float) -> np.ndarray:
-    """A square perspective frustum covering the cone, reversed-Z like the camera."""
-    half = math.radians(min(max(cone_deg, 1.0), 89.0)) * 1.05    # a small margin for PCF
-    f = 1.0 / math.tan(half)
-    p = np.zeros((4, 4))
-    p[0, 0] = p[1, 1] = f
-    p[2, 2], p[2, 3] = near / (far - near), near * far / (far - near)
-    p[3, 2] = -1.0
-    return p
+RECT_FLOATS = 28        # seven vec4 per rect light (the last: its texture)
+RECT_TEXTURE_SIZE = 256  # texels per side of a rect light's layer in the texture array
+# The dome (15 vec4): uniform radiance, params, textured scale, world -> map rows, SH9.
+DOME_FLOATS = 60
+DISTANT_FLOATS = 12     # 3 vec4
+# Shadows live in their own block (shadow_maps.py, shaders/shadows.glsl): ShadowConstants.
 
 
 def _f(params: dict, name: str, default):
@@ -118,24 +66,31 @@ class PackedLights:
     block: bytes
     headlight: bool
     unsupported: list[str]
-    shadows: list[ShadowView] = field(default_factory=list)
+    shadows: list[ShadowView] = field(default_factory=list)      # set by the shadow plan
     unshadowed: list[str] = field(default_factory=list)   # casters past the cap / no method
+    shadow_requests: list[ShadowRequest] = field(default_factory=list)
+    shadow_block: bytes = b""                             # ShadowConstants (the plan's)
     notes: list[str] = field(default_factory=list)        # approximations, said once
-    dome_radiance: np.ndarray | None = None
+    dome_radiance: np.ndarray | None = None               # the uniform part (rgb)
     dome_textured: bool = False
+    dome: DomePacking | None = None                       # the dome as packed (IBL included)
     # Light linking: (bit of the light in the per-instance mask, light path) per packed light.
     light_bits: list[tuple[int, str]] = field(default_factory=list)
+    # apply_light_textures: the IES table (unit 0) and the rect-light texture array (unit 2).
+    ies_table: np.ndarray | None = None
+    rect_textures: np.ndarray | None = None
 
 
 def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
-                scene_bounds: np.ndarray | None = None, dome_mean=None) -> PackedLights:
-    """``dome_mean(light)`` -> (mean radiance rgb of its texture or None, note or None)."""
+                scene_bounds: np.ndarray | None = None, dome_environment=None) -> PackedLights:
+    """``dome_environment(light, prefilter)`` -> (DomeTexture or None, note or None): a
+    textured dome's environment (prefiltered when ``prefilter``), see :func:`_collect_domes`."""
+    dome_lights: list[Light] = []
     distant, sphere, unsupported = [], [], []
-    dome = None
-    dome_textured = False
     notes: list[str] = []
     rect: list = []
     unshadowed: list[str] = []
+    rect_casters: list = []      # per rect entry: (path, transform, kind, soft, shape) or None
     bits_of: list[tuple[str, int, str]] = []
     for light in lights:
         st = light.state
@@ -182,12 +137,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
             emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
             rect.append((m[:3, 3], half_u, half_v, emit, L, p, 0.0))
             bits_of.append(("rect", len(rect) - 1, light.path))
-            tex = p.get("inputs:texture:file")
-            if tex is not None and getattr(tex, "path", ""):
-                notes.append(f"{light.path}: rect light textures are not used yet; it emits "
-                             f"its colour uniformly")
-            if bool(_f(p, "inputs:shadow:enable", True)):
-                unshadowed.append(f"{light.path}: rect lights do not cast shadows yet")
+            rect_casters.append((light.path, m, "spot", (float(np.linalg.norm(half_u)),
+                                 float(np.linalg.norm(half_v))), 1))
         elif light.type_name == "DiskLight":
             r = abs(float(_f(p, "inputs:radius", 0.5)))
             ru, rv = m[:3, 0] * r, m[:3, 1] * r
@@ -198,8 +149,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
             emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
             rect.append((m[:3, 3], ru, rv, emit, L, p, 1.0))
             bits_of.append(("rect", len(rect) - 1, light.path))
-            if bool(_f(p, "inputs:shadow:enable", True)):
-                unshadowed.append(f"{light.path}: disk lights do not cast shadows yet")
+            rect_casters.append((light.path, m, "spot", (float(np.linalg.norm(ru)),
+                                 float(np.linalg.norm(rv))), 0))
         elif light.type_name == "CylinderLight":
             length = abs(float(_f(p, "inputs:length", 1.0)))
             r0 = abs(float(_f(p, "inputs:radius", 0.5)))
@@ -214,26 +165,15 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 notes.append(f"{light.path}: treatAsLine is shaded with the light's radius")
             rect.append((m[:3, 3], half_axis, np.array([r, 0.0, 0.0]), np.zeros(3), L, p, 2.0))
             bits_of.append(("rect", len(rect) - 1, light.path))
-            if bool(_f(p, "inputs:shadow:enable", True)):
-                unshadowed.append(f"{light.path}: cylinder lights do not cast shadows yet")
+            # Penumbrae of the disc with the silhouette's area (length x diameter).
+            rho = math.sqrt(max(2.0 * r * 2.0 * float(np.linalg.norm(half_axis)), 0.0) / math.pi)
+            rect_casters.append((light.path, m, "omni", (rho, rho), 0))
         elif light.type_name in ("DomeLight", "DomeLight_1"):
-            L = light_radiance(p)
-            tex = p.get("inputs:texture:file")
-            if tex is not None and getattr(tex, "path", "") and dome_mean is not None:
-                mean, note = dome_mean(light)
-                if mean is not None:
-                    L = L * np.asarray(mean, float)
-                if note:
-                    notes.append(note)
-            textured = tex is not None and bool(getattr(tex, "path", ""))
-            if dome is None:
-                dome = (L, float(_f(p, "inputs:diffuse", 1.0)),
-                        float(_f(p, "inputs:specular", 1.0)))
-            else:
-                dome = (dome[0] + L, dome[1], dome[2])
-            dome_textured = dome_textured or textured
+            dome_lights.append(light)
         else:
             unsupported.append(f"{light.path} ({light.type_name})")
+    dome = _collect_domes(dome_lights, dome_environment, notes)
+    dome_textured = dome is not None and dome.textured
     used_headlight = False
     if not distant and not sphere and not rect and dome is None and headlight:
         cam_to_world = np.linalg.inv(camera.view)
@@ -251,45 +191,42 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                          f"first {cap}; ignored: {dropped}")
     distant = distant[:MAX_DISTANT]
     sphere = sphere[:MAX_SPHERE]
-    dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS
-                                                               + SHADOW_FLOATS)
+    dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS)
     rect = rect[:MAX_RECT]
-    block = np.zeros(dome_offset + 8 + MAX_RECT * RECT_FLOATS, np.float32)
+    block = np.zeros(dome_offset + DOME_FLOATS + MAX_RECT * RECT_FLOATS, np.float32)
     for i, (centre, hu, hv, emit, L, p, disk) in enumerate(rect):
-        o = dome_offset + 8 + i * RECT_FLOATS
+        o = dome_offset + DOME_FLOATS + i * RECT_FLOATS
         block[o:o + 3], block[o + 4:o + 7], block[o + 8:o + 11] = centre, hu, hv
         block[o + 12:o + 15], block[o + 15], block[o + 16:o + 19] = emit, disk, L
         block[o + 20] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 21] = float(_f(p, "inputs:specular", 1.0))
     if dome is not None:
-        block[dome_offset:dome_offset + 3] = dome[0]
-        block[dome_offset + 4:dome_offset + 6] = dome[1], dome[2]
-    shadows: list[ShadowView] = []
-    shadow_mask = 0
-    distant_mask = 0
+        block[dome_offset:dome_offset + DOME_FLOATS] = dome.floats()
+    requests: list[ShadowRequest] = []
+    for i, caster in enumerate(rect_casters[:MAX_RECT]):
+        path, m, kind, soft, shape = caster
+        p = rect[i][5]
+        if bool(_f(p, "inputs:shadow:enable", True)):
+            cone = min(float(_f(p, "inputs:shaping:cone:angle", 180.0)), AREA_MAX_CONE)
+            requests.append(_shadow_request(path, MAX_DISTANT + MAX_SPHERE + i, kind, m, p,
+                                            cone, soft, shape))
     for i, (toward, half_angle, e, p, path) in enumerate(distant):
         o = i * DISTANT_FLOATS
         block[o:o + 3], block[o + 3] = toward, half_angle
         block[o + 4:o + 7] = e
         block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 9] = float(_f(p, "inputs:specular", 1.0))
-        if not bool(_f(p, "inputs:shadow:enable", True)) or scene_bounds is None:
-            continue
-        if i >= MAX_DISTANT_SHADOWS:
-            unshadowed.append(f"{path}: no shadow (more than {MAX_DISTANT_SHADOWS} shadowed "
-                              f"distant lights)")
-            continue
-        view, proj, texel = _distant_view(toward, scene_bounds, SHADOW_RESOLUTION)
-        slot = MAX_SHADOWS + i
-        shadows.append(ShadowView(path, slot, view, proj, SHADOW_RESOLUTION))
-        distant_mask |= 1 << i
-        block[o + 12:o + 15] = np.array(_f(p, "inputs:shadow:color", (0.0, 0.0, 0.0)), float)
-        block[o + 15] = float(slot)
-        block[o + 16] = texel                    # world size of a map texel
-        block[o + 17] = float(SHADOW_RESOLUTION)
-        block[o + 20:o + 36] = (proj @ view).T.ravel()
+        if bool(_f(p, "inputs:shadow:enable", True)):
+            m = np.eye(4)
+            x = np.cross(np.array([0.0, 1.0, 0.0]) if abs(toward[1]) < 0.9
+                         else np.array([1.0, 0.0, 0.0]), toward)
+            m[:3, 0] = x / np.linalg.norm(x)
+            m[:3, 1] = np.cross(toward, m[:3, 0])
+            m[:3, 2] = toward
+            t = math.tan(min(half_angle, math.radians(89.0)))
+            requests.append(_shadow_request(path, i, "distant", m, p, 0.0, (t, t), 0))
     base = MAX_DISTANT * DISTANT_FLOATS
-    stride = LIGHT_FLOATS + SHAPING_FLOATS + SHADOW_FLOATS
+    stride = LIGHT_FLOATS + SHAPING_FLOATS
     for i, (pos, r, L, p, m, path) in enumerate(sphere):
         o = base + i * stride
         block[o:o + 3], block[o + 3] = pos, r
@@ -310,48 +247,18 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         block[o + 18] = focus
         block[o + 20:o + 23] = tint
         # Shadows: on by default (the ShadowAPI fallback), also without the API applied.
-        if not bool(_f(p, "inputs:shadow:enable", True)):
-            continue
-        if len(shadows) >= MAX_SHADOWS:
-            unshadowed.append(f"{path}: no shadow (more than {MAX_SHADOWS} shadowed lights)")
-            continue
-        slot = i
-        if cone > 89.0:
-            # Omnidirectional: six 90-degree faces in a 3 x 2 atlas of 512^2 faces.
-            res = OMNI_FACE_RESOLUTION
-            far = 100.0
-            if scene_bounds is not None:
-                far = max(float(np.linalg.norm(scene_bounds - pos, axis=1).max()) * 1.8, 1e-2)
-            near = max(far * 1e-4, 1e-3)
-            faces = _omni_faces(pos, near, far)
-            shadows.append(ShadowView(path, slot, faces[0][0], faces[0][1], res, faces))
-            shadow_mask |= 1 << i
-            block[o + 19] = 1.0                  # cone.w: the omni atlas lookup
-            block[o + 24:o + 27] = np.array(_f(p, "inputs:shadow:color", (0.0, 0.0, 0.0)),
-                                            float)
-            block[o + 27] = float(slot)
-            block[o + 28] = 2.0 / res            # texel size per unit distance (90 degrees)
-            block[o + 29] = float(res)
-            block[o + 30] = near / (far - near)  # reversed-Z: z = B / t - A along the face
-            block[o + 31] = near * far / (far - near)
-            continue
-        view, proj = _spot_view(m, cone, pos, scene_bounds)
-        shadows.append(ShadowView(path, slot, view, proj, SHADOW_RESOLUTION))
-        shadow_mask |= 1 << i
-        block[o + 24:o + 27] = np.array(_f(p, "inputs:shadow:color", (0.0, 0.0, 0.0)), float)
-        block[o + 27] = float(slot)
-        texel_angle = 2.0 * math.tan(math.radians(cone) * 1.05) / SHADOW_RESOLUTION
-        block[o + 28] = texel_angle            # world texel size per unit distance
-        block[o + 29] = float(SHADOW_RESOLUTION)
-        block[o + 32:o + 48] = (proj @ view).T.ravel()
+        if bool(_f(p, "inputs:shadow:enable", True)):
+            requests.append(_shadow_request(path, MAX_DISTANT + i, "omni" if cone > 89.0
+                                            else "spot", m, p, cone, (r, r), 0))
     return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
                                            rect=len(rect),
-                                           dome=dome is not None, shadow_mask=shadow_mask,
-                                           distant_mask=distant_mask),
+                                           dome=dome is not None,
+                                           dome_texture=dome_textured),
                         block=block.tobytes(), headlight=used_headlight,
-                        unsupported=unsupported, shadows=shadows, unshadowed=unshadowed,
-                        notes=notes, dome_radiance=None if dome is None else dome[0],
-                        dome_textured=dome_textured,
+                        unsupported=unsupported, unshadowed=unshadowed,
+                        shadow_requests=requests,
+                        notes=notes, dome_radiance=None if dome is None else dome.uniform,
+                        dome_textured=dome_textured, dome=dome,
                         light_bits=[({"distant": 0, "sphere": MAX_DISTANT,
                                       "rect": MAX_DISTANT + MAX_SPHERE}[kind] + i, path)
                                     for kind, i, path in bits_of
@@ -359,42 +266,208 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                                             "rect": MAX_RECT}[kind]])
 
 
-def _distant_view(toward: np.ndarray, bounds: np.ndarray,
-                  resolution: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """An orthographic map along the light, fitted to the scene bounds (reversed-Z); returns
-    (view, projection, world size of a texel). Re-fitted whenever the bounds change."""
-    centre = 0.5 * (bounds[0] + bounds[1])
-    radius = max(0.5 * float(np.linalg.norm(bounds[1] - bounds[0])), 1e-3)
-    z = toward / max(np.linalg.norm(toward), 1e-30)          # camera looks along -z = -toward
-    up = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(up, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    eye = centre + z * radius * 2.0
-    view = np.eye(4)
-    view[0, :3], view[1, :3], view[2, :3] = x, y, z
-    view[:3, 3] = -view[:3, :3] @ eye
-    near, far = radius * 0.5, radius * 3.5
-    p = np.zeros((4, 4))
-    p[0, 0] = p[1, 1] = 1.0 / radius
-    p[2, 2], p[2, 3] = 1.0 / (far - near), far / (far - near)     # z_view -near -> 1, -far -> 0
-    p[3, 3] = 1.0
-    return view, p, 2.0 * radius / resolution
-
-
-def _spot_view(m: np.ndarray, cone: float, pos: np.ndarray,
-               bounds: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """The light's rigid view (scale removed) and a projection whose near/far enclose the
-    scene bounds seen from the light."""
+def _shadow_request(path: str, record: int, kind: str, m: np.ndarray, p: dict, cone: float,
+                    soft: tuple[float, float], shape: int) -> ShadowRequest:
+    """A shadow-casting light for the shadow plan (shadow_maps.py): its rigid frame (scale
+    removed), the penumbra half-sizes of its emitter and its ShadowAPI inputs."""
     rot = m[:3, :3] / np.maximum(np.linalg.norm(m[:3, :3], axis=0), 1e-30)
-    to_world = np.eye(4)
-    to_world[:3, :3], to_world[:3, 3] = rot, pos
-    view = np.linalg.inv(to_world)
-    far = 100.0
-    if bounds is not None:
-        corners = np.array([[x, y, z] for x in bounds[:, 0] for y in bounds[:, 1]
-                            for z in bounds[:, 2]])
-        depth = -(corners @ view[:3, :3].T + view[:3, 3])[:, 2]
-        far = max(float(depth.max()) * 1.01, 1e-3)
-    near = max(far * 1e-4, 1e-3)
-    return view, _spot_projection(cone, near, far)
+    color = tuple(float(c) for c in _f(p, "inputs:shadow:color", (0.0, 0.0, 0.0)))
+    return ShadowRequest(
+        path=path, record=record, kind=kind, position=np.array(m[:3, 3], float), rotation=rot,
+        cone=float(cone), soft=(max(float(soft[0]), 0.0), max(float(soft[1]), 0.0)),
+        shape=shape, color=color,
+        distance=float(_f(p, "inputs:shadow:distance", -1.0)),
+        falloff=float(_f(p, "inputs:shadow:falloff", -1.0)),
+        falloff_gamma=float(_f(p, "inputs:shadow:falloffGamma", 1.0)))
+
+
+@dataclass
+class DomeTexture:
+    """A textured dome as the engine prepares it: its environment (oriented in world space),
+    the prefiltered mip chain + SH (None when only the mean is wanted) and its mean radiance
+    (the map's, before the light's intensity and colour)."""
+
+    path: str
+    environment: object                 # hdfx.materials.environment.Environment
+    prefiltered: object | None          # hdfx.materials.environment.PrefilteredEnvironment
+    mean: np.ndarray
+
+
+@dataclass
+class DomePacking:
+    """Every dome of the stage as the effect sees it: ``uniform`` (the radiance of the
+    textureless domes plus the means of textured domes past the first) and at most one
+    textured dome: ``scale`` (its intensity x exposure x colour), ``texture``."""
+
+    uniform: np.ndarray
+    diffuse: float
+    specular: float
+    texture: DomeTexture | None = None
+    scale: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def textured(self) -> bool:
+        return self.texture is not None and self.texture.prefiltered is not None
+
+    def floats(self) -> np.ndarray:
+        """The DOME_FLOATS of LightConstants (shaders/lights.glsl): u_dome_radiance,
+        u_dome_params (diffuse, specular, max lod, textured), u_dome_scale, u_dome_to_map[3]
+        (rows of world -> map), u_dome_sh[9]."""
+        out = np.zeros(DOME_FLOATS, np.float32)
+        out[0:3] = self.uniform
+        out[4], out[5] = self.diffuse, self.specular
+        if self.textured:
+            pre = self.texture.prefiltered
+            out[6] = float(len(pre.levels) - 1)
+            out[7] = 1.0
+            out[8:11] = self.scale
+            to_map = np.asarray(self.texture.environment.to_world, np.float64).T
+            for r in range(3):
+                out[12 + 4 * r:15 + 4 * r] = to_map[r]
+            sh = np.asarray(pre.sh, np.float64)
+            for k in range(9):
+                out[24 + 4 * k:27 + 4 * k] = sh[k]
+        return out
+
+
+def _collect_domes(domes: list[Light], dome_environment, notes: list[str]) -> DomePacking | None:
+    """Sum the stage's domes: the first textured dome whose texture loads is image-based
+    lighting; other textured domes add their mean radiance (said once), textureless domes
+    their colour; a texture that fails to load leaves the dome lighting with its colour."""
+    if not domes:
+        return None
+    first = domes[0].state.params
+    packing = DomePacking(np.zeros(3), float(_f(first, "inputs:diffuse", 1.0)),
+                          float(_f(first, "inputs:specular", 1.0)))
+    extra: list[str] = []
+    for light in domes:
+        p = light.state.params
+        L = light_radiance(p)
+        tex = p.get("inputs:texture:file")
+        if tex is None or not getattr(tex, "path", "") or dome_environment is None:
+            packing.uniform = packing.uniform + L
+            continue
+        want_ibl = packing.texture is None
+        record, note = dome_environment(light, want_ibl)
+        if note:
+            notes.append(note)
+        if record is None:
+            packing.uniform = packing.uniform + L
+        elif want_ibl:
+            packing.texture, packing.scale = record, L
+        else:
+            packing.uniform = packing.uniform + L * np.asarray(record.mean, float)
+            extra.append(light.path)
+    if extra:
+        notes.append(f"more than one textured dome light: {packing.texture.path} lights with "
+                     f"its map; {', '.join(extra)} add their mean radiance only")
+    return packing
+
+
+# ---------------------------------------------------------------------------------------------
+# Light textures: IES profiles (sphere lights) and RectLight texture:file
+
+
+def _asset_file(value) -> str:
+    """An asset attribute's file: the resolved path, else the path as authored."""
+    if value is None:
+        return ""
+    return getattr(value, "resolvedPath", "") or getattr(value, "path", "") or ""
+
+
+def apply_light_textures(packed: PackedLights, lights: list[Light],
+                         rect_image=None) -> PackedLights:
+    """Add what the lights' files say to a packed block: ShapingAPI IES profiles of sphere
+    lights (materials/ies.py, resampled by materials/lights.py ``ies_table`` into one band
+    of rows per sphere slot; the shaping floats get the band, the light's +X axis and
+    angleScale) and RectLight ``texture:file`` (``rect_image(light)`` -> (H, W, >=3) linear
+    pixels, row 0 at st t = 0; resampled to one layer per rect slot; the rect floats get the
+    mean and the layer). A file that fails is said once in ``notes`` (light and file named)
+    and the light works without it. Scenes without such files come back unchanged, so
+    their programs and blocks are the same as before."""
+    from dataclasses import replace
+
+    from hdfx.materials import ies as ies_files
+    from hdfx.materials.lights import IES_PHI_SAMPLES, IES_THETA_SAMPLES, ies_table
+
+    by_path = {light.path: light for light in lights}
+    block = None
+    notes = list(packed.notes)
+    bands: dict[int, np.ndarray] = {}
+    layers: dict[int, np.ndarray] = {}
+    sphere_base = MAX_DISTANT * DISTANT_FLOATS
+    rect_base = sphere_base + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS) + DOME_FLOATS
+    for bit, path in packed.light_bits:
+        light = by_path.get(path)
+        if light is None or light.state is None:
+            continue
+        p, m = light.state.params, light.state.transform
+        ies_file = _asset_file(p.get("inputs:shaping:ies:file"))
+        if ies_file and light.type_name != "SphereLight":
+            notes.append(f"{path}: IES profiles are applied to sphere lights only; "
+                         f"{ies_file} is ignored")
+        if ies_file and light.type_name == "SphereLight":
+            i = bit - MAX_DISTANT
+            try:
+                profile = ies_files.load(ies_file)
+            except ies_files.IESError as exc:
+                notes.append(f"{path}: IES profile {exc}; the light shines without it")
+                continue
+            if block is None:
+                block = np.frombuffer(packed.block, np.float32).copy()
+            o = sphere_base + i * (LIGHT_FLOATS + SHAPING_FLOATS)
+            x = m[:3, 0] / max(np.linalg.norm(m[:3, 0]), 1e-30)
+            mirrored = np.linalg.det(m[:3, :3]) < 0
+            block[o + 23] = -(i + 1.0) if mirrored else (i + 1.0)
+            block[o + 24:o + 27] = x
+            block[o + 27] = float(_f(p, "inputs:shaping:ies:angleScale", 0.0))
+            bands[i] = ies_table(profile, bool(_f(p, "inputs:shaping:ies:normalize", False)))
+        tex_file = _asset_file(p.get("inputs:texture:file"))
+        if tex_file and light.type_name == "RectLight" and rect_image is not None:
+            i = bit - MAX_DISTANT - MAX_SPHERE
+            try:
+                px = rect_image(light)
+            except Exception as exc:  # noqa: BLE001 - TextureError and decode failures alike
+                notes.append(f"{path}: texture {tex_file}: {exc}; it emits its colour "
+                             f"uniformly")
+                continue
+            px = np.asarray(px, np.float64)
+            rgb = np.repeat(px[..., :1], 3, axis=2) if px.shape[2] < 3 else px[..., :3]
+            rgb = np.maximum(np.nan_to_num(rgb, nan=0.0, posinf=0.0), 0.0)
+            if block is None:
+                block = np.frombuffer(packed.block, np.float32).copy()
+            o = rect_base + i * RECT_FLOATS
+            block[o + 24:o + 27] = rgb.mean(axis=(0, 1))
+            block[o + 27] = i + 1.0
+            layers[i] = _resample(rgb, RECT_TEXTURE_SIZE)
+    if block is None:
+        return replace(packed, notes=notes) if notes != packed.notes else packed
+    table = None
+    if bands:
+        table = np.zeros((MAX_SPHERE * IES_PHI_SAMPLES, IES_THETA_SAMPLES), np.float32)
+        for i, t in bands.items():
+            table[i * IES_PHI_SAMPLES:(i + 1) * IES_PHI_SAMPLES] = t
+    array = None
+    if layers:
+        array = np.zeros((max(layers) + 1, RECT_TEXTURE_SIZE, RECT_TEXTURE_SIZE, 4),
+                         np.float32)
+        for i, layer in layers.items():
+            array[i, ..., :3] = layer
+            array[i, ..., 3] = 1.0
+    config = replace(packed.config, ies=bool(bands), rect_texture=bool(layers))
+    return replace(packed, config=config, block=block.tobytes(), notes=notes,
+                   ies_table=table, rect_textures=array)
+
+
+def _resample(px: np.ndarray, size: int) -> np.ndarray:
+    """Bilinear resampling of (H, W, C) onto (size, size, C) at texel centres: the layer a
+    rect light's texture takes in the array (its mean is taken before, from the file)."""
+    h, w = px.shape[:2]
+    y = np.clip((np.arange(size) + 0.5) / size * h - 0.5, 0.0, h - 1.0)
+    x = np.clip((np.arange(size) + 0.5) / size * w - 0.5, 0.0, w - 1.0)
+    y0, x0 = np.floor(y).astype(int), np.floor(x).astype(int)
+    y1, x1 = np.minimum(y0 + 1, h - 1), np.minimum(x0 + 1, w - 1)
+    fy, fx = (y - y0)[:, None, None], (x - x0)[None, :, None]
+    top = px[y0][:, x0] * (1 - fx) + px[y0][:, x1] * fx
+    bottom = px[y1][:, x0] * (1 - fx) + px[y1][:, x1] * fx
+    return top * (1 - fy) + bottom * fy

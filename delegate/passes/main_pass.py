@@ -1,5 +1,7 @@
 """The main pass: every opaque draw item in a few indirect multi-draws, then the translucent
-ones sorted back to front.
+ones: sorted back to front per instance (``transparency = "sorted"``, the default), or in any
+order into weighted blended OIT targets (``"oit"``, McGuire & Bavoil 2013) that the resolve
+pass composites over the opaque result, per MSAA sample.
 
 Each draw item's material maps to one single-pass effect (``hdfx.materials.effect``): the
 program key holds the material's feature set and the scene's light configuration, so one
@@ -25,10 +27,12 @@ from hdfx.materials.effect import LightConfig, effect_defines
 
 SURFACE_VERT = "mesh.vert.glsl"
 SURFACE_FRAG = "preview_surface.frag.glsl"
-TEXTURE_UNIT0 = 4          # material.glsl: layout(binding = 4) uniform sampler2D u_tex[...]
+TEXTURE_UNIT0 = 4          # material.glsl: texture slot k on unit 4 + k (u_tex<k>)
 
 
 EXTERNAL_FRAG = "external_surface.frag.glsl"
+OIT_FRAG = "oit_surface.frag.glsl"
+TRANSPARENCY_MODES = ("sorted", "oit")
 
 
 def surface_program_key(features, lights: LightConfig, aovs: tuple[str, ...],
@@ -41,6 +45,13 @@ def surface_program_key(features, lights: LightConfig, aovs: tuple[str, ...],
         return ShaderKey(SURFACE_VERT, EXTERNAL_FRAG, defines,
                          (("hdfx_user_effect.glsl", path, digest),))
     return ShaderKey(SURFACE_VERT, SURFACE_FRAG, defines)
+
+
+def oit_program_key(features, lights: LightConfig, unlit: bool) -> ShaderKey:
+    """A translucent material in the OIT pass: the same effect wrapped by
+    ``oit_surface.frag.glsl``, colour only (data AOVs keep the opaque surface behind)."""
+    defines = effect_defines(features, lights, ("color",), True, unlit, False)
+    return ShaderKey(SURFACE_VERT, OIT_FRAG, tuple(sorted(defines + (("OIT_PASS", True),))))
 
 
 @dataclass
@@ -67,49 +78,73 @@ class MainPass:
         self._opaque_order = np.zeros(0, np.int64)
         self._translucent = np.zeros(0, np.int64)
         self._opaque_groups: list[Group] = []
+        self._translucent_groups: list[Group] = []     # OIT: grouped like the opaque ones
         self._item_keys: list[ShaderKey] = []
         self._item_textures: list[tuple] = []
         self.programs_used: set[ShaderKey] = set()
         # A depth pre-pass measured slower on llvmpipe for the sample shot (146.6 vs 135.0 ms
         # draw at 4x MSAA, medians of 5): off by default, a knob for the accuracy bench.
         self.depth_prepass = False
+        self.transparency = "sorted"      # RenderSettings.transparency: "sorted" | "oit"
 
     def _plan(self, items: DrawItems, lights: LightConfig, aovs: tuple[str, ...],
               materials_version: int, unlit: bool, msaa: bool) -> None:
-        key = (items.layout_version, lights, aovs, materials_version, unlit, msaa)
+        key = (items.layout_version, lights, aovs, materials_version, unlit, msaa,
+               self.transparency)
         if key == self._plan_key:
             return
         reg = self.registry
         n = len(items)
-        feats = [reg.features(items.item_material[i], items.meshes[i].translucent)
+        # The mesh's primvar streams are part of a material's features (which stream each
+        # primvar reader reads): see hdfx.materials.effect.primvar_needs.
+        layouts = [items.meshes[i].primvar_needs.streams for i in range(n)]
+        feats = [reg.features(items.item_material[i], items.meshes[i].translucent, layouts[i])
                  for i in range(n)]
         translucent = np.array([f.opacity == "translucent" for f in feats], bool)
         self._item_keys = [surface_program_key(f, lights, aovs, bool(t), unlit, msaa)
                            for f, t in zip(feats, translucent)]
         self._item_textures = [reg.textures_of(items.item_material[i],
-                                               items.meshes[i].translucent) for i in range(n)]
+                                               items.meshes[i].translucent, layouts[i])
+                               for i in range(n)]
         cull = np.array([not m.double_sided for m in items.meshes], bool)
-        opaque = np.flatnonzero(~translucent)
-        sort_keys = {}
-        for i in opaque:
+        order, self._opaque_groups = self._group(np.flatnonzero(~translucent), cull,
+                                                 items.item_mirrored)
+        self._opaque_order = np.asarray(order, np.int64)
+        self._translucent = np.flatnonzero(translucent)
+        self._translucent_groups = []
+        if self.transparency == "oit" and len(self._translucent):
+            # Order does not matter: one multi-draw per (program, textures); the translucent
+            # pass draws both faces (the shader discards single-sided back faces).
+            for i in self._translucent:
+                self._item_keys[i] = oit_program_key(feats[i], lights, unlit)
+            t_order, self._translucent_groups = self._group(
+                self._translucent, np.zeros(n, bool), np.zeros(n, bool))
+            self._translucent = np.asarray(t_order, np.int64)
+        self._plan_key = key
+
+    def _group(self, members: np.ndarray, cull: np.ndarray, mirrored: np.ndarray
+               ) -> tuple[list[int], list[Group]]:
+        """Items grouped by (program, bound textures, culling, winding): the order and the
+        groups (start, count) within it."""
+        sort_keys: dict = {}
+        for i in members:
             k = (self._item_keys[i], tuple((id(t), sm) for t, sm in self._item_textures[i]),
-                 bool(cull[i]), bool(items.item_mirrored[i]))
+                 bool(cull[i]), bool(mirrored[i]))
             sort_keys.setdefault(k, []).append(int(i))
         order, groups = [], []
-        for (pkey, _tex, c, mir), members in sort_keys.items():
-            groups.append(Group(len(order), len(members), pkey,
-                                self._item_textures[members[0]], c, mir))
-            order += members
-        self._opaque_order = np.asarray(order, np.int64)
-        self._opaque_groups = groups
-        self._translucent = np.flatnonzero(translucent)
-        self._plan_key = key
+        for (pkey, _tex, c, mir), group in sort_keys.items():
+            groups.append(Group(len(order), len(group), pkey, self._item_textures[group[0]],
+                                c, mir))
+            order += group
+        return order, groups
 
     def execute(self, items: DrawItems, camera: CameraState, targets: dict,
                 aovs: tuple[str, ...], reversed_z: bool, lights: LightConfig,
                 light_block: bytes, materials_version: int, unlit: bool = False,
-                background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-                ) -> DrawStats:
+                background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+                light_textures: dict | None = None) -> DrawStats:
+        """``light_textures``: texture unit -> texture of the lights' files (the IES table
+        at unit 0, the rect-light texture array at unit 2), bound for every program."""
         reg = self.registry
         ctx = reg.ctx
         stats = DrawStats(items=len(items))
@@ -132,6 +167,15 @@ class MainPass:
 
             reg.dfg_texture().use(location=3)
             GL.glBindSampler(3, 0)
+            if lights.dome_texture:
+                reg.dome_environment_texture().use(location=1)
+                GL.glBindSampler(1, 0)
+        if light_textures:
+            from OpenGL import GL
+
+            for unit, tex in light_textures.items():
+                tex.use(location=unit)
+                GL.glBindSampler(unit, 0)
         reg.instances.buffer.bind_to_storage_buffer(0)
         reg.material_buffer.bind_to_storage_buffer(1)
         reg.effect_param_buffer.bind_to_storage_buffer(2)
@@ -174,7 +218,22 @@ class MainPass:
             cmds[:, 4] = np.concatenate([[0], np.cumsum(opaque_count)[:-1]])
         n_opaque_inst = int(opaque_count.sum())
         t_slots = vis_slots[n_opaque_inst:]
-        if len(t_slots):
+        targets["oit_active"] = False
+        oit = self.transparency == "oit" and len(t_slots) > 0
+        if oit:
+            # OIT: one command per translucent item, grouped like the opaque ones.
+            tr = self._translucent
+            t_count = counts[tr]
+            tcmds = np.zeros((len(tr), 5), np.uint32)
+            tcmds[:, 0] = reg.item_index_count[tr]
+            tcmds[:, 1] = t_count
+            tcmds[:, 2] = reg.item_first_index[tr]
+            tcmds[:, 3] = reg.item_base_vertex[tr]
+            tcmds[:, 4] = n_opaque_inst + np.concatenate([[0], np.cumsum(t_count)[:-1]])
+            cmds = np.concatenate([cmds, tcmds])
+            slots_all = vis_slots
+            t_item = np.zeros(0, np.int64)
+        elif len(t_slots):
             # Translucent instances: one command each, farthest first.
             centre = 0.5 * (items.aabbs[t_slots, 0] + items.aabbs[t_slots, 1])
             d = centre - cam_to_world[:3, 3]
@@ -212,7 +271,9 @@ class MainPass:
                 self._alpha_to_coverage(False)
             stats.draw_calls += 1
         ctx.front_face = "ccw"
-        if len(t_slots):
+        if oit:
+            self._draw_oit(targets, t_count, n_opaque, stats)
+        elif len(t_slots):
             ctx.disable(moderngl.CULL_FACE)
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
@@ -236,6 +297,38 @@ class MainPass:
             ctx.disable(moderngl.BLEND)
         ctx.disable(moderngl.CULL_FACE)
         return stats
+
+    def _draw_oit(self, targets: dict, t_count: np.ndarray, first: int,
+                  stats: DrawStats) -> None:
+        """The translucent groups into the OIT accumulation targets (registry.oit_targets),
+        depth-tested against the opaque depth, not writing it; the resolve pass composites."""
+        from OpenGL import GL
+
+        reg = self.registry
+        ctx = reg.ctx
+        oit = reg.oit_targets(targets)
+        fbo = oit["fbo"]
+        fbo.use()
+        GL.glClearBufferfv(GL.GL_COLOR, 0, (0.0, 0.0, 0.0, 0.0))
+        GL.glClearBufferfv(GL.GL_COLOR, 1, (0.0, 0.0, 0.0, 1.0))
+        fbo.depth_mask = False
+        ctx.disable(moderngl.CULL_FACE)
+        ctx.enable(moderngl.BLEND)
+        GL.glBlendFunci(0, GL.GL_ONE, GL.GL_ONE)
+        GL.glBlendFuncSeparatei(1, GL.GL_ONE, GL.GL_ONE, GL.GL_ZERO, GL.GL_ONE_MINUS_SRC_ALPHA)
+        for g in self._translucent_groups:
+            if not t_count[g.start:g.start + g.count].any():
+                continue
+            rec = reg.program(g.key)
+            self.programs_used.add(g.key)
+            self._bind_textures(g.textures)
+            self._draw(rec, g.count, first + g.start)
+            stats.draw_calls += 1
+        fbo.depth_mask = True
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA    # every draw buffer
+        ctx.disable(moderngl.BLEND)
+        targets["fbo"].use()
+        targets["oit_active"] = True
 
     @staticmethod
     def _alpha_to_coverage(on: bool) -> None:

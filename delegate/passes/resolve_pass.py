@@ -2,7 +2,13 @@
 
 Colour averages the finite samples; depth, normal and primId take the sample nearest to the
 camera (a data AOV must never blend two surfaces). Without MSAA the main pass renders into
-the resolved targets directly and this pass does nothing.
+the resolved targets directly and the resolve itself does nothing.
+
+With order-independent transparency (``transparency = "oit"``) the translucent layers sit in
+the weighted blended OIT targets after the main pass; they are composited over the opaque
+colour first, **per sample** (a per-sample-shaded full-screen pass blending into the
+multisampled colour), and the colour is resolved afterwards, so each sample composites its
+own layers over its own opaque surface. Frames without translucent surfaces skip this.
 """
 from __future__ import annotations
 
@@ -16,6 +22,8 @@ class ResolvePass:
         self.registry = registry
 
     def execute(self, targets: dict) -> None:
+        if targets.get("oit_active"):
+            self._composite_oit(targets)
         if targets["samples"] <= 1:
             return
         names = targets["names"]
@@ -37,3 +45,26 @@ class ResolvePass:
         ctx.disable(moderngl.BLEND)
         ctx.disable(moderngl.CULL_FACE)
         vao.render(mode=moderngl.TRIANGLES, vertices=3)
+
+    def _composite_oit(self, targets: dict) -> None:
+        """The OIT layers over the opaque colour: premultiplied, blend ONE,
+        ONE_MINUS_SRC_ALPHA, one fragment per sample under MSAA (gl_SampleID)."""
+        reg = self.registry
+        oit = targets["oit"]
+        samples = targets["actual_samples"] if targets["samples"] > 1 else 1
+        key = ShaderKey("fullscreen.vert.glsl", "oit_composite.frag.glsl",
+                        (("SAMPLES", samples),))
+        rec = reg.program(key)
+        vao = reg.fullscreen_vao(rec)
+        oit["accum"].use(location=0)
+        oit["reveal"].use(location=1)
+        rec.program["u_oit_accum"].value = 0
+        rec.program["u_oit_reveal"].value = 1
+        ctx = reg.ctx
+        oit["composite_fbo"].use()
+        ctx.disable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        vao.render(mode=moderngl.TRIANGLES, vertices=3)
+        ctx.disable(moderngl.BLEND)

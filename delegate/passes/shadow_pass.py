@@ -1,94 +1,106 @@
-"""The shadow pass: one depth map per shadow-casting spot light, rendered before the main
-pass with the same instance tables, culled against the light's frustum.
+"""The shadow pass: renders the maps of the shadow plan (passes/shadow_maps.py) into their
+rectangles of the one shared depth atlas, before the main pass, with the same instance
+tables, each map culled against its light's frustum; then binds the atlas (units 12 and 13)
+and the ShadowConstants block (uniform binding 2) for the main pass.
 
 A map is re-rendered only when something it can see may have changed: the light itself (its
-synced state or projection), the layout of the drawn items, or an instance whose world box -
-before or after it moved - touches the light's frustum. Static lights over static casters are
-therefore rendered once for a whole frame range, and a moving object re-renders only the maps
-whose frusta it crosses (and stops doing so once it has left them); each render is counted
-under ``shadow_maps``.
+synced state or projection), its rectangle or the atlas, the layout of the drawn items, or an
+instance whose world box - before or after it moved - touches the light's frustum. Static
+lights over static casters are therefore rendered once for a whole frame range, and a moving
+object re-renders only the maps whose frusta it crosses (and stops doing so once it has left
+them); each render is counted under ``shadow_maps``.
 """
 from __future__ import annotations
 
+import time
+
 import moderngl
 import numpy as np
-
 from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
 from hdfx.index.draw_items import DrawItems
-from hdfx.passes.lighting import ShadowView
+from hdfx.passes.shadow_maps import ShadowPlan, ShadowView
 
-SHADOW_UNIT0 = 12            # lights.glsl: layout(binding = 12) uniform sampler2DShadow ...
+SHADOW_UNIT_COMPARE = 12     # shaders/shadows.glsl: sampler2DShadow u_shadow_atlas
+SHADOW_UNIT_DEPTH = 13       # shaders/shadows.glsl: sampler2D u_shadow_depth
+SHADOW_BLOCK_BINDING = 2     # shaders/shadows.glsl: uniform block ShadowConstants
 
 
 class ShadowPass:
     def __init__(self, registry: ResourceRegistry) -> None:
         self.registry = registry
-        self._seen: dict[int, tuple] = {}       # slot -> what the map was rendered from
+        self._seen: dict[str, tuple] = {}       # light -> what its map was rendered from
+        self._block: bytes | None = None
+        self._counted_plan = None
         self.last_rendered = 0
+        self.last_ms: dict[str, float] = {}     # light -> ms of its render this frame
 
     def forget(self) -> None:
         """Treat every map as stale (untracked benchmark mode)."""
         self._seen.clear()
+        self._block = None
 
-    def execute(self, items: DrawItems, shadows: list[ShadowView], light_versions: dict,
-                max_slots: int, casters: dict | None = None) -> int:
+    def execute(self, items: DrawItems, plan: ShadowPlan, light_versions: dict,
+                casters: dict | None = None) -> int:
         """``casters[light]``: per draw item, whether it casts (shadow linking)."""
         casters = casters or {}
         reg = self.registry
         ctx = reg.ctx
         rendered = 0
-        for sv in shadows:
+        self.last_ms = {}
+        fbo = None
+        if plan.views:
+            _tex, fbo = reg.shadow_atlas(plan.atlas_size)
+        for sv in plan.views:
             cast = casters.get(sv.light)
-            key = (items.layout_version, light_versions.get(sv.light), sv.resolution,
+            key = (items.layout_version, light_versions.get(sv.light), sv.rect,
+                   reg.shadow_atlas_version,
                    sv.view.tobytes(), sv.projection.tobytes(),
                    None if cast is None else cast.tobytes())
-            tex, fbo = reg.shadow_map(sv.slot, sv.resolution, (3, 2) if sv.faces else (1, 1))
-            seen = self._seen.get(sv.slot)
+            seen = self._seen.get(sv.light)
             if seen is not None and seen[0] == key:
                 changed = items.changes_since(seen[1])
-                frusta = [_gl_view_proj(sv)] if not sv.faces else [
-                    _gl_view_proj(ShadowView(sv.light, sv.slot, v, p, sv.resolution))
-                    for v, p in sv.faces]
                 if changed is not None and not any(items.frustum_visible(f, changed).any()
-                                                   for f in frusta):
-                    self._seen[sv.slot] = (key, items.data_version)
+                                                   for f in _frusta(sv)):
+                    self._seen[sv.light] = (key, items.data_version)
                     continue
+            t0 = time.perf_counter()
             self._render(items, sv, fbo, cast)
-            self._seen[sv.slot] = (key, items.data_version)
+            ctx.finish()
+            self.last_ms[sv.light] = (time.perf_counter() - t0) * 1e3
+            self._seen[sv.light] = (key, items.data_version)
             rendered += 1
-        live = {sv.slot for sv in shadows}
-        for slot in list(self._seen):
-            if slot not in live:
-                del self._seen[slot]
-        # Bind every slot: a real map where there is one, the dummy elsewhere.
-        for slot in range(max_slots):
-            tex = reg.shadow_texture(slot) if slot in live else reg.dummy_shadow_map()
-            tex.use(location=SHADOW_UNIT0 + slot)
-        from OpenGL import GL
-
-        for slot in range(max_slots):
-            GL.glBindSampler(SHADOW_UNIT0 + slot, 0)
+        live = {sv.light for sv in plan.views}
+        for light in list(self._seen):
+            if light not in live:
+                del self._seen[light]
+        if plan.block != self._block:
+            reg.uniform_buffer("shadows", plan.block)
+            self._block = plan.block
+        reg.uniform_buffers["shadows"].bind_to_uniform_block(SHADOW_BLOCK_BINDING)
+        reg.bind_shadow_atlas(SHADOW_UNIT_COMPARE, SHADOW_UNIT_DEPTH)
         reg.counters["shadow_maps"] += rendered
+        if plan is not self._counted_plan:           # a plan's fits are counted once
+            reg.counters["shadow_refits"] += plan.refits
+            self._counted_plan = plan
         self.last_rendered = rendered
         ctx.disable(moderngl.CULL_FACE)
+        ctx.scissor = None
         return rendered
 
     def _render(self, items: DrawItems, sv: ShadowView, fbo, cast=None) -> None:
+        x, y, w, h = sv.rect
+        fbo.use()
+        fbo.clear(depth=0.0, viewport=(x, y, w, h))      # reversed-Z, as the camera
         if sv.faces:
-            fbo.use()
-            fbo.viewport = (0, 0, 3 * sv.resolution, 2 * sv.resolution)
-            fbo.clear(depth=0.0)
+            r = sv.resolution
             for k, (view, proj) in enumerate(sv.faces):
-                face = ShadowView(sv.light, sv.slot, view, proj, sv.resolution)
-                vp = ((k % 3) * sv.resolution, (k // 3) * sv.resolution, sv.resolution,
-                      sv.resolution)
-                self._render_one(items, face, fbo, cast, viewport=vp, clear=False)
-            fbo.viewport = (0, 0, 3 * sv.resolution, 2 * sv.resolution)
+                face = ShadowView(sv.light, sv.slot, view, proj, r)
+                self._render_one(items, face, fbo, cast,
+                                 (x + (k % 3) * r, y + (k // 3) * r, r, r))
             return
-        self._render_one(items, sv, fbo, cast)
+        self._render_one(items, sv, fbo, cast, (x, y, w, h))
 
-    def _render_one(self, items: DrawItems, sv: ShadowView, fbo, cast=None, viewport=None,
-                    clear: bool = True) -> None:
+    def _render_one(self, items: DrawItems, sv: ShadowView, fbo, cast, viewport) -> None:
         reg, ctx = self.registry, self.registry.ctx
         view_proj = sv.projection @ sv.view
         frame = np.zeros(64, np.float32)
@@ -98,10 +110,8 @@ class ShadowPass:
         reg.uniform_buffer("frame", frame.tobytes()).bind_to_uniform_block(0)
         reg.instances.buffer.bind_to_storage_buffer(0)
         fbo.use()
-        if clear:
-            fbo.clear(depth=0.0)             # reversed-Z, as the camera
-        if viewport is not None:
-            fbo.viewport = viewport
+        fbo.viewport = viewport
+        ctx.scissor = viewport                 # nothing spills into a neighbour's rectangle
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = ">"
         ctx.disable(moderngl.BLEND)
@@ -116,6 +126,8 @@ class ShadowPass:
             opaque &= cast
         visible &= opaque[items.instance_item]
         slots = np.flatnonzero(visible)
+        if len(slots) == 0:
+            return
         counts = np.bincount(items.instance_item[slots], minlength=n_items)
         cmds = np.zeros((n_items, 5), np.uint32)
         cmds[:, 0] = reg.item_index_count
@@ -128,6 +140,13 @@ class ShadowPass:
         rec = reg.program(ShaderKey("mesh.vert.glsl", "depth_only.frag.glsl"))
         reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
                                           count=n_items, first=0)
+
+
+def _frusta(sv: ShadowView) -> list[np.ndarray]:
+    if not sv.faces:
+        return [_gl_view_proj(sv)]
+    return [_gl_view_proj(ShadowView(sv.light, sv.slot, v, p, sv.resolution))
+            for v, p in sv.faces]
 
 
 def _gl_view_proj(sv: ShadowView) -> np.ndarray:

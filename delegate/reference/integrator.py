@@ -118,7 +118,7 @@ class ReferenceRenderer:
                height: int | None = None, spp: int = 16, seed: int = 0,
                time_budget: float | None = None, crop: tuple | None = None,
                aovs: tuple[str, ...] = ("color",), spp_per_pass: int = 4):
-        from hdfx.engine import Frame
+        from hdfx.engine import REBUILT_KEYS, Frame
 
         eng = self.engine
         t0 = _time.perf_counter()
@@ -176,7 +176,8 @@ class ReferenceRenderer:
         aov_out = {a: out[a] for a in ("color", "depth", "normal", "primId") if a in aovs
                    or a == "color"}
         return Frame(time=t, camera=cam, width=w, height=h, aovs=aov_out,
-                     ms={"total": ms, "draw": ms}, rebuilt={}, counters={
+                     ms={"total": ms, "draw": ms},
+                     rebuilt={k: 0 for k in REBUILT_KEYS}, counters={
                          "reference_spp": done_spp, "reference_rays": rays[0]})
 
     def _tile(self, ctx, inv_vp, w, h, tile, n, seed, pass_index, tile_index, first, total):

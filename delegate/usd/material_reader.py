@@ -53,7 +53,10 @@ content):
   (whose ``in`` follows the same rules) -> primvar ``"st"``.
 - primvar reader without a varname -> as unconnected.
 - unknown authored UsdPreviewSurface inputs are ignored (warned).
-- glslfx: an effect file that does not resolve is warned and its anchored path kept.
+- glslfx: an effect file that does not resolve is warned and its anchored path kept. An
+  asset-valued effect input becomes a texture (repeat wrap, colour space from its
+  ``colorSpace`` metadata: sRGB spaces -> sRGB, raw/linear Rec.709 -> raw, others warned ->
+  auto; none -> auto); an effect input connected to a UsdUVTexture output is that texture.
 """
 from __future__ import annotations
 
@@ -482,6 +485,7 @@ class _Reader:
                 return None
             varname, rwidth, kind = info
             fb = self.const_input(shader, "fallback", rwidth, (0.0,) * rwidth)
+            reader_fb = fb
             channel = ""
             if width is not None and width != rwidth:
                 if width == 1:
@@ -497,7 +501,7 @@ class _Reader:
                 self.warn(spath, f"{sid} feeds the {width}-wide input {where}; channel "
                                  f"{channel!r} used" + (" (broadcast)" if rwidth == 1 else ""))
             return InputValue(kind="primvar", value=fb, primvar=varname, primvar_type=kind,
-                              channel=channel)
+                              channel=channel, primvar_fallback=reader_fb)
         if sid == TRANSFORM_ID:
             self.warn(spath, f"UsdTransform2d feeds {where}; it can only feed a texture's st; "
                              "treated as unconnected")
@@ -596,7 +600,7 @@ class _Reader:
                 attr = src.value_attr
                 raw = self.get(attr)
                 if isinstance(raw, Sdf.AssetPath):
-                    value = InputValue.constant((self.asset(attr, "asset")[2],))
+                    value = self.effect_texture(inp.GetAttr(), attr, shader)
                 elif isinstance(raw, str):
                     value = InputValue.constant((raw,))
                 elif raw is not None:
@@ -608,9 +612,42 @@ class _Reader:
                         value = InputValue.constant(floats)
             if value is not None:
                 params.append((name, value))
-                self.input_attrs[name] = self._consulted
+            # Recorded even without a value here: an input with time samples only has none
+            # at the default time, yet varies.
+            self.input_attrs[name] = self._consulted
         self._consulted = []
         return tuple(params)
+
+    def effect_texture(self, attr: Usd.Attribute, value_attr: Usd.Attribute,
+                       shader: Usd.Prim) -> InputValue:
+        """An asset-valued effect input: a texture sampled with repeat wrap, its colour
+        space from the ``colorSpace`` metadata of the input (or of the interface input that
+        holds the value), else auto."""
+        authored, anchor, resolved = self.asset(value_attr, "texture file", shader)
+        space = "auto"
+        for a in (attr, value_attr):
+            if a.HasColorSpace():
+                space = self.color_space(a)
+                break
+        node = TextureNode(prim_path=attr.GetPath().pathString, asset_path=authored,
+                           anchor=anchor, resolved_path=resolved, wrap_s="repeat",
+                           wrap_t="repeat", source_color_space=space,
+                           st=StSource(primvar="st"))
+        return InputValue(kind="texture", texture=node, channel="")
+
+    def color_space(self, attr: Usd.Attribute) -> str:
+        """``colorSpace`` metadata as a UsdUVTexture sourceColorSpace: sRGB-encoded spaces ->
+        sRGB, raw/data and linear Rec.709 -> raw; anything else warns and uses auto."""
+        name = str(attr.GetColorSpace() or "")
+        low = name.lower().replace(" ", "_").replace("-", "_")
+        if low in ("raw", "data", "utility___raw", "lin_rec709", "lin_rec709_scene",
+                   "lin_srgb", "linear", "linear_rec.709_(srgb)", "scene_linear"):
+            return "raw"
+        if "srgb" in low and not low.startswith("lin"):
+            return "sRGB"
+        self.warn(attr.GetPath(), f"colorSpace {name!r} is not supported for textures; "
+                                  "auto is used")
+        return "auto"
 
     # ------------------------------------------------------------------ material
     def read(self) -> MaterialNetwork:

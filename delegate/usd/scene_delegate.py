@@ -22,6 +22,8 @@ from hdfx.geometry.tangents import vertex_tangents
 from hdfx.index.dirty_bits import DirtyBits
 from hdfx.index.prims import Camera, Instancer, LightParams, Light, Material, Mesh, MeshGeometry
 from hdfx.index.render_index import RenderIndex
+from hdfx.materials.effect import primvar_needs
+from hdfx.materials.network import PrimvarNeeds, PrimvarStream
 from hdfx.usd import material_reader
 
 IMPLICIT_TYPES = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1",
@@ -72,7 +74,7 @@ class SceneDelegate:
         self._xform_cache = UsdGeom.XformCache()
         self._cache_time: float | None = None
         self._time: float | None = None
-        self._primvar_needs: dict[str, tuple[str, str, str]] = {}
+        self._primvar_needs: dict[str, object] = {}     # material -> network (primvar needs)
         self._pi_memo: dict[tuple[str, float], dict[int, np.ndarray]] = {}
         self.up_axis = UsdGeom.GetStageUpAxis(stage)
         self.meters_per_unit = UsdGeom.GetStageMetersPerUnit(stage)
@@ -574,36 +576,37 @@ class SceneDelegate:
         return base @ gf_to_np(rel)
 
     # -------------------------------------------------------------- geometry
-    DEFAULT_PRIMVARS = ("st", "displayColor", "displayOpacity")
-
-    def material_primvars(self, material_path: str | None) -> tuple[str, str, str]:
-        """(st set, colour, opacity) primvar names the vertex data must carry for a material:
-        the first texture's st reader, and the primvars its diffuseColor/opacity readers name
-        (default st, displayColor, displayOpacity). Cached per material."""
-        if material_path is None:
-            return self.DEFAULT_PRIMVARS
+    def _primvar_network(self, material_path: str):
+        """The material's network at the default time, for its primvar needs (connections do
+        not animate); cached per material, dropped when the material is edited."""
         cache = self._primvar_needs
-        if material_path in cache:
-            return cache[material_path]
-        st, color, opacity = self.DEFAULT_PRIMVARS
-        prim = self._prim(material_path)
-        if prim and prim.IsA(UsdShade.Material):
-            net = material_reader.read_material(UsdShade.Material(prim))
-            for tex in net.textures():
-                if tex.st.primvar:
-                    st = tex.st.primvar
-                    break
-            d, o = net.input("diffuseColor"), net.input("opacity")
-            if d.kind == "primvar" and d.primvar:
-                color = d.primvar
-            if o.kind == "primvar" and o.primvar:
-                opacity = o.primvar
-        cache[material_path] = (st, color, opacity)
+        if material_path not in cache:
+            prim = self._prim(material_path)
+            cache[material_path] = material_reader.read_material(UsdShade.Material(prim)) \
+                if prim and prim.IsA(UsdShade.Material) else None
         return cache[material_path]
 
+    def material_primvars(self, material_path: str | None,
+                          mesh_path: str | None = None) -> PrimvarNeeds:
+        """What a mesh's vertex data must carry for ``material_path`` and, given the mesh,
+        the materials of its materialBind GeomSubsets: the main st set and the generic
+        primvar streams their readers read (``hdfx.materials.effect.primvar_needs``)."""
+        paths = [material_path] if material_path else []
+        prim = self._prim(mesh_path) if mesh_path else None
+        if prim and prim.IsA(UsdGeom.Mesh):
+            for sub in UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
+                mat, _ = UsdShade.MaterialBindingAPI(sub.GetPrim()).ComputeBoundMaterial(
+                    materialPurpose=UsdShade.Tokens.preview)
+                if mat and mat.GetPath().pathString not in paths:
+                    paths.append(mat.GetPath().pathString)
+        networks = [n for n in map(self._primvar_network, paths) if n is not None]
+        if not networks:
+            return PrimvarNeeds()
+        return primvar_needs(networks, warn=self.warn, where=mesh_path or "")
+
     def get_mesh_geometry(self, path: str, time: float,
-                          primvars: tuple[str, str, str] = DEFAULT_PRIMVARS) -> MeshGeometry:
-        st_name, color_name, opacity_name = primvars
+                          needs: PrimvarNeeds | None = None) -> MeshGeometry:
+        needs = needs or PrimvarNeeds()
         prim = self._prim(path)
         tc = Usd.TimeCode(time)
         if prim.IsA(UsdGeom.Mesh):
@@ -627,12 +630,18 @@ class SceneDelegate:
             positions = points[indices]
             normals_fv = data.normals_fv
         colors = np.ones((len(indices), 4), np.float32)
-        colors[:, :3] = self._primvar_fv(prim, color_name, tc, counts, indices, tri, 3,
+        colors[:, :3] = self._primvar_fv(prim, "displayColor", tc, counts, indices, tri, 3,
                                          (0.5, 0.5, 0.5))
-        colors[:, 3:] = self._primvar_fv(prim, opacity_name, tc, counts, indices, tri, 1,
+        colors[:, 3:] = self._primvar_fv(prim, "displayOpacity", tc, counts, indices, tri, 1,
                                          (1.0,))
-        st = self._primvar_fv(prim, st_name, tc, counts, indices, tri, 2, (0.0, 0.0))
-        has_st = bool(UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(st_name))
+        st = self._primvar_fv(prim, needs.st, tc, counts, indices, tri, 2, needs.st_fallback)
+        has_st = bool(UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(needs.st))
+        streams = None
+        if needs.streams:
+            streams = np.zeros((len(indices), 4 * len(needs.streams)), np.float32)
+            for k, stream in enumerate(needs.streams):
+                streams[:, 4 * k:4 * k + stream.width] = self._stream_fv(
+                    prim, stream, tc, counts, indices, tri, positions, normals_fv)
         tangents = vertex_tangents(positions, normals_fv, st, tri.tri_fv, indices) if has_st \
             else np.zeros((len(indices), 4), np.float32)
         triangles, tri_face, groups = self._material_groups(prim, tri, len(counts))
@@ -644,7 +653,26 @@ class SceneDelegate:
                             normals=np.ascontiguousarray(normals_fv, np.float32),
                             colors=colors, st=st, tangents=tangents, triangles=triangles,
                             tri_face=tri_face,
-                            local_extent=extent, groups=groups)
+                            local_extent=extent, groups=groups, primvars=streams)
+
+    def _stream_fv(self, prim, stream: PrimvarStream, tc, counts, indices, tri, positions,
+                   normals_fv) -> np.ndarray:
+        """One generic primvar stream, face-varying, at the reader's width: the primvar (int
+        converted to float; values as authored, object space, no transform), Hydra's
+        ``points``/``normals`` for those names when no such primvar is authored (positions,
+        and the shading normals), else the reader's fallback with one warning naming the mesh
+        and the primvar."""
+        w = stream.width
+        pv = UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(stream.name)
+        if pv and pv.HasValue():
+            return self._primvar_fv(prim, stream.name, tc, counts, indices, tri, w,
+                                    stream.fallback[:w])
+        if stream.name in ("points", "normals") and w == 3:
+            return positions if stream.name == "points" else normals_fv
+        self.warn(f"{prim.GetPath()}: has no primvar {stream.name!r} (read by a "
+                  f"UsdPrimvarReader_{stream.type}); the reader's fallback "
+                  f"{tuple(stream.fallback[:w])} is used")
+        return np.tile(np.asarray(stream.fallback[:w], np.float32), (len(indices), 1))
 
     def _material_groups(self, prim, tri, n_faces):
         """Triangles reordered by GeomSubset (familyName materialBind) material groups."""

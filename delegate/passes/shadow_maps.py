@@ -1,0 +1,464 @@
+"""Shadow-map planning: which shadow-casting lights get a map, at what resolution, where it
+lies in the one shared depth atlas, which projection it uses, and the ShadowConstants block
+the single-pass effect reads (shaders/shadows.glsl).
+
+``pack_lights`` (lighting.py) turns every light whose ``shadow:enable`` is on into a
+``ShadowRequest``; ``plan_shadows`` decides the rest from the scene bounds and the cameras of
+the frame range. It must not touch GL (the shadow pass renders the plan) or read USD.
+
+Map kinds
+---------
+* ``spot``: a perspective map from the light's centre along its -Z (reversed-Z, square),
+  covering the cone (sphere lights with a cone up to 89 degrees; rect and disk lights, whose
+  emission is a hemisphere, with their cone or at most 75 degrees off -Z: beyond that the
+  cosine leaves less than a quarter of the light, and the points outside a map are lit).
+* ``omni``: six 90-degree perspective faces laid out 3 x 2 (sphere lights without a cone,
+  cylinder lights); face k looks along CUBE_FORWARD[k] (lighting.cube_face_basis).
+* ``distant``: an orthographic map along the light. Its footprint is fitted to the receivers
+  that matter: the union of the camera frusta of the frame range intersected with the scene
+  bounds (an AABB); its depth range reaches from the farthest receiver back to every caster
+  in the scene bounds. A fit is kept while the receivers stay inside it and the light does
+  not turn; each new fit is counted (``shadow_refits``).
+
+Resolution
+----------
+Chosen per light from the screen area its receivers cover over the frame range (the
+projected box of the cone footprint / scene bounds / fitted region, clipped to the screen,
+largest over the cameras): about two map texels per screen pixel across that area, rounded
+to the nearest power of two in [256, 2048] (omni: per face, one texel per pixel, [128,
+1024]). Without a frame range the current camera decides; a size then shrinks only when the
+wanted one falls below a quarter of it (no flicker between two sizes).
+``RenderSettings.shadow_resolution`` overrides it (the side of every map or omni face).
+
+Atlas allocation (documented allocator)
+---------------------------------------
+Every map is one rectangle of the atlas (omni: a 3R x 2R block). Rectangles are packed by a
+shelf allocator: sorted by height, then width, descending, placed left to right on shelves as
+tall as their first rectangle, in the smallest power-of-two square atlas (1024 .. 4096) that
+holds them. When even 4096^2 does not, every map of the largest resolution is halved and the
+packing retried (maps never go below 128). At most ``MAX_SHADOWED_LIGHTS`` lights get maps,
+chosen by covered screen area (largest first, then scene order); the others light without
+shadows, and one warning names them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from hdfx.index.prims import CameraState
+
+MAX_SHADOWED_LIGHTS = 16
+MAX_SHADOW_RECORDS = 32          # = the light-link bits: distant 0-7, sphere 8-23, rect 24-31
+RECORD_FLOATS = 40               # six vec4 + a mat4 (shaders/shadows.glsl ShadowRecord)
+ATLAS_MIN, ATLAS_MAX = 1024, 4096
+RES_MIN, RES_MAX = 256, 2048
+OMNI_RES_MIN, OMNI_RES_MAX = 128, 1024
+MAP_MIN = 128
+AREA_MAX_CONE = 75.0             # widest half-angle of a rect/disk light's map (degrees)
+KIND_CODE = {"spot": 1.0, "omni": 2.0, "distant": 3.0}
+
+# Cube faces of the omni atlas: the forward axis of face k; the shader picks the same face
+# by the major axis of (point - light), in this order: +X, -X, +Y, -Y, +Z, -Z.
+CUBE_FORWARD = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
+                        float)
+
+
+@dataclass(frozen=True)
+class ShadowRequest:
+    """One shadow-casting light as pack_lights sees it."""
+
+    path: str
+    record: int                  # its ShadowConstants slot (= its light-link bit)
+    kind: str                    # "spot" | "omni" | "distant"
+    position: np.ndarray         # centre (world); for distant lights unused
+    rotation: np.ndarray         # 3x3 rigid frame of the light (columns x, y, z; emits -z)
+    cone: float                  # half-angle of a spot map (degrees)
+    soft: tuple[float, float]    # penumbra half-sizes: the emitter's world half-extent along
+                                 # its x and y (sphere, disk, rect, cylinder), or tan of the
+                                 # angular radius (distant); 0: a point -> hard PCF
+    shape: int                   # kernel: 0 disc, 1 rectangle
+    color: tuple[float, float, float]
+    distance: float              # shadow:distance (<= 0: no limit)
+    falloff: float               # shadow:falloff (<= 0: none)
+    falloff_gamma: float
+
+
+@dataclass(frozen=True)
+class ShadowView:
+    """One map of the plan: the light's view and reversed-Z projection (clip z in [0,1]) and
+    its rectangle (x, y, width, height) in atlas texels. An omni light has six ``faces``
+    (view, projection) laid out 3 x 2 in its rectangle; ``view``/``projection`` are face 0's."""
+
+    light: str
+    slot: int                    # the ShadowConstants record
+    view: np.ndarray
+    projection: np.ndarray
+    resolution: int              # side of the map (of one face for omni)
+    faces: tuple = ()
+    rect: tuple[int, int, int, int] = (0, 0, 0, 0)
+    kind: str = "spot"
+
+
+@dataclass
+class ShadowPlan:
+    views: list[ShadowView]
+    block: bytes                          # ShadowConstants (MAX_SHADOW_RECORDS records)
+    atlas_size: int                       # side of the atlas in texels (0: no maps)
+    records: set[int]                     # records that sample a map
+    unshadowed: list[str] = field(default_factory=list)
+    refits: int = 0                       # distant fits computed by this plan
+    info: list[dict] = field(default_factory=list)   # per light, for the stats
+
+
+def cube_face_basis(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(right, up, forward) of face k: right = normalize(forward x ref), up = right x forward,
+    with ref = +Y, or +Z for the +-Y faces (shared with shaders/shadows.glsl)."""
+    f = CUBE_FORWARD[k]
+    ref = np.array([0.0, 0.0, 1.0]) if k in (2, 3) else np.array([0.0, 1.0, 0.0])
+    r = np.cross(f, ref)
+    r /= np.linalg.norm(r)
+    return r, np.cross(r, f), f
+
+
+def perspective(half_deg: float, near: float, far: float, margin: float = 1.05) -> np.ndarray:
+    """A square reversed-Z perspective frustum of the given half-angle (plus a small margin
+    for the filter kernels), z = B / d - A with A = n/(f-n), B = n f/(f-n)."""
+    half = math.radians(min(max(half_deg, 0.5), 89.0)) * margin
+    f = 1.0 / math.tan(half)
+    p = np.zeros((4, 4))
+    p[0, 0] = p[1, 1] = f
+    p[2, 2], p[2, 3] = near / (far - near), near * far / (far - near)
+    p[3, 2] = -1.0
+    return p
+
+
+def _corners(box: np.ndarray) -> np.ndarray:
+    return np.array([[x, y, z] for x in box[:, 0] for y in box[:, 1] for z in box[:, 2]])
+
+
+def _near_far(pos: np.ndarray, axis: np.ndarray | None, bounds: np.ndarray | None
+              ) -> tuple[float, float]:
+    """Depth range of the scene bounds seen from ``pos`` (along ``axis``, or radially). The
+    near plane is 1/500 of the far one: the maps are 24-bit, and reversed-Z depth resolution
+    there is ~6e-8 d^2 / near."""
+    far = 100.0
+    if bounds is not None:
+        c = _corners(bounds) - pos
+        depth = c @ axis if axis is not None else np.linalg.norm(c, axis=1)
+        far = max(float(depth.max()) * 1.01, 1e-2)
+    return max(far * 2e-3, 1e-4), far
+
+
+def light_view(pos: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    to_world = np.eye(4)
+    to_world[:3, :3], to_world[:3, 3] = rotation, pos
+    return np.linalg.inv(to_world)
+
+
+def omni_faces(pos: np.ndarray, near: float, far: float) -> tuple:
+    proj = perspective(45.0, near, far, margin=1.0)        # exactly 90 degrees
+    faces = []
+    for k in range(6):
+        r, u, f = cube_face_basis(k)
+        view = np.eye(4)
+        view[0, :3], view[1, :3], view[2, :3] = r, u, -f
+        view[:3, 3] = -view[:3, :3] @ pos
+        faces.append((view, proj))
+    return tuple(faces)
+
+
+# ------------------------------------------------------------------ receiver regions
+def frustum_box(cam: CameraState, bounds: np.ndarray | None) -> np.ndarray:
+    """World AABB of a camera frustum whose far plane is pulled in to the farthest corner of
+    the scene bounds (nothing beyond can receive a visible shadow)."""
+    inv = np.linalg.inv(cam.projection @ cam.view)
+    ndc = np.array([[x, y, z, 1.0] for z in (-1.0, 1.0) for x in (-1.0, 1.0)
+                    for y in (-1.0, 1.0)])
+    pts = ndc @ inv.T
+    pts = pts[:, :3] / pts[:, 3:4]
+    near_pts, far_pts = pts[:4], pts[4:]
+    if bounds is not None:
+        fwd = -cam.view[2, :3]
+        eye = cam.position
+        reach = float(((_corners(bounds) - eye) @ fwd).max())
+        d_near = (near_pts - eye) @ fwd
+        d_far = (far_pts - eye) @ fwd
+        t = np.clip((reach - d_near) / np.maximum(d_far - d_near, 1e-12), 0.0, 1.0)[:, None]
+        far_pts = near_pts + (far_pts - near_pts) * t
+    pts = np.concatenate([near_pts, far_pts])
+    return np.stack([pts.min(0), pts.max(0)])
+
+
+def receiver_region(cameras: list[CameraState], bounds: np.ndarray | None) -> np.ndarray | None:
+    """The union of the frusta of ``cameras`` intersected with the scene bounds (an AABB), or
+    the scene bounds alone without cameras; None when nothing is there."""
+    if bounds is None:
+        return None
+    if not cameras:
+        return bounds.copy()
+    boxes = np.stack([frustum_box(c, bounds) for c in cameras])
+    box = np.stack([np.maximum(boxes[:, 0].min(0), bounds[0]),
+                    np.minimum(boxes[:, 1].max(0), bounds[1])])
+    if np.any(box[1] < box[0]):
+        return None
+    return box
+
+
+def cone_box(pos: np.ndarray, axis: np.ndarray, half_deg: float,
+             bounds: np.ndarray) -> np.ndarray:
+    """AABB of a cone (apex ``pos``, unit ``axis``) as deep along its axis as the farthest
+    scene corner, intersected with the scene bounds: the receivers a spot can light."""
+    reach = max(float(((_corners(bounds) - pos) @ axis).max()), 1e-6)
+    t = math.tan(math.radians(min(half_deg, 89.0)))
+    centre = pos + axis * reach
+    rad = reach * t * np.sqrt(np.maximum(1.0 - axis * axis, 0.0))
+    lo = np.minimum(pos, centre - rad)
+    hi = np.maximum(pos, centre + rad)
+    return np.stack([np.maximum(lo, bounds[0]), np.minimum(hi, bounds[1])])
+
+
+def screen_pixels(box: np.ndarray, cameras: list[CameraState], width: int, height: int
+                  ) -> float:
+    """Largest screen area (pixels) the box covers over ``cameras``: the projected corners'
+    bounding rectangle clipped to the image; a box reaching behind a camera covers it all."""
+    if not cameras or np.any(box[1] < box[0]):
+        return float(width * height) if not cameras else 0.0
+    corners = np.concatenate([_corners(box), np.ones((8, 1))], axis=1)
+    vp = np.stack([c.projection @ c.view for c in cameras])          # (C,4,4)
+    clip = np.einsum("cij,kj->cki", vp, corners)                     # (C,8,4)
+    best = 0.0
+    for c in clip:
+        if np.any(c[:, 3] <= 1e-9):
+            return float(width * height)
+        ndc = c[:, :2] / c[:, 3:4]
+        lo = np.clip(ndc.min(0), -1.0, 1.0)
+        hi = np.clip(ndc.max(0), -1.0, 1.0)
+        best = max(best, float(np.prod(hi - lo)) * 0.25 * width * height)
+    return best
+
+
+def _pow2(x: float, lo: int, hi: int) -> int:
+    """The power of two nearest to x (in log scale), clamped to [lo, hi]."""
+    return int(min(max(2 ** round(math.log2(max(x, 1.0))), lo), hi))
+
+
+# ------------------------------------------------------------------ distant fitting
+@dataclass
+class DistantFit:
+    """An orthographic fit: the light direction, the receiver box it covers and the
+    scene bounds it was made for."""
+
+    toward: np.ndarray
+    region: np.ndarray
+    bounds: np.ndarray
+    view: np.ndarray
+    projection: np.ndarray
+    radius: float
+
+
+def fit_distant(toward: np.ndarray, region: np.ndarray, bounds: np.ndarray) -> DistantFit:
+    """Orthographic map along ``toward`` (unit, towards the light) whose square footprint
+    holds the receiver region and whose depth range reaches from the farthest receiver back
+    past every caster of the scene bounds (reversed-Z: near -> 1)."""
+    z = toward / max(np.linalg.norm(toward), 1e-30)
+    up = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    rot = np.stack([x, y, z])                         # world -> light axes (rows)
+    rc = _corners(region) @ rot.T
+    bc = _corners(bounds) @ rot.T
+    lo, hi = rc.min(0), rc.max(0)
+    centre_xy = 0.5 * (lo[:2] + hi[:2])
+    radius = max(0.5 * float(np.max(hi[:2] - lo[:2])), 1e-3) * 1.02
+    top = float(bc[:, 2].max())                       # the caster nearest the light
+    bottom = float(rc[:, 2].min())                    # the farthest receiver
+    span = max(top - bottom, 1e-3)
+    eye_l = np.array([centre_xy[0], centre_xy[1], top + 0.05 * span])
+    view = np.eye(4)
+    view[:3, :3] = rot
+    view[:3, 3] = -eye_l
+    near, far = 0.025 * span, 1.1 * span
+    p = np.zeros((4, 4))
+    p[0, 0] = p[1, 1] = 1.0 / radius
+    p[2, 2], p[2, 3] = 1.0 / (far - near), far / (far - near)   # z_view -near -> 1, -far -> 0
+    p[3, 3] = 1.0
+    return DistantFit(z.copy(), region.copy(), bounds.copy(), view, p, radius)
+
+
+def fit_still_valid(fit: DistantFit | None, toward: np.ndarray, region: np.ndarray,
+                    bounds: np.ndarray) -> bool:
+    """A fit is kept while the light keeps its direction, the receivers stay inside the fitted
+    region and the casters inside the bounds it was made for (so re-fits are rare)."""
+    if fit is None or not np.allclose(fit.toward, toward / np.linalg.norm(toward), atol=1e-9):
+        return False
+    eps = 1e-6 * max(float(np.abs(bounds).max()), 1.0)
+    inside = lambda a, b: bool(np.all(a[0] >= b[0] - eps) and np.all(a[1] <= b[1] + eps))
+    # A region shrinking by more than half re-fits too: the map would waste its texels.
+    shrunk = np.prod(np.maximum(region[1] - region[0], 1e-9)) < 0.5 * np.prod(
+        np.maximum(fit.region[1] - fit.region[0], 1e-9))
+    return inside(region, fit.region) and inside(bounds, fit.bounds) and not shrunk
+
+
+# ------------------------------------------------------------------ atlas
+def shelf_pack(sizes: list[tuple[int, int]], side: int) -> list[tuple[int, int]] | None:
+    """Place rectangles (w, h) in a side x side square: sorted by height then width,
+    descending, left to right on shelves as tall as their first rectangle. Returns the
+    lower-left corners in the input order, or None when they do not fit."""
+    order = sorted(range(len(sizes)), key=lambda i: (-sizes[i][1], -sizes[i][0], i))
+    out: list[tuple[int, int] | None] = [None] * len(sizes)
+    x = y = shelf_h = 0
+    for i in order:
+        w, h = sizes[i]
+        if w > side or h > side:
+            return None
+        if x + w > side:
+            y += shelf_h
+            x = shelf_h = 0
+        if y + h > side:
+            return None
+        out[i] = (x, y)
+        x += w
+        shelf_h = max(shelf_h, h)
+    return out  # type: ignore[return-value]
+
+
+def allocate(resolutions: list[int], omni: list[bool]
+             ) -> tuple[int, list[int], list[tuple[int, int]]]:
+    """(atlas side, final resolutions, corners) for maps of the wanted resolutions: the
+    smallest power-of-two atlas that holds them, halving the largest maps when 4096^2 does
+    not (the documented allocator of the module docstring)."""
+    res = list(resolutions)
+    if not res:
+        return 0, [], []
+    while True:
+        sizes = [(3 * r, 2 * r) if o else (r, r) for r, o in zip(res, omni)]
+        area = sum(w * h for w, h in sizes)
+        side = int(min(max(2 ** math.ceil(math.log2(math.sqrt(area))), ATLAS_MIN), ATLAS_MAX))
+        while side <= ATLAS_MAX:
+            corners = shelf_pack(sizes, side)
+            if corners is not None:
+                return side, res, corners
+            side *= 2
+        top = max(res)
+        if top <= MAP_MIN:
+            raise ValueError("shadow maps do not fit the atlas even at the minimum size")
+        res = [r // 2 if r == top else r for r in res]
+
+
+# ------------------------------------------------------------------ the plan
+def _record(req: ShadowRequest, kind: str, matrix: np.ndarray, depth: tuple, res: int,
+            rect_uv: tuple, pcss: bool) -> np.ndarray:
+    r = np.zeros(RECORD_FLOATS, np.float32)
+    r[0:3], r[3] = req.color, KIND_CODE[kind]
+    r[4:8] = rect_uv
+    r[8:12] = (*depth, float(res))
+    soft = req.soft if pcss else (0.0, 0.0)
+    hard = not (soft[0] > 0.0 or soft[1] > 0.0)
+    r[12:16] = (soft[0], soft[1], float(req.shape), 0.0 if hard else 1.0)
+    dist = float(req.distance)
+    fall = float(req.falloff)
+    use_light_distance = dist <= 0.0 and fall > 0.0 and kind != "distant"
+    r[16:20] = (max(0.0, dist), max(fall, 0.0), max(float(req.falloff_gamma), 1e-6),
+                1.0 if use_light_distance else 0.0)
+    r[20:23] = req.position
+    r[24:40] = matrix.T.ravel()
+    return r
+
+
+def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
+                 cameras: list[CameraState], width: int, height: int,
+                 resolution: int | None = None, shadow_filter: str = "pcss",
+                 fits: dict | None = None, previous: dict | None = None) -> ShadowPlan:
+    """The plan for this frame. ``cameras``: the frame range's (or the current one);
+    ``fits`` (light path -> DistantFit) carries distant fits between frames and is updated;
+    ``previous`` (light path -> resolution) keeps automatic resolutions steady unless the
+    wanted size moves by more than a factor of two."""
+    fits = {} if fits is None else fits
+    previous = {} if previous is None else previous
+    pcss = shadow_filter == "pcss"
+    block = np.zeros((MAX_SHADOW_RECORDS, RECORD_FLOATS), np.float32)
+    region = receiver_region(cameras, bounds)
+    refits = 0
+    entries = []          # (priority, order, request, kind, view/faces data, wanted res)
+    for order, req in enumerate(requests):
+        if req.kind == "distant":
+            if region is None:
+                continue
+            fit = fits.get(req.path)
+            if not fit_still_valid(fit, req.rotation[:, 2], region, bounds):
+                fit = fit_distant(req.rotation[:, 2], region, bounds)
+                fits[req.path] = fit
+                refits += 1
+            box = fit.region
+        elif bounds is None:
+            box = None
+        elif req.kind == "spot":
+            box = cone_box(req.position, -req.rotation[:, 2], req.cone, bounds)
+        else:
+            box = bounds
+        px = screen_pixels(box, cameras, width, height) if box is not None else float(
+            width * height)
+        if req.kind == "omni":
+            want = resolution or _pow2(math.sqrt(px), OMNI_RES_MIN, OMNI_RES_MAX)
+        else:
+            want = resolution or _pow2(2.0 * math.sqrt(px), RES_MIN, RES_MAX)
+        prev = previous.get(req.path)
+        if resolution is None and prev is not None and prev / 2 <= want <= prev * 2 and \
+                want != prev:
+            want = max(want, prev)     # grow promptly, shrink only 4x below
+        entries.append((px, order, req, want))
+    entries.sort(key=lambda e: (-e[0], e[1]))
+    unshadowed = []
+    if len(entries) > MAX_SHADOWED_LIGHTS:
+        dropped = sorted(entries[MAX_SHADOWED_LIGHTS:], key=lambda e: e[1])
+        unshadowed.append(
+            f"more than {MAX_SHADOWED_LIGHTS} shadow-casting lights: these light without "
+            f"shadows (the smallest on screen): " + ", ".join(e[2].path for e in dropped))
+        entries = entries[:MAX_SHADOWED_LIGHTS]
+    entries.sort(key=lambda e: e[1])
+    side, res, corners = allocate([e[3] for e in entries], [e[2].kind == "omni" for e in entries])
+    views: list[ShadowView] = []
+    info: list[dict] = []
+    records: set[int] = set()
+    for (px, _o, req, want), r, (x, y) in zip(entries, res, corners):
+        previous[req.path] = r
+        face_uv = r / side
+        rect_uv = (x / side, y / side, face_uv, face_uv)
+        if req.kind == "distant":
+            fit = fits[req.path]
+            near, far = _ortho_near_far(fit.projection)
+            depth = (far - near, far, 2.0 * fit.radius)
+            matrix = fit.projection @ fit.view
+            view = ShadowView(req.path, req.record, fit.view, fit.projection, r,
+                              rect=(x, y, r, r), kind="distant")
+        elif req.kind == "omni":
+            near, far = _near_far(req.position, None, bounds)
+            faces = omni_faces(req.position, near, far)
+            p = faces[0][1]
+            depth = (p[2, 2], p[2, 3], 2.0)
+            matrix = np.eye(4)
+            matrix[:3, 3] = req.position
+            view = ShadowView(req.path, req.record, faces[0][0], p, r, faces,
+                              rect=(x, y, 3 * r, 2 * r), kind="omni")
+        else:
+            v = light_view(req.position, req.rotation)
+            near, far = _near_far(req.position, -req.rotation[:, 2], bounds)
+            p = perspective(req.cone, near, far)
+            depth = (p[2, 2], p[2, 3], 2.0 / p[0, 0])
+            matrix = p @ v
+            view = ShadowView(req.path, req.record, v, p, r, rect=(x, y, r, r), kind="spot")
+        block[req.record] = _record(req, req.kind, matrix, depth, r, rect_uv, pcss)
+        views.append(view)
+        records.add(req.record)
+        info.append({"light": req.path, "kind": req.kind, "resolution": r,
+                     "screen_pixels": int(px), "filter": "pcss" if pcss and
+                     block[req.record][15] > 0.5 else "pcf"})
+    return ShadowPlan(views, block.tobytes(), side, records, unshadowed, refits, info)
+
+
+def _ortho_near_far(p: np.ndarray) -> tuple[float, float]:
+    a, b = p[2, 2], p[2, 3]              # 1/(f-n), f/(f-n)
+    f = b / a
+    return f - 1.0 / a, f

@@ -1,0 +1,37 @@
+"""Quality presets of the GL path: ``hdfx render --quality draft|preview|final``.
+
+Each preset is a set of RenderSettings values, chosen from the Pareto front of
+``hdfx bench accuracy`` on the sample shot (README "Accuracy and cost": the table, the plot
+and the figures behind each choice). Explicit flags given with ``--quality`` still win.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+PRESETS: dict[str, dict] = {
+    # Fastest frames that still show every light, shadow and texture: no MSAA, hard PCF
+    # shadows at 512, textures sized to the screen and capped at 256, a coarse dome.
+    "draft": {"samples": 1, "shadow_filter": "pcf", "shadow_resolution": 512,
+              "texture_size": "auto", "texture_max_size": 256, "dome_resolution": 128,
+              "dome_prefilter_samples": 16},
+    # Interactive look development: soft shadows at the automatic resolution, no MSAA,
+    # textures sized to the screen.
+    "preview": {"samples": 1, "shadow_filter": "pcss", "shadow_resolution": None,
+                "texture_size": "auto", "texture_max_size": None, "dome_resolution": 256,
+                "dome_prefilter_samples": 32},
+    # Frames to ship: the driver's MSAA (4x on llvmpipe), soft shadows, full textures, the
+    # full dome prefilter.
+    "final": {"samples": 4, "shadow_filter": "pcss", "shadow_resolution": None,
+              "texture_size": "full", "texture_max_size": None, "dome_resolution": 512,
+              "dome_prefilter_samples": 64},
+}
+
+
+def apply_preset(settings, name: str, keep: frozenset[str] = frozenset()):
+    """``settings`` with preset ``name`` applied, except the fields in ``keep`` (given
+    explicitly by the user)."""
+    if name not in PRESETS:
+        from hdfx.errors import HdfxError
+        raise HdfxError(f"unknown quality preset {name!r}; one of {', '.join(PRESETS)}")
+    values = {k: v for k, v in PRESETS[name].items() if k not in keep}
+    return replace(settings, **values)

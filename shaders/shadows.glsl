@@ -1,0 +1,256 @@
+// Shadow maps of the single-pass effect: every map lives in one depth atlas (rectangles
+// allocated by delegate/passes/shadow_maps.py), read through two units: 12 with hardware
+// depth comparison (the PCF taps) and 13 as plain depth (the PCSS blocker search and the
+// occluder distance of shadow:distance). Record i of ShadowConstants belongs to the light
+// with link bit i (distant 0-7, sphere 8-23, rect/disk/cylinder 24-31).
+//
+// A lookup: the receiver is pushed along its geometric normal by about a texel (more at
+// grazing light: normal-offset bias), and every tap compares against the receiver's own
+// plane, projected into the map (its depth is affine in the map coordinates for perspective
+// and orthographic maps alike: receiver-plane depth bias), so wide kernels do not self-shadow
+// planes. Hard lights (radius 0, treatAsPoint, angle 0, or --shadowFilter pcf) take 2 x 2
+// bilinear PCF taps; lights with a size take PCSS: a blocker search over the cone from the
+// receiver towards the light, as wide as it is at half the receiver's distance (nearer
+// blockers count only inside that; a wider search biases the mean blocker depth on sloped
+// casters), then a PCF kernel whose radius follows similar triangles,
+//     penumbra half-width = size * (d_receiver - d_blocker) / d_blocker        (local lights)
+//     penumbra half-width = tan(angular radius) * (d_receiver - d_blocker)     (distant)
+// shaped like the emitter (a disc, or a rectangle for rect lights). ShadowAPI distance and
+// falloff weight the shadow by the mean blocker distance (materials/lights.py
+// shadow_distance_weight is the numpy twin).
+
+struct ShadowRecord {
+    vec4 color;     // rgb: shadow:color; w: kind (0 none, 1 perspective, 2 omni 3x2, 3 ortho)
+    vec4 rect;      // xy: atlas uv of the map's (omni: face 0's) lower-left corner; zw: uv size
+                    // of one map (face)
+    vec4 depth;     // x, y: stored z -> linear depth d (perspective and omni:
+                    // d = y / (z + x); orthographic: d = y - z x); z: world size of the map's
+                    // uv unit per unit depth (orthographic: the constant world size); w: texels
+                    // across one map (face)
+    vec4 soft;      // xy: penumbra half-sizes (world half-extents of the emitter along the
+                    // light's x and y; distant: tan of the angular radius); z: 1 rectangle
+                    // kernel; w: 1 PCSS, 0 hard PCF
+    vec4 falloff;   // x: shadow:distance (0: no limit); y: shadow:falloff; z: falloffGamma;
+                    // w: 1 if the limit is the distance to the light (distance unset)
+    vec4 origin;    // xyz: the light's centre (world; unused for distant lights)
+    mat4 matrix;    // world -> the map's reversed-Z clip space (unused for omni)
+};
+
+#ifndef MAX_SHADOW_RECORDS
+#define MAX_SHADOW_RECORDS 32
+#endif
+layout(std140, binding = 2) uniform ShadowConstants {
+    ShadowRecord u_shadow_rec[MAX_SHADOW_RECORDS];
+};
+layout(binding = 12) uniform sampler2DShadow u_shadow_atlas;
+layout(binding = 13) uniform sampler2D u_shadow_depth;
+
+#ifndef PCSS_SEARCH_TAPS
+#define PCSS_SEARCH_TAPS 8      // gathers (4 texels each)
+#endif
+#ifndef PCSS_FILTER_TAPS
+#define PCSS_FILTER_TAPS 16
+#endif
+#define PCSS_MAX_UV 0.08        // widest search / kernel radius, in map uv
+
+// The ShadowAPI distance limit: full shadow up to (distance - falloff) between occluder and
+// receiver, fading as x^falloffGamma with x = (distance - delta) / falloff to none at the
+// distance, none beyond it. numpy twin: materials/lights.py shadow_distance_weight.
+float shadow_distance_weight(float delta, float dist, float falloff, float gamma) {
+    if (dist <= 0.0) return 1.0;
+    if (delta > dist) return 0.0;
+    float f = min(falloff, dist);
+    if (f <= 0.0) return 1.0;
+    return pow(clamp((dist - delta) / f, 0.0, 1.0), gamma);
+}
+
+// Linear depth (from the light, along the map's axis) of a stored z.
+float shadow_linear(ShadowRecord rec, float z, bool ortho) {
+    return ortho ? rec.depth.y - z * rec.depth.x : rec.depth.y / max(z + rec.depth.x, 1e-12);
+}
+
+// Face frame of an omni map for the direction d (light -> point): the face of its major axis
+// (delegate/passes/shadow_maps.py cube_face_basis).
+int omni_face(vec3 d, out vec3 r, out vec3 u, out vec3 f) {
+    vec3 a = abs(d);
+    int face;
+    if (a.x >= a.y && a.x >= a.z) { face = d.x > 0.0 ? 0 : 1; f = vec3(sign(d.x), 0.0, 0.0); }
+    else if (a.y >= a.z) { face = d.y > 0.0 ? 2 : 3; f = vec3(0.0, sign(d.y), 0.0); }
+    else { face = d.z > 0.0 ? 4 : 5; f = vec3(0.0, 0.0, sign(d.z)); }
+    vec3 ref = (face == 2 || face == 3) ? vec3(0.0, 0.0, 1.0) : vec3(0.0, 1.0, 0.0);
+    r = normalize(cross(f, ref));
+    u = cross(r, f);
+    return face;
+}
+
+// (face uv in [0,1], stored z, linear depth) of world point q; w < 0 marks a point behind
+// the light.
+vec4 shadow_project(ShadowRecord rec, vec3 q, vec3 r, vec3 u, vec3 f, bool omni, bool ortho) {
+    if (omni) {
+        vec3 d = q - rec.origin.xyz;
+        float t = dot(d, f);
+        if (t <= 1e-9) return vec4(0.0, 0.0, 0.0, -1.0);
+        vec2 ndc = vec2(dot(d, r), dot(d, u)) / t;
+        return vec4(ndc * 0.5 + 0.5, rec.depth.y / t - rec.depth.x, t);
+    }
+    vec4 c = rec.matrix * vec4(q, 1.0);
+    if (c.w <= 1e-9) return vec4(0.0, 0.0, 0.0, -1.0);
+    vec3 ndc = c.xyz / c.w;
+    float z = ndc.z;
+    return vec4(ndc.xy * 0.5 + 0.5, z, shadow_linear(rec, z, ortho));
+}
+
+float shadow_uv_world(ShadowRecord rec, float d, bool ortho) {
+    return ortho ? rec.depth.z : rec.depth.z * d;
+}
+
+// Per-pixel rotation of the sample patterns (interleaved gradient noise, Jimenez 2014).
+float shadow_noise() {
+    return fract(52.9829189 * fract(dot(gl_FragCoord.xy, vec2(0.06711056, 0.00583715))));
+}
+
+// Tap i of n on a unit disc (Vogel spiral, rotated) or a unit square (stratified grid).
+vec2 shadow_tap(int i, int n, float phi, bool square) {
+    if (square) {
+        int side = int(sqrt(float(n)) + 0.5);
+        float j1 = fract(phi * 7.0 + 0.5);
+        vec2 cell = vec2(float(i % side), float(i / side));
+        return (cell + vec2(phi, j1)) / float(side) * 2.0 - 1.0;
+    }
+    float rad = sqrt((float(i) + 0.5) / float(n));
+    float th = float(i) * 2.39996323 + 6.28318531 * phi;
+    return rad * vec2(cos(th), sin(th));
+}
+
+// Visibility-weighted shadow amount (0: lit, 1: fully shadowed, after the distance weight)
+// of record idx for the point p with geometric normal ng and light direction l. The map
+// kind, the filter and the distance limit come from the shader key (constant arguments: the
+// compiler inlines the call and drops the other paths; llvmpipe would otherwise run every
+// branch of a uniform-dependent choice under a mask, measured ~4x the cost per light).
+float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, bool pcss,
+                    bool limited) {
+    ShadowRecord rec = u_shadow_rec[idx];
+    vec3 fr = vec3(1.0, 0.0, 0.0), fu = vec3(0.0, 1.0, 0.0), ff = vec3(0.0, 0.0, 1.0);
+    int face = 0;
+    if (omni) face = omni_face(p - rec.origin.xyz, fr, fu, ff);
+    float res = rec.depth.w;
+    vec4 m0 = shadow_project(rec, p, fr, fu, ff, omni, ortho);
+    if (m0.w < 0.0) return 0.0;
+    float texel = shadow_uv_world(rec, m0.w, ortho) / res;
+    float n_dot_l = clamp(dot(ng, l), 0.0, 1.0);
+    vec3 po = p + ng * texel * (1.0 + 2.0 * (1.0 - n_dot_l)) + l * texel * 0.5;
+    vec3 t1, t2;
+    {   // Duff et al. 2017: an orthonormal basis around ng
+        float s = ng.z >= 0.0 ? 1.0 : -1.0;
+        float a = -1.0 / (s + ng.z);
+        float b = ng.x * ng.y * a;
+        t1 = vec3(1.0 + s * ng.x * ng.x * a, s * b, -s * ng.x);
+        t2 = vec3(b, s + ng.y * ng.y * a, -ng.y);
+    }
+    vec4 c0 = shadow_project(rec, po, fr, fu, ff, omni, ortho);
+    vec4 c1 = shadow_project(rec, po + t1 * texel, fr, fu, ff, omni, ortho);
+    vec4 c2 = shadow_project(rec, po + t2 * texel, fr, fu, ff, omni, ortho);
+    if (c0.w < 0.0) return 0.0;
+    if (!omni && (any(lessThan(c0.xy, vec2(0.0))) || any(greaterThan(c0.xy, vec2(1.0)))))
+        return 0.0;                                   // outside the map: lit
+    // Receiver plane: z(uv) = c0.z + dot(g, uv - c0.xy).
+    vec2 g = vec2(0.0);
+    if (c1.w > 0.0 && c2.w > 0.0) {
+        vec2 a1 = c1.xy - c0.xy, a2 = c2.xy - c0.xy;
+        float det = a1.x * a2.y - a1.y * a2.x;
+        if (abs(det) > 1e-14) {
+            float z1 = c1.z - c0.z, z2 = c2.z - c0.z;
+            g = vec2(z1 * a2.y - z2 * a1.y, a1.x * z2 - a2.x * z1) / det;
+        }
+    }
+    float inv_res = 1.0 / res;
+    // Half a texel of plane slope plus a floor, so bilinear taps never see the receiver.
+    float bias = (abs(g.x) + abs(g.y)) * 0.5 * inv_res + 2e-7;
+    vec2 base = rec.rect.xy + (omni ? vec2(float(face % 3), float(face / 3)) * rec.rect.zw
+                                      : vec2(0.0));
+    vec2 lo = vec2(0.5 * inv_res), hi = vec2(1.0 - 0.5 * inv_res);
+    float z_r = c0.z;
+    float d_r = c0.w;
+    float phi = shadow_noise();
+    // Blocker search: every texel nearer the light than the receiver's plane.
+    float blockers = 0.0, d_sum = 0.0;
+    vec2 search = vec2(1.5 * inv_res);
+    if (pcss) {
+        float d_min = max(0.5 * d_r, 1e-6);     // blockers nearer the light: see above
+        search = ortho ? rec.soft.xy * (d_r - d_min) / rec.depth.z
+                                   : rec.soft.xy * (d_r - d_min) / (d_min * rec.depth.z * d_r);
+        search = clamp(search, vec2(1.5 * inv_res), vec2(PCSS_MAX_UV));
+    }
+    if (pcss || limited) {
+        int taps = pcss ? PCSS_SEARCH_TAPS : 1;
+        for (int i = 0; i < PCSS_SEARCH_TAPS; ++i) {
+            if (i >= taps) break;
+            vec2 o = pcss ? shadow_tap(i, taps, phi, false) * search : vec2(0.0);
+            vec2 uv = clamp(c0.xy + o, lo, hi);
+            vec4 zs = textureGather(u_shadow_depth, base + uv * rec.rect.zw);
+            float zref = z_r + dot(g, uv - c0.xy) + bias;
+            for (int k = 0; k < 4; ++k) {
+                if (zs[k] > zref) { blockers += 1.0; d_sum += shadow_linear(rec, zs[k], ortho); }
+            }
+        }
+        if (blockers == 0.0) return 0.0;
+    }
+    float vis = 0.0;
+    float d_b = blockers > 0.0 ? d_sum / blockers : d_r;
+    if (pcss && blockers >= float(4 * PCSS_SEARCH_TAPS)) {
+        vis = 0.0;          // every searched texel blocks: umbra, no kernel needed
+    } else if (pcss) {
+        vec2 rad = ortho ? rec.soft.xy * (d_r - d_b) / rec.depth.z
+                                     : rec.soft.xy * (d_r - d_b) / (max(d_b, 1e-9)
+                                                                    * rec.depth.z * d_r);
+        rad = clamp(rad, vec2(0.5 * inv_res), vec2(PCSS_MAX_UV));
+        bool square = rec.soft.z > 0.5;
+        for (int i = 0; i < PCSS_FILTER_TAPS; ++i) {
+            vec2 o = shadow_tap(i, PCSS_FILTER_TAPS, phi, square) * rad;
+            vec2 uv = clamp(c0.xy + o, lo, hi);
+            float zref = z_r + dot(g, uv - c0.xy) + bias;
+            vis += texture(u_shadow_atlas, vec3(base + uv * rec.rect.zw, zref));
+        }
+        vis /= float(PCSS_FILTER_TAPS);
+    } else {
+        float q = 0.25 * inv_res;
+        for (int i = 0; i < 4; ++i) {
+            vec2 o = vec2((i & 1) == 0 ? -q : q, (i & 2) == 0 ? -q : q);
+            vec2 uv = clamp(c0.xy + o, lo, hi);
+            float zref = z_r + dot(g, o) + bias;
+            vis += texture(u_shadow_atlas, vec3(base + uv * rec.rect.zw, zref));
+        }
+        vis *= 0.25;
+    }
+    float w = 1.0;
+    if (limited) {
+        // Occluder-receiver distance along the ray (map depths are axial for local lights).
+        float along = ortho ? 1.0 : length(p - rec.origin.xyz) / max(d_r, 1e-12);
+        float dist = rec.falloff.w > 0.5 ? d_r * along : rec.falloff.x;
+        w = shadow_distance_weight(max(d_r - d_b, 0.0) * along, dist, rec.falloff.y,
+                                   rec.falloff.z);
+    }
+    return (1.0 - vis) * w;
+}
+
+// Per-record choices of the shader key (bit b: record b), see LightConfig.
+#ifndef SHADOW_OMNI_MASK
+#define SHADOW_OMNI_MASK 0
+#endif
+#ifndef SHADOW_ORTHO_MASK
+#define SHADOW_ORTHO_MASK 0
+#endif
+#ifndef SHADOW_PCSS_MASK
+#define SHADOW_PCSS_MASK 0
+#endif
+#ifndef SHADOW_LIMITED_MASK
+#define SHADOW_LIMITED_MASK 0
+#endif
+#define SHADOW_BIT(mask, b) ((((mask) >> (b)) & 1) != 0)
+
+// The multiplier of a light's contribution at p: shadow:color where shadowed. ``b`` must
+// be a constant expression (the unrolled light blocks pass one).
+#define shadow_tint(b, p, ng, l) mix(vec3(1.0), u_shadow_rec[b].color.rgb, \
+    shadow_amount(b, p, ng, l, SHADOW_BIT(SHADOW_OMNI_MASK, b), \
+                  SHADOW_BIT(SHADOW_ORTHO_MASK, b), SHADOW_BIT(SHADOW_PCSS_MASK, b), \
+                  SHADOW_BIT(SHADOW_LIMITED_MASK, b)))
