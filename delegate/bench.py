@@ -41,6 +41,22 @@ def add_parser(sub) -> None:
     k.add_argument("--imageHeight", type=int)
     k.add_argument("--aa", type=int, default=4)
     k.add_argument("--json", metavar="FILE")
+    a = bsub.add_parser("accuracy", help="sweep each GL quality knob against the reference "
+                        "renderer: median ms and FLIP / relative MSE per setting, with a "
+                        "table and a plot")
+    a.add_argument("stage")
+    a.add_argument("--frame", type=float, help="time code (default: the stage's start)")
+    a.add_argument("--camera")
+    a.add_argument("--imageWidth", type=int, default=320)
+    a.add_argument("--imageHeight", type=int)
+    a.add_argument("--spp", type=int, default=64, help="reference samples per pixel per seed")
+    a.add_argument("--runs", type=int, default=3, help="timed GL renders per setting")
+    a.add_argument("--knobs", nargs="+", metavar="FIELD",
+                   help="only these RenderSettings fields (default: every knob)")
+    a.add_argument("--no-presets", action="store_true", help="do not measure the presets")
+    a.add_argument("--out", default="accuracy", metavar="DIR",
+                   help="folder for accuracy.json/.csv/.md/.png and reference.exr")
+    a.add_argument("--json", metavar="FILE")
     i = bsub.add_parser("idle", help="sync + commit of frames in which nothing changed")
     i.add_argument("stage")
     i.add_argument("--repeats", type=int, default=200)
@@ -153,9 +169,20 @@ def bench_tracking(args) -> dict:
             "ratio": u / t, "runs": medians}
 
 
+def bench_accuracy(args) -> dict:
+    from hdfx.reference.accuracy import run_accuracy
+
+    report = run_accuracy(args.stage, frame=args.frame, camera=args.camera,
+                          width=args.imageWidth, height=args.imageHeight, spp=args.spp,
+                          runs=args.runs, out_dir=args.out, knobs=args.knobs,
+                          presets=not args.no_presets)
+    print(f"wrote {args.out}/accuracy.json, .csv, .md, .png")
+    return report.as_dict()
+
+
 def run_bench(args: argparse.Namespace) -> int:
-    out = {"frames": bench_frames, "idle": bench_idle, "tracking": bench_tracking}[
-        args.bench](args)
+    out = {"frames": bench_frames, "idle": bench_idle, "tracking": bench_tracking,
+           "accuracy": bench_accuracy}[args.bench](args)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
