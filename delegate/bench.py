@@ -56,6 +56,10 @@ def add_parser(sub) -> None:
     a.add_argument("--no-presets", action="store_true", help="do not measure the presets")
     a.add_argument("--out", default="accuracy", metavar="DIR",
                    help="folder for accuracy.json/.csv/.md/.png and reference.exr")
+    a.add_argument("--deactivate", nargs="+", default=[], metavar="PRIM",
+                   help="deactivate these prims first (isolate an error source)")
+    a.add_argument("--reuse-reference", action="store_true",
+                   help="reuse OUT/reference_seeds.npz from an earlier run of the same frame")
     a.add_argument("--json", metavar="FILE")
     i = bsub.add_parser("idle", help="sync + commit of frames in which nothing changed")
     i.add_argument("stage")
@@ -170,12 +174,22 @@ def bench_tracking(args) -> dict:
 
 
 def bench_accuracy(args) -> dict:
+    import os
+
+    import numpy as np
+
     from hdfx.reference.accuracy import run_accuracy
 
+    reference = None
+    kept = os.path.join(args.out, "reference_seeds.npz")
+    if args.reuse_reference and os.path.exists(kept):
+        z = np.load(kept)
+        reference = (z["a"], z["b"], float(z["ms"]))
     report = run_accuracy(args.stage, frame=args.frame, camera=args.camera,
                           width=args.imageWidth, height=args.imageHeight, spp=args.spp,
                           runs=args.runs, out_dir=args.out, knobs=args.knobs,
-                          presets=not args.no_presets)
+                          presets=not args.no_presets, reference=reference,
+                          deactivate=tuple(args.deactivate))
     print(f"wrote {args.out}/accuracy.json, .csv, .md, .png")
     return report.as_dict()
 

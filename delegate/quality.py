@@ -35,3 +35,14 @@ def apply_preset(settings, name: str, keep: frozenset[str] = frozenset()):
         raise HdfxError(f"unknown quality preset {name!r}; one of {', '.join(PRESETS)}")
     values = {k: v for k, v in PRESETS[name].items() if k not in keep}
     return replace(settings, **values)
+
+
+#: The documented error budget of each preset: the mean HDR-FLIP a preset may show against
+#: the reference above the reference's own noise floor (seed against seed) on the small
+#: per-light stages of tests/test_reference_vs_gl.py (one light type each, plane + ball,
+#: plain and textured + normal-mapped). Set from the errors measured there (closing note of
+#: issue 6) with a margin for llvmpipe/GPU differences; a GL change that breaks a light model
+#: or a preset shows up as a budget overrun.
+#: Measured there (llvmpipe, 96x72, reference 2 x 32 spp): the largest excess was draft 0.100
+#: (textured sphere light), preview 0.082, final 0.078; the budgets add about 25 %.
+FLIP_BUDGET: dict[str, float] = {"draft": 0.13, "preview": 0.11, "final": 0.10}

@@ -243,3 +243,24 @@ def test_occluder_shadow_is_exact(tmp_path):
     expected = 1.0 / math.pi * intensity * (4.0 / d) / d ** 2
     # The camera ray is jittered inside its pixel: E varies by up to ~2% across one.
     assert np.allclose(img[outside], expected[outside], rtol=0.03)
+
+
+def test_reference_texture_wraps_far_outside_the_unit_square():
+    """UsdUVTexture wrap modes on the reference side, far from [0,1] (a floor tiled 50x):
+    repeat is periodic, mirror reflects, clamp holds the edge texel, black is transparent."""
+    from hdfx.reference.surface import sample_bilinear
+
+    img = np.zeros((2, 4, 4), np.float32)
+    img[..., 0] = np.arange(4)[None, :]         # texel column index in red
+    img[..., 3] = 1.0
+    s = np.array([0.125, 50.375, -49.625, 0.875])   # texel centres of columns 0,1,1,3
+    t = np.full(4, 0.25)
+    rep = sample_bilinear(img, s, t, "repeat", "repeat")[:, 0]
+    assert np.allclose(rep, [0, 1, 1, 3])
+    # mirror: 1.125 lies in the reflected copy, at column 3 (period 2)
+    mir = sample_bilinear(img, np.array([1.125, 2.125, 50.875]), t[:3], "mirror", "mirror")
+    assert np.allclose(mir[:, 0], [3, 0, 3])
+    cl = sample_bilinear(img, np.array([-30.0, 30.0]), t[:2], "clamp", "clamp")[:, 0]
+    assert np.allclose(cl, [0, 3])
+    bl = sample_bilinear(img, np.array([-30.0, 0.5, 30.0]), t[:3], "black", "black")
+    assert np.allclose(bl[[0, 2]], 0.0) and bl[1, 3] == 1.0

@@ -27,7 +27,10 @@ import numpy as np
 #: (knob, RenderSettings field, values swept, best value); "max" = the largest the driver has.
 KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("anti-aliasing (MSAA samples)", "samples", (1, 4, 8, 16), "max"),
-    ("anisotropic filtering", "anisotropy", (1.0, 2.0, 4.0), 4.0),
+    # Best at 1: on llvmpipe 2x-16x anisotropy multiplies a textured frame's cost ~20-600x
+    # (README), which would make every other row of the sweep unaffordable; its own rows
+    # still show what 2x and 4x buy.
+    ("anisotropic filtering", "anisotropy", (1.0, 2.0, 4.0), 1.0),
     ("shadow-map resolution", "shadow_resolution", (256, 512, 1024, 2048, 4096), 2048),
     ("shadow filter", "shadow_filter", ("pcf", "pcss"), "pcss"),
     ("texture size cap", "texture_max_size", (64, 128, 256, 512, None), None),
@@ -76,12 +79,14 @@ class AccuracyReport:
     rows: list[Row] = field(default_factory=list)
     skipped: list[tuple[str, str]] = field(default_factory=list)
     gl_renderer: str = ""
+    deactivated: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {"stage": self.stage, "frame": self.frame, "width": self.width,
                 "height": self.height, "reference_spp_per_seed": self.spp,
                 "reference_ms_per_seed": self.reference_ms, "noise_floor": self.noise_floor,
                 "best": {k: v for k, v in self.best.items()}, "gl_renderer": self.gl_renderer,
+                "deactivated": self.deactivated,
                 "rows": [r.__dict__ for r in self.rows],
                 "skipped": [{"setting": a, "why": b} for a, b in self.skipped]}
 
@@ -95,13 +100,32 @@ def _settings_best(max_samples: int):
     return RenderSettings(**best)
 
 
-def _measure(stage, settings, frame, camera, width, height, runs):
+def _open(stage: str, deactivate: tuple[str, ...]):
+    """The stage, with ``deactivate`` prims switched off in its session layer (to isolate
+    one error source, e.g. a light the GL path approximates badly)."""
+    if not deactivate:
+        return stage
+    from hdfx.errors import HdfxError
+    from hdfx.usd.stage import open_stage
+    from pxr import Usd
+
+    st = open_stage(stage, None)
+    with Usd.EditContext(st, st.GetSessionLayer()):
+        for path in deactivate:
+            prim = st.GetPrimAtPath(path)
+            if not prim:
+                raise HdfxError(f"--deactivate: {path} is not a prim of {stage}")
+            prim.SetActive(False)
+    return st
+
+
+def _measure(stage, settings, frame, camera, width, height, runs, deactivate=()):
     """(median ms, all ms, colour) of ``runs`` renders after one warm-up, fresh engine."""
     from hdfx.engine import Engine
 
     eng = Engine(settings=settings)
     try:
-        eng.open(stage)
+        eng.open(_open(stage, deactivate))
         eng.prepare_range([frame], camera=camera, width=width, height=height)
         eng.render(frame, camera=camera, width=width, height=height)       # warm-up
         ms, img = [], None
@@ -118,7 +142,8 @@ def _measure(stage, settings, frame, camera, width, height, runs):
 def run_accuracy(stage: str, frame: float | None = None, camera: str | None = None,
                  width: int = 320, height: int | None = None, spp: int = 64, runs: int = 3,
                  out_dir: str = "accuracy", knobs: tuple | None = None, seed: int = 0,
-                 presets: bool = True, log=print) -> AccuracyReport:
+                 presets: bool = True, log=print, reference: tuple | None = None,
+                 deactivate: tuple[str, ...] = ()) -> AccuracyReport:
     from hdfx.engine import Engine, RenderSettings
     from hdfx.quality import PRESETS, apply_preset
     from hdfx.reference.integrator import ReferenceRenderer
@@ -127,7 +152,7 @@ def run_accuracy(stage: str, frame: float | None = None, camera: str | None = No
     os.makedirs(out_dir, exist_ok=True)
     eng = Engine(settings=RenderSettings())
     try:
-        eng.open(stage)
+        eng.open(_open(stage, deactivate))
         if camera is None:      # the stage's render settings camera, like the CLI's flag
             path = eng.stage.GetMetadata("renderSettingsPrimPath") or "/Render/Settings"
             rs = eng.delegate.render_settings(path)
@@ -136,25 +161,31 @@ def run_accuracy(stage: str, frame: float | None = None, camera: str | None = No
         if frame is None:
             frame = eng.delegate.frame_range()[0]
         max_samples = eng.gl.max_samples
-        ref = ReferenceRenderer(eng, threads=os.cpu_count() or 2)
-        t0 = time.perf_counter()
-        a = ref.render(frame, camera=camera, width=width, height=height, spp=spp, seed=seed)
-        ref_ms = (time.perf_counter() - t0) * 1e3
-        b = ref.render(frame, camera=camera, width=width, height=height, spp=spp,
-                       seed=seed + 1)
-        width, height = a.width, a.height
+        if reference is None:
+            ref = ReferenceRenderer(eng, threads=os.cpu_count() or 2)
+            t0 = time.perf_counter()
+            a = ref.render(frame, camera=camera, width=width, height=height, spp=spp,
+                           seed=seed).aovs["color"]
+            ref_ms = (time.perf_counter() - t0) * 1e3
+            b = ref.render(frame, camera=camera, width=width, height=height, spp=spp,
+                           seed=seed + 1).aovs["color"]
+            np.savez_compressed(os.path.join(out_dir, "reference_seeds.npz"), a=a, b=b,
+                                ms=ref_ms, spp=spp)
+        else:       # (seed a, seed b, ms per seed): a reference kept from an earlier run
+            a, b, ref_ms = reference
+        height, width = a.shape[:2]
     finally:
         eng.close()
-    reference = 0.5 * (a.aovs["color"] + b.aovs["color"])
+    reference = 0.5 * (a + b)
     comparer = Comparer(reference)
-    floor = Comparer(a.aovs["color"]).errors(b.aovs["color"]).as_dict()
+    floor = Comparer(a).errors(b).as_dict()
     log(f"reference: {spp} spp x 2 seeds at {width}x{height}, {ref_ms / 1e3:.1f} s per seed; "
         f"noise floor (seed vs seed) FLIP {floor['flip_mean']:.4f}")
     _write_exr(os.path.join(out_dir, "reference.exr"), reference)
 
     best = _settings_best(max_samples)
     report = AccuracyReport(stage, frame, width, height, spp, ref_ms, floor,
-                            dict(best.__dict__), gl_renderer="")
+                            dict(best.__dict__), gl_renderer="", deactivated=list(deactivate))
     chosen = KNOBS if knobs is None else tuple(k for k in KNOBS if k[1] in knobs)
     measured: dict = {}
     for knob, fld, values, b in chosen:
@@ -170,7 +201,7 @@ def run_accuracy(stage: str, frame: float | None = None, camera: str | None = No
                 med, all_ms, errs = measured[key]
             else:
                 med, all_ms, img, renderer, _ = _measure(stage, settings, frame, camera,
-                                                         width, height, runs)
+                                                         width, height, runs, deactivate)
                 errs = comparer.errors(img).as_dict()
                 measured[key] = (med, all_ms, errs)
                 report.gl_renderer = renderer
@@ -182,7 +213,7 @@ def run_accuracy(stage: str, frame: float | None = None, camera: str | None = No
         for name in PRESETS:
             settings = apply_preset(RenderSettings(), name)
             med, all_ms, img, _r, _ = _measure(stage, settings, frame, camera, width, height,
-                                               runs)
+                                               runs, deactivate)
             errs = comparer.errors(img).as_dict()
             report.rows.append(Row("quality preset", "quality", name, med, all_ms, errs))
             log(f"  quality={name:8} {med:8.1f} ms  FLIP {errs['flip_mean']:.4f}")
@@ -229,7 +260,9 @@ def write_report(report: AccuracyReport, out_dir: str) -> dict:
 
 def markdown_table(report: AccuracyReport) -> str:
     fl = report.noise_floor
-    lines = [f"Stage `{os.path.basename(report.stage)}`, frame {report.frame}, "
+    off = (f" with {', '.join(report.deactivated)} deactivated" if report.deactivated
+           else "")
+    lines = [f"Stage `{os.path.basename(report.stage)}`{off}, frame {report.frame}, "
              f"{report.width}x{report.height}, GL: {report.gl_renderer}. Reference: "
              f"{report.spp} spp x 2 seeds ({report.reference_ms / 1e3:.1f} s per seed); "
              f"noise floor FLIP {fl['flip_mean']:.4f} (p99 {fl['flip_p99']:.3f}, relMSE "

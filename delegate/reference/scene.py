@@ -20,7 +20,7 @@ def _embree():
         from embreex.mesh_construction import TriangleMesh
     except ImportError as exc:    # pragma: no cover - the package is a declared dependency
         raise HdfxError("the reference renderer needs the 'embreex' package "
-                        "(pip install 'hdfx[reference]')") from exc
+                        "(make setup installs it)") from exc
     return rtcore_scene, TriangleMesh
 
 

@@ -58,8 +58,9 @@ def sample_bilinear(img: np.ndarray, s: np.ndarray, t: np.ndarray, wrap_s: str,
     h, w = img.shape[:2]
     x = np.nan_to_num(s, nan=0.0) * w - 0.5
     y = np.nan_to_num(t, nan=0.0) * h - 0.5
-    x = np.clip(x, -4.0 * w - 4, 4.0 * w + 4)     # far outside: any wrap still answers
-    y = np.clip(y, -4.0 * h - 4, 4.0 * h + 4)
+    # Keep the integer conversion finite; the wrap modes handle any coordinate in range.
+    x = np.clip(x, -1e9, 1e9)
+    y = np.clip(y, -1e9, 1e9)
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     fx, fy = (x - x0)[:, None], (y - y0)[:, None]
     out = np.zeros((len(s), 4))
