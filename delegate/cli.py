@@ -93,6 +93,8 @@ def _render_parser(sub) -> None:
     p.add_argument("--shadowFilter", default="pcss", choices=("pcss", "pcf"),
                    help="pcss: penumbrae that follow each light's size (default); pcf: hard "
                         "shadows with 2x2 PCF for every light")
+    p.add_argument("--domeOcclusion", default="ssao", choices=("none", "ssao"),
+                   help="the dome light's own occlusion: ssao (screen-space, default) or none")
     p.add_argument("--quality", choices=("draft", "preview", "final"),
                    help="a GL quality preset from the accuracy benchmark (README 'Accuracy "
                         "and cost'); explicit flags still win")
@@ -262,7 +264,8 @@ def run_render(args) -> int:
                               dome_visible=args.enableDomeLightVisibility,
                               transparency=args.transparency, texture_size=args.textureSize,
                               shadow_resolution=args.shadowResolution,
-                              shadow_filter=args.shadowFilter)
+                              shadow_filter=args.shadowFilter,
+                              dome_occlusion=args.domeOcclusion)
     if args.quality:
         from hdfx.quality import apply_preset
 

@@ -29,6 +29,7 @@ from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
 from hdfx.index.prims import Camera, CameraState, Light
 from hdfx.index.render_index import RenderIndex
+from hdfx.passes.ao_pass import DomeOcclusionPass, default_radius
 from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
 from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, pack_lights
@@ -78,6 +79,11 @@ class RenderSettings:
     # texture the power of two at or above the largest screen size it is seen at over the
     # frame range given to Engine.prepare_range (at least 64 px; the cap still applies).
     texture_size: str = "full"
+    # The dome's own occlusion on the GL side: "ssao" (screen-space, passes/ao_pass.py; only
+    # for scenes with a dome) or "none"; its world radius (None: 10% of the scene bounds'
+    # diagonal).
+    dome_occlusion: str = "ssao"
+    dome_occlusion_radius: float | None = None
 
 
 @dataclass
@@ -111,11 +117,16 @@ class Engine:
     def __init__(self, gl: GLContext | None = None, settings: RenderSettings | None = None):
         for name, allowed in (("transparency", ("sorted", "oit")),
                               ("texture_size", ("full", "auto")),
-                              ("shadow_filter", ("pcss", "pcf"))):
+                              ("shadow_filter", ("pcss", "pcf")),
+                              ("dome_occlusion", ("none", "ssao"))):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
                 raise HdfxError(f"RenderSettings.{name} must be one of {', '.join(allowed)}, "
                                 f"not {value!r}")
+        radius = (settings or RenderSettings()).dome_occlusion_radius
+        if radius is not None and not (math.isfinite(radius) and radius > 0):
+            raise HdfxError(f"RenderSettings.dome_occlusion_radius must be a positive world "
+                            f"distance or None, not {radius!r}")
         self._owns_gl = gl is None
         self.gl = gl or create_context()
         self.settings = settings or RenderSettings()
@@ -129,6 +140,8 @@ class Engine:
         self.resolve_pass = ResolvePass(self.registry)
         self.color_pass = ColorPass(self.registry)
         self.shadow_pass = ShadowPass(self.registry)
+        self.ao_pass = DomeOcclusionPass(self.registry)
+        self._ao_config: tuple | None = None       # (planned config, with occlusion on)
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -358,12 +371,15 @@ class Engine:
         targets = self.registry.render_targets(w, h, self.samples, internal,
                                                self.settings.color_target)
         t3 = _time.perf_counter()
+        config = self._dome_occlusion(packed.config)
         stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
-                                       self.gl.clip_control, packed.config, packed.block,
+                                       self.gl.clip_control, config, packed.block,
                                        self.registry.materials_version,
                                        unlit=self.settings.shading == "unlit",
                                        background=(0.0, 0.0, 0.0, 0.0),
-                                       light_textures=self._light_textures(packed))
+                                       light_textures=self._light_textures(packed),
+                                       dome_occlusion=self.ao_pass
+                                       if config.dome_occlusion else None)
         self._background(packed, cam, targets)
         self.gl.ctx.finish()
         t4 = _time.perf_counter()
@@ -383,6 +399,23 @@ class Engine:
                      counters=dict(counters), draw_calls=stats.draw_calls,
                      instances_drawn=stats.instances_visible, display=display_px,
                      shadows=shadow_stats)
+
+    def _dome_occlusion(self, config):
+        """The light configuration with the dome's screen-space occlusion switched on when
+        the scene has a dome, ``dome_occlusion`` is "ssao" and shading is full (the same
+        object while ``config`` is, so the main pass keeps its plan), and the pass's world
+        radius for this frame."""
+        from dataclasses import replace
+
+        if not (config.dome and self.settings.dome_occlusion == "ssao"
+                and self.settings.shading != "unlit"):
+            return config
+        r = self.settings.dome_occlusion_radius
+        self.ao_pass.radius = float(r) if r is not None else default_radius(
+            self.index.draw_items.scene_bounds())
+        if self._ao_config is None or self._ao_config[0] is not config:
+            self._ao_config = (config, replace(config, dome_occlusion=True))
+        return self._ao_config[1]
 
     def _lights(self, cam: CameraState):
         """The packed light block, rebuilt only when a light changed (or, for the camera

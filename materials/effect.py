@@ -82,6 +82,9 @@ class LightConfig:
     shadow_ortho: int = 0
     shadow_pcss: int = 0
     shadow_limited: int = 0
+    # The dome's own occlusion from the screen-space pass (RenderSettings.dome_occlusion
+    # "ssao", passes/ao_pass.py): its visibility texture at unit 14 darkens the dome.
+    dome_occlusion: bool = False
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         d = [("NUM_DISTANT_LIGHTS", self.distant), ("NUM_SPHERE_LIGHTS", self.sphere)]
@@ -97,6 +100,8 @@ class LightConfig:
             d.append(("HAS_DOME_LIGHT", True))
             if self.dome_texture:
                 d.append(("HAS_DOME_TEXTURE", True))
+            if self.dome_occlusion:
+                d.append(("HAS_DOME_OCCLUSION", True))
         if self.ies:
             d.append(("HAS_IES", True))
         if self.rect_texture:

@@ -27,6 +27,18 @@
 #define NORMAL_ST v_st
 #endif
 
+#ifdef HAS_DOME_OCCLUSION
+// The dome's screen-space visibility (ssao.frag.glsl: visibility, view depth), at the same
+// size as the frame. A texel of another surface (cut-outs and translucent surfaces are not in
+// its prepass) leaves the dome unoccluded.
+layout(binding = 14) uniform sampler2D u_dome_ao;
+float dome_visibility(vec3 p) {
+    vec2 t = texelFetch(u_dome_ao, ivec2(gl_FragCoord.xy), 0).rg;
+    float d = -(u_view * vec4(p, 1.0)).z;
+    return abs(t.y - d) <= 0.02 * abs(d) ? clamp(t.x, 0.0, 1.0) : 1.0;
+}
+#endif
+
 void main() {
     // No local copy of the whole block: llvmpipe would gather all of it per fragment.
 #define m materials[v_material]
@@ -177,6 +189,17 @@ void main() {
 #endif
         dd *= occlusion;
         ds *= occlusion;
+#endif
+#ifdef HAS_DOME_OCCLUSION
+        {
+            // Diffuse: the visible part of the cosine lobe; specular: Lagarde & de Rousiers
+            // 2014 (specular occlusion from the visibility, n.v and the GGX alpha).
+            float ao = dome_visibility(v_world_pos);
+            float so = clamp(pow(clamp(dot(n, v), 0.0, 1.0) + ao,
+                                 exp2(-16.0 * surf.alpha - 1.0)) - 1.0 + ao, 0.0, 1.0);
+            dd *= ao;
+            ds *= so;
+        }
 #endif
         diffuse_part += dd * u_dome_params.x;
         specular_part += ds * u_dome_params.y;

@@ -238,6 +238,7 @@ class ResourceRegistry:
         self.shadow_atlas_version = 0                  # bumped when the atlas is replaced
         self._dfg = None
         self._dome_env = None          # (content key, texture) of the textured dome
+        self._ao_targets: dict | None = None           # dome occlusion (ao_targets)
         self.texture_max_size: int | None = None
         # --textureSize auto: (asset path, anchor) -> the size decided for the frame range
         # (Engine.prepare_range); the explicit cap above still applies on top.
@@ -326,6 +327,7 @@ class ResourceRegistry:
         for t in self._render_targets.values():
             for obj in t["release"]:
                 obj.release()
+        self._release_ao_targets()
         for buf in [self.vertices.buffer, self.indices.buffer, self.instances.buffer,
                     self.slot_buffer, self.command_buffer, *self.uniform_buffers.values()]:
             buf.release()
@@ -915,6 +917,48 @@ class ResourceRegistry:
         targets["oit"] = oit
         self.counters["render_targets"] += 1
         return oit
+
+    def ao_targets(self, width: int, height: int) -> dict:
+        """The dome-occlusion targets (passes/ao_pass.py) at the frame's single-sample size,
+        created at the first frame that needs them (scenes without a dome, or with
+        ``dome_occlusion = "none"``, allocate nothing) and cached by size: the geometry
+        prepass (R32F view depth + RGBA16F view normal + its own depth buffer), the raw
+        occlusion and the blurred occlusion (RG16F: visibility, view depth), each with its
+        framebuffer."""
+        t = self._ao_targets
+        if t is not None and t["size"] == (width, height):
+            return t
+        self._bind_default_framebuffer()
+        self._release_ao_targets()
+        ctx = self.ctx
+        depth = ctx.texture((width, height), 1, dtype="f4")
+        normal = ctx.texture((width, height), 4, dtype="f2")
+        zbuf = ctx.depth_texture((width, height))
+        raw = ctx.texture((width, height), 2, dtype="f2")
+        ao = ctx.texture((width, height), 2, dtype="f2")
+        for tex in (depth, normal, raw, ao):
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            tex.repeat_x = tex.repeat_y = False
+        prepass = ctx.framebuffer(color_attachments=[depth, normal], depth_attachment=zbuf)
+        raw_fbo = ctx.framebuffer(color_attachments=[raw])
+        ao_fbo = ctx.framebuffer(color_attachments=[ao])
+        self._ao_targets = t = {
+            "size": (width, height), "prepass_fbo": prepass, "depth": depth, "normal": normal,
+            "raw": raw, "raw_fbo": raw_fbo, "ao": ao, "ao_fbo": ao_fbo,
+            "release": [prepass, raw_fbo, ao_fbo, depth, normal, zbuf, raw, ao]}
+        self.counters["render_targets"] += 1
+        return t
+
+    @property
+    def has_ao_targets(self) -> bool:
+        """Whether the dome-occlusion targets exist (tests: no dome, no allocation)."""
+        return self._ao_targets is not None
+
+    def _release_ao_targets(self) -> None:
+        if self._ao_targets is not None:
+            for obj in self._ao_targets["release"]:
+                obj.release()
+            self._ao_targets = None
 
     def display_target(self, width: int, height: int) -> object:
         """An RGBA8 framebuffer for the colour pass, cached by size."""

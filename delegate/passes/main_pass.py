@@ -142,9 +142,12 @@ class MainPass:
                 aovs: tuple[str, ...], reversed_z: bool, lights: LightConfig,
                 light_block: bytes, materials_version: int, unlit: bool = False,
                 background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-                light_textures: dict | None = None) -> DrawStats:
+                light_textures: dict | None = None, dome_occlusion=None) -> DrawStats:
         """``light_textures``: texture unit -> texture of the lights' files (the IES table
-        at unit 0, the rect-light texture array at unit 2), bound for every program."""
+        at unit 0, the rect-light texture array at unit 2), bound for every program.
+        ``dome_occlusion`` (passes/ao_pass.DomeOcclusionPass, with
+        ``lights.dome_occlusion``): run on this frame's draw lists before the opaque draws,
+        its visibility texture bound at unit 14."""
         reg = self.registry
         ctx = reg.ctx
         stats = DrawStats(items=len(items))
@@ -252,6 +255,8 @@ class MainPass:
             slots_all = vis_slots
         reg.upload_slots(slots_all)
         reg.upload_commands(cmds)
+        if dome_occlusion is not None and lights.dome_occlusion:
+            self._dome_occlusion(dome_occlusion, camera, targets, reversed_z, opaque_count)
 
         if self.depth_prepass and self._opaque_groups:
             self._prepass(fbo, opaque_count)
@@ -359,6 +364,33 @@ class MainPass:
             self._face_state(g)
             self._draw(rec, g.count, g.start)
         fbo.color_mask = (True, True, True, True)
+
+    def _dome_occlusion(self, ao_pass, camera: CameraState, targets: dict, reversed_z: bool,
+                        opaque_count: np.ndarray) -> None:
+        """The dome-occlusion pass on this frame's opaque, unmasked groups (their commands are
+        uploaded), then the main framebuffer and its state back, the visibility at unit 14."""
+        from hdfx.passes.ao_pass import AO_UNIT
+        from OpenGL import GL
+
+        def draw(rec) -> None:
+            for g in self._opaque_groups:
+                if ("OPACITY_MASKED", True) in g.key.defines:
+                    continue
+                if not opaque_count[g.start:g.start + g.count].any():
+                    continue
+                self._face_state(g)
+                self._draw(rec, g.count, g.start)
+
+        w, h = targets["resolved"]["color"].size
+        tex = ao_pass.execute(camera, w, h, reversed_z, draw)
+        tex.use(location=AO_UNIT)
+        GL.glBindSampler(AO_UNIT, 0)
+        ctx = self.registry.ctx
+        targets["fbo"].use()
+        targets["fbo"].depth_mask = True
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = ">" if reversed_z else "<"
+        ctx.disable(moderngl.BLEND)
 
     def _draw(self, rec, count: int, first: int) -> None:
         """One indirect multi-draw. A program's first draw is timed on its own: on llvmpipe

@@ -39,12 +39,12 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("dome prefilter resolution", "dome_resolution", (64, 128, 256, 512), 512),
     ("colour target precision", "color_target", ("f2", "f4"), "f4"),
     ("transparency", "transparency", ("sorted", "oit"), "sorted"),
+    ("dome occlusion", "dome_occlusion", ("none", "ssao"), "ssao"),
 )
 
 #: Knobs the issue names that hdfx does not have as alternatives yet (reported, not faked).
 NOT_AVAILABLE = (
     ("post-process anti-aliasing", "no post-process AA pass exists; MSAA only"),
-    ("dome occlusion approximation", "the GL dome light is not occluded at all yet"),
     ("area-light approximation", "one model only (representative point + exact form factor)"),
     ("table lookup vs analytic", "the split-sum DFG table has no analytic alternative yet"),
 )
