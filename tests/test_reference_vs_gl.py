@@ -4,6 +4,8 @@ its documented FLIP budget (``hdfx.quality.FLIP_BUDGET``) above the reference's 
 floor, measured here by comparing two reference seeds."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -18,6 +20,7 @@ from hdfx.reference.integrator import ReferenceRenderer  # noqa: E402
 from hdfx.reference.metrics import Comparer  # noqa: E402
 
 W, H, SPP = 96, 72, 32
+IES_FILE = Path(__file__).resolve().parents[1] / "usd_scenes" / "tests" / "downlight.ies"
 
 
 def _write_texture(path, pixels):
@@ -131,6 +134,28 @@ def _stage(tmp_path, light: str, textured: bool = False, ball: bool = True):
         lt.CreateLengthAttr(2)
         lt.CreateRadiusAttr(0.1)
         lt.CreateIntensityAttr(8)
+    elif light == "ies":
+        lt = UsdLux.SphereLight.Define(st, "/L")
+        lt.AddTranslateOp().Set(Gf.Vec3d(0.5, 3.5, 0.5))
+        lt.AddRotateXOp().Set(-90)                   # -Z (the profile's nadir) points down
+        lt.CreateRadiusAttr(0.05)
+        lt.CreateIntensityAttr(400)
+        lt.CreateNormalizeAttr(True)
+        shaping = UsdLux.ShapingAPI.Apply(lt.GetPrim())
+        shaping.CreateShapingIesFileAttr().Set(str(IES_FILE))
+        shaping.CreateShapingIesNormalizeAttr().Set(True)
+    elif light == "rect_tex":
+        half = np.zeros((8, 16, 3), np.uint8)
+        half[:, :8] = (230, 40, 30)
+        half[:, 8:] = (30, 200, 60)
+        _write_texture(path.parent / "emit.png", half)
+        lt = UsdLux.RectLight.Define(st, "/L")
+        lt.AddTranslateOp().Set(Gf.Vec3d(0, 3, 1))
+        lt.AddRotateXOp().Set(-70)
+        lt.CreateWidthAttr(2.0)
+        lt.CreateHeightAttr(0.8)
+        lt.CreateIntensityAttr(8)
+        lt.CreateTextureFileAttr().Set("./emit.png")
     elif light == "dome":
         UsdLux.DomeLight.Define(st, "/L").CreateIntensityAttr(1.0)
     st.Save()
@@ -184,3 +209,26 @@ def test_uniform_dome_on_a_convex_sphere_matches(tmp_path):
     reference, floor = _reference(path)
     err = Comparer(reference).errors(_gl(path, "final"))
     assert err.flip_mean <= floor + FLIP_BUDGET["final"], (err, floor)
+
+
+@pytest.mark.parametrize("light", ["ies", "rect_tex"])
+def test_ies_and_rect_texture_agree_with_the_reference(tmp_path, light):
+    """The reference emits the full-resolution IES profile and the rect light's texture
+    (materials/lights.py twins). The IES light agrees with the GL effect's resampled table
+    within the final budget. For the textured rect light the GL diffuse is the texture's mean
+    times the form factor (exact only far from the light, README): the mean radiance agrees
+    within 5 %, while the reference shows the red half of the texture (its +X side, per the
+    schema's orientation) lighting the +X side of the floor."""
+    path = _stage(tmp_path, light)
+    reference, floor = _reference(path)
+    gl = _gl(path, "final")
+    assert reference[..., :3].mean() > 0.01
+    ratio = gl[..., :3].mean() / reference[..., :3].mean()
+    assert abs(ratio - 1.0) < 0.05, ratio
+    if light == "ies":
+        err = Comparer(reference).errors(gl)
+        assert err.flip_mean <= floor + FLIP_BUDGET["final"], (err, floor)
+    else:
+        left, right = reference[:, : W // 2], reference[:, W // 2:]
+        red_green = [float(h[..., 0].sum() / h[..., 1].sum()) for h in (left, right)]
+        assert red_green[1] > 1.2 * red_green[0], red_green

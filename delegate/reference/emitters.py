@@ -67,9 +67,30 @@ class Emitter:
     area: float = 0.0
     shaping: tuple | None = None    # (cos_outer, cos_inner, focus, tint (3,))
     environment: object = None      # textured dome: hdfx.materials.environment.Environment
+    ies: tuple | None = None        # (IESProfile, light_to_world, angleScale, normalize)
+    texture: np.ndarray | None = None   # rect light texture:file, (H,W,4) linear, row 0 t=0
 
     # ------------------------------------------------------------------ shaping
     def _shape(self, p: np.ndarray) -> np.ndarray:
+        out = self._cone(p)
+        if self.ies is not None:      # the full-resolution profile (GL: a resampled table)
+            from hdfx.materials.lights import ies_factor
+
+            profile, m, scale, normalize = self.ies
+            out = out * ies_factor(profile, m, p, scale, normalize)[:, None]
+        return out
+
+    def _texel(self, q: np.ndarray) -> np.ndarray:
+        """Rect light texture at points q on the light (bilinear, clamped), (N,3)."""
+        if self.texture is None:
+            return np.ones((len(q), 3))
+        from hdfx.materials.lights import rect_texture_st
+        from hdfx.reference.surface import sample_bilinear
+
+        st = rect_texture_st(self.centre, self.u, self.v, q)
+        return sample_bilinear(self.texture, st[:, 0], st[:, 1], "clamp", "clamp")[:, :3]
+
+    def _cone(self, p: np.ndarray) -> np.ndarray:
         if self.shaping is None:
             return np.ones((len(p), 1))
         c_out, c_in, focus, tint = self.shaping
@@ -135,7 +156,8 @@ class Emitter:
                 cos_l = np.abs(cos_l) * (cos_l > 0)
             ok = (cos_l > 1e-9) & (d > 0)
             pdf = np.where(ok, d2 / (self.area * np.maximum(cos_l, 1e-9)), 0.0)
-            rad = np.where(ok[:, None], self.radiance[None] * self._shape(p), 0.0)
+            rad = np.where(ok[:, None], self.radiance[None] * self._shape(p) * self._texel(q),
+                           0.0)
             return wi, d, rad, pdf
         if k == "dome":
             if self.environment is not None:
@@ -218,7 +240,8 @@ class Emitter:
             t = np.where(hit, th, np.inf)
             cos_l = np.maximum(-denom, 1e-9)
             pdf = np.where(hit, th * th / (self.area * cos_l), 0.0)
-            rad = np.where(hit[:, None], self.radiance[None] * self._shape(p), 0.0)
+            rad = np.where(hit[:, None], self.radiance[None] * self._shape(p) * self._texel(q),
+                           0.0)
             return t, rad, pdf
         if k == "cylinder":
             a = _unit(self.u)
@@ -265,10 +288,28 @@ def _cosine_sample(n: np.ndarray, u: np.ndarray) -> np.ndarray:
     return (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + z[:, None] * n
 
 
+def _ies(p: dict, m: np.ndarray, path: str, warn) -> tuple | None:
+    value = p.get("inputs:shaping:ies:file")
+    file = getattr(value, "resolvedPath", "") or getattr(value, "path", "") if value else ""
+    if not file:
+        return None
+    from hdfx.materials import ies as ies_files
+
+    try:
+        profile = ies_files.load(file)
+    except ies_files.IESError as exc:
+        if warn is not None:
+            warn(f"{path}: IES profile {exc}; the reference lights without it")
+        return None
+    return (profile, np.asarray(m, float), float(_f(p, "inputs:shaping:ies:angleScale", 0.0)),
+            bool(_f(p, "inputs:shaping:ies:normalize", False)))
+
+
 def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
-                   environment_of=None, warn=None) -> list[Emitter]:
+                   environment_of=None, warn=None, texture_of=None) -> list[Emitter]:
     """Emitters of the visible Light prims (the GL path's conventions); the camera headlight
-    (a distant light of irradiance pi from the camera) when none is supported."""
+    (a distant light of irradiance pi from the camera) when none is supported.
+    ``texture_of(light)`` gives a rect light's texture:file pixels (or None)."""
     from hdfx.passes.lighting import light_radiance
 
     out: list[Emitter] = []
@@ -302,13 +343,14 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
             area = sphere_world_area(abs(float(_f(p, "inputs:radius", 0.5))), m)
             r = math.sqrt(area / (4.0 * math.pi))
             shaping = _shaping(p, common["axis"])
+            ies = _ies(p, m, light.path, warn)
             if bool(_f(p, "treatAsPoint", False)) or r <= 0.0:
                 i_pt = L / 4.0 if norm else L * math.pi * r * r
                 out.append(Emitter(kind="point", radiance=i_pt, delta=True, radius=r,
-                                   shaping=shaping, **common))
+                                   shaping=shaping, ies=ies, **common))
             else:
                 out.append(Emitter(kind="sphere", radiance=L / area if norm else L, radius=r,
-                                   area=area, shaping=shaping, **common))
+                                   area=area, shaping=shaping, ies=ies, **common))
         elif t in ("RectLight", "DiskLight"):
             if t == "RectLight":
                 hu = m[:3, 0] * 0.5 * abs(float(_f(p, "inputs:width", 1.0)))
@@ -320,9 +362,10 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
                 area = math.pi * float(np.linalg.norm(np.cross(hu, hv)))
             if area <= 0.0:
                 continue
+            tex = texture_of(light) if (texture_of is not None and t == "RectLight") else None
             out.append(Emitter(kind="rect" if t == "RectLight" else "disk",
                                radiance=L / area if norm else L, u=hu, v=hv, area=area,
-                               shaping=_shaping(p, common["axis"]), **common))
+                               shaping=_shaping(p, common["axis"]), texture=tex, **common))
         elif t == "CylinderLight":
             length = abs(float(_f(p, "inputs:length", 1.0)))
             r = abs(float(_f(p, "inputs:radius", 0.5))) * 0.5 * float(

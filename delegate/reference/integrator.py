@@ -94,6 +94,24 @@ class ReferenceRenderer:
         tex, _note = fn(light, False)
         return None if tex is None else tex.environment
 
+    def _texture_of(self, light):
+        """A rect light's texture:file at full resolution (linear, RGBA), or None."""
+        from hdfx.reference.surface import expand_rgba
+        from hdfx.textures.loader import TextureError, TextureRequest, load
+
+        file = light.state.params.get("inputs:texture:file")
+        if not getattr(file, "path", ""):
+            return None
+        try:
+            img = load(TextureRequest(file.path, self.engine.delegate.layer_of(
+                light.path, "inputs:texture:file"), "auto"))
+        except TextureError as exc:
+            self.engine.delegate.warn(f"{light.path}: {exc}; the reference emits its colour")
+            return None
+        if isinstance(img, dict):
+            return None
+        return expand_rgba(img.pixels)
+
     def _links(self, emitters: list[Emitter], items) -> tuple[list, list]:
         from pxr import Sdf
 
@@ -128,7 +146,7 @@ class ReferenceRenderer:
         items = eng.index.draw_items
         lights = list(eng.index.prims_of(self._light_type()))
         emitters = build_emitters(lights, cam.view, eng.settings.headlight,
-                                  self._environment_of, eng.delegate.warn)
+                                  self._environment_of, eng.delegate.warn, self._texture_of)
         lit, casters = self._links(emitters, items)
         evaluator = MaterialEvaluator(eng.index, eng.delegate.warn)
         materials = list(items.item_material)
