@@ -93,8 +93,10 @@ def _render_parser(sub) -> None:
     p.add_argument("--shadowFilter", default="pcss", choices=("pcss", "pcf"),
                    help="pcss: penumbrae that follow each light's size (default); pcf: hard "
                         "shadows with 2x2 PCF for every light")
-    p.add_argument("--domeOcclusion", default="ssao", choices=("none", "ssao"),
-                   help="the dome light's own occlusion: ssao (screen-space, default) or none")
+    p.add_argument("--domeOcclusion", default="ssao", choices=("none", "ssao", "shadowmaps"),
+                   help="the dome light's own occlusion: ssao (screen-space, default), "
+                        "shadowmaps (a few shadow maps of the dome's brightest directions) "
+                        "or none")
     p.add_argument("--quality", choices=("draft", "preview", "final"),
                    help="a GL quality preset from the accuracy benchmark (README 'Accuracy "
                         "and cost'); explicit flags still win")
@@ -271,7 +273,7 @@ def run_render(args) -> int:
 
         given = {"samples": "--aa", "shadow_filter": "--shadowFilter",
                  "shadow_resolution": "--shadowResolution", "texture_size": "--textureSize",
-                 "texture_max_size": "--textureMaxSize"}
+                 "texture_max_size": "--textureMaxSize", "dome_occlusion": "--domeOcclusion"}
         keep = frozenset(f for f, flag in given.items() if _flag_given(args, flag))
         settings = apply_preset(settings, args.quality, keep)
     mask = [m.strip() for m in args.mask.split(",")] if args.mask else None

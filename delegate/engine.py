@@ -33,7 +33,7 @@ from hdfx.passes.ao_pass import DomeOcclusionPass, default_radius
 from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
 from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, pack_lights
-from hdfx.passes.shadow_maps import RECORD_FLOATS, plan_shadows
+from hdfx.passes.shadow_maps import LIGHT_RECORDS, RECORD_FLOATS, plan_shadows
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
@@ -83,6 +83,9 @@ class RenderSettings:
     # for scenes with a dome) or "none"; its world radius (None: 10% of the scene bounds'
     # diagonal).
     dome_occlusion: str = "ssao"
+    # "shadowmaps": this many orthographic maps of the dome's brightest directions (1..16,
+    # passes/dome_shadows.py), 512 texels a side, rendered when the layout or the dome changes.
+    dome_shadow_directions: int = 8
     dome_occlusion_radius: float | None = None
 
 
@@ -118,7 +121,7 @@ class Engine:
         for name, allowed in (("transparency", ("sorted", "oit")),
                               ("texture_size", ("full", "auto")),
                               ("shadow_filter", ("pcss", "pcf")),
-                              ("dome_occlusion", ("none", "ssao"))):
+                              ("dome_occlusion", ("none", "ssao", "shadowmaps"))):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
                 raise HdfxError(f"RenderSettings.{name} must be one of {', '.join(allowed)}, "
@@ -127,6 +130,10 @@ class Engine:
         if radius is not None and not (math.isfinite(radius) and radius > 0):
             raise HdfxError(f"RenderSettings.dome_occlusion_radius must be a positive world "
                             f"distance or None, not {radius!r}")
+        k = (settings or RenderSettings()).dome_shadow_directions
+        if not (isinstance(k, int) and 1 <= k <= 16):
+            raise HdfxError(f"RenderSettings.dome_shadow_directions must be an integer in "
+                            f"1..16, not {k!r}")
         self._owns_gl = gl is None
         self.gl = gl or create_context()
         self.settings = settings or RenderSettings()
@@ -162,6 +169,7 @@ class Engine:
         self._shadow_cams: tuple | None = None     # (key, [CameraState] of the range)
         self._shadow_fits: dict = {}               # distant light -> DistantFit
         self._shadow_res: dict = {}                # light -> its last automatic resolution
+        self._dome_dirs: tuple | None = None       # (key, [ShadowRequest]) of the dome's maps
         self._plan = None
         self._plan_key = None
         self._planned = None
@@ -505,18 +513,24 @@ class Engine:
                width, height, None if bounds is None else bounds.tobytes())
         if key == self._plan_key:
             return self._planned
-        plan = plan_shadows(packed.shadow_requests, bounds, cams, width, height,
+        dome_reqs = self._dome_shadow_requests(packed)
+        plan = plan_shadows(list(packed.shadow_requests) + dome_reqs, bounds, cams, width,
+                            height,
                             self.settings.shadow_resolution, self.settings.shadow_filter,
                             self._shadow_fits, self._shadow_res)
         for u in plan.unshadowed:
             self.delegate.warn(u)
         masks = [0, 0, 0]
         for r in plan.records:
+            if r >= LIGHT_RECORDS:
+                continue                     # the dome's maps: HAS_DOME_SHADOWMAPS below
             kind = 0 if r < MAX_DISTANT else 1 if r < MAX_DISTANT + MAX_SPHERE else 2
             masks[kind] |= 1 << (r - (0, MAX_DISTANT, MAX_DISTANT + MAX_SPHERE)[kind])
         recs = np.frombuffer(plan.block, np.float32).reshape(-1, RECORD_FLOATS)
         choice = {"omni": 0, "ortho": 0, "pcss": 0, "limited": 0}
         for r in plan.records:
+            if r >= LIGHT_RECORDS:
+                continue
             rec = recs[r]
             choice["omni"] |= (1 << r) if 1.5 < rec[3] < 2.5 else 0
             choice["ortho"] |= (1 << r) if rec[3] > 2.5 else 0
@@ -525,13 +539,36 @@ class Engine:
         config = replace(packed.config, distant_mask=masks[0], shadow_mask=masks[1],
                          rect_shadow_mask=masks[2], shadow_omni=choice["omni"],
                          shadow_ortho=choice["ortho"], shadow_pcss=choice["pcss"],
-                         shadow_limited=choice["limited"])
+                         shadow_limited=choice["limited"],
+                         dome_shadowmaps=len(dome_reqs) if all(
+                             q.record in plan.records for q in dome_reqs) else 0)
         planned = replace(packed, config=config, shadows=plan.views, shadow_block=plan.block)
         if config == self._planned_config:
             planned = replace(planned, config=self._planned_config)
         self._plan, self._plan_key, self._planned = plan, key, planned
         self._planned_config = config
         return planned
+
+    def _dome_shadow_requests(self, packed) -> list:
+        """The dome's own occlusion maps (dome_occlusion "shadowmaps", full shading, a dome in
+        the scene): one hard orthographic request per direction of passes/dome_shadows.py,
+        the directions chosen again only when the dome (its map, orientation) or K changes."""
+        from hdfx.passes.dome_shadows import dome_directions, dome_requests
+
+        dome = packed.dome
+        if dome is None or self.settings.dome_occlusion != "shadowmaps" or \
+                self.settings.shading == "unlit":
+            return []
+        env = dome.texture.environment if dome.texture is not None else None
+        path = dome.texture.path if dome.texture is not None else next(
+            (p.path for p in self._light_prims or [] if p.type_name == "DomeLight"), "/dome")
+        key = (path, self.settings.dome_shadow_directions, str(self.delegate.up_axis),
+               None if env is None else (id(env.pixels), env.to_world.tobytes()))
+        if self._dome_dirs is None or self._dome_dirs[0] != key:
+            dirs, weights = dome_directions(self.settings.dome_shadow_directions, env,
+                                            str(self.delegate.up_axis))
+            self._dome_dirs = (key, dome_requests(path, dirs, weights))
+        return self._dome_dirs[1]
 
     def _apply_links(self, packed) -> dict:
         """Light linking and shadow linking (the lights' collection:lightLink and

@@ -85,6 +85,9 @@ class LightConfig:
     # The dome's own occlusion from the screen-space pass (RenderSettings.dome_occlusion
     # "ssao", passes/ao_pass.py): its visibility texture at unit 14 darkens the dome.
     dome_occlusion: bool = False
+    # The dome's own occlusion from this many shadow maps (RenderSettings.dome_occlusion
+    # "shadowmaps", passes/dome_shadows.py: records 32 + k); 0: none.
+    dome_shadowmaps: int = 0
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         d = [("NUM_DISTANT_LIGHTS", self.distant), ("NUM_SPHERE_LIGHTS", self.sphere)]
@@ -102,6 +105,9 @@ class LightConfig:
                 d.append(("HAS_DOME_TEXTURE", True))
             if self.dome_occlusion:
                 d.append(("HAS_DOME_OCCLUSION", True))
+            if self.dome_shadowmaps:
+                d.append(("HAS_DOME_SHADOWMAPS", True))
+                d.append(("DOME_SHADOW_DIRECTIONS", self.dome_shadowmaps))
         if self.ies:
             d.append(("HAS_IES", True))
         if self.rect_texture:

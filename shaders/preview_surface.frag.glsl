@@ -201,6 +201,16 @@ void main() {
             ds *= so;
         }
 #endif
+#ifdef HAS_DOME_SHADOWMAPS
+        {
+            // The dome seen through its own shadow maps (shaders/shadows.glsl
+            // dome_shadow_visibility): the cosine with the geometric normal, the specular
+            // lobe around the reflection of the shading normal.
+            vec2 vis = dome_shadow_visibility(v_world_pos, ng, reflect(-v, n), surf.alpha);
+            dd *= vis.x;
+            ds *= vis.y;
+        }
+#endif
         diffuse_part += dd * u_dome_params.x;
         specular_part += ds * u_dome_params.y;
     }

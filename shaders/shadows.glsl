@@ -36,8 +36,9 @@ struct ShadowRecord {
     mat4 matrix;    // world -> the map's reversed-Z clip space (unused for omni)
 };
 
+// Records 32..47: the dome's own occlusion maps (HAS_DOME_SHADOWMAPS, see below).
 #ifndef MAX_SHADOW_RECORDS
-#define MAX_SHADOW_RECORDS 32
+#define MAX_SHADOW_RECORDS 48
 #endif
 layout(std140, binding = 2) uniform ShadowConstants {
     ShadowRecord u_shadow_rec[MAX_SHADOW_RECORDS];
@@ -254,3 +255,76 @@ float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, boo
     shadow_amount(b, p, ng, l, SHADOW_BIT(SHADOW_OMNI_MASK, b), \
                   SHADOW_BIT(SHADOW_ORTHO_MASK, b), SHADOW_BIT(SHADOW_PCSS_MASK, b), \
                   SHADOW_BIT(SHADOW_LIMITED_MASK, b)))
+
+#ifdef HAS_DOME_SHADOWMAPS
+// The dome's own occlusion from DOME_SHADOW_DIRECTIONS orthographic hard-PCF maps, records
+// 32 + k (delegate/passes/dome_shadows.py: the directions, their weights and the estimator).
+// Record origin = (l_k towards the dome, w_k). Returns (V diffuse, V specular):
+//   V      = sum_k w_k max(ng.l_k,0) vis_k / sum_k w_k max(ng.l_k,0)        (1 without weight)
+//   V_spec = (sum_k s_k vis_k + c V) / (sum_k s_k + c),  s_k = w_k max(ng.l_k,0) max(r.l_k,0)^e,
+//            c = 0.05 sum_k w_k max(ng.l_k,0)
+// Unrolled with constant k (constant record index and flags: one inlined lookup each).
+#define DOME_SM_TAP(k) { \
+    vec4 o_k = u_shadow_rec[32 + k].origin; \
+    float c_k = o_k.w * max(dot(ng, o_k.xyz), 0.0); \
+    if (c_k > 0.0) { \
+        float vis_k = 1.0 - shadow_amount(32 + k, p, ng, o_k.xyz, false, true, false, false); \
+        float s_k = c_k * pow(max(dot(r, o_k.xyz), 0.0), e); \
+        wd += c_k; vd += c_k * vis_k; ws += s_k; vs += s_k * vis_k; \
+    } }
+vec2 dome_shadow_visibility(vec3 p, vec3 ng, vec3 r, float alpha) {
+    float e = clamp(2.0 / max(alpha * alpha, 1e-4) - 2.0, 0.0, 8.0);
+    float wd = 0.0, vd = 0.0, ws = 0.0, vs = 0.0;
+    DOME_SM_TAP(0)
+#if DOME_SHADOW_DIRECTIONS > 1
+    DOME_SM_TAP(1)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 2
+    DOME_SM_TAP(2)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 3
+    DOME_SM_TAP(3)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 4
+    DOME_SM_TAP(4)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 5
+    DOME_SM_TAP(5)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 6
+    DOME_SM_TAP(6)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 7
+    DOME_SM_TAP(7)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 8
+    DOME_SM_TAP(8)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 9
+    DOME_SM_TAP(9)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 10
+    DOME_SM_TAP(10)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 11
+    DOME_SM_TAP(11)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 12
+    DOME_SM_TAP(12)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 13
+    DOME_SM_TAP(13)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 14
+    DOME_SM_TAP(14)
+#endif
+#if DOME_SHADOW_DIRECTIONS > 15
+    DOME_SM_TAP(15)
+#endif
+    if (wd <= 0.0) return vec2(1.0);
+    float v_d = vd / wd;
+    float c = 0.05 * wd;
+    return vec2(v_d, (vs + c * v_d) / (ws + c));
+}
+#undef DOME_SM_TAP
+#endif

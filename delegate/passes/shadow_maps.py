@@ -38,7 +38,8 @@ tall as their first rectangle, in the smallest power-of-two square atlas (1024 .
 holds them. When even 4096^2 does not, every map of the largest resolution is halved and the
 packing retried (maps never go below 128). At most ``MAX_SHADOWED_LIGHTS`` lights get maps,
 chosen by covered screen area (largest first, then scene order); the others light without
-shadows, and one warning names them.
+shadows, and one warning names them. The dome's own occlusion maps (passes/dome_shadows.py:
+records 32.., a fixed ``ShadowRequest.resolution``) share the atlas outside that cap.
 """
 from __future__ import annotations
 
@@ -49,7 +50,10 @@ import numpy as np
 from hdfx.index.prims import CameraState
 
 MAX_SHADOWED_LIGHTS = 16
-MAX_SHADOW_RECORDS = 32          # = the light-link bits: distant 0-7, sphere 8-23, rect 24-31
+# Records 0-31 = the light-link bits (distant 0-7, sphere 8-23, rect 24-31); 32-47: the dome's
+# own occlusion maps (passes/dome_shadows.py, RenderSettings.dome_occlusion "shadowmaps").
+MAX_SHADOW_RECORDS = 48
+LIGHT_RECORDS = 32
 RECORD_FLOATS = 40               # six vec4 + a mat4 (shaders/shadows.glsl ShadowRecord)
 ATLAS_MIN, ATLAS_MAX = 1024, 4096
 RES_MIN, RES_MAX = 256, 2048
@@ -82,6 +86,8 @@ class ShadowRequest:
     distance: float              # shadow:distance (<= 0: no limit)
     falloff: float               # shadow:falloff (<= 0: none)
     falloff_gamma: float
+    resolution: int | None = None  # a fixed map side (the dome's maps), over any other choice
+    weight: float = 0.0            # the dome direction's estimator weight (record origin.w)
 
 
 @dataclass(frozen=True)
@@ -363,6 +369,7 @@ def _record(req: ShadowRequest, kind: str, matrix: np.ndarray, depth: tuple, res
     r[16:20] = (max(0.0, dist), max(fall, 0.0), max(float(req.falloff_gamma), 1e-6),
                 1.0 if use_light_distance else 0.0)
     r[20:23] = req.position
+    r[23] = req.weight
     r[24:40] = matrix.T.ravel()
     return r
 
@@ -404,11 +411,16 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
             want = resolution or _pow2(math.sqrt(px), OMNI_RES_MIN, OMNI_RES_MAX)
         else:
             want = resolution or _pow2(2.0 * math.sqrt(px), RES_MIN, RES_MAX)
+        if req.resolution:
+            want = int(req.resolution)
         prev = previous.get(req.path)
         if resolution is None and prev is not None and prev / 2 <= want <= prev * 2 and \
                 want != prev:
             want = max(want, prev)     # grow promptly, shrink only 4x below
         entries.append((px, order, req, want))
+    # The dome's maps (records past the light bits) do not count against the lights' cap.
+    dome = [e for e in entries if e[2].record >= LIGHT_RECORDS]
+    entries = [e for e in entries if e[2].record < LIGHT_RECORDS]
     entries.sort(key=lambda e: (-e[0], e[1]))
     unshadowed = []
     if len(entries) > MAX_SHADOWED_LIGHTS:
@@ -418,6 +430,7 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
             f"shadows (the smallest on screen): " + ", ".join(e[2].path for e in dropped))
         entries = entries[:MAX_SHADOWED_LIGHTS]
     entries.sort(key=lambda e: e[1])
+    entries += dome
     side, res, corners = allocate([e[3] for e in entries], [e[2].kind == "omni" for e in entries])
     views: list[ShadowView] = []
     info: list[dict] = []

@@ -39,7 +39,7 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("dome prefilter resolution", "dome_resolution", (64, 128, 256, 512), 512),
     ("colour target precision", "color_target", ("f2", "f4"), "f4"),
     ("transparency", "transparency", ("sorted", "oit"), "sorted"),
-    ("dome occlusion", "dome_occlusion", ("none", "ssao"), "ssao"),
+    ("dome occlusion", "dome_occlusion", ("none", "ssao", "shadowmaps"), "shadowmaps"),
 )
 
 #: Knobs the issue names that hdfx does not have as alternatives yet (reported, not faked).
