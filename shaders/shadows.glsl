@@ -47,10 +47,13 @@ layout(binding = 12) uniform sampler2DShadow u_shadow_atlas;
 layout(binding = 13) uniform sampler2D u_shadow_depth;
 
 #ifndef PCSS_SEARCH_TAPS
-#define PCSS_SEARCH_TAPS 8      // gathers (4 texels each)
+// 4 gathers + 9 taps: on the sample shot without its dome (4 spots, 640x480, 4x MSAA) the
+// draw took 310 ms and FLIP vs the reference 0.1293, against 408 ms / 0.1275 with 8 + 16
+// (PCF: 182 ms / 0.1409); the penumbra-width tests hold at either.
+#define PCSS_SEARCH_TAPS 4      // gathers (4 texels each)
 #endif
 #ifndef PCSS_FILTER_TAPS
-#define PCSS_FILTER_TAPS 16
+#define PCSS_FILTER_TAPS 9
 #endif
 #define PCSS_MAX_UV 0.08        // widest search / kernel radius, in map uv
 
