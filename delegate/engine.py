@@ -33,7 +33,7 @@ from hdfx.passes.ao_pass import DomeOcclusionPass, default_radius
 from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
 from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, pack_lights
-from hdfx.passes.shadow_maps import LIGHT_RECORDS, RECORD_FLOATS, plan_shadows
+from hdfx.passes.shadow_maps import LIGHT_RECORDS, plan_shadows
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
@@ -526,16 +526,12 @@ class Engine:
                 continue                     # the dome's maps: HAS_DOME_SHADOWMAPS below
             kind = 0 if r < MAX_DISTANT else 1 if r < MAX_DISTANT + MAX_SPHERE else 2
             masks[kind] |= 1 << (r - (0, MAX_DISTANT, MAX_DISTANT + MAX_SPHERE)[kind])
-        recs = np.frombuffer(plan.block, np.float32).reshape(-1, RECORD_FLOATS)
         choice = {"omni": 0, "ortho": 0, "pcss": 0, "limited": 0}
-        for r in plan.records:
+        for r, mode in plan.modes.items():
             if r >= LIGHT_RECORDS:
-                continue
-            rec = recs[r]
-            choice["omni"] |= (1 << r) if 1.5 < rec[3] < 2.5 else 0
-            choice["ortho"] |= (1 << r) if rec[3] > 2.5 else 0
-            choice["pcss"] |= (1 << r) if rec[15] > 0.5 else 0
-            choice["limited"] |= (1 << r) if rec[16] > 0.0 or rec[19] > 0.5 else 0
+                continue                     # the dome's maps: HAS_DOME_SHADOWMAPS below
+            for name in choice:
+                choice[name] |= (1 << r) if getattr(mode, name) else 0
         config = replace(packed.config, distant_mask=masks[0], shadow_mask=masks[1],
                          rect_shadow_mask=masks[2], shadow_omni=choice["omni"],
                          shadow_ortho=choice["ortho"], shadow_pcss=choice["pcss"],
@@ -583,16 +579,12 @@ class Engine:
         masks = np.full(len(items), 0xFFFFFFFF, np.uint32)
         casters: dict[str, np.ndarray] = {}
         paths = [m.path for m in items.meshes]
-        from pxr import Sdf
-
         for bit, path in packed.light_bits:
-            light_q, shadow_q = lights[path].links if path in lights else (None, None)
-            if light_q is not None:
-                off = np.array([not light_q.IsPathIncluded(Sdf.Path(p)) for p in paths], bool)
-                masks[off] &= np.uint32(~np.uint32(1 << bit))
-            if shadow_q is not None:
-                casters[path] = np.array([shadow_q.IsPathIncluded(Sdf.Path(p)) for p in paths],
-                                         bool)
+            lit, cast = lights[path].linked(paths) if path in lights else (None, None)
+            if lit is not None:
+                masks[~lit] &= np.uint32(~np.uint32(1 << bit))
+            if cast is not None:
+                casters[path] = cast
         if self.registry.set_light_masks(masks):
             self.registry.commit_instances(items)       # this frame already sees them
         self._links_key, self._casters = key, casters

@@ -6,7 +6,7 @@ per point. The sampler is a mixture of the three lobes of :mod:`hdfx.materials.b
 
 * diffuse: cosine-weighted hemisphere (Malley), pdf ``n.l / pi``;
 * base specular and clearcoat: GGX visible normals of ``v`` (Dupuy & Benyoub 2023, the
-  spherical-cap construction, as ``brdf._sample_vndf``), reflected about h:
+  spherical-cap construction: ``brdf._sample_vndf`` with one sample per row), reflected:
   ``pdf(l) = G1(v) D(h) / (4 n.v)``.
 
 Lobe probabilities follow each lobe's rough albedo at ``v``: the diffuse colour times the
@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from hdfx.materials.brdf import (ALPHA_MIN, SurfaceParams, _dot, _lambda_root, _resolve,
-                                 fresnel_schlick, ggx_d, orthonormal_basis, safe_normalize)
+                                 _sample_vndf, fresnel_schlick, ggx_d, orthonormal_basis,
+                                 safe_normalize)
 
 ArrayLike = Any
 LOBE_FLOOR = 0.02      # smallest probability of a lobe that has any weight
@@ -30,6 +31,15 @@ LOBE_FLOOR = 0.02      # smallest probability of a lobe that has any weight
 
 def _lum(c: np.ndarray) -> np.ndarray:
     return c @ np.array([0.2126, 0.7152, 0.0722])
+
+
+def cosine_hemisphere(n: np.ndarray, u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """Cosine-weighted directions around unit normals ``n`` (N,3), pdf ``n.l / pi``."""
+    t, b = orthonormal_basis(n)
+    r = np.sqrt(u1)
+    phi = 2.0 * np.pi * u2
+    z = np.sqrt(np.maximum(1.0 - u1, 0.0))
+    return (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + z[:, None] * n
 
 
 def lobe_probabilities(params: SurfaceParams, n: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -46,19 +56,6 @@ def lobe_probabilities(params: SurfaceParams, n: np.ndarray, v: np.ndarray) -> n
     w = np.where(w > 0.0, np.maximum(w, LOBE_FLOOR * w.sum(-1, keepdims=True) + 1e-12), 0.0)
     total = w.sum(-1, keepdims=True)
     return np.where(total > 0.0, w / np.where(total > 0.0, total, 1.0), np.array([1.0, 0, 0]))
-
-
-def _vndf(v_loc: np.ndarray, alpha: np.ndarray, u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
-    """One GGX visible normal per row (local frame, z = normal)."""
-    a = np.maximum(alpha, ALPHA_MIN)[..., None]
-    vs, _ = safe_normalize(np.concatenate([v_loc[..., :2] * a, v_loc[..., 2:3]], -1),
-                           (0.0, 0.0, 1.0))
-    phi = 2.0 * np.pi * u1
-    cz = (1.0 - u2) * (1.0 + vs[..., 2]) - vs[..., 2]
-    s = np.sqrt(np.clip(1.0 - cz * cz, 0.0, 1.0))
-    hs = np.stack([s * np.cos(phi), s * np.sin(phi), cz], -1) + vs
-    h, _ = safe_normalize(np.concatenate([hs[..., :2] * a, hs[..., 2:3]], -1), (0.0, 0.0, 1.0))
-    return h
 
 
 def _spec_pdf(n: np.ndarray, v: np.ndarray, l: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -89,19 +86,15 @@ def sample(params: SurfaceParams, n: np.ndarray, v: np.ndarray, u: np.ndarray
     direction below the horizon has pdf 0 (the caller drops it)."""
     r = _resolve(params)
     probs = lobe_probabilities(params, n, v)
-    t, b = orthonormal_basis(n)
     lobe = np.where(u[:, 0] < probs[:, 0], 0, np.where(u[:, 0] < probs[:, 0] + probs[:, 1],
                                                         1, 2))
-    # Cosine hemisphere.
-    rad = np.sqrt(u[:, 1])
-    phi = 2.0 * np.pi * u[:, 2]
-    z = np.sqrt(np.maximum(1.0 - u[:, 1], 0.0))
-    l_d = (rad * np.cos(phi))[:, None] * t + (rad * np.sin(phi))[:, None] * b + z[:, None] * n
-    # GGX visible normals, base or coat roughness.
+    l_d = cosine_hemisphere(n, u[:, 1], u[:, 2])
+    # GGX visible normals, base or coat roughness (one point per row: a grid of one).
+    t, b = orthonormal_basis(n)
     v_loc = np.stack([_dot(t, v), _dot(b, v), _dot(n, v)], -1)
     alpha = np.where(lobe == 2, np.broadcast_to(r.alpha_cc[..., 0], lobe.shape),
                      np.broadcast_to(r.alpha[..., 0], lobe.shape))
-    h_loc = _vndf(v_loc, alpha, u[:, 1], u[:, 2])
+    h_loc = _sample_vndf(v_loc, alpha, u[:, 1:2], u[:, 2:3])[:, 0]
     h = h_loc[:, :1] * t + h_loc[:, 1:2] * b + h_loc[:, 2:3] * n
     l_s = 2.0 * _dot(v, h)[:, None] * h - v
     l = np.where((lobe == 0)[:, None], l_d, l_s)

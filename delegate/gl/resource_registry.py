@@ -17,6 +17,7 @@ import numpy as np
 
 from hdfx.gl.context import GLContext
 from hdfx.gl.shader_source import AssembledSource, assemble, format_compile_error
+from hdfx.textures.loader import to_rgba
 
 VERTEX_FLOATS = 16          # position 3, normal 3, color 4, st 2, tangent 4
 VERTEX_BYTES = VERTEX_FLOATS * 4
@@ -29,20 +30,6 @@ FLAG_SINGLE_SIDED = 1
 FLAG_MIRRORED = 2
 
 
-def _rgba(pixels: np.ndarray) -> np.ndarray:
-    """(H, W, C) texels as RGBA by the UsdUVTexture channel rules: grey -> rgb, alpha 1."""
-    px = np.ascontiguousarray(pixels, np.float32)
-    h, w, c = px.shape
-    rgba = np.empty((h, w, 4), np.float32)
-    if c == 1:            # grey: rgb = value, a = 1
-        rgba[..., :3], rgba[..., 3] = px[..., :1], 1.0
-    elif c == 2:          # grey + alpha
-        rgba[..., :3], rgba[..., 3] = px[..., :1], px[..., 1]
-    elif c == 3:
-        rgba[..., :3], rgba[..., 3] = px, 1.0
-    else:
-        rgba[:] = px[..., :4]
-    return rgba
 
 
 def _fit_tile(pixels: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -675,7 +662,7 @@ class ResourceRegistry:
             return rec
         for w in getattr(img, "warnings", []) or []:
             self._warn(f"{node.prim_path}: {w}")
-        rgba = _rgba(img.pixels)
+        rgba = to_rgba(img.pixels)
         h, w = rgba.shape[:2]
         tex = self.ctx.texture((w, h), 4, rgba.astype(np.float16).tobytes(), dtype="f2")
         tex.build_mipmaps()
@@ -701,7 +688,7 @@ class ResourceRegistry:
             img = tiles[t]
             for text in getattr(img, "warnings", []) or []:
                 self._warn(f"{node.prim_path}: {text}")
-            layers[i] = _rgba(_fit_tile(img.pixels, w, h))
+            layers[i] = to_rgba(_fit_tile(img.pixels, w, h))
         tex = self.ctx.texture_array((w, h, len(order)), 4,
                                      layers.astype(np.float16).tobytes(), dtype="f2")
         tex.build_mipmaps()

@@ -245,6 +245,16 @@ class Light(Prim):
         self.state = delegate.get_light(self.path, time)
         self.links = delegate.get_light_links(self.path)   # (light link, shadow link) or None
 
+    def linked(self, paths: list[str]) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(lit, casts) over prim ``paths``: whether this light lights each one
+        (collection:lightLink) and whether each one casts its shadow (collection:shadowLink);
+        None for a collection that includes everything (the default)."""
+        from pxr import Sdf
+
+        light_q, shadow_q = self.links if self.links else (None, None)
+        return tuple(None if q is None else np.array(
+            [q.IsPathIncluded(Sdf.Path(p)) for p in paths], bool) for q in (light_q, shadow_q))
+
 
 class Material(Prim):
     """A UsdShade material: its resolved network (hdfx.materials.network), plain data."""

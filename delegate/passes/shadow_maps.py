@@ -115,6 +115,19 @@ class ShadowPlan:
     unshadowed: list[str] = field(default_factory=list)
     refits: int = 0                       # distant fits computed by this plan
     info: list[dict] = field(default_factory=list)   # per light, for the stats
+    # Per record: the lookup the shader key compiles for it (see RecordMode).
+    modes: dict[int, "RecordMode"] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RecordMode:
+    """How record ``r`` is looked up: its map is an omni 3x2 block / orthographic; PCSS
+    (else hard PCF); ShadowAPI distance/falloff applies. LightConfig's SHADOW_*_MASK bits."""
+
+    omni: bool
+    ortho: bool
+    pcss: bool
+    limited: bool
 
 
 def cube_face_basis(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -355,7 +368,7 @@ def allocate(resolutions: list[int], omni: list[bool]
 
 # ------------------------------------------------------------------ the plan
 def _record(req: ShadowRequest, kind: str, matrix: np.ndarray, depth: tuple, res: int,
-            rect_uv: tuple, pcss: bool) -> np.ndarray:
+            rect_uv: tuple, pcss: bool) -> tuple[np.ndarray, RecordMode]:
     r = np.zeros(RECORD_FLOATS, np.float32)
     r[0:3], r[3] = req.color, KIND_CODE[kind]
     r[4:8] = rect_uv
@@ -371,7 +384,8 @@ def _record(req: ShadowRequest, kind: str, matrix: np.ndarray, depth: tuple, res
     r[20:23] = req.position
     r[23] = req.weight
     r[24:40] = matrix.T.ravel()
-    return r
+    return r, RecordMode(omni=kind == "omni", ortho=kind == "distant", pcss=not hard,
+                         limited=dist > 0.0 or use_light_distance)
 
 
 def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
@@ -435,6 +449,7 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
     views: list[ShadowView] = []
     info: list[dict] = []
     records: set[int] = set()
+    modes: dict[int, RecordMode] = {}
     for (px, _o, req, want), r, (x, y) in zip(entries, res, corners):
         previous[req.path] = r
         face_uv = r / side
@@ -462,13 +477,14 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
             depth = (p[2, 2], p[2, 3], 2.0 / p[0, 0])
             matrix = p @ v
             view = ShadowView(req.path, req.record, v, p, r, rect=(x, y, r, r), kind="spot")
-        block[req.record] = _record(req, req.kind, matrix, depth, r, rect_uv, pcss)
+        block[req.record], modes[req.record] = _record(req, req.kind, matrix, depth, r,
+                                                       rect_uv, pcss)
         views.append(view)
         records.add(req.record)
         info.append({"light": req.path, "kind": req.kind, "resolution": r,
-                     "screen_pixels": int(px), "filter": "pcss" if pcss and
-                     block[req.record][15] > 0.5 else "pcf"})
-    return ShadowPlan(views, block.tobytes(), side, records, unshadowed, refits, info)
+                     "screen_pixels": int(px),
+                     "filter": "pcss" if modes[req.record].pcss else "pcf"})
+    return ShadowPlan(views, block.tobytes(), side, records, unshadowed, refits, info, modes)
 
 
 def _ortho_near_far(p: np.ndarray) -> tuple[float, float]:

@@ -31,6 +31,7 @@ import numpy as np
 
 from hdfx.materials.brdf import orthonormal_basis, safe_normalize
 from hdfx.materials.lights import sphere_world_area
+from hdfx.materials.sampling import cosine_hemisphere
 
 FAR = 1e30
 
@@ -281,11 +282,7 @@ def _cone_sample_each(axis: np.ndarray, cos_max: np.ndarray, u: np.ndarray) -> n
 
 
 def _cosine_sample(n: np.ndarray, u: np.ndarray) -> np.ndarray:
-    t, b = orthonormal_basis(n)
-    r = np.sqrt(u[:, 0])
-    phi = 2.0 * np.pi * u[:, 1]
-    z = np.sqrt(np.maximum(1.0 - u[:, 0], 0.0))
-    return (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + z[:, None] * n
+    return cosine_hemisphere(n, u[:, 0], u[:, 1])
 
 
 def _ies(p: dict, m: np.ndarray, path: str, warn) -> tuple | None:

@@ -22,7 +22,6 @@ Work is split into tiles x passes; each unit draws from its own generator seeded
 from __future__ import annotations
 
 import math
-import threading
 import time as _time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -72,7 +71,6 @@ class ReferenceRenderer:
         self.threads = max(1, int(threads))
         self._flat: FlatScene | None = None
         self._flat_key = None
-        self._lock = threading.Lock()
         self.stats: ReferenceStats | None = None
 
     # ------------------------------------------------------------------ scene
@@ -96,8 +94,7 @@ class ReferenceRenderer:
 
     def _texture_of(self, light):
         """A rect light's texture:file at full resolution (linear, RGBA), or None."""
-        from hdfx.reference.surface import expand_rgba
-        from hdfx.textures.loader import TextureError, TextureRequest, load
+        from hdfx.textures.loader import TextureError, TextureRequest, load, to_rgba
 
         file = light.state.params.get("inputs:texture:file")
         if not getattr(file, "path", ""):
@@ -110,21 +107,15 @@ class ReferenceRenderer:
             return None
         if isinstance(img, dict):
             return None
-        return expand_rgba(img.pixels)
+        return to_rgba(img.pixels)
 
     def _links(self, emitters: list[Emitter], items) -> tuple[list, list]:
-        from pxr import Sdf
-
+        """Per emitter: which draw items it lights and which cast its shadow (None: all)."""
         lights = {p.path: p for p in self.engine.index.prims_of(type(self)._light_type())}
         paths = [m.path for m in items.meshes]
-        lit, casters = [], []
-        for em in emitters:
-            light_q, shadow_q = lights[em.path].links if em.path in lights else (None, None)
-            lit.append(None if light_q is None else np.array(
-                [light_q.IsPathIncluded(Sdf.Path(p)) for p in paths] + [False], bool))
-            casters.append(None if shadow_q is None else np.array(
-                [shadow_q.IsPathIncluded(Sdf.Path(p)) for p in paths] + [False], bool))
-        return lit, casters
+        pairs = [lights[em.path].linked(paths) if em.path in lights else (None, None)
+                 for em in emitters]
+        return [p[0] for p in pairs], [p[1] for p in pairs]
 
     @staticmethod
     def _light_type():
@@ -277,7 +268,8 @@ def _camera_rays(inv_vp: np.ndarray, fx: np.ndarray, fy: np.ndarray):
 
 
 class _Context:
-    """Everything one render shares across tiles (read-only but for the texture cache)."""
+    """Everything one render shares across tiles (read-only but for the texture cache, whose
+    worst race loads a texture twice)."""
 
     def __init__(self, flat, emitters, lit, casters, evaluator, materials, opaque_item,
                  single_sided, bounces, eps_scene, dome_visible, exposure):
@@ -287,7 +279,6 @@ class _Context:
         self.bounces, self.eps_scene = bounces, eps_scene
         self.dome_visible, self.exposure = dome_visible, exposure
         self.all_opaque = bool(opaque_item.all())
-        self.lock = threading.Lock()
 
     def eps(self, p: np.ndarray) -> np.ndarray:
         return self.eps_scene + 2e-6 * np.max(np.abs(p), axis=-1)

@@ -25,21 +25,6 @@ from hdfx.materials.network import (PREVIEW_SURFACE_DEFAULTS, SURFACE_FALLBACK,
 _CHANNEL = {"r": 0, "g": 1, "b": 2, "a": 3}
 
 
-def expand_rgba(px: np.ndarray) -> np.ndarray:
-    """(H,W,C) -> (H,W,4) by the UsdUVTexture output rules: grey -> rgb, grey+alpha, rgb + 1."""
-    c = px.shape[2]
-    if c == 4:
-        return px
-    out = np.ones(px.shape[:2] + (4,), np.float32)
-    if c == 1:
-        out[..., :3] = px[..., :1]
-    elif c == 2:
-        out[..., :3], out[..., 3] = px[..., :1], px[..., 1]
-    else:
-        out[..., :3] = px[..., :3]
-    return out
-
-
 def _wrap(x: np.ndarray, n: int, mode: str) -> tuple[np.ndarray, np.ndarray]:
     """Texel index and in-range mask for integer coordinates ``x`` of an axis of ``n``."""
     if mode == "repeat":
@@ -133,16 +118,16 @@ class MaterialEvaluator:
     def _texture(self, node: TextureNode):
         if node in self._textures:
             return self._textures[node]
-        from hdfx.textures.loader import TextureError, TextureRequest, load
+        from hdfx.textures.loader import TextureError, TextureRequest, load, to_rgba
 
         result = None
         try:
             img = load(TextureRequest(node.asset_path, node.anchor, node.source_color_space))
             if isinstance(img, dict):   # <UDIM>: tile -> image
-                result = ("udim", {k: (expand_rgba(v.pixels), v.wrap_metadata)
+                result = ("udim", {k: (to_rgba(v.pixels), v.wrap_metadata)
                                    for k, v in img.items()})
             else:
-                result = ("2d", (expand_rgba(img.pixels), img.wrap_metadata))
+                result = ("2d", (to_rgba(img.pixels), img.wrap_metadata))
         except TextureError as exc:
             self._once(f"{node.prim_path}: {exc}; its fallback {node.fallback} is used")
         self._textures[node] = result
@@ -255,8 +240,8 @@ class MaterialEvaluator:
         return Shading(params, normal, emission, alpha, w_d, w_s, occlusion)
 
     def _has_normal_map(self, hits: Hits, materials) -> np.ndarray:
-        mapped = np.array([not self.network(m).input("normal").is_constant for m in materials]
-                          + [False], bool)
+        mapped = np.array([not self.network(m).input("normal").is_constant for m in materials],
+                          bool)
         return mapped[hits.item]
 
     @staticmethod

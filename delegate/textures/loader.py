@@ -94,6 +94,7 @@ __all__ = [
     "resolve",
     "load",
     "srgb_to_linear",
+    "to_rgba",
     "texture_cache_dir",
     "UDIM_TOKEN",
     "UDIM_TILES",
@@ -420,6 +421,22 @@ def _convert(src: np.ndarray, dst: np.ndarray, plan: _Plan) -> None:
             for ch, k in enumerate(plan.channel_kinds):
                 if k == "sRGB":
                     dst[:, :, ch] = srgb_to_linear(dst[:, :, ch])
+
+
+def to_rgba(pixels: np.ndarray) -> np.ndarray:
+    """(H, W, C) texels as RGBA by the UsdUVTexture channel rules: grey -> rgb, alpha 1."""
+    px = np.ascontiguousarray(pixels, np.float32)
+    h, w, c = px.shape
+    rgba = np.empty((h, w, 4), np.float32)
+    if c == 1:            # grey: rgb = value, a = 1
+        rgba[..., :3], rgba[..., 3] = px[..., :1], 1.0
+    elif c == 2:          # grey + alpha
+        rgba[..., :3], rgba[..., 3] = px[..., :1], px[..., 1]
+    elif c == 3:
+        rgba[..., :3], rgba[..., 3] = px, 1.0
+    else:
+        rgba[:] = px[..., :4]
+    return rgba
 
 
 def _sanitize(pixels: np.ndarray) -> int:
