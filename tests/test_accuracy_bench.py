@@ -84,10 +84,9 @@ def test_accuracy_bench_writes_its_files(tmp_path):
     px = plot.get_pixels(oiio.FLOAT)
     assert plot.spec().width > 400 and px[..., :3].std() > 0.05     # a drawn plot, not blank
     assert report.rows and (out / "reference.exr").exists()
-    # PCSS is at least as accurate as PCF for this soft light (a measured, not assumed, fact
-    # would be brittle; both must simply be finite and distinct settings).
+    # Each row really renders its setting: the soft light's PCSS and PCF images differ.
     errs = {r["value"]: r["errors"]["flip_mean"] for r in rows if r["field"] == "shadow_filter"}
-    assert set(errs) == {"pcf", "pcss"}
+    assert set(errs) == {"pcf", "pcss"} and errs["pcf"] != errs["pcss"]
 
 
 def test_render_reference_from_the_cli(tmp_path):
