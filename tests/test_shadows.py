@@ -289,3 +289,78 @@ def test_omnidirectional_light_casts_shadows(make_engine, tmp_path):
     # same way; here every part of the floor outside the shadow stays lit (no seams).
     far = row[px(-1.9):px(-1.0)]
     assert far.min() > 0.3 * far.max()
+
+
+def test_static_dynamic_split_matches_whole_redraws(make_engine, tmp_path):
+    """Instances moving through a map are drawn over a snapshot of its static casters: each
+    frame must equal the same frame with every map redrawn whole, also when a second mover
+    joins later, for a cone (spot) map and a cube (omni) map."""
+    from pxr import Vt
+
+    p = tmp_path / "split.usda"
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    floor = UsdGeom.Mesh.Define(stage, "/Floor")
+    floor.CreatePointsAttr([(-6, 0, 6), (6, 0, 6), (6, 0, -6), (-6, 0, -6)])
+    floor.CreateFaceVertexCountsAttr([4])
+    floor.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    for i, x in enumerate((-2.0, 0.0, 2.0)):          # static casters
+        post = UsdGeom.Cube.Define(stage, f"/Post{i}")
+        post.GetSizeAttr().Set(0.6)
+        post.AddTranslateOp().Set(Gf.Vec3d(x, 0.8, -1.5))
+    mover = UsdGeom.Sphere.Define(stage, "/Mover")
+    mover.GetRadiusAttr().Set(0.5)
+    op = mover.AddTranslateOp()
+    for t in range(1, 7):
+        op.Set(Gf.Vec3d(-2.0 + 0.7 * t, 1.2, 0.5), Usd.TimeCode(t))
+    late = UsdGeom.Cube.Define(stage, "/Late")          # still until frame 4, then moves
+    late.GetSizeAttr().Set(0.5)
+    lop = late.AddTranslateOp()
+    for t, z in ((1, 1.5), (4, 1.5), (5, 2.0), (6, 2.6)):
+        lop.Set(Gf.Vec3d(1.0, 1.0, z), Usd.TimeCode(t))
+    blob = UsdGeom.Mesh.Define(stage, "/Blob")           # deforms in place
+    blob.CreateFaceVertexCountsAttr([4])
+    blob.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    pts = blob.CreatePointsAttr()
+    for t in range(1, 7):
+        s = 0.15 + 0.08 * t
+        pts.Set(Vt.Vec3fArray([(-2.5 - s, 1.5, 2 - s), (-2.5 + s, 1.5, 2 - s),
+                               (-2.5 + s, 1.5, 2 + s), (-2.5 - s, 1.5, 2 + s)]),
+                Usd.TimeCode(t))
+    spot = UsdLux.SphereLight.Define(stage, "/Spot")
+    spot.CreateIntensityAttr(300.0)
+    spot.CreateNormalizeAttr(True)
+    spot.CreateRadiusAttr(0.2)
+    spot.AddTranslateOp().Set(Gf.Vec3d(0, 6, 0))
+    spot.AddRotateXOp().Set(-90.0)
+    UsdLux.ShapingAPI.Apply(spot.GetPrim()).CreateShapingConeAngleAttr(60.0)
+    omni = UsdLux.SphereLight.Define(stage, "/Omni")
+    omni.CreateIntensityAttr(60.0)
+    omni.CreateNormalizeAttr(True)
+    omni.CreateRadiusAttr(0.05)
+    omni.AddTranslateOp().Set(Gf.Vec3d(1.5, 3.5, 1.0))
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.CreateProjectionAttr("orthographic")
+    cam.CreateHorizontalApertureAttr(130.0)
+    cam.CreateVerticalApertureAttr(130.0)
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 100))
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 10, 0))
+    cam.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+
+    tracked = make_engine(p, samples=1)
+    whole = make_engine(p, samples=1)
+    partial, frames = [], []
+    for t in range(1, 7):
+        a = tracked.render(t, camera="/cam", width=96, height=96)
+        whole.shadow_pass.forget()
+        b = whole.render(t, camera="/cam", width=96, height=96)
+        assert b.counters.get("shadow_maps_partial", 0) == 0
+        partial.append(a.counters.get("shadow_maps_partial", 0))
+        np.testing.assert_array_equal(a.aovs["color"], b.aovs["color"], err_msg=f"frame {t}")
+        frames.append(a.aovs["color"][..., :3].mean(axis=2))
+    assert partial[0] == 0 and all(n == 2 for n in partial[1:]), partial
+    # One of the two maps sits away from the atlas origin (a copy there must be exact too).
+    assert any(sv.rect[0] or sv.rect[1] for sv in tracked._plan.views)
+    # The shadows do move (the test compares something): the floor changes between frames.
+    assert np.abs(frames[0] - frames[-1]).max() > 0.05 * frames[0].max()

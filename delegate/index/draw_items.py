@@ -47,8 +47,9 @@ class DrawItems:
         self.layout_version = 0   # bumped when item ranges change
         self.data_version = 0     # bumped when any instance row changes
         # World boxes (before and after) of the instances changed since the layout, per data
-        # version: a shadow map re-renders only if one of them touches its frustum.
-        self.change_log: list[tuple[int, np.ndarray]] = []
+        # version, with their slots: a shadow map re-renders only if one of them touches its
+        # frustum, and then only those slots over its cached static casters.
+        self.change_log: list[tuple[int, np.ndarray, np.ndarray]] = []
         self.dirty_slots: set[int] | None = None  # None = everything
         self._valid = False
         self._slots_of: dict[str, list[np.ndarray]] = {}
@@ -98,7 +99,8 @@ class DrawItems:
                 before = self.aabbs[s].copy()
                 self.aabbs[s] = world_aabbs(sel, mesh.geometry.local_extent)
                 self.change_log.append((self.data_version + 1,
-                                        np.concatenate([before, self.aabbs[s]])))
+                                        np.concatenate([before, self.aabbs[s]]),
+                                        np.concatenate([s, s])))
                 if not same_place:      # a deformation alone moves boxes, not instance rows
                     self.models[s] = sel
                     if self.dirty_slots is not None:
@@ -193,12 +195,22 @@ class DrawItems:
 
     def changes_since(self, data_version: int) -> np.ndarray | None:
         """World boxes (N,2,3) changed after ``data_version`` (None: unknown, assume all)."""
+        got = self.changed_slots_since(data_version)
+        return None if got is None else got[0]
+
+    def changed_slots_since(self, data_version: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(world boxes (N,2,3), instance slots (N,)) changed after ``data_version``: each
+        changed slot twice, with its box before and after the change (None: unknown, assume
+        every slot)."""
         if data_version == self.data_version:
-            return np.zeros((0, 2, 3))
-        entries = [b for v, b in self.change_log if v > data_version]
+            return np.zeros((0, 2, 3)), np.zeros(0, np.int64)
+        entries = [(b, s) for v, b, s in self.change_log if v > data_version]
         if not self.change_log or self.change_log[0][0] > data_version + 1:
             return None
-        return np.concatenate(entries) if entries else np.zeros((0, 2, 3))
+        if not entries:
+            return np.zeros((0, 2, 3)), np.zeros(0, np.int64)
+        return (np.concatenate([b for b, _ in entries]),
+                np.concatenate([s for _, s in entries]).astype(np.int64))
 
     def frustum_visible(self, view_proj: np.ndarray, boxes: np.ndarray | None = None
                         ) -> np.ndarray:

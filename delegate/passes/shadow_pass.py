@@ -9,10 +9,19 @@ instance whose world box - before or after it moved - touches the light's frustu
 lights over static casters are therefore rendered once for a whole frame range, and a moving
 object re-renders only the maps whose frusta it crosses (and stops doing so once it has left
 them); each render is counted under ``shadow_maps``.
+
+Static/dynamic split: when a map must change only because instances moved through it (its
+light, rectangle and the layout unchanged), those instances join the map's dynamic set; the
+map's static casters are rendered once into the same rectangle of a second, static atlas, and
+each such frame copies that rectangle into the atlas and draws only the dynamic set over it
+(counted under ``shadow_maps`` and ``shadow_maps_partial``). A new mover re-renders the static
+rectangle once;
+when most instances move, the map is redrawn whole.
 """
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import moderngl
 import numpy as np
@@ -25,18 +34,38 @@ SHADOW_UNIT_DEPTH = 13       # shaders/shadows.glsl: sampler2D u_shadow_depth
 SHADOW_BLOCK_BINDING = 2     # shaders/shadows.glsl: uniform block ShadowConstants
 
 
+@dataclass
+class _MapState:
+    """What one light's map in the atlas was rendered from."""
+
+    key: tuple                          # light, projection, rectangle, atlas, layout, casters
+    version: int                        # items.data_version the map reflects
+    dynamic: np.ndarray                 # per instance slot: seen moving into this map
+    snapshot_valid: bool = False        # its rectangle of the static atlas holds its static
+                                        # casters alone
+
+
 class ShadowPass:
+    #: Above this fraction of the instances moving through a map, it is simply redrawn whole.
+    DYNAMIC_FRACTION = 0.5
+
     def __init__(self, registry: ResourceRegistry) -> None:
         self.registry = registry
-        self._seen: dict[str, tuple] = {}       # light -> what its map was rendered from
+        self._maps: dict[str, _MapState] = {}
+        # The static casters of maps with movers, each at its own rectangle (the same as in
+        # the atlas: a viewport offset changes the rasteriser's rounding, so a snapshot
+        # rendered elsewhere would not copy back bit for bit).
+        self._static: tuple | None = None
         self._block: bytes | None = None
         self._counted_plan = None
         self.last_rendered = 0
+        self.last_partial = 0
         self.last_ms: dict[str, float] = {}     # light -> ms of its render this frame
 
     def forget(self) -> None:
         """Treat every map as stale (untracked benchmark mode)."""
-        self._seen.clear()
+        self._maps.clear()
+        self._release_static()
         self._block = None
 
     def execute(self, items: DrawItems, plan: ShadowPlan, light_versions: dict,
@@ -45,7 +74,7 @@ class ShadowPass:
         casters = casters or {}
         reg = self.registry
         ctx = reg.ctx
-        rendered = 0
+        rendered = partial = 0
         self.last_ms = {}
         fbo = None
         if plan.views:
@@ -56,51 +85,114 @@ class ShadowPass:
                    reg.shadow_atlas_version,
                    sv.view.tobytes(), sv.projection.tobytes(),
                    None if cast is None else cast.tobytes())
-            seen = self._seen.get(sv.light)
-            if seen is not None and seen[0] == key:
-                changed = items.changes_since(seen[1])
-                if changed is not None and not any(items.frustum_visible(f, changed).any()
-                                                   for f in _frusta(sv)):
-                    self._seen[sv.light] = (key, items.data_version)
-                    continue
+            state = self._maps.get(sv.light)
             t0 = time.perf_counter()
-            self._render(items, sv, fbo, cast)
+            if state is not None and state.key == key:
+                got = items.changed_slots_since(state.version)
+                if got is not None:
+                    boxes, slots = got
+                    touch = np.zeros(len(slots), bool)
+                    for f in _frusta(sv):
+                        touch |= items.frustum_visible(f, boxes)
+                    state.version = items.data_version
+                    if not touch.any():
+                        continue
+                    if self._update_dynamic(items, sv, fbo, cast, state, slots[touch]):
+                        ctx.finish()
+                        self.last_ms[sv.light] = (time.perf_counter() - t0) * 1e3
+                        rendered += 1
+                        partial += 1
+                        continue
+            # The whole map: the light, its rectangle or the layout changed (or the moving
+            # instances are most of the scene).
+            self._render(items, sv, fbo, cast, (sv.rect[0], sv.rect[1]))
             ctx.finish()
             self.last_ms[sv.light] = (time.perf_counter() - t0) * 1e3
-            self._seen[sv.light] = (key, items.data_version)
+            if state is None or state.key != key:
+                state = _MapState(key, items.data_version, np.zeros(items.instance_count, bool))
+                self._maps[sv.light] = state
+            state.version = items.data_version
+            state.snapshot_valid = False
             rendered += 1
         live = {sv.light for sv in plan.views}
-        for light in list(self._seen):
+        for light in list(self._maps):
             if light not in live:
-                del self._seen[light]
+                del self._maps[light]
         if plan.block != self._block:
             reg.uniform_buffer("shadows", plan.block)
             self._block = plan.block
         reg.uniform_buffers["shadows"].bind_to_uniform_block(SHADOW_BLOCK_BINDING)
         reg.bind_shadow_atlas(SHADOW_UNIT_COMPARE, SHADOW_UNIT_DEPTH)
         reg.counters["shadow_maps"] += rendered
+        reg.counters["shadow_maps_partial"] += partial
         if plan is not self._counted_plan:           # a plan's fits are counted once
             reg.counters["shadow_refits"] += plan.refits
             self._counted_plan = plan
         self.last_rendered = rendered
+        self.last_partial = partial
         ctx.disable(moderngl.CULL_FACE)
         ctx.scissor = None
         return rendered
 
-    def _render(self, items: DrawItems, sv: ShadowView, fbo, cast=None) -> None:
+    def _update_dynamic(self, items: DrawItems, sv: ShadowView, fbo, cast,
+                        state: _MapState, movers: np.ndarray) -> bool:
+        """Static/dynamic split of a map whose light did not change but instances moved
+        through it: the movers join the map's dynamic set; the static casters are rendered
+        once into the map's rectangle of the static atlas (again only when a new mover
+        joins), copied into the atlas, and the dynamic ones drawn over them. False: redraw the whole map instead."""
+        new = ~state.dynamic[movers]
+        state.dynamic[movers] = True
+        if state.dynamic.sum() > self.DYNAMIC_FRACTION * max(len(state.dynamic), 1):
+            state.snapshot_valid = False
+            return False
         x, y, w, h = sv.rect
+        static = self._static_atlas(fbo.size)
+        if new.any() or not state.snapshot_valid:
+            self._render(items, sv, static, cast, (x, y), select=~state.dynamic)
+            state.snapshot_valid = True
+        _blit_depth(self.registry.ctx, static, fbo, (x, y, w, h))
+        self._render(items, sv, fbo, cast, (x, y), select=state.dynamic, clear=False)
+        return True
+
+    def _static_atlas(self, size: tuple[int, int]):
+        """The framebuffer of the static-caster atlas, the shadow atlas's size."""
+        ctx = self.registry.ctx
+        if self._static is None or self._static[0].size != tuple(size):
+            self._release_static()
+            tex = ctx.depth_texture(tuple(size))
+            self._static = (tex, ctx.framebuffer(depth_attachment=tex))
+            self.registry.counters["render_targets"] += 1
+            for state in self._maps.values():
+                state.snapshot_valid = False
+        return self._static[1]
+
+    def _release_static(self) -> None:
+        if self._static is not None:
+            self.registry._bind_default_framebuffer()
+            self._static[1].release()
+            self._static[0].release()
+            self._static = None
+
+    def _render(self, items: DrawItems, sv: ShadowView, fbo, cast, origin: tuple[int, int],
+                select: np.ndarray | None = None, clear: bool = True) -> None:
+        """The map of ``sv`` into ``fbo`` with its lower left corner at ``origin``: the
+        casting instances (those in ``select`` only, when given)."""
+        x, y = origin
+        w, h = sv.rect[2], sv.rect[3]
         fbo.use()
-        fbo.clear(depth=0.0, viewport=(x, y, w, h))      # reversed-Z, as the camera
+        if clear:
+            fbo.clear(depth=0.0, viewport=(x, y, w, h))      # reversed-Z, as the camera
         if sv.faces:
             r = sv.resolution
             for k, (view, proj) in enumerate(sv.faces):
                 face = ShadowView(sv.light, sv.slot, view, proj, r)
                 self._render_one(items, face, fbo, cast,
-                                 (x + (k % 3) * r, y + (k // 3) * r, r, r))
+                                 (x + (k % 3) * r, y + (k // 3) * r, r, r), select)
             return
-        self._render_one(items, sv, fbo, cast, (x, y, w, h))
+        self._render_one(items, sv, fbo, cast, (x, y, w, h), select)
 
-    def _render_one(self, items: DrawItems, sv: ShadowView, fbo, cast, viewport) -> None:
+    def _render_one(self, items: DrawItems, sv: ShadowView, fbo, cast, viewport,
+                    select: np.ndarray | None = None) -> None:
         reg, ctx = self.registry, self.registry.ctx
         view_proj = sv.projection @ sv.view
         frame = np.zeros(64, np.float32)
@@ -121,6 +213,8 @@ class ShadowPass:
         if n_items == 0:
             return
         visible = items.frustum_visible(_gl_view_proj(sv))
+        if select is not None:
+            visible &= select
         opaque = np.array([not m.translucent for m in items.meshes], bool)
         if cast is not None:
             opaque &= cast
@@ -140,6 +234,20 @@ class ShadowPass:
         rec = reg.program(ShaderKey("mesh.vert.glsl", "depth_only.frag.glsl"))
         reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
                                           count=n_items, first=0)
+
+
+def _blit_depth(ctx, src, dst, rect) -> None:
+    """Copy a depth rectangle between framebuffers of the same depth format and size."""
+    from OpenGL import GL
+
+    dst.use()
+    ctx.scissor = None          # the scissor test clips blits too: the whole destination
+    x, y, w, h = rect
+    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, src.glo)
+    GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, dst.glo)
+    GL.glBlitFramebuffer(x, y, x + w, y + h, x, y, x + w, y + h,
+                         GL.GL_DEPTH_BUFFER_BIT, GL.GL_NEAREST)
+    dst.use()
 
 
 def _frusta(sv: ShadowView) -> list[np.ndarray]:
