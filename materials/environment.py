@@ -230,6 +230,7 @@ class _Pyramid:
         self.offset = np.concatenate([[0], np.cumsum(self.w * self.h)[:-1]]).astype(np.int64)
         self.flat = np.concatenate([np.asarray(lv, np.float32).reshape(-1, lv.shape[2])
                                     for lv in levels])
+        self.poles = pole_means(levels)
 
     def _level(self, k: np.ndarray, u: np.ndarray, t: np.ndarray) -> np.ndarray:
         w, h, off = self.w[k], self.h[k], self.offset[k]
@@ -253,19 +254,13 @@ class _Pyramid:
 
     def _polar(self, k: np.ndarray, u: np.ndarray, t: np.ndarray) -> np.ndarray:
         """One level, continuous over the poles: beyond the outer rows' centres the clamped
-        lookup blends into the mean of four lookups a quarter turn apart, which is the same
-        from either side of the pole (u and u + 1/2 give the same four). lights.glsl
-        dome_level does the same."""
+        lookup blends into the mean of that outer row (``pole_means``), the same value from
+        every longitude. lights.glsl dome_level does the same (the means in u_dome_poles)."""
         c = self._level(k, u, t)
         edge = 0.5 / self.h[k]
         over = np.clip(np.maximum(t - (1.0 - edge), edge - t) / edge, 0.0, 1.0)
-        sel = over > 0.0
-        if sel.any():
-            ks, us = k[sel], u[sel]
-            tc = np.clip(t[sel], edge[sel], 1.0 - edge[sel])
-            ring = sum(self._level(ks, (us + q) % 1.0, tc) for q in (0.0, 0.25, 0.5, 0.75))
-            c[sel] += (0.25 * ring - c[sel]) * over[sel][:, None]
-        return c
+        pole = self.poles[k, (t > 0.5).astype(np.int64)]
+        return c + (pole - c) * over[..., None]
 
     def lookup(self, m: np.ndarray, lod: np.ndarray) -> np.ndarray:
         u, t = directions_to_latlong(m)
@@ -274,6 +269,14 @@ class _Pyramid:
         l1 = np.minimum(l0 + 1, self.count - 1)
         frac = (lod - l0)[..., None]
         return self._polar(l0, u, t) * (1.0 - frac) + self._polar(l1, u, t) * frac
+
+
+def pole_means(levels: list[np.ndarray]) -> np.ndarray:
+    """(levels, 2, C): per level the mean of its bottom row (the -Y pole, row 0) and of its
+    top row (+Y): what a lookup converges to at each pole from every longitude."""
+    return np.stack([np.stack([np.asarray(lv[0], np.float64).mean(axis=0),
+                               np.asarray(lv[-1], np.float64).mean(axis=0)])
+                     for lv in levels]).astype(np.float32)
 
 
 def _trilinear(levels: list[np.ndarray], m: np.ndarray, lod: np.ndarray) -> np.ndarray:

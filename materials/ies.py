@@ -87,7 +87,14 @@ class IESProfile:
         of the sphere, or of the hemisphere when the profile spans only one (hdEmbree, which
         matches Karma and RenderMan): what ``shaping:ies:normalize`` divides by, so a
         uniform profile normalises to 1. Midpoint rule on a fine grid of the bilinear
-        distribution."""
+        distribution; computed once per grid (the profile is immutable), since the
+        reference renderer asks for it with every batch of samples."""
+        cache = self.__dict__.setdefault("_mean_cache", {})    # frozen: no setattr
+        if (n_theta, n_phi) not in cache:
+            cache[(n_theta, n_phi)] = self._mean_intensity(n_theta, n_phi)
+        return cache[(n_theta, n_phi)]
+
+    def _mean_intensity(self, n_theta: int, n_phi: int) -> float:
         t = (np.arange(n_theta) + 0.5) / n_theta * np.pi
         p = (np.arange(n_phi) + 0.5) / n_phi * 2.0 * np.pi
         T, P = np.meshgrid(t, p, indexing="ij")

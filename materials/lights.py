@@ -355,6 +355,10 @@ def cylinder_light_irradiance(L: float, centre: ArrayLike, half_axis: ArrayLike,
 # candela value scales the radiance, divided by the profile's mean intensity over its
 # (hemi)sphere with ``normalize`` (IESProfile.mean_intensity: a uniform profile gives 1).
 # Without normalize the raw candela value is the factor, as the UsdLux formula writes it.
+# One twin for every light that carries the profile (sphere, rect, disk, cylinder): the
+# direction is the one from the light's origin to the shading point. For area lights that is
+# the approximation Karma's and RenderMan's previews make (the profile is not integrated over
+# the emitter): exact in the far field, and the factor scales the light's whole radiance.
 
 IES_THETA_SAMPLES = 128      # the GL table: columns over theta in [0, pi], poles included
 IES_PHI_SAMPLES = 32         # rows per light over phi in [0, 2 pi), periodic
@@ -387,8 +391,9 @@ def ies_light_angles(light_to_world: ArrayLike, points: ArrayLike
 
 def ies_factor(profile, light_to_world: ArrayLike, points: ArrayLike,
                angle_scale: float = 0.0, normalize: bool = False) -> np.ndarray:
-    """The radiance scale of an IES-shaped light towards ``points`` (...,): the profile's
-    candela value in that direction (materials/ies.py, bilinear in the file's samples)."""
+    """The radiance scale of an IES-shaped light (sphere, rect, disk or cylinder) towards
+    ``points`` (...,): the profile's candela value in the direction from the light's origin
+    (materials/ies.py, bilinear in the file's samples)."""
     theta, phi = ies_light_angles(light_to_world, points)
     value = profile.candela_at(ies_angle(theta, angle_scale), phi)
     if normalize:

@@ -6,6 +6,9 @@
 #ifndef MAX_DISTANT_LIGHTS
 #define MAX_DISTANT_LIGHTS 8
 #endif
+#ifndef MAX_DOME_LEVELS
+#define MAX_DOME_LEVELS 16
+#endif
 #ifndef MAX_SPHERE_LIGHTS
 #define MAX_SPHERE_LIGHTS 16
 #endif
@@ -75,14 +78,20 @@ float ies_angle(float theta, float s) {
     return clamp(theta, 0.0, PI);
 }
 
+// The profile's value towards the unit direction from_light (from the light's origin), in
+// the light frame (emission axis -Z = axis, +X = x); code +-(band + 1), negative: mirrored.
+float ies_in_frame(float code, vec3 axis, vec3 x, float angle_scale, vec3 from_light) {
+    int band = int(abs(code) + 0.5) - 1;
+    vec3 y = cross(-axis, x) * sign(code);      // +Y = +Z x +X; negative: a mirrored frame
+    float theta = acos(clamp(dot(from_light, axis), -1.0, 1.0));
+    float dx = dot(from_light, x), dy = dot(from_light, y);
+    float phi = abs(dx) + abs(dy) > 1e-12 ? atan(dy, dx) : 0.0;   // atan(0, 0) on the axis
+    return ies_lookup(band, ies_angle(theta, angle_scale), phi);
+}
+
 float sphere_ies(SphereLight light, vec3 from_light) {
-    int band = int(abs(light.focus_tint.w) + 0.5) - 1;
-    vec3 z = -light.axis.xyz;                       // the light's +Z
-    vec3 x = light.ies.xyz;
-    vec3 y = cross(z, x) * sign(light.focus_tint.w);    // negative: a mirrored light frame
-    float theta = acos(clamp(dot(from_light, light.axis.xyz), -1.0, 1.0));
-    float phi = atan(dot(from_light, y), dot(from_light, x));
-    return ies_lookup(band, ies_angle(theta, light.ies.w), phi);
+    return ies_in_frame(light.focus_tint.w, light.axis.xyz, light.ies.xyz, light.ies.w,
+                        from_light);
 }
 #endif
 
@@ -115,7 +124,22 @@ struct RectLight {
     vec4 radiance;      // rgb: radiance L (normalize applied)
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
     vec4 texture;       // RectLight texture:file: rgb its mean, w: array layer + 1 (0: none)
+    vec4 ies_axis;      // IES profile: xyz the light's -Z (world, unit; theta = 0), w: 0 none,
+                        // else +-(band + 1), band its rows of u_ies, negative: mirrored frame
+    vec4 ies;           // xyz: the light's +X axis (world, unit; phi = 0), w: angleScale
 };
+
+#ifdef HAS_IES
+// An IES-shaped rect, disk or cylinder light: the profile towards p from the light's origin
+// (its centre), not integrated over the emitter - the approximation Karma's and RenderMan's
+// previews make; exact far from the light. It scales the radiance of both lobes.
+// numpy twin: materials/lights.py ies_factor_table (the same one as for sphere lights).
+float area_ies(RectLight light, vec3 p) {
+    if (light.ies_axis.w == 0.0) return 1.0;
+    vec3 d = safe_normalize(p - light.centre.xyz, light.ies_axis.xyz);
+    return ies_in_frame(light.ies_axis.w, light.ies_axis.xyz, light.ies.xyz, light.ies.w, d);
+}
+#endif
 
 #ifdef HAS_RECT_TEXTURE
 // RectLight textures, one layer per rect-light slot (texture.w - 1), resampled to one size.
@@ -125,13 +149,14 @@ layout(binding = 2) uniform sampler2DArray u_rect_tex;
 layout(std140, binding = 1) uniform LightConstants {
     DistantLight u_distant[MAX_DISTANT_LIGHTS];
     SphereLight u_sphere[MAX_SPHERE_LIGHTS];
-    // The dome (delegate/passes/lighting.py DomePacking.floats, 15 vec4).
+    // The dome (delegate/passes/lighting.py DomePacking.floats, 15 + 2 MAX_DOME_LEVELS vec4).
     vec4 u_dome_radiance;   // rgb: uniform radiance (textureless domes, means of extra maps)
     vec4 u_dome_params;     // x: diffuse multiplier, y: specular multiplier,
                             // z: the prefiltered map's last mip, w: 1 with a map
     vec4 u_dome_scale;      // rgb: the textured dome's intensity x exposure x colour
     vec4 u_dome_to_map[3];  // rows: world -> the map frame (OpenEXR lat-long, +Y pole)
     vec4 u_dome_sh[9];      // rgb: cosine-convolved SH9 of the map (map frame), E = sum c Y
+    vec4 u_dome_poles[2 * MAX_DOME_LEVELS];   // rgb: per mip, the mean of its -Y and +Y rows
     RectLight u_rect[MAX_RECT_LIGHTS];
 };
 
@@ -181,21 +206,15 @@ vec3 dome_sh_irradiance(vec3 n) {
 }
 
 // One mip, continuous over the poles: beyond the outer rows' centres the clamped lookup
-// blends into the mean of four lookups a quarter turn apart (the same four from either side
-// of the pole); materials/environment.py _Pyramid._polar is the twin.
+// blends into the mean of that outer row (u_dome_poles, the same from every longitude);
+// materials/environment.py _Pyramid._polar is the twin. One texture lookup: llvmpipe runs
+// both sides of a branch, so a conditional ring of extra lookups would cost every fragment.
 vec3 dome_level(int k, vec2 uv) {
     vec3 c = textureLod(u_dome_env, uv, float(k)).rgb;
     float edge = 0.5 / float(textureSize(u_dome_env, k).y);
     float over = clamp(max(uv.y - (1.0 - edge), edge - uv.y) / edge, 0.0, 1.0);
-    if (over > 0.0) {
-        float t = clamp(uv.y, edge, 1.0 - edge);
-        vec3 ring = textureLod(u_dome_env, vec2(uv.x, t), float(k)).rgb
-                  + textureLod(u_dome_env, vec2(uv.x + 0.25, t), float(k)).rgb
-                  + textureLod(u_dome_env, vec2(uv.x + 0.5, t), float(k)).rgb
-                  + textureLod(u_dome_env, vec2(uv.x + 0.75, t), float(k)).rgb;
-        c = mix(c, 0.25 * ring, over);
-    }
-    return c;
+    vec3 pole = u_dome_poles[2 * min(k, MAX_DOME_LEVELS - 1) + (uv.y > 0.5 ? 1 : 0)].rgb;
+    return mix(c, pole, over);
 }
 
 vec3 dome_prefiltered(vec3 r, float roughness) {
@@ -369,6 +388,9 @@ float quad_form_factor(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n) {
 
 LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     LightHit hit;
+#ifdef HAS_IES
+    light.radiance.rgb *= area_ies(light, p);
+#endif
     vec3 c = light.centre.xyz - p;
     vec3 u = light.half_u.xyz, w = light.half_v.xyz;
     hit.l_diffuse = safe_normalize(c, n);
@@ -442,6 +464,9 @@ float disk_form_factor(vec3 c, vec3 e1, vec3 e2, vec3 n) {
 LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u, half_v are the radius vectors (scaled axes).
     LightHit hit;
+#ifdef HAS_IES
+    light.radiance.rgb *= area_ies(light, p);
+#endif
     vec3 c = light.centre.xyz - p;
     hit.l_diffuse = safe_normalize(c, n);
     if (dot(light.emit.xyz, -c) <= 0.0) {
@@ -473,6 +498,9 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
 LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u = half the length along the axis, half_v.x = radius.
     LightHit hit;
+#ifdef HAS_IES
+    light.radiance.rgb *= area_ies(light, p);
+#endif
     vec3 c = light.centre.xyz - p;
     vec3 axis = light.half_u.xyz;
     float radius = light.half_v.x;

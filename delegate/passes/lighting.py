@@ -13,8 +13,8 @@ Conventions (the UsdLux clarification proposal, as hdEmbree implements it; READM
 - the camera headlight (usdview's) when the stage has no supported light: a distant light of
   irradiance pi from the camera, so a white Lambert surface facing the camera shows 1.
 
-Light types the effect cannot evaluate yet (rect, disk, cylinder, dome, geometry, portal) are
-reported once and emit nothing: never silently approximated.
+Light types the effect cannot evaluate yet (geometry, portal) are reported once and emit
+nothing: never silently approximated.
 """
 from __future__ import annotations
 
@@ -34,10 +34,11 @@ MAX_SPHERE = 16
 LIGHT_FLOATS = 12       # three vec4 per light
 SHAPING_FLOATS = 16     # four extra vec4 per sphere light: axis, cone/focus, focus tint, ies
 MAX_RECT = 8
-RECT_FLOATS = 28        # seven vec4 per rect light (the last: its texture)
+RECT_FLOATS = 36        # nine vec4 per rect light (texture, then the IES frame)
 RECT_TEXTURE_SIZE = 256  # texels per side of a rect light's layer in the texture array
 # The dome (15 vec4): uniform radiance, params, textured scale, world -> map rows, SH9.
-DOME_FLOATS = 60
+MAX_DOME_LEVELS = 16    # shaders/lights.glsl: u_dome_poles, two per prefiltered mip
+DOME_FLOATS = 60 + 8 * MAX_DOME_LEVELS
 DISTANT_FLOATS = 12     # 3 vec4
 # Shadows live in their own block (shadow_maps.py, shaders/shadows.glsl): ShadowConstants.
 
@@ -312,7 +313,8 @@ class DomePacking:
     def floats(self) -> np.ndarray:
         """The DOME_FLOATS of LightConstants (shaders/lights.glsl): u_dome_radiance,
         u_dome_params (diffuse, specular, max lod, textured), u_dome_scale, u_dome_to_map[3]
-        (rows of world -> map), u_dome_sh[9]."""
+        (rows of world -> map), u_dome_sh[9], u_dome_poles[2 MAX_DOME_LEVELS] (per mip the
+        mean of its bottom and top rows)."""
         out = np.zeros(DOME_FLOATS, np.float32)
         out[0:3] = self.uniform
         out[4], out[5] = self.diffuse, self.specular
@@ -327,6 +329,11 @@ class DomePacking:
             sh = np.asarray(pre.sh, np.float64)
             for k in range(9):
                 out[24 + 4 * k:27 + 4 * k] = sh[k]
+            from hdfx.materials.environment import pole_means
+
+            poles = pole_means(pre.levels)[:MAX_DOME_LEVELS].reshape(-1, 3)
+            for j, c in enumerate(poles):
+                out[60 + 4 * j:63 + 4 * j] = c
         return out
 
 
@@ -365,7 +372,16 @@ def _collect_domes(domes: list[Light], dome_environment, notes: list[str]) -> Do
 
 
 # ---------------------------------------------------------------------------------------------
-# Light textures: IES profiles (sphere lights) and RectLight texture:file
+# Light textures: IES profiles (sphere, rect, disk, cylinder lights) and RectLight texture:file
+
+IES_TYPES = ("SphereLight", "RectLight", "DiskLight", "CylinderLight")
+
+
+def ies_band(bit: int) -> int:
+    """The row band of the IES table (IES_PHI_SAMPLES rows each) that the light with link
+    bit ``bit`` takes: sphere slot i -> band i (as before area lights had profiles), rect /
+    disk / cylinder slot i -> band MAX_SPHERE + i; every IES-shaped light has its own."""
+    return bit - MAX_DISTANT
 
 
 def _asset_file(value) -> str:
@@ -377,10 +393,12 @@ def _asset_file(value) -> str:
 
 def apply_light_textures(packed: PackedLights, lights: list[Light],
                          rect_image=None) -> PackedLights:
-    """Add what the lights' files say to a packed block: ShapingAPI IES profiles of sphere
-    lights (materials/ies.py, resampled by materials/lights.py ``ies_table`` into one band
-    of rows per sphere slot; the shaping floats get the band, the light's +X axis and
-    angleScale) and RectLight ``texture:file`` (``rect_image(light)`` -> (H, W, >=3) linear
+    """Add what the lights' files say to a packed block: ShapingAPI IES profiles of sphere,
+    rect, disk and cylinder lights (materials/ies.py, resampled by materials/lights.py
+    ``ies_table`` into one band of rows per light, ``ies_band``; a sphere's shaping floats,
+    an area light's last two vec4, get the band, the light's -Z and +X axes and angleScale;
+    area lights evaluate the profile from their origin, shaders/lights.glsl area_ies) and
+    RectLight ``texture:file`` (``rect_image(light)`` -> (H, W, >=3) linear
     pixels, row 0 at st t = 0; resampled to one layer per rect slot; the rect floats get the
     mean and the layer). A file that fails is said once in ``notes`` (light and file named)
     and the light works without it. Scenes without such files come back unchanged, so
@@ -403,25 +421,32 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
             continue
         p, m = light.state.params, light.state.transform
         ies_file = _asset_file(p.get("inputs:shaping:ies:file"))
-        if ies_file and light.type_name != "SphereLight":
-            notes.append(f"{path}: IES profiles are applied to sphere lights only; "
-                         f"{ies_file} is ignored")
-        if ies_file and light.type_name == "SphereLight":
-            i = bit - MAX_DISTANT
+        if ies_file and light.type_name not in IES_TYPES:
+            notes.append(f"{path}: IES profiles shape sphere, rect, disk and cylinder lights "
+                         f"only; {ies_file} is ignored")
+        profile = None
+        if ies_file and light.type_name in IES_TYPES:
             try:
                 profile = ies_files.load(ies_file)
             except ies_files.IESError as exc:
                 notes.append(f"{path}: IES profile {exc}; the light shines without it")
-                continue
+        if profile is not None:
+            band = ies_band(bit)
             if block is None:
                 block = np.frombuffer(packed.block, np.float32).copy()
-            o = sphere_base + i * (LIGHT_FLOATS + SHAPING_FLOATS)
-            x = m[:3, 0] / max(np.linalg.norm(m[:3, 0]), 1e-30)
+            if light.type_name == "SphereLight":
+                o = sphere_base + (bit - MAX_DISTANT) * (LIGHT_FLOATS + SHAPING_FLOATS)
+                code_at, x_at = o + 23, o + 24       # focus_tint.w, ies (axis: the cone's)
+            else:
+                o = rect_base + (bit - MAX_DISTANT - MAX_SPHERE) * RECT_FLOATS
+                code_at, x_at = o + 31, o + 32       # ies_axis.w, ies
+                block[o + 28:o + 31] = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
             mirrored = np.linalg.det(m[:3, :3]) < 0
-            block[o + 23] = -(i + 1.0) if mirrored else (i + 1.0)
-            block[o + 24:o + 27] = x
-            block[o + 27] = float(_f(p, "inputs:shaping:ies:angleScale", 0.0))
-            bands[i] = ies_table(profile, bool(_f(p, "inputs:shaping:ies:normalize", False)))
+            block[code_at] = -(band + 1.0) if mirrored else (band + 1.0)
+            block[x_at:x_at + 3] = m[:3, 0] / max(np.linalg.norm(m[:3, 0]), 1e-30)
+            block[x_at + 3] = float(_f(p, "inputs:shaping:ies:angleScale", 0.0))
+            bands[band] = ies_table(profile, bool(_f(p, "inputs:shaping:ies:normalize",
+                                                    False)))
         tex_file = _asset_file(p.get("inputs:texture:file"))
         if tex_file and light.type_name == "RectLight" and rect_image is not None:
             i = bit - MAX_DISTANT - MAX_SPHERE
@@ -444,7 +469,8 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
         return replace(packed, notes=notes) if notes != packed.notes else packed
     table = None
     if bands:
-        table = np.zeros((MAX_SPHERE * IES_PHI_SAMPLES, IES_THETA_SAMPLES), np.float32)
+        n_bands = MAX_SPHERE if max(bands) < MAX_SPHERE else MAX_SPHERE + MAX_RECT
+        table = np.zeros((n_bands * IES_PHI_SAMPLES, IES_THETA_SAMPLES), np.float32)
         for i, t in bands.items():
             table[i * IES_PHI_SAMPLES:(i + 1) * IES_PHI_SAMPLES] = t
     array = None

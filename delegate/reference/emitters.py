@@ -19,7 +19,10 @@ Sampling: sphere lights by the solid angle of the visible cap (exact for a spher
 disk / cylinder lights uniformly by area (pdf converted to solid angle), distant lights
 uniformly over their cone of directions, the dome by cosine-weighted hemisphere (uniform) or
 by the environment's luminance (textured). Shaping (cone, softness, focus, focusTint) is
-evaluated for the direction from the light's origin to the shading point, as the GL effect.
+evaluated for the direction from the light's origin to the shading point, as the GL effect;
+so is an IES profile (``shaping:ies:file``, on sphere, rect, disk and cylinder lights): for
+an area light the profile is not integrated over the emitter but looked up once, from its
+centre (the approximation of Karma's and RenderMan's previews), and scales every point of it.
 Single-sided emitters (rect, disk) emit along their -Z only; spheres and cylinders outwards.
 """
 from __future__ import annotations
@@ -362,7 +365,8 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
             tex = texture_of(light) if (texture_of is not None and t == "RectLight") else None
             out.append(Emitter(kind="rect" if t == "RectLight" else "disk",
                                radiance=L / area if norm else L, u=hu, v=hv, area=area,
-                               shaping=_shaping(p, common["axis"]), texture=tex, **common))
+                               shaping=_shaping(p, common["axis"]), texture=tex,
+                               ies=_ies(p, m, light.path, warn), **common))
         elif t == "CylinderLight":
             length = abs(float(_f(p, "inputs:length", 1.0)))
             r = abs(float(_f(p, "inputs:radius", 0.5))) * 0.5 * float(
@@ -372,7 +376,8 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
             if area <= 0.0:
                 continue
             out.append(Emitter(kind="cylinder", radiance=L / area if norm else L, u=half_axis,
-                               radius=r, area=area, **common))
+                               radius=r, area=area, ies=_ies(p, m, light.path, warn),
+                               **common))
         elif t in ("DomeLight", "DomeLight_1"):
             env = environment_of(light) if environment_of is not None else None
             out.append(Emitter(kind="dome", radiance=L, environment=env, **common))
