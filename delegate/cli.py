@@ -90,6 +90,9 @@ def _render_parser(sub) -> None:
     p.add_argument("--shadowResolution", type=int, metavar="N",
                    help="side of every shadow map (omni: of each face) in texels; default: "
                         "chosen per light from the screen area it affects over the frames")
+    p.add_argument("--shadowCascades", type=int, metavar="N",
+                   help="shadow maps per distant light (1..4, cascaded by view depth); "
+                        "default: cascades only where the receivers' depth range needs them")
     p.add_argument("--shadowFilter", default="pcss", choices=("pcss", "pcf"),
                    help="pcss: penumbrae that follow each light's size (default); pcf: hard "
                         "shadows with 2x2 PCF for every light")
@@ -97,6 +100,12 @@ def _render_parser(sub) -> None:
                    help="the dome light's own occlusion: ssao (screen-space, default), "
                         "shadowmaps (a few shadow maps of the dome's brightest directions) "
                         "or none")
+    p.add_argument("--dfg", default="table", choices=("table", "analytic"),
+                   help="the dome's split-sum terms: table (integrated from the BRDF, "
+                        "default) or analytic (Karis 2014's fit, no texture lookup)")
+    p.add_argument("--areaLights", default="area", choices=("area", "point"),
+                   help="sphere lights as areas (exact form factor and representative point, "
+                        "default) or as points of the same power (HdStorm's model)")
     p.add_argument("--quality", choices=("draft", "preview", "final"),
                    help="a GL quality preset from the accuracy benchmark (README 'Accuracy "
                         "and cost'); explicit flags still win")
@@ -247,6 +256,8 @@ def run_render(args) -> int:
     if args.shadowResolution is not None and not (16 <= args.shadowResolution <= 4096):
         raise HdfxError(f"--shadowResolution must be between 16 and 4096, got "
                         f"{args.shadowResolution}")
+    if args.shadowCascades is not None and not (1 <= args.shadowCascades <= 4):
+        raise HdfxError(f"--shadowCascades must be between 1 and 4, got {args.shadowCascades}")
     crop = _reference_args(args)
     purposes = tuple(p.strip() for p in args.purposes.split(",") if p.strip())
     bad = [p for p in purposes if p not in ("default", "render", "proxy", "guide")]
@@ -267,7 +278,9 @@ def run_render(args) -> int:
                               transparency=args.transparency, texture_size=args.textureSize,
                               shadow_resolution=args.shadowResolution,
                               shadow_filter=args.shadowFilter,
-                              dome_occlusion=args.domeOcclusion)
+                              shadow_cascades=args.shadowCascades,
+                              dome_occlusion=args.domeOcclusion, dfg=args.dfg,
+                              area_lights=args.areaLights)
     if args.quality:
         from hdfx.quality import apply_preset
 

@@ -33,7 +33,7 @@ from hdfx.passes.ao_pass import DomeOcclusionPass, default_radius
 from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
 from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, pack_lights
-from hdfx.passes.shadow_maps import LIGHT_RECORDS, plan_shadows
+from hdfx.passes.shadow_maps import LIGHT_RECORDS, MAX_CASCADES, plan_shadows
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.resolve_pass import ResolvePass
@@ -72,6 +72,9 @@ class RenderSettings:
     # the screen area it affects over the frame range (passes/shadow_maps.py).
     shadow_resolution: int | None = None
     shadow_filter: str = "pcss"           # "pcss" (penumbrae from the light's size) | "pcf"
+    # Distant lights: None = cascades where the receivers' depth range needs them, an int in
+    # 1..4 forces that many (1: one fitted map; passes/shadow_maps.py "Cascades").
+    shadow_cascades: int | None = None
     # Translucent surfaces: "sorted" back to front per instance, or "oit" (weighted blended
     # order-independent transparency, McGuire & Bavoil 2013; passes/main_pass.py).
     transparency: str = "sorted"
@@ -87,6 +90,12 @@ class RenderSettings:
     # passes/dome_shadows.py), 512 texels a side, rendered when the layout or the dome changes.
     dome_shadow_directions: int = 8
     dome_occlusion_radius: float | None = None
+    # The dome's split-sum terms (A, B): "table" (materials/dfg.py, integrated from the numpy
+    # BRDF, one texture lookup) or "analytic" (Karis 2014's closed-form fit, no lookup).
+    dfg: str = "table"
+    # Sphere lights: "area" (exact horizon-aware form factor + representative point, the
+    # default) or "point" (a point of the same power at the centre, as HdStorm lights them).
+    area_lights: str = "area"
 
 
 @dataclass
@@ -121,7 +130,9 @@ class Engine:
         for name, allowed in (("transparency", ("sorted", "oit")),
                               ("texture_size", ("full", "auto")),
                               ("shadow_filter", ("pcss", "pcf")),
-                              ("dome_occlusion", ("none", "ssao", "shadowmaps"))):
+                              ("dome_occlusion", ("none", "ssao", "shadowmaps")),
+                              ("dfg", ("table", "analytic")),
+                              ("area_lights", ("area", "point"))):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
                 raise HdfxError(f"RenderSettings.{name} must be one of {', '.join(allowed)}, "
@@ -130,6 +141,11 @@ class Engine:
         if radius is not None and not (math.isfinite(radius) and radius > 0):
             raise HdfxError(f"RenderSettings.dome_occlusion_radius must be a positive world "
                             f"distance or None, not {radius!r}")
+        c = (settings or RenderSettings()).shadow_cascades
+        if c is not None and not (isinstance(c, int) and not isinstance(c, bool)
+                                  and 1 <= c <= MAX_CASCADES):
+            raise HdfxError(f"RenderSettings.shadow_cascades must be None (automatic) or an "
+                            f"integer in 1..{MAX_CASCADES}, not {c!r}")
         k = (settings or RenderSettings()).dome_shadow_directions
         if not (isinstance(k, int) and 1 <= k <= 16):
             raise HdfxError(f"RenderSettings.dome_shadow_directions must be an integer in "
@@ -149,6 +165,8 @@ class Engine:
         self.shadow_pass = ShadowPass(self.registry)
         self.ao_pass = DomeOcclusionPass(self.registry)
         self._ao_config: tuple | None = None       # (planned config, with occlusion on)
+        # (planned config, with DFG_ANALYTIC / AREA_LIGHTS_AS_POINTS as the settings ask)
+        self._dfg_config: tuple | None = None
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -167,7 +185,7 @@ class Engine:
         self._casters: dict = {}
         self._shadow_range: tuple | None = None    # (times, camera, width, height)
         self._shadow_cams: tuple | None = None     # (key, [CameraState] of the range)
-        self._shadow_fits: dict = {}               # distant light -> DistantFit
+        self._shadow_fits: dict = {}               # distant light -> DistantFit, CascadeSet
         self._shadow_res: dict = {}                # light -> its last automatic resolution
         self._dome_dirs: tuple | None = None       # (key, [ShadowRequest]) of the dome's maps
         self._plan = None
@@ -409,12 +427,21 @@ class Engine:
                      shadows=shadow_stats)
 
     def _dome_occlusion(self, config):
-        """The light configuration with the dome's screen-space occlusion switched on when
+        """The light configuration with the analytic split-sum when ``dfg`` is "analytic"
+        and point sphere lights when ``area_lights`` is "point",
+        and with the dome's screen-space occlusion switched on when
         the scene has a dome, ``dome_occlusion`` is "ssao" and shading is full (the same
         object while ``config`` is, so the main pass keeps its plan), and the pass's world
         radius for this frame."""
         from dataclasses import replace
 
+        analytic = config.dome and self.settings.dfg == "analytic"
+        point = config.sphere > 0 and self.settings.area_lights == "point"
+        if analytic or point:
+            if self._dfg_config is None or self._dfg_config[0] is not config:
+                self._dfg_config = (config, replace(config, dfg_analytic=analytic,
+                                                    area_as_point=point))
+            config = self._dfg_config[1]
         if not (config.dome and self.settings.dome_occlusion == "ssao"
                 and self.settings.shading != "unlit"):
             return config
@@ -509,6 +536,7 @@ class Engine:
         bounds = self.index.draw_items.scene_bounds()
         cams = self._shadow_cameras(cam, width, height)
         key = (id(packed), self.settings.shadow_resolution, self.settings.shadow_filter,
+               self.settings.shadow_cascades,
                id(cams) if len(cams) > 1 else cam.view.tobytes() + cam.projection.tobytes(),
                width, height, None if bounds is None else bounds.tobytes())
         if key == self._plan_key:
@@ -517,7 +545,8 @@ class Engine:
         plan = plan_shadows(list(packed.shadow_requests) + dome_reqs, bounds, cams, width,
                             height,
                             self.settings.shadow_resolution, self.settings.shadow_filter,
-                            self._shadow_fits, self._shadow_res)
+                            self._shadow_fits, self._shadow_res,
+                            self.settings.shadow_cascades)
         for u in plan.unshadowed:
             self.delegate.warn(u)
         masks = [0, 0, 0]
@@ -536,6 +565,8 @@ class Engine:
                          rect_shadow_mask=masks[2], shadow_omni=choice["omni"],
                          shadow_ortho=choice["ortho"], shadow_pcss=choice["pcss"],
                          shadow_limited=choice["limited"],
+                         shadow_cascades=sum((n - 1) << (2 * r)
+                                             for r, n in plan.cascades.items()),
                          dome_shadowmaps=len(dome_reqs) if all(
                              q.record in plan.records for q in dome_reqs) else 0)
         planned = replace(packed, config=config, shadows=plan.views, shadow_block=plan.block)

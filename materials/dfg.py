@@ -6,6 +6,11 @@ weighted by 1 - (1 - v.h)^5 and (1 - v.h)^5: two furnace evaluations of
 ``brdf.albedo_estimate`` (specular workflow, no diffuse) separate them. The table is cached
 under ``$HDFX_CACHE_DIR/luts`` keyed by a hash of brdf.py and the table size.
 
+``analytic`` is the alternative to the table that ``RenderSettings.dfg = "analytic"`` puts in
+the effect (the accuracy bench's "table lookup vs analytic" knob): Karis's closed-form fit of
+the split-sum terms ("Physically Based Shading on Mobile", 2014), fitted to UE4's BRDF rather
+than to this one, so its error against ``table`` is a modelling error the bench measures.
+
 Pure numpy; no GL.
 """
 from __future__ import annotations
@@ -65,3 +70,18 @@ def table(size: int = SIZE) -> np.ndarray:
     np.save(tmp, t)
     os.replace(tmp, path)
     return t
+
+
+#: Karis 2014 (EnvBRDFApprox): r = roughness * C0 + C1.
+_C0 = np.array([-1.0, -0.0275, -0.572, 0.022])
+_C1 = np.array([1.0, 0.0425, 1.04, -0.04])
+
+
+def analytic(n_dot_v, roughness) -> np.ndarray:
+    """(..., 2): (A, B) of Karis's analytic fit, the twin of shaders/lights.glsl dfg_lookup
+    under DFG_ANALYTIC (inputs clamped to [0, 1] as there)."""
+    mu = np.clip(np.asarray(n_dot_v, np.float64), 0.0, 1.0)
+    rough = np.clip(np.asarray(roughness, np.float64), 0.0, 1.0)
+    r = rough[..., None] * _C0 + _C1
+    a004 = np.minimum(r[..., 0] * r[..., 0], np.exp2(-9.28 * mu)) * r[..., 0] + r[..., 1]
+    return np.stack([-1.04 * a004 + r[..., 2], 1.04 * a004 + r[..., 3]], axis=-1)

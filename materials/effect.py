@@ -73,8 +73,14 @@ class LightConfig:
     rect: int = 0
     rect_shadow_mask: int = 0     # bit i: rect/disk/cylinder light i samples its shadow map
     dome_texture: bool = False    # the dome lights with its prefiltered map (unit 1) + SH9
-    ies: bool = False             # some sphere light has an IES profile (u_ies, unit 0)
+    # RenderSettings.dfg "analytic": the dome's split-sum (A, B) from Karis's fit
+    # (materials/dfg.py analytic) instead of the table at unit 3.
+    dfg_analytic: bool = False
+    # RenderSettings.area_lights "point": sphere lights as points of the same power.
+    area_as_point: bool = False
+    ies: bool = False             # some sphere or area light has an IES profile (u_ies, 0)
     rect_texture: bool = False    # some rect light has texture:file (u_rect_tex, unit 2)
+    area_shaping: bool = False    # some rect/disk/cylinder light has a ShapingAPI cone/focus
     # Per shadow record (bit b: record b, the light's link bit): the map is an omni 3x2
     # block / orthographic (distant); the light takes PCSS (else hard PCF); ShadowAPI
     # distance/falloff applies. In the key so each light's lookup compiles only its path.
@@ -82,6 +88,9 @@ class LightConfig:
     shadow_ortho: int = 0
     shadow_pcss: int = 0
     shadow_limited: int = 0
+    # Bits 2b..2b+1: the cascade count - 1 of distant light b (passes/shadow_maps.py
+    # "Cascades"); 0: every distant light has one map.
+    shadow_cascades: int = 0
     # The dome's own occlusion from the screen-space pass (RenderSettings.dome_occlusion
     # "ssao", passes/ao_pass.py): its visibility texture at unit 14 darkens the dome.
     dome_occlusion: bool = False
@@ -108,16 +117,24 @@ class LightConfig:
             if self.dome_shadowmaps:
                 d.append(("HAS_DOME_SHADOWMAPS", True))
                 d.append(("DOME_SHADOW_DIRECTIONS", self.dome_shadowmaps))
+            if self.dfg_analytic:
+                d.append(("DFG_ANALYTIC", True))
+        if self.area_as_point and self.sphere:
+            d.append(("AREA_LIGHTS_AS_POINTS", True))
         if self.ies:
             d.append(("HAS_IES", True))
         if self.rect_texture:
             d.append(("HAS_RECT_TEXTURE", True))
+        if self.area_shaping:
+            d.append(("HAS_AREA_SHAPING", True))
         for name, mask in (("SHADOW_OMNI_MASK", self.shadow_omni),
                            ("SHADOW_ORTHO_MASK", self.shadow_ortho),
                            ("SHADOW_PCSS_MASK", self.shadow_pcss),
                            ("SHADOW_LIMITED_MASK", self.shadow_limited)):
             if mask:
                 d.append((name, f"{mask}u"))
+        if self.shadow_cascades:
+            d.append(("SHADOW_CASCADES", f"{self.shadow_cascades}u"))
         return tuple(d)
 
 

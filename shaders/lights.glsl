@@ -95,21 +95,29 @@ float sphere_ies(SphereLight light, vec3 from_light) {
 }
 #endif
 
-// ShapingAPI: the cone cuts emission beyond coneAngle with a smooth edge over the outer
-// softness fraction; focus tints off-axis emission towards focusTint; an IES profile scales
-// by its candela value towards the point (towards the centre, for a sphere of radius > 0).
+// ShapingAPI cone and focus towards the unit direction from_light (from the light's origin):
+// the cone cuts emission beyond coneAngle off the axis (the light's -Z) with a smooth edge
+// over the outer softness fraction (cone.x = cos(coneAngle), cone.y = cos(coneAngle (1 -
+// softness))); focus (cone.z) tints off-axis emission: mix(focusTint, 1, cos^focus). One
+// model for sphere, rect, disk and cylinder lights (delegate/reference/emitters.py _cone).
+vec3 cone_focus(vec3 axis, vec3 cone, vec3 tint, vec3 from_light) {
+    float c = dot(axis, from_light);
+    float k = cone.y > cone.x + 1e-6 ? smoothstep(cone.x, cone.y, c)
+                                     : (c >= cone.x ? 1.0 : 0.0);
+    vec3 focus = cone.z > 0.0 ? mix(tint, vec3(1.0), pow(max(c, 0.0), cone.z)) : vec3(1.0);
+    return k * focus;
+}
+
+// ShapingAPI on a sphere light: cone_focus; an IES profile scales by its candela value
+// towards the point (towards the centre, for a sphere of radius > 0).
 vec3 sphere_shaping(SphereLight light, vec3 from_light) {
     vec3 shaped = vec3(1.0);
 #ifdef HAS_IES
     if (light.focus_tint.w != 0.0) shaped *= sphere_ies(light, from_light);
 #endif
     if (light.axis.w < 0.5) return shaped;
-    float c = dot(light.axis.xyz, from_light);
-    float cone = light.cone.y > light.cone.x + 1e-6
-        ? smoothstep(light.cone.x, light.cone.y, c) : (c >= light.cone.x ? 1.0 : 0.0);
-    vec3 focus = light.cone.z > 0.0
-        ? mix(light.focus_tint.rgb, vec3(1.0), pow(max(c, 0.0), light.cone.z)) : vec3(1.0);
-    return shaped * cone * focus;
+    return shaped * cone_focus(light.axis.xyz, light.cone.xyz, light.focus_tint.rgb,
+                               from_light);
 }
 
 #ifndef MAX_RECT_LIGHTS
@@ -120,14 +128,29 @@ struct RectLight {
     vec4 centre;        // xyz: centre (world)
     vec4 half_u;        // xyz: half the width along the light's X (world, scaled)
     vec4 half_v;        // xyz: half the height along the light's Y
-    vec4 emit;          // xyz: emission direction (the light's -Z); w: 1 disk, 2 cylinder
+    vec4 emit;          // xyz: the light's -Z (world, unit): the emission direction of a rect
+                        // or disk, the shaping axis of all three; w: 1 disk, 2 cylinder
     vec4 radiance;      // rgb: radiance L (normalize applied)
     vec4 params;        // x: diffuse multiplier, y: specular multiplier
     vec4 texture;       // RectLight texture:file: rgb its mean, w: array layer + 1 (0: none)
     vec4 ies_axis;      // IES profile: xyz the light's -Z (world, unit; theta = 0), w: 0 none,
                         // else +-(band + 1), band its rows of u_ies, negative: mirrored frame
     vec4 ies;           // xyz: the light's +X axis (world, unit; phi = 0), w: angleScale
+    vec4 cone;          // ShapingAPI: x cos(coneAngle), y cos(coneAngle (1 - softness)),
+                        // z focus, w 1 if shaped
+    vec4 focus_tint;    // rgb: focusTint
 };
+
+#ifdef HAS_AREA_SHAPING
+// ShapingAPI on a rect, disk or cylinder light: cone_focus towards p from the light's origin
+// (its centre), not integrated over the emitter - as the IES profile below, and as the
+// reference renderer for rect and disk lights; it scales the radiance of both lobes.
+vec3 area_shaping(RectLight light, vec3 p) {
+    if (light.cone.w < 0.5) return vec3(1.0);
+    vec3 d = safe_normalize(p - light.centre.xyz, light.emit.xyz);
+    return cone_focus(light.emit.xyz, light.cone.xyz, light.focus_tint.rgb, d);
+}
+#endif
 
 #ifdef HAS_IES
 // An IES-shaped rect, disk or cylinder light: the profile towards p from the light's origin
@@ -169,7 +192,16 @@ layout(binding = 3) uniform sampler2D u_dfg;
 vec2 dfg_lookup(float n_dot_v, float roughness) {
     // Texel i holds mu, r = (i + 0.5) / size, exactly where GL puts texel centres: the
     // coordinates are the values themselves (clamp-to-edge beyond the outer centres).
+#ifdef DFG_ANALYTIC
+    // Karis 2014's closed-form fit (materials/dfg.py analytic): no table lookup.
+    float mu = clamp(n_dot_v, 0.0, 1.0);
+    vec4 r = clamp(roughness, 0.0, 1.0) * vec4(-1.0, -0.0275, -0.572, 0.022)
+           + vec4(1.0, 0.0425, 1.04, -0.04);
+    float a004 = min(r.x * r.x, exp2(-9.28 * mu)) * r.x + r.y;
+    return vec2(-1.04, 1.04) * a004 + r.zw;
+#else
     return texture(u_dfg, vec2(clamp(n_dot_v, 0.0, 1.0), clamp(roughness, 0.0, 1.0))).rg;
+#endif
 }
 
 #ifdef HAS_DOME_TEXTURE
@@ -303,6 +335,12 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float r = max(light.position.w, 0.0);
     vec3 lc = to_c / d;
     vec3 L = light.radiance.rgb * sphere_shaping(light, -lc);
+#ifdef AREA_LIGHTS_AS_POINTS
+    // RenderSettings.area_lights "point" (an accuracy-bench alternative): the sphere as a
+    // point at its centre of the same power, radiant intensity pi r^2 L (HdStorm's model).
+    L *= PI * r * r > 0.0 ? PI * r * r : 1.0;
+    r = 0.0;
+#endif
     if (!any(greaterThan(L, vec3(0.0)))) {       // outside the cone: skip the rest
         hit.e_diffuse = vec3(0.0);
         hit.l_diffuse = lc;
@@ -391,6 +429,9 @@ LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
 #ifdef HAS_IES
     light.radiance.rgb *= area_ies(light, p);
 #endif
+#ifdef HAS_AREA_SHAPING
+    light.radiance.rgb *= area_shaping(light, p);
+#endif
     vec3 c = light.centre.xyz - p;
     vec3 u = light.half_u.xyz, w = light.half_v.xyz;
     hit.l_diffuse = safe_normalize(c, n);
@@ -467,6 +508,9 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
 #ifdef HAS_IES
     light.radiance.rgb *= area_ies(light, p);
 #endif
+#ifdef HAS_AREA_SHAPING
+    light.radiance.rgb *= area_shaping(light, p);
+#endif
     vec3 c = light.centre.xyz - p;
     hit.l_diffuse = safe_normalize(c, n);
     if (dot(light.emit.xyz, -c) <= 0.0) {
@@ -500,6 +544,9 @@ LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     LightHit hit;
 #ifdef HAS_IES
     light.radiance.rgb *= area_ies(light, p);
+#endif
+#ifdef HAS_AREA_SHAPING
+    light.radiance.rgb *= area_shaping(light, p);
 #endif
     vec3 c = light.centre.xyz - p;
     vec3 axis = light.half_u.xyz;

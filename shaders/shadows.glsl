@@ -36,9 +36,14 @@ struct ShadowRecord {
     mat4 matrix;    // world -> the map's reversed-Z clip space (unused for omni)
 };
 
-// Records 32..47: the dome's own occlusion maps (HAS_DOME_SHADOWMAPS, see below).
+// Records 32..47: the dome's own occlusion maps (HAS_DOME_SHADOWMAPS, see below); 48..71:
+// the extra cascades of distant lights (SHADOW_CASCADES, see shadow_cascaded).
 #ifndef MAX_SHADOW_RECORDS
+#ifdef SHADOW_CASCADES
+#define MAX_SHADOW_RECORDS 72
+#else
 #define MAX_SHADOW_RECORDS 48
+#endif
 #endif
 layout(std140, binding = 2) uniform ShadowConstants {
     ShadowRecord u_shadow_rec[MAX_SHADOW_RECORDS];
@@ -55,7 +60,7 @@ layout(binding = 13) uniform sampler2D u_shadow_depth;
 #ifndef PCSS_FILTER_TAPS
 #define PCSS_FILTER_TAPS 9
 #endif
-#define PCSS_MAX_UV 0.08        // widest search / kernel radius, in map uv
+#define PCSS_MAX_UV 0.08        // widest search / kernel radius, in map uv (shadow_maps.py)
 
 // The ShadowAPI distance limit: full shadow up to (distance - falloff) between occluder and
 // receiver, fading as x^falloffGamma with x = (distance - delta) / falloff to none at the
@@ -131,8 +136,9 @@ vec2 shadow_tap(int i, int n, float phi, bool square) {
 // kind, the filter and the distance limit come from the shader key (constant arguments: the
 // compiler inlines the call and drops the other paths; llvmpipe would otherwise run every
 // branch of a uniform-dependent choice under a mask, measured ~4x the cost per light).
-float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, bool pcss,
-                    bool limited) {
+// max_uv: the widest PCSS search / kernel radius in map uv.
+float shadow_lookup(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, bool pcss,
+                    bool limited, float max_uv) {
     ShadowRecord rec = u_shadow_rec[idx];
     vec3 fr = vec3(1.0, 0.0, 0.0), fu = vec3(0.0, 1.0, 0.0), ff = vec3(0.0, 0.0, 1.0);
     int face = 0;
@@ -183,7 +189,7 @@ float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, boo
         float d_min = max(0.5 * d_r, 1e-6);     // blockers nearer the light: see above
         search = ortho ? rec.soft.xy * (d_r - d_min) / rec.depth.z
                                    : rec.soft.xy * (d_r - d_min) / (d_min * rec.depth.z * d_r);
-        search = clamp(search, vec2(1.5 * inv_res), vec2(PCSS_MAX_UV));
+        search = clamp(search, vec2(1.5 * inv_res), vec2(max(max_uv, 1.5 * inv_res)));
     }
     if (pcss || limited) {
         int taps = pcss ? PCSS_SEARCH_TAPS : 1;
@@ -207,7 +213,7 @@ float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, boo
         vec2 rad = ortho ? rec.soft.xy * (d_r - d_b) / rec.depth.z
                                      : rec.soft.xy * (d_r - d_b) / (max(d_b, 1e-9)
                                                                     * rec.depth.z * d_r);
-        rad = clamp(rad, vec2(0.5 * inv_res), vec2(PCSS_MAX_UV));
+        rad = clamp(rad, vec2(0.5 * inv_res), vec2(max(max_uv, 0.5 * inv_res)));
         bool square = rec.soft.z > 0.5;
         for (int i = 0; i < PCSS_FILTER_TAPS; ++i) {
             vec2 o = shadow_tap(i, PCSS_FILTER_TAPS, phi, square) * rad;
@@ -237,6 +243,11 @@ float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, boo
     return (1.0 - vis) * w;
 }
 
+float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, bool pcss,
+                    bool limited) {
+    return shadow_lookup(idx, p, ng, l, omni, ortho, pcss, limited, PCSS_MAX_UV);
+}
+
 // Per-record choices of the shader key (bit b: record b), see LightConfig.
 #ifndef SHADOW_OMNI_MASK
 #define SHADOW_OMNI_MASK 0
@@ -252,12 +263,56 @@ float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, boo
 #endif
 #define SHADOW_BIT(mask, b) ((((mask) >> (b)) & 1) != 0)
 
+#ifndef SHADOW_CASCADES
 // The multiplier of a light's contribution at p: shadow:color where shadowed. ``b`` must
 // be a constant expression (the unrolled light blocks pass one).
 #define shadow_tint(b, p, ng, l) mix(vec3(1.0), u_shadow_rec[b].color.rgb, \
     shadow_amount(b, p, ng, l, SHADOW_BIT(SHADOW_OMNI_MASK, b), \
                   SHADOW_BIT(SHADOW_ORTHO_MASK, b), SHADOW_BIT(SHADOW_PCSS_MASK, b), \
                   SHADOW_BIT(SHADOW_LIMITED_MASK, b)))
+#else
+// Cascaded distant lights (delegate/passes/shadow_maps.py "Cascades"). SHADOW_CASCADES:
+// bits 2b..2b+1 = cascade count - 1 of distant light b. Cascade k > 0 of light b lives in
+// record 48 + 3 b + k - 1 (shadow_maps.py cascade_record); a cascade record's origin holds
+// (x: view depth where its slice ends, y: the blend band before that end, z: its PCSS
+// radius cap in map uv: the same world size in every cascade, so penumbrae stay continuous).
+#define SHADOW_CASCADE_COUNT(b) ((b) < 8 ? \
+    int((SHADOW_CASCADES >> (2u * uint((b) & 7))) & 3u) + 1 : 1)
+
+int shadow_cascade_record(int b, int k) {
+    return k == 0 ? b : 48 + 3 * b + k - 1;
+}
+
+// The cascade is chosen by the view depth of p (u_camera_pos, u_view_dir: the frame's
+// camera); inside the band at the far end of cascade k the amount blends linearly into
+// cascade k + 1's (whose map holds that band too).
+float shadow_cascaded(int b, int n, vec3 p, vec3 ng, vec3 l, bool pcss, bool limited) {
+    float z = dot(p - u_camera_pos.xyz, u_view_dir.xyz);
+    int k = 0;
+    for (int i = 0; i < 3; ++i) {
+        if (i < n - 1 && z > u_shadow_rec[shadow_cascade_record(b, i)].origin.x) k = i + 1;
+    }
+    int rk = shadow_cascade_record(b, k);
+    vec4 o = u_shadow_rec[rk].origin;
+    float s = shadow_lookup(rk, p, ng, l, false, true, pcss, limited, o.z);
+    float t = k < n - 1 ? (z - (o.x - o.y)) / max(o.y, 1e-12) : 0.0;
+    if (t > 0.0) {
+        int rn = shadow_cascade_record(b, k + 1);
+        float s1 = shadow_lookup(rn, p, ng, l, false, true, pcss, limited,
+                                 u_shadow_rec[rn].origin.z);
+        s = mix(s, s1, clamp(t, 0.0, 1.0));
+    }
+    return s;
+}
+
+#define shadow_tint(b, p, ng, l) mix(vec3(1.0), u_shadow_rec[b].color.rgb, \
+    SHADOW_CASCADE_COUNT(b) > 1 \
+    ? shadow_cascaded(b, SHADOW_CASCADE_COUNT(b), p, ng, l, SHADOW_BIT(SHADOW_PCSS_MASK, b), \
+                      SHADOW_BIT(SHADOW_LIMITED_MASK, b)) \
+    : shadow_amount(b, p, ng, l, SHADOW_BIT(SHADOW_OMNI_MASK, b), \
+                    SHADOW_BIT(SHADOW_ORTHO_MASK, b), SHADOW_BIT(SHADOW_PCSS_MASK, b), \
+                    SHADOW_BIT(SHADOW_LIMITED_MASK, b)))
+#endif
 
 #ifdef HAS_DOME_SHADOWMAPS
 // The dome's own occlusion from DOME_SHADOW_DIRECTIONS orthographic hard-PCF maps, records

@@ -269,3 +269,52 @@ def test_textureless_domes_compile_nothing_new_and_a_second_map_adds_its_mean(ma
     engine, _, c = render(make_engine, path)
     assert c[RES // 2, RES // 2, :3] == pytest.approx([1.5, 1.5, 1.5], rel=0.02)
     assert sum("more than one textured dome" in w for w in engine.warnings) == 1
+
+
+@pytest.mark.parametrize("roughness", [0.2, 0.6, 1.0])
+def test_analytic_split_sum_matches_its_twin_and_stays_near_the_table(make_engine, tmp_path,
+                                                                      roughness):
+    """RenderSettings.dfg "analytic" (Karis 2014's fit, the accuracy bench's "table lookup vs
+    analytic" knob): under a uniform white dome a specular-only sphere shows
+    E_ss + E_ms compensation from (A, B); GL matches materials/dfg.py ``analytic`` through
+    that formula (the same for the table, through its own texels), and the two models stay
+    within a documented distance of each other."""
+    from hdfx.materials import dfg
+
+    f0 = 0.5
+    inputs = {"useSpecularWorkflow": ("Int", 1), "diffuseColor": ("Color3f", (0, 0, 0)),
+              "specularColor": ("Color3f", (f0, f0, f0)), "roughness": ("Float", roughness)}
+    tex = write_exr(tmp_path / "white.exr", np.ones((32, 64, 3)))
+    path = dome_stage(tmp_path, f"a{roughness}.usda", tex, inputs)
+    eng_a, _, ca = render(make_engine, path, dfg="analytic")
+    eng_t, _, ct = render(make_engine, path)
+    assert ("DFG_ANALYTIC", True) in eng_a.main_pass.programs_used.pop().defines
+    assert all(("DFG_ANALYTIC", True) not in k.defines for k in eng_t.main_pass.programs_used)
+
+    def expected(ab):
+        f90 = min(50 * f0, 1.0)
+        e_ss = f0 * ab[..., 0] + f90 * ab[..., 1]
+        e_ms = 1.0 - ab[..., 0] - ab[..., 1]
+        f_avg = f0 + (f90 - f0) / 21.0
+        return e_ss + e_ss * f_avg * e_ms / np.maximum(1.0 - f_avg * e_ms, 1e-4)
+
+    rows = np.array([32, 32, 32, 32, 24, 20])     # n.v from 1 down to about 0.5
+    cols = np.array([32, 40, 46, 50, 32, 38])
+    mu = np.array([pixel_normal(r, c)[2] for r, c in zip(rows, cols)])
+    got_a, got_t = ca[rows, cols, 0], ct[rows, cols, 0]
+    want_a = expected(dfg.analytic(mu, np.full_like(mu, roughness)))
+    np.testing.assert_allclose(got_a, want_a, rtol=0.01)
+    # The table through bilinear interpolation of its texels, as GL samples it.
+    t = dfg.table()
+    size = t.shape[0]
+    fx = np.clip(mu * size - 0.5, 0, size - 1)
+    fy = np.clip(roughness * size - 0.5, 0, size - 1)
+    x0, y0 = np.floor(fx).astype(int), int(np.floor(fy))
+    x1, y1 = np.minimum(x0 + 1, size - 1), min(y0 + 1, size - 1)
+    ax, ay = (fx - x0)[:, None], fy - y0
+    ab_t = ((t[y0, x0] * (1 - ax) + t[y0, x1] * ax) * (1 - ay)
+            + (t[y1, x0] * (1 - ax) + t[y1, x1] * ax) * ay)
+    np.testing.assert_allclose(got_t, expected(ab_t), rtol=0.02)
+    # The fit was made for UE4's BRDF: near this one's table, not equal (README: measured).
+    assert np.abs(got_a - got_t).max() < 0.08
+    assert np.isfinite(ca).all()

@@ -155,6 +155,37 @@ def test_sphere_light_irradiance_matches_numpy(make_engine, tmp_path, elevation)
     assert np.allclose(got, want, rtol=0.02, atol=1e-5), (got, want)
 
 
+@pytest.mark.parametrize("elevation", [90, 45, 10, 0])
+def test_point_approximation_of_sphere_lights(make_engine, tmp_path, elevation):
+    """RenderSettings.area_lights "point" (the accuracy bench's area-light alternative): a
+    point of the same power, E = pi r^2 L cos(theta) / d^2 in closed form; it agrees with the
+    exact area model high above the horizon and loses the light that the sphere's upper part
+    still sends while its centre sinks towards the horizon."""
+    from hdfx.materials.lights import sphere_light
+
+    r, d = 0.1, 1.0
+    path = sphere_stage(tmp_path / "p.usda", elevation, d, r)
+    engine = make_engine(path, samples=1, color_target="f4", area_lights="point")
+    got = engine.render(None, camera="/cam", width=16, height=16).aovs["color"][8, 8, :3]
+    assert ("AREA_LIGHTS_AS_POINTS", True) in engine._dfg_config[1].defines()
+    e = math.radians(elevation)
+    x = (8.5 / 16 - 0.5) * 1.0
+    q = np.array([x, -x, 0.0])
+    c = np.array([d * math.cos(e), 0.0, d * math.sin(e)])
+    to_c = c - q
+    L = 3.0 / (4.0 * math.pi * r * r)            # normalized: intensity / area
+    want = math.pi * r * r * L * max(to_c[2], 0.0) / np.linalg.norm(to_c) ** 3 / math.pi
+    assert np.allclose(got, want, rtol=0.02, atol=1e-6), (got, want)
+    m = np.eye(4)
+    m[:3, 3] = c
+    exact = sphere_light(3.0, 0.0, (1, 1, 1), r, True, False, m, q,
+                         np.array([0.0, 0.0, 1.0])).irradiance / math.pi
+    if elevation >= 45:
+        assert np.allclose(got, exact, rtol=0.01)
+    elif elevation == 0:        # half the sphere (angular radius ~5.7 deg) is above the
+        assert exact[0] > 1e-3 and got[0] < 1e-6     # horizon: the point is on it
+
+
 def dome_sphere(tmp_path, name, inputs, dome_color=(1.0, 1.0, 1.0)):
     p = tmp_path / name
     stage = Usd.Stage.CreateNew(str(p))

@@ -8,7 +8,8 @@ Conventions (the UsdLux clarification proposal, as hdEmbree implements it; READM
 - DistantLight shines along its -Z; its irradiance is L * pi sin^2(angle / 2) (for angles
   beyond 180 degrees L * pi (2 - sin^2)), or L itself (lux) with ``normalize`` or angle 0;
 - ShapingAPI cone: zero beyond coneAngle off the light's -Z, smoothstep edge over the outer
-  ``coneSoftness`` fraction of the angle; focus: mix(focusTint, 1, cos^focus);
+  ``coneSoftness`` fraction of the angle; focus: mix(focusTint, 1, cos^focus); for sphere,
+  rect, disk and cylinder lights alike, towards the point from the light's origin;
 - an invisible light emits nothing;
 - the camera headlight (usdview's) when the stage has no supported light: a distant light of
   irradiance pi from the camera, so a white Lambert surface facing the camera shows 1.
@@ -34,7 +35,7 @@ MAX_SPHERE = 16
 LIGHT_FLOATS = 12       # three vec4 per light
 SHAPING_FLOATS = 16     # four extra vec4 per sphere light: axis, cone/focus, focus tint, ies
 MAX_RECT = 8
-RECT_FLOATS = 36        # nine vec4 per rect light (texture, then the IES frame)
+RECT_FLOATS = 44        # eleven vec4 per rect light (texture, the IES frame, then shaping)
 RECT_TEXTURE_SIZE = 256  # texels per side of a rect light's layer in the texture array
 # The dome (15 vec4): uniform radiance, params, textured scale, world -> map rows, SH9.
 MAX_DOME_LEVELS = 16    # shaders/lights.glsl: u_dome_poles, two per prefiltered mip
@@ -164,7 +165,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 L = L / area if area > 0 else L * 0.0
             if bool(_f(p, "treatAsLine", False)):
                 notes.append(f"{light.path}: treatAsLine is shaded with the light's radius")
-            rect.append((m[:3, 3], half_axis, np.array([r, 0.0, 0.0]), np.zeros(3), L, p, 2.0))
+            axis = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)    # the shaping axis
+            rect.append((m[:3, 3], half_axis, np.array([r, 0.0, 0.0]), axis, L, p, 2.0))
             bits_of.append(("rect", len(rect) - 1, light.path))
             # Penumbrae of the disc with the silhouette's area (length x diameter).
             rho = math.sqrt(max(2.0 * r * 2.0 * float(np.linalg.norm(half_axis)), 0.0) / math.pi)
@@ -195,12 +197,23 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS)
     rect = rect[:MAX_RECT]
     block = np.zeros(dome_offset + DOME_FLOATS + MAX_RECT * RECT_FLOATS, np.float32)
+    area_shaping = False
     for i, (centre, hu, hv, emit, L, p, disk) in enumerate(rect):
         o = dome_offset + DOME_FLOATS + i * RECT_FLOATS
         block[o:o + 3], block[o + 4:o + 7], block[o + 8:o + 11] = centre, hu, hv
         block[o + 12:o + 15], block[o + 15], block[o + 16:o + 19] = emit, disk, L
         block[o + 20] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 21] = float(_f(p, "inputs:specular", 1.0))
+        cos_out, cos_in, focus, tint, cone, softness = _cone_focus(p, rect_casters[i][0],
+                                                                   notes)
+        # A one-sided rect or disk emits only where the direction from its centre is within
+        # 90 degrees of -Z: a hard cone (or a soft one's inner edge) at 90 or wider cuts
+        # nothing, so it stays unshaped and its program unchanged (the schema's fallback cone
+        # of 90 whenever ShapingAPI is applied, e.g. for an IES profile only).
+        if focus > 0.0 or (cone * (1.0 - softness) < 90.0 if disk < 1.5 else cone < 180.0):
+            area_shaping = True
+            block[o + 36:o + 40] = cos_out, cos_in, focus, 1.0
+            block[o + 40:o + 43] = tint
     if dome is not None:
         block[dome_offset:dome_offset + DOME_FLOATS] = dome.floats()
     requests: list[ShadowRequest] = []
@@ -235,24 +248,18 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
         block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
         block[o + 9] = float(_f(p, "inputs:specular", 1.0))
         axis = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)       # emission axis -Z
-        # Without ShapingAPI there is no cone; with it, the schema's fallback (90) applies.
-        cone = min(max(float(_f(p, "inputs:shaping:cone:angle", 180.0)), 0.0), 180.0)
-        softness = min(max(float(_f(p, "inputs:shaping:cone:softness", 0.0)), 0.0), 1.0)
-        focus = max(float(_f(p, "inputs:shaping:focus", 0.0)), 0.0)
-        tint = np.array(_f(p, "inputs:shaping:focusTint", (0.0, 0.0, 0.0)), np.float64)
+        cos_out, cos_in, focus, tint, cone, _ = _cone_focus(p, path, notes)
         shaped = cone < 180.0 or focus > 0.0
         block[o + 12:o + 15] = axis
         block[o + 15] = 1.0 if shaped else 0.0
-        block[o + 16] = math.cos(math.radians(cone))
-        block[o + 17] = math.cos(math.radians(cone * (1.0 - softness)))
-        block[o + 18] = focus
+        block[o + 16], block[o + 17], block[o + 18] = cos_out, cos_in, focus
         block[o + 20:o + 23] = tint
         # Shadows: on by default (the ShadowAPI fallback), also without the API applied.
         if bool(_f(p, "inputs:shadow:enable", True)):
             requests.append(_shadow_request(path, MAX_DISTANT + i, "omni" if cone > 89.0
                                             else "spot", m, p, cone, (r, r), 0))
     return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
-                                           rect=len(rect),
+                                           rect=len(rect), area_shaping=area_shaping,
                                            dome=dome is not None,
                                            dome_texture=dome_textured),
                         block=block.tobytes(), headlight=used_headlight,
@@ -265,6 +272,32 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                                     for kind, i, path in bits_of
                                     if i < {"distant": MAX_DISTANT, "sphere": MAX_SPHERE,
                                             "rect": MAX_RECT}[kind]])
+
+
+def _cone_focus(p: dict, path: str = "", notes: list[str] | None = None
+                ) -> tuple[float, float, float, np.ndarray, float, float]:
+    """ShapingAPI cone and focus as shaders/lights.glsl ``cone_focus`` takes them: (cos of
+    coneAngle, cos of its inner edge coneAngle (1 - softness), focus, focusTint, coneAngle in
+    degrees, softness), clamped to the schema's ranges. Without ShapingAPI there is no cone
+    (180); with it the schema's fallback (90) arrives among the light's inputs. A non-finite
+    value takes the unshaped default, said in ``notes`` with the light's path."""
+    raw = {"cone:angle": float(_f(p, "inputs:shaping:cone:angle", 180.0)),
+           "cone:softness": float(_f(p, "inputs:shaping:cone:softness", 0.0)),
+           "focus": float(_f(p, "inputs:shaping:focus", 0.0))}
+    tint = np.array(_f(p, "inputs:shaping:focusTint", (0.0, 0.0, 0.0)), np.float64)
+    bad = [k for k, v in raw.items() if not math.isfinite(v)]
+    if not np.all(np.isfinite(tint)):
+        bad.append("focusTint")
+        tint = np.nan_to_num(tint, nan=0.0, posinf=0.0, neginf=0.0)
+    if bad and notes is not None:
+        notes.append(f"{path}: non-finite shaping:{', shaping:'.join(bad)} ignored")
+    cone = raw["cone:angle"] if math.isfinite(raw["cone:angle"]) else 180.0
+    softness = raw["cone:softness"] if math.isfinite(raw["cone:softness"]) else 0.0
+    focus = raw["focus"] if math.isfinite(raw["focus"]) else 0.0
+    cone, softness = min(max(cone, 0.0), 180.0), min(max(softness, 0.0), 1.0)
+    focus = max(focus, 0.0)
+    return (math.cos(math.radians(cone)), math.cos(math.radians(cone * (1.0 - softness))),
+            focus, tint, cone, softness)
 
 
 def _shadow_request(path: str, record: int, kind: str, m: np.ndarray, p: dict, cone: float,
@@ -396,9 +429,9 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
     """Add what the lights' files say to a packed block: ShapingAPI IES profiles of sphere,
     rect, disk and cylinder lights (materials/ies.py, resampled by materials/lights.py
     ``ies_table`` into one band of rows per light, ``ies_band``; a sphere's shaping floats,
-    an area light's last two vec4, get the band, the light's -Z and +X axes and angleScale;
-    area lights evaluate the profile from their origin, shaders/lights.glsl area_ies) and
-    RectLight ``texture:file`` (``rect_image(light)`` -> (H, W, >=3) linear
+    an area light's IES frame (its vec4 7 and 8) get the band, the light's -Z and +X axes and
+    angleScale; area lights evaluate the profile from their origin, shaders/lights.glsl
+    area_ies) and RectLight ``texture:file`` (``rect_image(light)`` -> (H, W, >=3) linear
     pixels, row 0 at st t = 0; resampled to one layer per rect slot; the rect floats get the
     mean and the layer). A file that fails is said once in ``notes`` (light and file named)
     and the light works without it. Scenes without such files come back unchanged, so

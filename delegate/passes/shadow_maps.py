@@ -18,7 +18,46 @@ Map kinds
   that matter: the union of the camera frusta of the frame range intersected with the scene
   bounds (an AABB); its depth range reaches from the farthest receiver back to every caster
   in the scene bounds. A fit is kept while the receivers stay inside it and the light does
-  not turn; each new fit is counted (``shadow_refits``).
+  not turn; each new fit is counted (``shadow_refits``). Over a long view-depth range:
+  2-4 cascades instead (below).
+
+Cascades
+--------
+A distant light whose receivers are seen over a long view-depth range gets 2-4 cascades:
+orthographic maps of view-depth slices of the frame range's cameras, nearest first, sharing
+the atlas. One map of side S and R texels gives R p n / S texels per screen pixel at the
+receivers' near end n (p n: a pixel's world size there, p = 2 / (P11 H)); when that falls
+below CASCADE_TEXELS_PER_PIXEL (0.5) and the receivers' far / near is at least
+CASCADE_MIN_RATIO (4), the count is the smallest in 2..4 whose first cascade reaches 0.5
+(4 when none does); a previous count is kept while it lies between the fewest that reach
+0.5 and the fewest that reach 1.5 times it, so a moving camera does not toggle programs.
+Orthographic cameras never cascade automatically (their pixels do not shrink with depth).
+``RenderSettings.shadow_cascades`` forces a count (1: the one fitted map above).
+* Splits: Zhang et al. 2006's practical scheme, s_i = lambda n (f/n)^(i/N) + (1 - lambda)
+  (n + (f - n) i/N) with lambda = 0.75, over [n, f]: the scene bounds' view-depth range
+  clipped to the clipping range, the widest over the cameras (inside the bounds n is the
+  near clipping plane: set a tight clippingRange).
+* Fit: cascade k holds every receiver between s_k minus the band before it and s_k+1 of
+  every camera of the range: the slices' corners and their world box cut by the scene
+  bounds, projected along the light, intersected. Its square footprint is that rectangle's
+  longer side plus 10%, rounded up to a power of 2^(1/4); its centre is snapped to whole
+  texels of light space when the resolution is known (CascadeFit.matrices), so a re-fit of
+  the same size puts every static caster on the same texels: no swimming. Its depth range
+  is the whole scene bounds along the light, the same for every cascade, so linear depths
+  (and PCSS penumbrae) agree across cascades. A fit is kept while the light keeps its
+  direction, the casters stay inside its bounds, the receivers inside 95% of its footprint
+  and the wanted size does not drop two size steps; each new cascade fit is one refit.
+* Records: cascade 0 is the light's own record b (its link bit); cascade k >= 1 is record
+  48 + 3 b + (k - 1) (``cascade_record``), so the block grows to 72 records only when some
+  light cascades; LightConfig.shadow_cascades (bits 2b..2b+1: count - 1) keys the lookup.
+  A cascade record's origin holds (the view depth where its slice ends, the blend band
+  before it, its PCSS radius cap in uv).
+* Lookup (shaders/shadows.glsl shadow_cascaded): the cascade by the point's view depth in
+  the frame's camera; within the last CASCADE_BAND (10%) of a slice the result blends
+  linearly into the next cascade's. PCF and PCSS run per cascade with that cascade's texel
+  size; the PCSS radius cap is 0.08 of the first cascade's side in world units in every
+  cascade (0.08 of the map otherwise), so penumbra sizes are continuous across boundaries.
+* Scenes with no cascaded light keep exactly the records, block and shader key of one map.
 
 Resolution
 ----------
@@ -61,6 +100,19 @@ OMNI_RES_MIN, OMNI_RES_MAX = 128, 1024
 MAP_MIN = 128
 AREA_MAX_CONE = 75.0             # widest half-angle of a rect/disk light's map (degrees)
 KIND_CODE = {"spot": 1.0, "omni": 2.0, "distant": 3.0}
+PCSS_MAX_UV = 0.08               # widest PCSS search / kernel radius in map uv (shadows.glsl)
+
+# Cascades of distant lights (module docstring "Cascades").
+MAX_CASCADES = 4
+CASCADE_RECORDS = 48             # cascade k >= 1 of distant record b: 48 + 3 b + (k - 1)
+MAX_SHADOW_RECORDS_CASCADED = CASCADE_RECORDS + (MAX_CASCADES - 1) * 8     # 72
+CASCADE_LAMBDA = 0.75            # practical split scheme: the logarithmic split's weight
+CASCADE_TEXELS_PER_PIXEL = 0.5   # wanted map texels per screen pixel at the receivers' near end
+CASCADE_MIN_RATIO = 4.0          # receivers' far / near below this: one map
+CASCADE_KEEP = 1.5               # hysteresis of the automatic count
+CASCADE_BAND = 0.1               # blend band: this fraction of a cascade's depth slice
+CASCADE_MARGIN = 0.1             # footprint padding beyond the slice's receivers
+CASCADE_SIZE_STEPS = 4           # footprint sides are powers of 2^(1/4)
 
 # Cube faces of the omni atlas: the forward axis of face k; the shader picks the same face
 # by the major axis of (point - light), in this order: +X, -X, +Y, -Y, +Z, -Z.
@@ -104,6 +156,7 @@ class ShadowView:
     faces: tuple = ()
     rect: tuple[int, int, int, int] = (0, 0, 0, 0)
     kind: str = "spot"
+    cascade: int = 0             # a cascaded distant light's maps: 0 .. count - 1 (slot differs)
 
 
 @dataclass
@@ -113,10 +166,13 @@ class ShadowPlan:
     atlas_size: int                       # side of the atlas in texels (0: no maps)
     records: set[int]                     # records that sample a map
     unshadowed: list[str] = field(default_factory=list)
-    refits: int = 0                       # distant fits computed by this plan
+    refits: int = 0                       # distant fits (one per cascade) made by this plan
     info: list[dict] = field(default_factory=list)   # per light, for the stats
     # Per record: the lookup the shader key compiles for it (see RecordMode).
     modes: dict[int, "RecordMode"] = field(default_factory=dict)
+    # Distant record -> its cascade count (only lights with 2 or more; LightConfig
+    # shadow_cascades).
+    cascades: dict[int, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -263,6 +319,16 @@ def _pow2(x: float, lo: int, hi: int) -> int:
 
 
 # ------------------------------------------------------------------ distant fitting
+def light_basis(toward: np.ndarray) -> np.ndarray:
+    """World -> light axes (rows x, y, z) of an orthographic map along ``toward`` (the same
+    frame fit_distant builds)."""
+    z = toward / max(np.linalg.norm(toward), 1e-30)
+    up = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z])
+
+
 @dataclass
 class DistantFit:
     """An orthographic fit: the light direction, the receiver box it covers and the
@@ -280,12 +346,8 @@ def fit_distant(toward: np.ndarray, region: np.ndarray, bounds: np.ndarray) -> D
     """Orthographic map along ``toward`` (unit, towards the light) whose square footprint
     holds the receiver region and whose depth range reaches from the farthest receiver back
     past every caster of the scene bounds (reversed-Z: near -> 1)."""
-    z = toward / max(np.linalg.norm(toward), 1e-30)
-    up = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(up, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    rot = np.stack([x, y, z])                         # world -> light axes (rows)
+    rot = light_basis(toward)                         # world -> light axes (rows)
+    z = rot[2]
     rc = _corners(region) @ rot.T
     bc = _corners(bounds) @ rot.T
     lo, hi = rc.min(0), rc.max(0)
@@ -318,6 +380,241 @@ def fit_still_valid(fit: DistantFit | None, toward: np.ndarray, region: np.ndarr
     shrunk = np.prod(np.maximum(region[1] - region[0], 1e-9)) < 0.5 * np.prod(
         np.maximum(fit.region[1] - fit.region[0], 1e-9))
     return inside(region, fit.region) and inside(bounds, fit.bounds) and not shrunk
+
+
+# ------------------------------------------------------------------ distant cascades
+@dataclass(frozen=True)
+class ReceiverDepths:
+    """The view-depth range [near, far] over which the cameras see the scene bounds (the
+    widest over the cameras) and ``pixel``: the smallest world size of one pixel at a
+    camera's own near end (None without a perspective camera: an orthographic pixel does
+    not shrink with depth)."""
+
+    near: float
+    far: float
+    pixel: float | None
+
+
+def receiver_depths(cameras: list[CameraState], bounds: np.ndarray, height: int
+                    ) -> ReceiverDepths | None:
+    near, far, pixel = math.inf, 0.0, math.inf
+    corners = _corners(bounds)
+    for cam in cameras:
+        fwd = -cam.view[2, :3]
+        d = (corners - cam.position) @ fwd
+        n_c, f_c = max(float(cam.near), float(d.min())), min(float(cam.far), float(d.max()))
+        if f_c <= n_c:
+            continue
+        near, far = min(near, n_c), max(far, f_c)
+        if not cam.orthographic:
+            # A pixel spans 2 d / (P11 H) world units at view depth d.
+            pixel = min(pixel, 2.0 * n_c / (abs(cam.projection[1, 1]) * max(height, 1)))
+    if far <= near:
+        return None
+    return ReceiverDepths(near, far, pixel if math.isfinite(pixel) else None)
+
+
+def practical_splits(near: float, far: float, count: int,
+                     lam: float = 0.75) -> np.ndarray:
+    """Zhang et al. 2006 practical split scheme: count + 1 view depths from near to far,
+    lam x the logarithmic split + (1 - lam) x the uniform one."""
+    i = np.arange(count + 1) / count
+    s = lam * near * (far / near) ** i + (1.0 - lam) * (near + (far - near) * i)
+    s[0], s[-1] = near, far
+    return s
+
+
+def slice_points(cam: CameraState, a: float, b: float) -> np.ndarray:
+    """The 8 corners of ``cam``'s frustum between view depths a and b (world)."""
+    inv = np.linalg.inv(cam.projection @ cam.view)
+    ndc = np.array([[x, y, z, 1.0] for z in (-1.0, 1.0) for x in (-1.0, 1.0)
+                    for y in (-1.0, 1.0)])
+    pts = ndc @ inv.T
+    pts = pts[:, :3] / pts[:, 3:4]
+    p0, p1 = pts[:4], pts[4:]
+    fwd = -cam.view[2, :3]
+    d0, d1 = (p0 - cam.position) @ fwd, (p1 - cam.position) @ fwd
+    dd = np.maximum(d1 - d0, 1e-12)[:, None]
+    return np.concatenate([p0 + (p1 - p0) * ((a - d0)[:, None] / dd),
+                           p0 + (p1 - p0) * ((b - d0)[:, None] / dd)])
+
+
+def slice_rect(cameras: list[CameraState], a: float, b: float, rot: np.ndarray,
+               bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The light-space xy rectangle (lo, hi) holding every receiver between view depths a
+    and b of any camera: the slices' corners and their world box cut by the scene bounds,
+    both projected, intersected (each holds the receivers)."""
+    pts = np.concatenate([slice_points(c, a, b) for c in cameras])
+    box = np.stack([np.maximum(pts.min(0), bounds[0]), np.minimum(pts.max(0), bounds[1])])
+    if np.any(box[1] < box[0]):
+        return None
+    lp = pts @ rot[:2].T
+    bp = _corners(box) @ rot[:2].T
+    lo, hi = np.maximum(lp.min(0), bp.min(0)), np.minimum(lp.max(0), bp.max(0))
+    if np.any(hi < lo):
+        return None
+    return lo, hi
+
+
+def cascade_size(lo: np.ndarray, hi: np.ndarray) -> float:
+    """Side of a cascade's square footprint: the rectangle's longer side plus
+    CASCADE_MARGIN, rounded up to a power of 2^(1/CASCADE_SIZE_STEPS) (so refits keep the
+    texel size, and texel snapping then keeps every texel where it was)."""
+    ext = max(float(np.max(hi - lo)) * (1.0 + CASCADE_MARGIN), 1e-3)
+    return float(2.0 ** (math.ceil(math.log2(ext) * CASCADE_SIZE_STEPS - 1e-9)
+                         / CASCADE_SIZE_STEPS))
+
+
+@dataclass
+class CascadeFit:
+    """One cascade's orthographic map: a square of side ``size`` around ``centre`` (light
+    xy, snapped to the texel grid when the resolution is known) holding the receiver
+    rectangle (lo, hi) it was made for; its depth reaches over the whole scene bounds, the
+    same for every cascade of the light (so PCSS depths agree across cascades)."""
+
+    toward: np.ndarray
+    rot: np.ndarray
+    centre: np.ndarray
+    size: float
+    lo: np.ndarray
+    hi: np.ndarray
+    bounds: np.ndarray
+    top: float
+    span: float
+
+    def matrices(self, res: int) -> tuple[np.ndarray, np.ndarray]:
+        """(view, reversed-Z orthographic projection) for a map of ``res`` texels: the
+        centre snapped to whole texels of light space, so a re-fit of the same size
+        rasterises every static caster onto the same texels (no swimming)."""
+        t = self.size / max(res, 1)
+        c = np.round(self.centre / t) * t
+        view = np.eye(4)
+        view[:3, :3] = self.rot
+        view[:3, 3] = -np.array([c[0], c[1], self.top + 0.05 * self.span])
+        near, far = 0.025 * self.span, 1.1 * self.span
+        p = np.zeros((4, 4))
+        p[0, 0] = p[1, 1] = 2.0 / self.size
+        p[2, 2], p[2, 3] = 1.0 / (far - near), far / (far - near)
+        p[3, 3] = 1.0
+        return view, p
+
+
+def fit_cascade(toward: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                bounds: np.ndarray) -> CascadeFit:
+    rot = light_basis(toward)
+    bz = _corners(bounds) @ rot[2]
+    top = float(bz.max())
+    return CascadeFit(rot[2].copy(), rot, 0.5 * (lo + hi), cascade_size(lo, hi), lo.copy(),
+                      hi.copy(), bounds.copy(), top, max(top - float(bz.min()), 1e-3))
+
+
+def cascade_still_valid(fit: CascadeFit | None, toward: np.ndarray, lo: np.ndarray,
+                        hi: np.ndarray, bounds: np.ndarray) -> bool:
+    """Kept while the light keeps its direction, the casters stay inside the bounds it was
+    made for, the receivers inside 95% of its footprint (the rest is the filter's and the
+    snap's room) and the wanted size stays above half its area."""
+    if fit is None or not np.allclose(fit.toward, toward / np.linalg.norm(toward), atol=1e-9):
+        return False
+    eps = 1e-6 * max(float(np.abs(bounds).max()), 1.0)
+    if np.any(bounds[0] < fit.bounds[0] - eps) or np.any(bounds[1] > fit.bounds[1] + eps):
+        return False
+    half = 0.5 * 0.95 * fit.size
+    if np.any(lo < fit.centre - half) or np.any(hi > fit.centre + half):
+        return False
+    return cascade_size(lo, hi) > fit.size * 2.0 ** (-2.0 / CASCADE_SIZE_STEPS) * (1 + 1e-9)
+
+
+@dataclass
+class CascadeSet:
+    """A distant light's cascades: ``count`` maps, the view depths ``splits`` (count + 1)
+    between them and their fits."""
+
+    count: int
+    splits: np.ndarray
+    fits: list[CascadeFit]
+
+    def band(self, k: int) -> float:
+        """Width (view depth) of the blend band at the far end of cascade k."""
+        return CASCADE_BAND * float(self.splits[k + 1] - self.splits[k])
+
+    def depth_range(self, k: int) -> tuple[float, float]:
+        """The view depths cascade k must hold: its slice plus the band before it."""
+        a = float(self.splits[k]) - (self.band(k - 1) if k > 0 else 0.0)
+        return a, float(self.splits[k + 1])
+
+
+def cascade_record(record: int, k: int) -> int:
+    """The ShadowConstants record of cascade k of the distant light with record ``record``
+    (k = 0: the light's own record; shaders/shadows.glsl shadow_cascade_record)."""
+    return record if k == 0 else CASCADE_RECORDS + (MAX_CASCADES - 1) * record + k - 1
+
+
+def _cascade_rects(cameras, splits, toward, bounds) -> list | None:
+    rot = light_basis(toward)
+    out = []
+    trial = CascadeSet(len(splits) - 1, splits, [])
+    for k in range(trial.count):
+        rect = slice_rect(cameras, *trial.depth_range(k), rot, bounds)
+        if rect is None:
+            return None
+        out.append(rect)
+    return out
+
+
+def plan_cascades(req: ShadowRequest, single: DistantFit, cameras: list[CameraState],
+                  bounds: np.ndarray, height: int, res: int, forced: int | None,
+                  previous: CascadeSet | None) -> tuple[CascadeSet | None, int]:
+    """(the light's cascades or None for one map, the cascade fits computed). Automatic
+    (``forced`` None): cascades when the receivers' far/near is at least
+    CASCADE_MIN_RATIO and the one map gives fewer than CASCADE_TEXELS_PER_PIXEL texels per
+    pixel at the near end; then the fewest cascades (2..MAX_CASCADES) whose first one
+    reaches that density, keeping the previous count while it lies between that and the
+    fewest that reach CASCADE_KEEP times it."""
+    if req.record >= LIGHT_RECORDS or forced == 1 or not cameras:
+        return None, 0
+    depths = receiver_depths(cameras, bounds, height)
+    if depths is None:
+        return None, 0
+    toward = req.rotation[:, 2]
+    rects: dict[int, list] = {}
+
+    def density(n: int) -> float:
+        if n == 1:
+            return depths.pixel * res / (2.0 * single.radius)
+        if n not in rects:
+            rects[n] = _cascade_rects(cameras, practical_splits(depths.near, depths.far, n,
+                                                                CASCADE_LAMBDA), toward, bounds)
+        if rects[n] is None:
+            return 0.0
+        return depths.pixel * res / cascade_size(*rects[n][0])
+
+    if forced is not None:
+        count = int(forced)
+    else:
+        if depths.pixel is None or depths.far < CASCADE_MIN_RATIO * depths.near:
+            return None, 0
+        target = CASCADE_TEXELS_PER_PIXEL
+        n_up = next((n for n in range(1, MAX_CASCADES + 1) if density(n) >= target),
+                    MAX_CASCADES)
+        n_down = next((n for n in range(n_up, MAX_CASCADES + 1)
+                       if density(n) >= CASCADE_KEEP * target), MAX_CASCADES)
+        prev = previous.count if previous is not None else 1
+        count = prev if n_up <= prev <= n_down else (n_up if prev < n_up else n_down)
+    if count < 2:
+        return None, 0
+    splits = practical_splits(depths.near, depths.far, count, CASCADE_LAMBDA)
+    if count not in rects:
+        rects[count] = _cascade_rects(cameras, splits, toward, bounds)
+    if rects[count] is None:
+        return None, 0
+    fits, refits = [], 0
+    for k, (lo, hi) in enumerate(rects[count]):
+        old = previous.fits[k] if previous is not None and previous.count == count else None
+        if not cascade_still_valid(old, toward, lo, hi, bounds):
+            old = fit_cascade(toward, lo, hi, bounds)
+            refits += 1
+        fits.append(old)
+    return CascadeSet(count, splits, fits), refits
 
 
 # ------------------------------------------------------------------ atlas
@@ -391,27 +688,30 @@ def _record(req: ShadowRequest, kind: str, matrix: np.ndarray, depth: tuple, res
 def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
                  cameras: list[CameraState], width: int, height: int,
                  resolution: int | None = None, shadow_filter: str = "pcss",
-                 fits: dict | None = None, previous: dict | None = None) -> ShadowPlan:
+                 fits: dict | None = None, previous: dict | None = None,
+                 cascades: int | None = None) -> ShadowPlan:
     """The plan for this frame. ``cameras``: the frame range's (or the current one);
-    ``fits`` (light path -> DistantFit) carries distant fits between frames and is updated;
-    ``previous`` (light path -> resolution) keeps automatic resolutions steady unless the
-    wanted size moves by more than a factor of two."""
+    ``fits`` (light path -> DistantFit, (light path, "cascades") -> CascadeSet) carries
+    distant fits between frames and is updated; ``previous`` (light path -> resolution)
+    keeps automatic resolutions steady unless the wanted size moves by more than a factor
+    of two; ``cascades``: None chooses each distant light's cascade count, an int in
+    1..MAX_CASCADES forces it."""
     fits = {} if fits is None else fits
     previous = {} if previous is None else previous
     pcss = shadow_filter == "pcss"
-    block = np.zeros((MAX_SHADOW_RECORDS, RECORD_FLOATS), np.float32)
+    block = np.zeros((MAX_SHADOW_RECORDS_CASCADED, RECORD_FLOATS), np.float32)
     region = receiver_region(cameras, bounds)
     refits = 0
-    entries = []          # (priority, order, request, kind, view/faces data, wanted res)
+    entries = []          # (priority, order, request, wanted res, CascadeSet or None)
     for order, req in enumerate(requests):
         if req.kind == "distant":
             if region is None:
                 continue
             fit = fits.get(req.path)
-            if not fit_still_valid(fit, req.rotation[:, 2], region, bounds):
+            single_refit = not fit_still_valid(fit, req.rotation[:, 2], region, bounds)
+            if single_refit:
                 fit = fit_distant(req.rotation[:, 2], region, bounds)
                 fits[req.path] = fit
-                refits += 1
             box = fit.region
         elif bounds is None:
             box = None
@@ -431,7 +731,17 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
         if resolution is None and prev is not None and prev / 2 <= want <= prev * 2 and \
                 want != prev:
             want = max(want, prev)     # grow promptly, shrink only 4x below
-        entries.append((px, order, req, want))
+        casc = None
+        if req.kind == "distant":
+            casc, n_fits = plan_cascades(req, fit, cameras, bounds, height, want, cascades,
+                                         fits.get((req.path, "cascades")))
+            if casc is None:
+                fits.pop((req.path, "cascades"), None)
+                refits += int(single_refit)
+            else:
+                fits[(req.path, "cascades")] = casc
+                refits += n_fits
+        entries.append((px, order, req, want, casc))
     # The dome's maps (records past the light bits) do not count against the lights' cap.
     dome = [e for e in entries if e[2].record >= LIGHT_RECORDS]
     entries = [e for e in entries if e[2].record < LIGHT_RECORDS]
@@ -445,16 +755,31 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
         entries = entries[:MAX_SHADOWED_LIGHTS]
     entries.sort(key=lambda e: e[1])
     entries += dome
-    side, res, corners = allocate([e[3] for e in entries], [e[2].kind == "omni" for e in entries])
+    # One atlas rectangle per map: a cascaded light has one per cascade (equal sizes, so
+    # the allocator halves them together).
+    maps = [(e, k) for e in entries for k in range(e[4].count if e[4] is not None else 1)]
+    side, res, corners = allocate([e[3] for e, _k in maps],
+                                  [e[2].kind == "omni" for e, _k in maps])
     views: list[ShadowView] = []
     info: list[dict] = []
     records: set[int] = set()
     modes: dict[int, RecordMode] = {}
-    for (px, _o, req, want), r, (x, y) in zip(entries, res, corners):
+    cascaded: dict[int, int] = {}
+    for ((px, _o, req, want, casc), k), r, (x, y) in zip(maps, res, corners):
         previous[req.path] = r
         face_uv = r / side
         rect_uv = (x / side, y / side, face_uv, face_uv)
-        if req.kind == "distant":
+        slot = req.record
+        if casc is not None:
+            cf = casc.fits[k]
+            v, p = cf.matrices(r)
+            near, far = _ortho_near_far(p)
+            depth = (far - near, far, cf.size)
+            matrix = p @ v
+            slot = cascade_record(req.record, k)
+            view = ShadowView(req.path, slot, v, p, r, rect=(x, y, r, r), kind="distant",
+                              cascade=k)
+        elif req.kind == "distant":
             fit = fits[req.path]
             near, far = _ortho_near_far(fit.projection)
             depth = (far - near, far, 2.0 * fit.radius)
@@ -477,14 +802,28 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
             depth = (p[2, 2], p[2, 3], 2.0 / p[0, 0])
             matrix = p @ v
             view = ShadowView(req.path, req.record, v, p, r, rect=(x, y, r, r), kind="spot")
-        block[req.record], modes[req.record] = _record(req, req.kind, matrix, depth, r,
-                                                       rect_uv, pcss)
+        block[slot], modes[slot] = _record(req, req.kind, matrix, depth, r, rect_uv, pcss)
+        if casc is not None:
+            # origin: (far end of this cascade's slice, its blend band, the PCSS radius cap
+            # in this map's uv: one world size for every cascade, the first one's).
+            last = k == casc.count - 1
+            block[slot, 20:23] = (3e38 if last else float(casc.splits[k + 1]),
+                                  0.0 if last else casc.band(k),
+                                  PCSS_MAX_UV * casc.fits[0].size / casc.fits[k].size)
         views.append(view)
-        records.add(req.record)
-        info.append({"light": req.path, "kind": req.kind, "resolution": r,
+        records.add(slot)
+        if k == 0:
+            entry = {"light": req.path, "kind": req.kind, "resolution": r,
                      "screen_pixels": int(px),
-                     "filter": "pcss" if modes[req.record].pcss else "pcf"})
-    return ShadowPlan(views, block.tobytes(), side, records, unshadowed, refits, info, modes)
+                     "filter": "pcss" if modes[slot].pcss else "pcf"}
+            if casc is not None:
+                cascaded[req.record] = casc.count
+                entry["cascades"] = casc.count
+                entry["splits"] = [round(float(s), 6) for s in casc.splits]
+            info.append(entry)
+    n_records = MAX_SHADOW_RECORDS_CASCADED if cascaded else MAX_SHADOW_RECORDS
+    return ShadowPlan(views, block[:n_records].tobytes(), side, records, unshadowed, refits,
+                      info, modes, cascaded)
 
 
 def _ortho_near_far(p: np.ndarray) -> tuple[float, float]:

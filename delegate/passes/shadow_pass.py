@@ -85,7 +85,8 @@ class ShadowPass:
                    reg.shadow_atlas_version,
                    sv.view.tobytes(), sv.projection.tobytes(),
                    None if cast is None else cast.tobytes())
-            state = self._maps.get(sv.light)
+            mid = (sv.light, sv.slot)          # a distant light's cascades share its path
+            state = self._maps.get(mid)
             t0 = time.perf_counter()
             if state is not None and state.key == key:
                 got = items.changed_slots_since(state.version)
@@ -99,7 +100,8 @@ class ShadowPass:
                         continue
                     if self._update_dynamic(items, sv, fbo, cast, state, slots[touch]):
                         ctx.finish()
-                        self.last_ms[sv.light] = (time.perf_counter() - t0) * 1e3
+                        self.last_ms[sv.light] = self.last_ms.get(sv.light, 0.0) + (
+                            time.perf_counter() - t0) * 1e3
                         rendered += 1
                         partial += 1
                         continue
@@ -107,17 +109,18 @@ class ShadowPass:
             # instances are most of the scene).
             self._render(items, sv, fbo, cast, (sv.rect[0], sv.rect[1]))
             ctx.finish()
-            self.last_ms[sv.light] = (time.perf_counter() - t0) * 1e3
+            self.last_ms[sv.light] = self.last_ms.get(sv.light, 0.0) + (
+                time.perf_counter() - t0) * 1e3
             if state is None or state.key != key:
                 state = _MapState(key, items.data_version, np.zeros(items.instance_count, bool))
-                self._maps[sv.light] = state
+                self._maps[mid] = state
             state.version = items.data_version
             state.snapshot_valid = False
             rendered += 1
-        live = {sv.light for sv in plan.views}
-        for light in list(self._maps):
-            if light not in live:
-                del self._maps[light]
+        live = {(sv.light, sv.slot) for sv in plan.views}
+        for mid in list(self._maps):
+            if mid not in live:
+                del self._maps[mid]
         if plan.block != self._block:
             reg.uniform_buffer("shadows", plan.block)
             self._block = plan.block

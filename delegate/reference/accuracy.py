@@ -40,13 +40,16 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("colour target precision", "color_target", ("f2", "f4"), "f4"),
     ("transparency", "transparency", ("sorted", "oit"), "sorted"),
     ("dome occlusion", "dome_occlusion", ("none", "ssao", "shadowmaps"), "shadowmaps"),
+    ("split-sum DFG: table lookup vs analytic", "dfg", ("table", "analytic"), "table"),
+    ("area-light approximation (sphere lights)", "area_lights", ("area", "point"), "area"),
 )
 
 #: Knobs the issue names that hdfx does not have as alternatives yet (reported, not faked).
 NOT_AVAILABLE = (
     ("post-process anti-aliasing", "no post-process AA pass exists; MSAA only"),
-    ("area-light approximation", "one model only (representative point + exact form factor)"),
-    ("table lookup vs analytic", "the split-sum DFG table has no analytic alternative yet"),
+    ("area-light approximation (rect, disk, cylinder)",
+     "one model only (exact polygon form factor + representative point); sphere lights have "
+     "a point alternative"),
 )
 
 

@@ -377,7 +377,7 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
                 continue
             out.append(Emitter(kind="cylinder", radiance=L / area if norm else L, u=half_axis,
                                radius=r, area=area, ies=_ies(p, m, light.path, warn),
-                               **common))
+                               shaping=_shaping(p, common["axis"]), **common))
         elif t in ("DomeLight", "DomeLight_1"):
             env = environment_of(light) if environment_of is not None else None
             out.append(Emitter(kind="dome", radiance=L, environment=env, **common))
