@@ -412,9 +412,11 @@ def write_image(
     elif fmt.name == "jpeg":
         spec.attribute("Compression", "jpeg:95")
     elif fmt.name == "png":
-        # zlib level 4: measured 18 ms vs 27 ms (level 6) for a 640x480 frame, files ~20%
-        # larger; frame ranges are written on the hot path.
-        spec.attribute("png:compressionLevel", 4)
+        # Frame ranges are written on the hot path. A 640x480 sample-shot frame, medians of
+        # 7 writes: libpng's adaptive filters with zlib 4: 48 ms, 355 kB; the SUB filter with
+        # zlib 1: 18 ms, 413 kB (+16 %); zlib 6: 82-104 ms.
+        spec.attribute("png:compressionLevel", 1)
+        spec.attribute("png:filter", 16)          # PNG_FILTER_SUB
     if not fmt.scene_referred and spec.alpha_channel >= 0:
         spec.attribute("oiio:UnassociatedAlpha", 1)
     _set_metadata(spec, metadata or {}, fmt.metadata_style)
