@@ -11,9 +11,55 @@ translucent occluders transmit, ShadowAPI colour / distance / falloff applied, s
 linking: only the light's casters occlude) and light linking drops unlinked lights.
 
 ``bounces = 1`` is the GL effects' transport (direct light only, emission seen directly,
-the dome's occlusion traced). More bounces continue the path along the BRDF sample
-(interreflections, mirror reflections; emissive surfaces then light others). Refraction is
-not modelled: translucent surfaces stay straight-through, as in the GL composite.
+the dome's occlusion traced; translucent surfaces straight-through, as the GL composite).
+More bounces continue the path along the BRDF sample (interreflections, mirror reflections;
+emissive surfaces then light others) and refract through translucent surfaces.
+
+Refraction (bounces > 1)
+------------------------
+The UsdPreviewSurface spec (v2.5) says of ``opacity``: "When opacity is 1.0 then the gprim
+is fully opaque, if it is smaller than 1.0 then the prim is translucent, when it is 0 the
+gprim is transparent. Note that even a fully transparent object still receives lighting as,
+for example, perfectly clear glass still has a specular response", and of ``ior``: "Index of
+Refraction to be used for translucent objects". So a translucent surface (opacity < 1,
+opacityMode "transparent", no opacityThreshold; ``Shading.glass``) is read as a stochastic
+mix: with probability ``opacity`` the surface as the GL path shades it (every lobe of
+``brdf.py``, weights 1: the translucency is no longer a composite), with ``1 - opacity`` a
+clear interface of index ``ior`` (``sampling.translucent_sample``): GGX reflection and the
+rough dielectric BTDF of Walter et al. 2007 with the material's roughness, split by the
+exact Fresnel, total internal reflection included. In expectation the BSDF is
+``opacity * f_surface + (1 - opacity) * f_glass``: the transmitted weight is ``(1 - opacity)
+(1 - metallic) (1 - F)``, the specular reflection stays weighted 1 as in the GL composite
+(``opacity`` of it Schlick's, ``1 - opacity`` the exact Fresnel the transmission pairs with,
+so a clear dielectric conserves energy exactly), and diffuse and emission keep their weight
+``opacity``. Roughness: ``brdf``'s alpha mapping, the floor (roughness <= 0.045) being a
+perfectly smooth interface (``sampling.is_smooth``). The spec says besides that "the
+transmissive lobe (if any) always assumes roughness 0.0"; here, deliberately, the
+transmission is as rough as the reflection (Walter's BTDF), as frosted glass is authored.
+
+Media are entered and left by the geometric normal's side: a ray meeting the front of a
+closed mesh (every welded edge shared by two triangles) goes from index 1 into ``ior``, the
+back of one leaves it (so back faces of single-sided refracting closed meshes are not
+culled here); there are no nested media. An open mesh (a plane) is a thin sheet: the same
+reflection, transmission straight through, not bent. A glass event counts as a bounce:
+seeing through a closed object takes two, so ``--bounces 3`` is the least that shows what
+lies behind a glass and lights it directly.
+
+Glass events do no next-event estimation: the sampled ray collects the UsdLux emitters it
+meets before any surface (weight 1; delta lights are never met), and continues. Shadow rays
+keep their treatment - translucent occluders transmit, unbent: caustics are not sampled by
+NEE - with one change that keeps the two estimators apart: the glass part transmits
+``(1 - opacity) (1 - F)`` instead of ``1 - opacity`` (``_glass_reflectance``). A path that
+left a shaded point collects no emitter while its glass events since have all been
+transmissions (the shadow ray counted that light, straight), and collects again once one
+reflects (light the shadow ray's ``1 - F`` left out). Without the ``F`` a white furnace with
+a half-opaque white glass sphere gained energy (1.13 at 8 bounces, growing); with it it
+converges to 1 from below. Surfaces seen through glass are found by the paths as usual.
+Light linking applies to emitters collected at a glass event by the glass's item; shadow
+linking and ShadowAPI do not apply to them (the ray stops at the first surface), nor does
+``occlusion``. A glass event met by a camera ray covers its pixel (alpha 1). Near
+silhouettes a sampled direction on the wrong side of the facet is mirrored across it
+(``_keep_side``); paths may pass ``MAX_SEGMENTS`` surfaces besides their bounces.
 
 Work is split into tiles x passes; each unit draws from its own generator seeded by
 (seed, pass, tile), so images are identical whatever the thread count. Passes run until
@@ -35,7 +81,7 @@ from hdfx.reference.scene import FlatScene, flatten
 from hdfx.reference.surface import Hits, MaterialEvaluator, Shading
 
 TILE = 32
-MAX_SEGMENTS = 24          # surfaces a path may pass through or bounce off
+MAX_SEGMENTS = 24          # surfaces a path may pass through (plus its bounces)
 MAX_OCCLUDERS = 16         # translucent / unlinked occluders a shadow ray may cross
 
 
@@ -71,7 +117,24 @@ class ReferenceRenderer:
         self.threads = max(1, int(threads))
         self._flat: FlatScene | None = None
         self._flat_key = None
+        self._closed: dict[str, tuple] = {}
         self.stats: ReferenceStats | None = None
+
+    def _closed_items(self, items, opaque_item: np.ndarray) -> np.ndarray:
+        """Per draw item (+1 for the miss row): its mesh is closed (refraction enters and
+        leaves it) rather than a sheet. Only items that can be translucent are looked at; the
+        answer is kept per mesh until its geometry object changes."""
+        out = np.ones(len(items.meshes) + 1, bool)
+        for i, mesh in enumerate(items.meshes):
+            if opaque_item[i]:
+                continue
+            geo = mesh.geometry
+            held = self._closed.get(mesh.path)
+            if held is None or held[0] is not geo:
+                held = (geo, _is_closed(geo))
+                self._closed[mesh.path] = held
+            out[i] = held[1]
+        return out
 
     # ------------------------------------------------------------------ scene
     def _scene(self) -> FlatScene:
@@ -149,10 +212,12 @@ class ReferenceRenderer:
             for mesh, net in zip(items.meshes, nets)] + [True], bool)
         diag = 1.0 if flat.bounds is None else float(np.linalg.norm(flat.bounds[1] -
                                                                     flat.bounds[0]))
+        closed = (self._closed_items(items, opaque_item) if self.bounces > 1
+                  else np.ones(len(opaque_item), bool))
         ctx = _Context(flat, emitters, lit, casters, evaluator, materials, opaque_item,
                        ~np.asarray([m.double_sided for m in items.meshes] + [True], bool),
                        self.bounces, 1e-6 * max(diag, 1e-6), eng.settings.dome_visible,
-                       cam.exposure_scale)
+                       cam.exposure_scale, closed)
         x0, y0, x1, y1 = _crop_pixels(crop, w, h)
         tiles = [(ty, min(ty + TILE, y1), tx, min(tx + TILE, x1))
                  for ty in range(y0, y1, TILE) for tx in range(x0, x1, TILE)]
@@ -255,6 +320,57 @@ def _crop_pixels(crop, w, h):
             int(math.ceil(y1 * h)))
 
 
+def _is_closed(geo) -> bool:
+    """Whether every edge of the mesh's triangles, welded by position (the face-vertex rows
+    repeat shared points), is shared by exactly two triangles: a closed surface that bounds a
+    medium. Degenerate edges are skipped."""
+    if geo is None or len(geo.triangles) == 0:
+        return False
+    pos = np.asarray(geo.positions, np.float64)
+    finite = np.isfinite(pos).all(axis=1)
+    if not finite.any():
+        return False
+    size = float(np.max(np.ptp(pos[finite], axis=0)))
+    key = np.round(np.where(finite[:, None], pos, 0.0) / max(size * 1e-7, 1e-30))
+    _, vid = np.unique(key.astype(np.int64), axis=0, return_inverse=True)
+    t = vid.reshape(-1)[np.asarray(geo.triangles, np.int64)]
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    e = np.sort(e[e[:, 0] != e[:, 1]], axis=1)
+    if len(e) == 0:
+        return False
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    return bool(np.all(counts == 2))
+
+
+def _facing(n: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The shading normal bent just above the viewer's horizon where a smooth normal of a
+    tessellated silhouette turns away from it (the BSDF samplers need n.v > 0)."""
+    nv = np.sum(n * v, -1)
+    fix = nv < 1e-3
+    if not fix.any():
+        return n
+    n = n.copy()
+    n[fix], _ = safe_normalize(n[fix] + v[fix] * (1e-3 - nv[fix])[:, None], v[fix])
+    return n
+
+
+def _keep_side(l: np.ndarray, ng: np.ndarray, side: np.ndarray) -> np.ndarray:
+    """Directions ``l`` mirrored across the facet plane where they leave on the wrong side
+    of the geometric normal ``ng`` (``side`` +1: reflected, above; -1: transmitted, below).
+    Near silhouettes the smooth shading normal and the facet disagree: a reflection off the
+    smooth normal may dive under the facet and then creep along the inside of the mesh by
+    total internal reflection forever. Mirrored, it stays where its event sent it, with its
+    weight: no energy is lost or trapped, at the cost of a small change of direction there."""
+    lg = np.sum(l * ng, -1)
+    wrong = lg * side < 1e-4
+    if not wrong.any():
+        return l
+    l = l.copy()
+    fix = (2.0 * lg[wrong] - side[wrong] * 1e-3)[:, None] * ng[wrong]
+    l[wrong], _ = safe_normalize(l[wrong] - fix, ng[wrong] * side[wrong, None])
+    return l
+
+
 def _camera_rays(inv_vp: np.ndarray, fx: np.ndarray, fy: np.ndarray):
     """World rays through image fractions (x right, y down) from the near plane."""
     nx, ny = 2.0 * fx - 1.0, 1.0 - 2.0 * fy
@@ -272,13 +388,16 @@ class _Context:
     worst race loads a texture twice)."""
 
     def __init__(self, flat, emitters, lit, casters, evaluator, materials, opaque_item,
-                 single_sided, bounces, eps_scene, dome_visible, exposure):
+                 single_sided, bounces, eps_scene, dome_visible, exposure, closed_item):
         self.flat, self.emitters, self.lit, self.casters = flat, emitters, lit, casters
         self.evaluator, self.materials = evaluator, materials
         self.opaque_item, self.single_sided = opaque_item, single_sided
         self.bounces, self.eps_scene = bounces, eps_scene
         self.dome_visible, self.exposure = dome_visible, exposure
         self.all_opaque = bool(opaque_item.all())
+        self.closed_item = closed_item
+        # Refraction only changes anything where a surface can be translucent.
+        self.refract = bounces > 1 and not self.all_opaque
 
     def eps(self, p: np.ndarray) -> np.ndarray:
         return self.eps_scene + 2e-6 * np.max(np.abs(p), axis=-1)
@@ -319,6 +438,7 @@ class _Context:
         alive = np.arange(n)
         oo, left, travelled = o.copy(), tmax * (1.0 - 1e-6), np.zeros(n)
         traced = 0
+        entered = np.zeros(n, np.int64)   # closed glass fronts crossed, not yet left
         for _ in range(MAX_OCCLUDERS):
             if len(alive) == 0:
                 break
@@ -333,7 +453,11 @@ class _Context:
             soft = ~self.opaque_item[item]
             if soft.any():
                 hs = self.hits(tri[soft], u[soft], v[soft], d[alive[soft]])
-                alpha[soft] = self.evaluator.evaluate(hs, self.materials).alpha
+                sh = self.evaluator.evaluate(hs, self.materials)
+                alpha[soft] = sh.alpha
+                if self.refract:
+                    alpha[soft] += self._glass_reflectance(hs, sh, d[alive[soft]],
+                                                           entered, alive[soft])
             if casters is not None:
                 alpha = alpha * casters[item]
             if limited:
@@ -348,6 +472,25 @@ class _Context:
             alive = alive[(keep[alive] > 1e-6) & (left[alive] > 0)]
         amount = 1.0 - keep
         return 1.0 + (em.shadow_color[None] - 1.0) * amount[:, None], traced
+
+    def _glass_reflectance(self, hs: Hits, sh: Shading, d: np.ndarray, entered: np.ndarray,
+                           rows: np.ndarray) -> np.ndarray:
+        """What a shadow ray loses at the glass part of a translucent occluder when paths
+        refract (bounces > 1): ``glass * F``. The ray is not bent, but the light that a
+        refracting path finds by reflecting there (collected after that reflection) must
+        not be counted again by the shadow ray. A front face, and the back face of a closed
+        mesh the ray entered, take F(cos, ior): along a straight chord of a sphere the
+        pair's (1 - F(t))^2 is the refracted path's (1 - F(t)) (1 - F(t', 1/ior)) exactly.
+        A back face the ray did not enter (it started inside) takes F(cos, 1/ior), total
+        internal reflection included. Updates ``entered`` of the shadow rays ``rows``."""
+        glass = sh.glass
+        closed = self.closed_item[hs.item] & (glass > 0)
+        cos = np.abs(np.sum(d * sh.normal, -1))
+        leaving = closed & ~hs.front & (entered[rows] == 0)
+        f = sampling.interface_reflectance(sh.params.ior, cos, ~leaving)
+        entered[rows] += (closed & hs.front).astype(np.int64)
+        entered[rows] -= (closed & ~hs.front & (entered[rows] > 0)).astype(np.int64)
+        return glass * f
 
     # ------------------------------------------------------------------ shading
     def direct(self, p, hits: Hits, sh: Shading, rng) -> tuple[np.ndarray, int, tuple]:
@@ -415,11 +558,20 @@ class _Context:
         depth = np.zeros(n, np.int64)     # bounces taken so far
         oo, dd = o.copy(), d.copy()
         traced = 0
-        for _ in range(MAX_SEGMENTS):
+        refract = self.refract
+        if refract:
+            pick = np.zeros(n, bool)        # the segment ahead collects emitters (after glass)
+            pick_item = np.zeros(n, np.int64)
+            after_nee = np.zeros(n, bool)   # shaded, then only transmissions (module doc)
+            final = np.zeros(n, bool)       # the segment ahead only collects emitters
+        # Pass-throughs are bounded by MAX_SEGMENTS, bounces by ``bounces`` (24 for 1 bounce).
+        for _ in range(MAX_SEGMENTS + self.bounces - 1):
             if len(alive) == 0:
                 break
             tri, t, u, v = self.flat.trace(oo[alive], dd[alive])
             traced += len(alive)
+            if refract:
+                self._collect(out, through, alive, oo, dd, t, pick, pick_item)
             miss = tri < 0
             if miss.any() and self.dome_visible:
                 cam_miss = alive[miss & (depth[alive] == 0)]
@@ -437,14 +589,27 @@ class _Context:
             hits = self.hits(tri, u, v, dd[alive])
             sh = self.evaluator.evaluate(hits, self.materials)
             p = oo[alive] + dd[alive] * t[:, None]
-            alpha = np.where(self.culled(tri, hits), 0.0, sh.alpha)
+            culled = self.culled(tri, hits)
+            if refract:
+                # The back of a refracting closed mesh is where the ray leaves the medium.
+                culled &= ~((sh.glass > 0) & self.closed_item[hits.item])
+            alpha = np.where(culled, 0.0, sh.alpha)
             stop = rng.random(len(alive)) < alpha
-            # Pass through (cut-outs, translucency, culled back faces).
             go = ~stop
+            glass = np.zeros(len(alive), bool)
+            if refract:
+                glass = go & ~culled & (sh.glass > 0)
+                go &= ~glass
+                ends = final[alive]          # an emitter-collecting segment ends here
+                stop &= ~ends
+                glass &= ~ends
+            # Pass through (cut-outs, presence, culled back faces; translucency when
+            # nothing refracts).
             if go.any():
                 g = alive[go]
                 oo[g] = p[go] + dd[g] * self.eps(p[go])[:, None]
             shaded = alive[stop]
+            sc = shaded[:0]
             if len(shaded):
                 s = stop
                 hs = _hits_rows(hits, s)
@@ -456,6 +621,11 @@ class _Context:
                 traced += k
                 wd = (ss.w_diffuse / a)[:, None]
                 ws = (ss.w_specular / a)[:, None]
+                if refract:
+                    # The glass part carries its own reflection: the surface part is whole.
+                    ws = np.where((ss.glass > 0)[:, None], wd, ws)
+                    pick[shaded] = False
+                    after_nee[shaded] = True
                 c = (ld + ss.emission) * wd + ls * ws
                 out[shaded, :3] += through[shaded] * c
                 # Continue the path (bounces > 1) along the BRDF sample.
@@ -471,12 +641,58 @@ class _Context:
                     oo[sc] = pc + ngc * self.eps(pc)[:, None] * np.sign(
                         np.sum(ngc * lb[cont], -1))[:, None]
                 # Emission met after a bounce is added where that path is shaded next.
-                alive_next = np.concatenate([alive[go], sc]) if cont.any() else alive[go]
-            else:
-                alive_next = alive[go]
-            alive = alive_next
+            gc = alive[:0]
+            if glass.any():
+                gc = self._glass_event(alive[glass], _hits_rows(hits, glass),
+                                       _shading_rows(sh, glass), p[glass], rng, out, through,
+                                       depth, oo, dd, pick, pick_item, after_nee, final)
+            alive = np.concatenate([alive[go], sc, gc])
         out[:, :3] *= self.exposure
         return out, traced
+
+    # ------------------------------------------------------------------ refraction
+    def _glass_event(self, gi, hs: Hits, ss: Shading, p, rng, out, through, depth, oo, dd,
+                     pick, pick_item, after_nee, final) -> np.ndarray:
+        """Reflect or refract the paths ``gi`` at the glass part of their surfaces (module
+        docstring); returns the paths that go on."""
+        out[gi[depth[gi] == 0], 3] = 1.0
+        n = _facing(ss.normal, hs.view)
+        thin = ~self.closed_item[hs.item]
+        l, weight, transmitted = sampling.translucent_sample(
+            ss.params, n, hs.view, hs.front, thin, rng.random((len(gi), 4)))
+        through[gi] *= weight
+        after_nee[gi] &= transmitted
+        pick[gi] = ~after_nee[gi]
+        pick_item[gi] = hs.item
+        cont = depth[gi] + 1 < self.bounces
+        depth[gi] += 1
+        final[gi] = ~cont
+        ng = hs.geo_normal
+        l = _keep_side(l, ng, np.where(transmitted, -1.0, 1.0))
+        dd[gi] = l
+        oo[gi] = p + ng * self.eps(p)[:, None] * np.sign(np.sum(ng * l, -1))[:, None]
+        return gi[(np.max(weight, -1) > 0) & (cont | pick[gi])]
+
+    def _collect(self, out, through, alive, oo, dd, t, pick, pick_item) -> None:
+        """Emitters met by the rays ``alive`` (hit distance ``t``, inf for a miss) before the
+        surface, for the paths whose last glass event asked for it: weight 1, as a glass
+        event samples no light. Delta lights cannot be met."""
+        k = pick[alive]
+        if not k.any():
+            return
+        rows, th = alive[k], t[k]
+        o, d = oo[rows], dd[rows]
+        for j, em in enumerate(self.emitters):
+            if em.delta:
+                continue
+            link = self.lit[j]
+            on = np.ones(len(rows), bool) if link is None else link[pick_item[rows]]
+            if not on.any():
+                continue
+            t_l, le, _ = em.intersect(o, d)
+            hit = on & (t_l < th)
+            if hit.any():
+                out[rows[hit], :3] += through[rows[hit]] * le[hit] * em.specular
 
 
 def _rows(x, sel):
@@ -490,4 +706,4 @@ def _hits_rows(h: Hits, s: np.ndarray) -> Hits:
 def _shading_rows(sh: Shading, s: np.ndarray) -> Shading:
     return Shading(params=_sub(sh.params, s), normal=sh.normal[s], emission=sh.emission[s],
                    alpha=sh.alpha[s], w_diffuse=sh.w_diffuse[s], w_specular=sh.w_specular[s],
-                   occlusion=sh.occlusion[s])
+                   occlusion=sh.occlusion[s], glass=None if sh.glass is None else sh.glass[s])

@@ -5,7 +5,9 @@ UsdUVTexture specs, not from the GLSL: constants, UsdUVTexture (full-resolution 
 bilinear, wrap black/clamp/repeat/mirror/useMetadata, scale, bias, channel outputs, fallback
 for a file that does not load), UsdTransform2d, primvar readers (displayColor/displayOpacity
 through the mesh colour; other primvars use the reader's fallback), the normal map in the
-tangent frame of the mesh, and the opacity classes.
+tangent frame of the mesh, and the opacity classes (cut-out, presence, and translucent,
+whose ``1 - opacity`` the integrator either lets through straight or refracts:
+``Shading.glass``).
 
 Differences from the GL effect, on purpose: textures are never mip-filtered or size-capped
 (those are GL knobs measured against this), and an external GLSL effect cannot run here: it is
@@ -83,6 +85,7 @@ class Shading:
     w_diffuse: np.ndarray   # (N,) opacity weight of diffuse + emission
     w_specular: np.ndarray  # (N,) opacity weight of the specular part
     occlusion: np.ndarray   # (N,) the occlusion input (applied to dome light only)
+    glass: np.ndarray | None = None   # (N,) weight of the refracting part (see evaluate)
 
 
 class MaterialEvaluator:
@@ -237,7 +240,14 @@ class MaterialEvaluator:
         normal = self._normal(hits, vals["normal"], self._has_normal_map(hits, materials))
         emission = np.maximum(np.nan_to_num(vals["emissiveColor"]), 0.0)
         occlusion = np.clip(np.nan_to_num(vals["occlusion"][:, 0], nan=1.0), 0.0, 1.0)
-        return Shading(params, normal, emission, alpha, w_d, w_s, occlusion)
+        # Translucent in the default "transparent" mode (not a cut-out, not presence): the
+        # 1 - opacity the GL composite lets through straight is, for a renderer that bends
+        # light, a clear dielectric interface (spec: "even a fully transparent object still
+        # receives lighting as, for example, perfectly clear glass still has a specular
+        # response"; ior is "to be used for translucent objects"). The integrator refracts
+        # it for bounces > 1 and keeps it straight-through otherwise.
+        glass = np.where(masked | presence, 0.0, 1.0 - alpha)
+        return Shading(params, normal, emission, alpha, w_d, w_s, occlusion, glass)
 
     def _has_normal_map(self, hits: Hits, materials) -> np.ndarray:
         mapped = np.array([not self.network(m).input("normal").is_constant for m in materials],
