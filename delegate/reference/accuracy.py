@@ -291,11 +291,13 @@ def plot(report: AccuracyReport, path: str) -> None:
 
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=110)
     knobs = list(dict.fromkeys(r.knob for r in report.rows))
-    cmap = plt.get_cmap("tab10")
+    cmap = plt.get_cmap("tab20")
+    markers = "osD^vP*X<>"
     for k, knob in enumerate(knobs):
         rs = [r for r in report.rows if r.knob == knob]
         ax.scatter([r.ms for r in rs], [r.errors["flip_mean"] for r in rs], s=28,
-                   color=cmap(k % 10), label=knob, zorder=3)
+                   color=cmap(k % 20), marker=markers[k % len(markers)], label=knob,
+                   zorder=3)
         for r in rs:
             ax.annotate(str(r.value), (r.ms, r.errors["flip_mean"]), fontsize=6,
                         xytext=(3, 2), textcoords="offset points")
