@@ -324,11 +324,15 @@ struct LightHit {
     vec3 e_diffuse;     // irradiance for the diffuse lobe (cosine included)
     vec3 l_specular;    // direction used for the specular lobe
     vec3 e_specular;    // irradiance-like factor for the specular lobe (cosine included)
+    float widen;        // the roughness the light's size adds to each specular lobe: the
+                        // BRDF scales a lobe of roughness alpha by (alpha / (alpha + widen))^2
+                        // (Karis 2013; preview_brdf.glsl brdf_specular_area)
 };
 
 LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // (shadows are applied by the caller, which knows the constant map index)
     LightHit hit;
+    hit.widen = 0.0;
     vec3 to_c = light.position.xyz - p;
     float d2 = max(dot(to_c, to_c), 1e-20);
     float d = sqrt(d2);
@@ -384,10 +388,9 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     vec3 closest = to_c + centre_to_ray * clamp(r / max(ctr, 1e-12), 0.0, 1.0);
     vec3 ls = safe_normalize(closest, lc);
     float solid = r > 0.0 ? PI * sin_sigma_sq : 1.0 / max(d2, 1e-8);
-    float alpha_wide = clamp(alpha + (r > 0.0 ? 0.5 * r / d : 0.0), 0.0, 1.0);
-    float norm = (alpha / max(alpha_wide, 1e-6));
+    hit.widen = r > 0.0 ? 0.5 * r / d : 0.0;
     hit.l_specular = ls;
-    hit.e_specular = L * solid * max(dot(n, ls), 0.0) * norm * norm;
+    hit.e_specular = L * solid * max(dot(n, ls), 0.0);
     return hit;
 }
 
@@ -426,6 +429,7 @@ float quad_form_factor(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n) {
 
 LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     LightHit hit;
+    hit.widen = 0.0;
 #ifdef HAS_IES
     light.radiance.rgb *= area_ies(light, p);
 #endif
@@ -456,9 +460,8 @@ LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     hit.l_specular = safe_normalize(cl, hit.l_diffuse);
     float dist = length(cl);
     float radius = sqrt(length(cross(u, w)) * 4.0 / PI);   // the disc of equal area
-    float alpha_wide = clamp(alpha + 0.5 * radius / max(dist, 1e-6), 0.0, 1.0);
-    float norm = alpha / max(alpha_wide, 1e-6);
-    hit.e_specular = light.radiance.rgb * ff * norm * norm;
+    hit.widen = 0.5 * radius / max(dist, 1e-6);
+    hit.e_specular = light.radiance.rgb * ff;
 #ifdef HAS_RECT_TEXTURE
     if (light.texture.w > 0.5) {
         // texture:file: the diffuse part takes the texture's mean over the area (exact for
@@ -505,6 +508,7 @@ float disk_form_factor(vec3 c, vec3 e1, vec3 e2, vec3 n) {
 LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u, half_v are the radius vectors (scaled axes).
     LightHit hit;
+    hit.widen = 0.0;
 #ifdef HAS_IES
     light.radiance.rgb *= area_ies(light, p);
 #endif
@@ -529,9 +533,8 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float dl = length(d);
     vec3 cl = c + (dl > radius ? d * (radius / dl) : d);
     hit.l_specular = safe_normalize(cl, hit.l_diffuse);
-    float alpha_wide = clamp(alpha + 0.5 * radius / max(length(cl), 1e-6), 0.0, 1.0);
-    float norm = alpha / max(alpha_wide, 1e-6);
-    hit.e_specular = light.radiance.rgb * ff * norm * norm;
+    hit.widen = 0.5 * radius / max(length(cl), 1e-6);
+    hit.e_specular = light.radiance.rgb * ff;
     return hit;
 }
 
@@ -542,6 +545,7 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
 LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u = half the length along the axis, half_v.x = radius.
     LightHit hit;
+    hit.widen = 0.0;
 #ifdef HAS_IES
     light.radiance.rgb *= area_ies(light, p);
 #endif
@@ -571,8 +575,7 @@ LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     t = clamp(t, -length(axis), length(axis));
     vec3 cl = c + a * t;
     hit.l_specular = safe_normalize(cl, hit.l_diffuse);
-    float alpha_wide = clamp(alpha + 0.5 * radius / max(length(cl), 1e-6), 0.0, 1.0);
-    float norm = alpha / max(alpha_wide, 1e-6);
-    hit.e_specular = light.radiance.rgb * ff * norm * norm;
+    hit.widen = 0.5 * radius / max(length(cl), 1e-6);
+    hit.e_specular = light.radiance.rgb * ff;
     return hit;
 }

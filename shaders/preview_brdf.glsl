@@ -145,3 +145,34 @@ void brdf(Surface s, vec3 n, vec3 v, vec3 l, out vec3 f_diffuse, out vec3 f_spec
                        * smith_visibility(n_dot_v, n_dot_l, s.cc_alpha));
 #endif
 }
+
+// The specular lobes towards an area light's representative point (Karis 2013): each lobe's
+// energy scaled by (alpha / alpha')^2 with alpha' = min(alpha + widen, 1), the lobe widened by
+// the light's angular size - the base lobe with its roughness, the clearcoat with its own (a
+// smooth coat under a large light would otherwise keep its narrow lobe's peak over the whole
+// reflected disc of the light: orders of magnitude too bright).
+float widened_norm(float alpha, float widen) {
+    float k = alpha / max(clamp(alpha + widen, 0.0, 1.0), 1e-6);
+    return k * k;
+}
+
+vec3 brdf_specular_area(Surface s, vec3 n, vec3 v, vec3 l, float widen) {
+    float n_dot_l = dot(n, l);
+    float n_dot_v = dot(n, v);
+    if (n_dot_l <= 0.0 || n_dot_v <= 0.0) return vec3(0.0);
+    vec3 h = v + l;
+    float hl = dot(h, h);
+    h = hl > 1e-20 ? h * inversesqrt(hl) : n;
+    float v_dot_h = clamp(dot(v, h), 0.0, 1.0);
+    vec3 f_specular = fresnel(s.f0, s.f90, v_dot_h)
+        * (ggx_d(n, h, s.alpha) * smith_visibility(n_dot_v, n_dot_l, s.alpha)
+           * widened_norm(s.alpha, widen));
+#ifdef HAS_CLEARCOAT
+    f_specular *= coat_transmission(s, n_dot_v) * coat_transmission(s, n_dot_l);
+    float f_cc = s.cc_f0 + (s.cc_f90 - s.cc_f0) * pow5(1.0 - v_dot_h);
+    f_specular += vec3(s.clearcoat * f_cc * ggx_d(n, h, s.cc_alpha)
+                       * smith_visibility(n_dot_v, n_dot_l, s.cc_alpha)
+                       * widened_norm(s.cc_alpha, widen));
+#endif
+    return f_specular;
+}

@@ -25,8 +25,7 @@ flat in uint v_light_mask;
         vec3 tint = shadow_tint(8 + i, p, n_geom, hit.l_diffuse); \
         hit.e_diffuse *= tint; hit.e_specular *= tint; } \
     if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-        vec3 fd, fs; \
-        brdf(surf, n, v, hit.l_specular, fd, fs); \
+        vec3 fs = brdf_specular_area(surf, n, v, hit.l_specular, hit.widen); \
         direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * sl.params.x; \
         direct_s += fs * hit.e_specular * sl.params.y; } }
 
@@ -41,8 +40,7 @@ flat in uint v_light_mask;
         vec3 tint = shadow_tint(24 + i, p, n_geom, hit.l_diffuse); \
         hit.e_diffuse *= tint; hit.e_specular *= tint; } \
     if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-        vec3 fd, fs; \
-        brdf(surf, n, v, hit.l_specular, fd, fs); \
+        vec3 fs = brdf_specular_area(surf, n, v, hit.l_specular, hit.widen); \
         direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * rl.params.x; \
         direct_s += fs * hit.e_specular * rl.params.y; } }
 
