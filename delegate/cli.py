@@ -106,6 +106,9 @@ def _render_parser(sub) -> None:
     p.add_argument("--areaLights", default="area", choices=("area", "point"),
                    help="sphere lights as areas (exact form factor and representative point, "
                         "default) or as points of the same power (HdStorm's model)")
+    p.add_argument("--postAA", default="none", choices=("none", "fxaa"),
+                   help="post-process anti-aliasing of the colour after the MSAA resolve: "
+                        "none (default) or fxaa")
     p.add_argument("--quality", choices=("draft", "preview", "final"),
                    help="a GL quality preset from the accuracy benchmark (README 'Accuracy "
                         "and cost'); explicit flags still win")
@@ -280,13 +283,14 @@ def run_render(args) -> int:
                               shadow_filter=args.shadowFilter,
                               shadow_cascades=args.shadowCascades,
                               dome_occlusion=args.domeOcclusion, dfg=args.dfg,
-                              area_lights=args.areaLights)
+                              area_lights=args.areaLights, post_aa=args.postAA)
     if args.quality:
         from hdfx.quality import apply_preset
 
         given = {"samples": "--aa", "shadow_filter": "--shadowFilter",
                  "shadow_resolution": "--shadowResolution", "texture_size": "--textureSize",
-                 "texture_max_size": "--textureMaxSize", "dome_occlusion": "--domeOcclusion"}
+                 "texture_max_size": "--textureMaxSize", "dome_occlusion": "--domeOcclusion",
+                 "post_aa": "--postAA"}
         keep = frozenset(f for f, flag in given.items() if _flag_given(args, flag))
         settings = apply_preset(settings, args.quality, keep)
     mask = [m.strip() for m in args.mask.split(",")] if args.mask else None

@@ -36,6 +36,8 @@ from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, 
 from hdfx.passes.shadow_maps import LIGHT_RECORDS, MAX_CASCADES, plan_shadows
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
+from hdfx.passes.post_aa_pass import MODES as POST_AA_MODES
+from hdfx.passes.post_aa_pass import PostAAPass
 from hdfx.passes.resolve_pass import ResolvePass
 from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
 from hdfx.usd.stage import open_stage
@@ -96,6 +98,9 @@ class RenderSettings:
     # Sphere lights: "area" (exact horizon-aware form factor + representative point, the
     # default) or "point" (a point of the same power at the centre, as HdStorm lights them).
     area_lights: str = "area"
+    # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
+    # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
+    post_aa: str = "none"
 
 
 @dataclass
@@ -132,7 +137,8 @@ class Engine:
                               ("shadow_filter", ("pcss", "pcf")),
                               ("dome_occlusion", ("none", "ssao", "shadowmaps")),
                               ("dfg", ("table", "analytic")),
-                              ("area_lights", ("area", "point"))):
+                              ("area_lights", ("area", "point")),
+                              ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
                 raise HdfxError(f"RenderSettings.{name} must be one of {', '.join(allowed)}, "
@@ -161,6 +167,7 @@ class Engine:
         self.main_pass = MainPass(self.registry)
         self.main_pass.transparency = self.settings.transparency
         self.resolve_pass = ResolvePass(self.registry)
+        self.post_aa_pass = PostAAPass(self.registry)
         self.color_pass = ColorPass(self.registry)
         self.shadow_pass = ShadowPass(self.registry)
         self.ao_pass = DomeOcclusionPass(self.registry)
@@ -411,6 +418,7 @@ class Engine:
         t4 = _time.perf_counter()
         ms["draw"] = (t4 - t3) * 1e3
         self.resolve_pass.execute(targets)
+        self.post_aa_pass.execute(targets, self.settings.post_aa)
         self.gl.ctx.finish()
         t5 = _time.perf_counter()
         ms["resolve"] = (t5 - t4) * 1e3
@@ -695,6 +703,7 @@ class Engine:
 
     def close(self) -> None:
         """Release the GL resources; the context too when this engine created it."""
+        self.post_aa_pass.release()
         self.registry.release()
         if self._owns_gl:
             self.gl.release()

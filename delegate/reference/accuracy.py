@@ -42,11 +42,11 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("dome occlusion", "dome_occlusion", ("none", "ssao", "shadowmaps"), "shadowmaps"),
     ("split-sum DFG: table lookup vs analytic", "dfg", ("table", "analytic"), "table"),
     ("area-light approximation (sphere lights)", "area_lights", ("area", "point"), "area"),
+    ("post-process anti-aliasing", "post_aa", ("none", "fxaa"), "none"),
 )
 
 #: Knobs the issue names that hdfx does not have as alternatives yet (reported, not faked).
 NOT_AVAILABLE = (
-    ("post-process anti-aliasing", "no post-process AA pass exists; MSAA only"),
     ("area-light approximation (rect, disk, cylinder)",
      "one model only (exact polygon form factor + representative point); sphere lights have "
      "a point alternative"),
