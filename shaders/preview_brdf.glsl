@@ -147,13 +147,18 @@ void brdf(Surface s, vec3 n, vec3 v, vec3 l, out vec3 f_diffuse, out vec3 f_spec
 }
 
 // The specular lobes towards an area light's representative point (Karis 2013): each lobe's
-// energy scaled by (alpha / alpha')^2 with alpha' = min(alpha + widen, 1), the lobe widened by
-// the light's angular size - the base lobe with its roughness, the clearcoat with its own (a
+// energy scaled by k^2 mix(n.v, 1, k), k = alpha / alpha', alpha' = min(alpha + widen, 1), the
+// lobe widened by the light's angular size - the base lobe with its roughness, the clearcoat with its own (a
 // smooth coat under a large light would otherwise keep its narrow lobe's peak over the whole
 // reflected disc of the light: orders of magnitude too bright).
-float widened_norm(float alpha, float widen) {
+//
+// Karis's factor alone over-counts by 1 / n.v once the light is much wider than the lobe: the
+// lobe's peak D(n) = 1 / (pi alpha^2) over the widened solid angle gives L F / n.v where the
+// mirror limit is L F (measured against the reference: 1.41 / 1.99 / 3.86 at 45 / 60 / 75
+// degrees). So the factor also blends from 1 (a point-like light, k = 1) to n.v (k -> 0).
+float widened_norm(float alpha, float widen, float n_dot_v) {
     float k = alpha / max(clamp(alpha + widen, 0.0, 1.0), 1e-6);
-    return k * k;
+    return k * k * mix(clamp(n_dot_v, 0.0, 1.0), 1.0, k);
 }
 
 vec3 brdf_specular_area(Surface s, vec3 n, vec3 v, vec3 l, float widen) {
@@ -166,13 +171,13 @@ vec3 brdf_specular_area(Surface s, vec3 n, vec3 v, vec3 l, float widen) {
     float v_dot_h = clamp(dot(v, h), 0.0, 1.0);
     vec3 f_specular = fresnel(s.f0, s.f90, v_dot_h)
         * (ggx_d(n, h, s.alpha) * smith_visibility(n_dot_v, n_dot_l, s.alpha)
-           * widened_norm(s.alpha, widen));
+           * widened_norm(s.alpha, widen, n_dot_v));
 #ifdef HAS_CLEARCOAT
     f_specular *= coat_transmission(s, n_dot_v) * coat_transmission(s, n_dot_l);
     float f_cc = s.cc_f0 + (s.cc_f90 - s.cc_f0) * pow5(1.0 - v_dot_h);
     f_specular += vec3(s.clearcoat * f_cc * ggx_d(n, h, s.cc_alpha)
                        * smith_visibility(n_dot_v, n_dot_l, s.cc_alpha)
-                       * widened_norm(s.cc_alpha, widen));
+                       * widened_norm(s.cc_alpha, widen, n_dot_v));
 #endif
     return f_specular;
 }

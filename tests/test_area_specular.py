@@ -71,3 +71,34 @@ def test_smooth_lobes_under_a_large_sphere_light_match_the_reference(make_engine
     assert gl[disc].sum() / ref[disc].sum() == pytest.approx(1.0, abs=0.15)
     # The total reflected energy over the plane, halo included.
     assert gl.sum() / ref.sum() == pytest.approx(1.0, abs=0.2)
+
+
+@pytest.mark.parametrize("view", [45.0, 60.0, 75.0])
+def test_smooth_lobe_seen_at_an_angle_keeps_the_mirror_energy(make_engine, tmp_path, view):
+    """The same smooth lobe seen at ``view`` degrees from the normal, the light at the mirror
+    direction: the reflected energy is L F whatever n.v (the mirror limit); Karis's factor
+    alone gave 1 / n.v of it (1.41 / 1.99 / 3.86 here), the n.v blend of preview_brdf.glsl
+    widened_norm brings it within 10 %."""
+    import math
+
+    pytest.importorskip("embreex")
+    from hdfx.reference.integrator import ReferenceRenderer
+
+    p = stage(tmp_path, BASE)
+    st = Usd.Stage.Open(p)
+    t = math.radians(view)
+    cam = UsdGeom.Xformable(st.GetPrimAtPath("/cam"))
+    cam.ClearXformOpOrder()
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, -10 * math.sin(t), 10 * math.cos(t)))
+    cam.AddRotateXOp().Set(view)
+    bulb = UsdGeom.Xformable(st.GetPrimAtPath("/Bulb"))
+    bulb.ClearXformOpOrder()
+    bulb.AddTranslateOp().Set(Gf.Vec3d(0, 2 * math.sin(t), 2 * math.cos(t)))
+    st.GetRootLayer().Save()
+    e = make_engine(p, samples=1, color_target="f4")
+    gl = e.render(None, camera="/cam", width=48, height=48).aovs["color"][..., 0]
+    ref = ReferenceRenderer(e, threads=2).render(None, camera="/cam", width=48, height=48,
+                                                spp=16, seed=2).aovs["color"][..., 0]
+    assert ref.sum() > 0 and np.isfinite(gl).all()
+    assert gl.astype(np.float64).sum() / ref.astype(np.float64).sum() == pytest.approx(
+        1.0, abs=0.1)
