@@ -173,7 +173,7 @@ class Engine:
         self.ao_pass = DomeOcclusionPass(self.registry)
         self._ao_config: tuple | None = None       # (planned config, with occlusion on)
         # (planned config, with DFG_ANALYTIC / AREA_LIGHTS_AS_POINTS as the settings ask)
-        self._dfg_config: tuple | None = None
+        self._variant_config: tuple | None = None
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -446,10 +446,10 @@ class Engine:
         analytic = config.dome and self.settings.dfg == "analytic"
         point = config.sphere > 0 and self.settings.area_lights == "point"
         if analytic or point:
-            if self._dfg_config is None or self._dfg_config[0] is not config:
-                self._dfg_config = (config, replace(config, dfg_analytic=analytic,
+            if self._variant_config is None or self._variant_config[0] is not config:
+                self._variant_config = (config, replace(config, dfg_analytic=analytic,
                                                     area_as_point=point))
-            config = self._dfg_config[1]
+            config = self._variant_config[1]
         if not (config.dome and self.settings.dome_occlusion == "ssao"
                 and self.settings.shading != "unlit"):
             return config

@@ -164,6 +164,19 @@ float area_ies(RectLight light, vec3 p) {
 }
 #endif
 
+// What an area light's IES profile and ShapingAPI make of its radiance towards p (1 when
+// neither is compiled in): eval_rect, eval_disk and eval_cylinder all start with it.
+vec3 area_profile(RectLight light, vec3 p) {
+    vec3 f = vec3(1.0);
+#ifdef HAS_IES
+    f *= area_ies(light, p);
+#endif
+#ifdef HAS_AREA_SHAPING
+    f *= area_shaping(light, p);
+#endif
+    return f;
+}
+
 #ifdef HAS_RECT_TEXTURE
 // RectLight textures, one layer per rect-light slot (texture.w - 1), resampled to one size.
 layout(binding = 2) uniform sampler2DArray u_rect_tex;
@@ -430,12 +443,7 @@ float quad_form_factor(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n) {
 LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     LightHit hit;
     hit.widen = 0.0;
-#ifdef HAS_IES
-    light.radiance.rgb *= area_ies(light, p);
-#endif
-#ifdef HAS_AREA_SHAPING
-    light.radiance.rgb *= area_shaping(light, p);
-#endif
+    light.radiance.rgb *= area_profile(light, p);
     vec3 c = light.centre.xyz - p;
     vec3 u = light.half_u.xyz, w = light.half_v.xyz;
     hit.l_diffuse = safe_normalize(c, n);
@@ -509,12 +517,7 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u, half_v are the radius vectors (scaled axes).
     LightHit hit;
     hit.widen = 0.0;
-#ifdef HAS_IES
-    light.radiance.rgb *= area_ies(light, p);
-#endif
-#ifdef HAS_AREA_SHAPING
-    light.radiance.rgb *= area_shaping(light, p);
-#endif
+    light.radiance.rgb *= area_profile(light, p);
     vec3 c = light.centre.xyz - p;
     hit.l_diffuse = safe_normalize(c, n);
     if (dot(light.emit.xyz, -c) <= 0.0) {
@@ -546,12 +549,7 @@ LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u = half the length along the axis, half_v.x = radius.
     LightHit hit;
     hit.widen = 0.0;
-#ifdef HAS_IES
-    light.radiance.rgb *= area_ies(light, p);
-#endif
-#ifdef HAS_AREA_SHAPING
-    light.radiance.rgb *= area_shaping(light, p);
-#endif
+    light.radiance.rgb *= area_profile(light, p);
     vec3 c = light.centre.xyz - p;
     vec3 axis = light.half_u.xyz;
     float radius = light.half_v.x;

@@ -123,28 +123,6 @@ vec3 brdf_diffuse(Surface s, vec3 n, vec3 v, vec3 l) {
     return s.diffuse * (1.0 / PI) * t_v * t_l / t_avg;
 }
 
-// f(v, l): the BRDF value (no cosine), split into diffuse and specular parts so lights can
-// scale them separately (UsdLux diffuse / specular multipliers).
-void brdf(Surface s, vec3 n, vec3 v, vec3 l, out vec3 f_diffuse, out vec3 f_specular) {
-    float n_dot_l = dot(n, l);
-    float n_dot_v = dot(n, v);
-    f_diffuse = vec3(0.0);
-    f_specular = vec3(0.0);
-    if (n_dot_l <= 0.0 || n_dot_v <= 0.0) return;
-    vec3 h = v + l;
-    float hl = dot(h, h);
-    h = hl > 1e-20 ? h * inversesqrt(hl) : n;
-    float v_dot_h = clamp(dot(v, h), 0.0, 1.0);
-    vec3 F = fresnel(s.f0, s.f90, v_dot_h);
-    f_diffuse = brdf_diffuse(s, n, v, l);
-    f_specular = F * (ggx_d(n, h, s.alpha) * smith_visibility(n_dot_v, n_dot_l, s.alpha));
-#ifdef HAS_CLEARCOAT
-    f_specular *= coat_transmission(s, n_dot_v) * coat_transmission(s, n_dot_l);
-    float f_cc = s.cc_f0 + (s.cc_f90 - s.cc_f0) * pow5(1.0 - v_dot_h);
-    f_specular += vec3(s.clearcoat * f_cc * ggx_d(n, h, s.cc_alpha)
-                       * smith_visibility(n_dot_v, n_dot_l, s.cc_alpha));
-#endif
-}
 
 // The specular lobes towards an area light's representative point (Karis 2013): each lobe's
 // energy scaled by k^2 mix(n.v, 1, k), k = alpha / alpha', alpha' = min(alpha + widen, 1), the
@@ -180,4 +158,11 @@ vec3 brdf_specular_area(Surface s, vec3 n, vec3 v, vec3 l, float widen) {
                        * widened_norm(s.cc_alpha, widen, n_dot_v));
 #endif
     return f_specular;
+}
+
+// f(v, l): the BRDF value (no cosine), split into diffuse and specular parts so lights can
+// scale them separately (UsdLux diffuse / specular multipliers).
+void brdf(Surface s, vec3 n, vec3 v, vec3 l, out vec3 f_diffuse, out vec3 f_specular) {
+    f_diffuse = brdf_diffuse(s, n, v, l);
+    f_specular = brdf_specular_area(s, n, v, l, 0.0);     // no widening: the plain lobes
 }

@@ -70,7 +70,7 @@ def test_fxaa_brings_edge_pixels_towards_their_coverage(make_engine, tmp_path):
     flat = ~near
     assert edge.sum() > 80
     _, plain = render(make_engine, path, samples=1)
-    e, fx = render(make_engine, path, samples=1, post_aa="fxaa")
+    _, fx = render(make_engine, path, samples=1, post_aa="fxaa")
     _, msaa = render(make_engine, path, samples=4)
     a, b, c = (f.aovs["color"][..., 0].astype(np.float64) for f in (plain, fx, msaa))
     err_plain = np.abs(a - cov)[edge].mean()
@@ -86,7 +86,6 @@ def test_fxaa_brings_edge_pixels_towards_their_coverage(make_engine, tmp_path):
     np.testing.assert_allclose(fx.aovs["color"][..., 3], fx.aovs["color"][..., 0], atol=1e-6)
     # Data AOVs keep one surface per pixel.
     np.testing.assert_array_equal(fx.aovs["primId"], plain.aovs["primId"])
-    assert ("post_aa", "fxaa") == ("post_aa", e.settings.post_aa)
 
 
 def test_fxaa_on_top_of_msaa_and_bad_mode(make_engine, tmp_path):

@@ -167,7 +167,7 @@ def test_point_approximation_of_sphere_lights(make_engine, tmp_path, elevation):
     path = sphere_stage(tmp_path / "p.usda", elevation, d, r)
     engine = make_engine(path, samples=1, color_target="f4", area_lights="point")
     got = engine.render(None, camera="/cam", width=16, height=16).aovs["color"][8, 8, :3]
-    assert ("AREA_LIGHTS_AS_POINTS", True) in engine._dfg_config[1].defines()
+    assert ("AREA_LIGHTS_AS_POINTS", True) in engine._variant_config[1].defines()
     e = math.radians(elevation)
     x = (8.5 / 16 - 0.5) * 1.0
     q = np.array([x, -x, 0.0])
