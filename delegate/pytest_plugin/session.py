@@ -158,9 +158,11 @@ class EngineSession:
         with self.current():
             return Engine(gl=self.gl, settings=settings)
 
-    def open(self, stage, quality: str | None = None):
+    def open(self, stage, quality: str | None = None, renderer: str = "gl"):
         """An Engine with ``stage`` (a path or a ``Usd.Stage``) open, kept for later tests
-        that render the same stage (same file modification time) at the same quality."""
+        that render the same stage (same file modification time) at the same quality.
+        The reference renderer gets engines of its own: it syncs the render index without
+        the GL commit, which a GL render of the same engine would then miss."""
         quality = quality or DEFAULT_QUALITY
         if isinstance(stage, (str, os.PathLike)):
             path = os.path.abspath(os.fspath(stage))
@@ -168,11 +170,12 @@ class EngineSession:
                 stamp = os.stat(path).st_mtime_ns
             except OSError:
                 stamp = None
-            key = ("path", path, stamp, quality)
+            key = ("path", path, stamp, quality, renderer)
         else:
-            path, key = stage, ("stage", id(stage), None, quality)
+            path, key = stage, ("stage", id(stage), None, quality, renderer)
         engine = self._engines.pop(key, None)
         if engine is None:
+            refresh_layers()
             engine = self.new_engine(quality)
             try:
                 with self.current():
@@ -214,7 +217,7 @@ class EngineSession:
         if renderer not in ("gl", "reference"):
             raise HdfxError(f"renderer must be 'gl' or 'reference', not {renderer!r}")
         quality = quality or DEFAULT_QUALITY
-        engine = self.open(stage, quality)
+        engine = self.open(stage, quality, renderer)
         if frame is None and first_frame and engine.stage.HasAuthoredTimeCodeRange():
             frame = engine.stage.GetStartTimeCode()
         aovs = tuple(aovs)
@@ -246,6 +249,21 @@ class EngineSession:
                            request.height, request.quality, renderer=renderer or
                            request.renderer, spp=spp or request.spp, seed=request.seed,
                            first_frame=False)
+
+
+def refresh_layers() -> None:
+    """usd-core keeps every layer that is still referenced in its registry, and opening the
+    same file again reuses it as it was read: reload the file-backed layers whose file changed
+    on disk (Sdf.Layer.Reload does nothing for unchanged ones; ~20 us a layer), so a stage
+    edited between two renders of a session (or between in-process sessions) is read anew."""
+    from pxr import Sdf
+
+    for layer in Sdf.Layer.GetLoadedLayers():
+        if not layer.anonymous and layer.realPath:
+            try:
+                layer.Reload()
+            except Exception:           # a file that no longer parses: the open reports it
+                pass
 
 
 def resolve_stage(stage, test_dir: Path | None) -> Any:

@@ -100,6 +100,9 @@ class StageItem(pytest.Item):
 
     def _run(self, engine, session, state, shown, width, quality, flip, allow_warnings,
              command, HdfxError) -> list[str]:
+        from hdfx.pytest_plugin.session import refresh_layers
+
+        refresh_layers()
         try:
             engine.open(str(self.path))
         except HdfxError as exc:
