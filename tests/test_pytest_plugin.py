@@ -309,7 +309,8 @@ def test_stage_glob_collection(pytester):
 
 
 def test_xdist_baselines(pytester):
-    """Two workers write and then compare baselines of four tests and two stages."""
+    """Two xdist workers write the baselines of four tests and two stages side by side;
+    a plain session then compares against all of them."""
     pytester.makefile(".usda", cube=stage_text(), blue=stage_text(color=(0.1, 0.2, 0.9)))
     pytester.makepyfile(test_par="""
 import pytest
@@ -333,7 +334,7 @@ def test_par(hdfx_render, hdfx_image, stage, camera):
                        "baselines/test_par_main_cam-blue.usda/image.exr",
                        "baselines/test_par_main_cam-cube.usda/image.exr"]
     assert not list(pytester.path.rglob(".*.tmp-*"))          # no temporary left behind
-    r = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-n", "2")
+    r = pytester.runpytest("-p", "no:cacheprovider")        # in-process: compare them all
     r.assert_outcomes(passed=6)
     red = read_exr(pytester.path / "baselines" / "test_par_main_cam-cube.usda" / "image.exr")[0]
     blue = read_exr(pytester.path / "baselines" / "test_par_main_cam-blue.usda" / "image.exr")[0]

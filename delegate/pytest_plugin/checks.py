@@ -72,7 +72,8 @@ def check(ctx: CheckContext, pixels: np.ndarray, baseline: Path, name: str, *,
                 old = images.read_baseline(baseline)
                 if old.pixels.shape[:2] == store.shape[:2]:
                     c = images.compare(old.pixels, store, None, None, None)
-                    was = f" (it differed by FLIP mean {c.errors['flip_mean']:.4f})"
+                    was = (" (unchanged)" if c.identical else
+                           f" (it differed by FLIP mean {c.errors['flip_mean']:.4f})")
                 else:
                     was = (f" (it was {old.pixels.shape[1]}x{old.pixels.shape[0]}, now "
                            f"{store.shape[1]}x{store.shape[0]})")
@@ -111,6 +112,8 @@ def check(ctx: CheckContext, pixels: np.ndarray, baseline: Path, name: str, *,
     ctx.last = dict(result.errors)
     for key, value in result.errors.items():
         ctx.properties.append((f"hdfx_{key}[{name}]", f"{value:.6g}"))
+    if result.identical:
+        ctx.properties.append((f"hdfx_identical[{name}]", "true"))
     if note:
         ctx.properties.append((f"{MISMATCH}[{name}]", note))
     if not result.over:

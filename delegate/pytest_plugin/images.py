@@ -92,6 +92,7 @@ class Comparison:
     limits: dict                      # the same keys, None where not checked
     over: list[str] = field(default_factory=list)
     comparer: object = None
+    identical: bool = False           # equal at the baseline's precision: FLIP not run
 
     def describe(self) -> str:
         parts = []
@@ -106,13 +107,35 @@ class Comparison:
         return ", ".join(parts)
 
 
+HALF_MAX = 65504.0
+
+
+def at_baseline_precision(pixels: np.ndarray) -> np.ndarray:
+    """``pixels`` rounded to half float, the precision baselines are stored at (finite
+    values clipped to the half range, so nothing becomes inf)."""
+    a = np.asarray(pixels, np.float32)
+    return np.clip(a, -HALF_MAX, HALF_MAX).astype(np.float16).astype(np.float32)
+
+
 def compare(expected: np.ndarray, actual: np.ndarray, flip: float | None,
             p99: float | None, rel_mse: float | None) -> Comparison:
+    """The project's metrics (``hdfx.reference.metrics.Comparer``: HDR-FLIP with the
+    exposures pinned from the baseline, its 99th percentile, relative MSE) of ``actual``
+    at the baseline's precision against ``expected``. When the two are equal there (a
+    deterministic render of an unchanged stage) every error is exactly 0 and FLIP, ~1 s
+    per 160 px image on a 2-core llvmpipe machine, is not run."""
     from hdfx.reference.metrics import Comparer
 
+    limits = {"flip_mean": flip, "flip_p99": p99, "rel_mse": rel_mse}
+    actual = at_baseline_precision(actual)
+    exp = np.asarray(expected, np.float32)
+    if exp.shape[:2] == actual.shape[:2] and np.array_equal(exp[..., :3], actual[..., :3]) \
+            and (exp.shape[2] < 4 or actual.shape[2] < 4
+                 or np.array_equal(exp[..., 3], actual[..., 3])):
+        return Comparison({"flip_mean": 0.0, "flip_p99": 0.0, "rel_mse": 0.0}, limits,
+                          identical=True)
     comparer = Comparer(expected)
     e = comparer.errors(actual).as_dict()
-    limits = {"flip_mean": flip, "flip_p99": p99, "rel_mse": rel_mse}
     over = [k for k, lim in limits.items() if lim is not None and not e[k] <= lim]
     return Comparison(e, limits, over, comparer)
 
@@ -169,7 +192,8 @@ def write_report(folder: Path, name: str, title: str, message: str, actual: np.n
         write_image(str(files.expected), _display(expected), kind="color")
     if comparison is not None and comparison.comparer is not None:
         files.flip = folder / f"{stem}.flip.png"
-        write_image(str(files.flip), _heat(comparison.comparer.error_map(actual)), kind="color")
+        write_image(str(files.flip), _heat(comparison.comparer.error_map(
+            at_baseline_precision(actual))), kind="color")
     h, w = actual.shape[:2]
     scale = max(1, min(4, 480 // max(w, 1)))
     style = (f"img{{width:{w * scale}px;height:{h * scale}px;image-rendering:pixelated;"
