@@ -176,7 +176,7 @@ def test_missing_update_pass_and_fail_with_report(project, make_engine):
     assert mean > 0.02 and "> tolerance 0.02" in text
     folder = pytester.path / "rep" / "test_cube.py--test_cube"
     for name in ("beauty.expected.png", "beauty.actual.png", "beauty.flip.png", "beauty.html"):
-        assert (folder / name).is_file() and str(folder / name) in text
+        assert (folder / name).is_file() and f"rep/test_cube.py--test_cube/{name}" in text
     expected, actual = read_png(folder / "beauty.expected.png"), read_png(folder / "beauty.actual.png")
     heat = read_png(folder / "beauty.flip.png")
     assert expected[24, 24, 0] > expected[24, 24, 2]          # red before

@@ -89,7 +89,7 @@ def check(ctx: CheckContext, pixels: np.ndarray, baseline: Path, name: str, *,
                                     pixels, details={"baseline": shown,
                                                      "create with": ctx.command})
         ctx.properties.extend(files.properties(name))
-        return f"{msg} (the actual image: {files.actual})"
+        return f"{msg} (the actual image: {images.shown(files.actual)})"
     try:
         base = images.read_baseline(baseline)
     except ValueError as exc:

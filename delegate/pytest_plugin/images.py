@@ -155,6 +155,16 @@ def _heat(fmap: np.ndarray) -> np.ndarray:
     return np.asarray(colormaps["magma"](np.clip(f, 0.0, 1.0))[..., :3], np.float32)
 
 
+def shown(path: Path) -> str:
+    """``path`` relative to the working folder when it lies inside it (messages), else as
+    it is; JUnit properties keep the absolute paths."""
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:
+        return str(path)
+    return str(path) if rel.startswith("..") else rel
+
+
 @dataclass
 class ReportFiles:
     expected: Path | None
@@ -163,9 +173,10 @@ class ReportFiles:
     page: Path
 
     def listing(self) -> str:
-        parts = [f"expected {self.expected}" if self.expected else None,
-                 f"actual {self.actual}", f"FLIP map {self.flip}" if self.flip else None,
-                 f"page {self.page}"]
+        parts = [f"expected {shown(self.expected)}" if self.expected else None,
+                 f"actual {shown(self.actual)}",
+                 f"FLIP map {shown(self.flip)}" if self.flip else None,
+                 f"page {shown(self.page)}"]
         return ", ".join(p for p in parts if p)
 
     def properties(self, name: str) -> list[tuple[str, str]]:

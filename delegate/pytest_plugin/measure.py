@@ -9,7 +9,7 @@ prints the medians per test of the render call, the check, and pytest's whole te
 ``stages``: 20 of the repository's stages collected through ``hdfx_stages`` at 160 px (one
 frame each) in a fresh pytest process, against a fresh Python process that opens and renders
 the same stages with bare engines on one context; both timed from process start to exit,
-interleaved, ``--runs`` times.
+interleaved, ``--runs`` times after one uncounted warm-up pair (the driver's shader cache).
 """
 from __future__ import annotations
 
@@ -168,18 +168,20 @@ def stages(runs: int) -> dict:
         paths = [str(tmp / "stages" / s) for s in STAGES]
         (tmp / "bare.py").write_text(BARE_STAGES)
         plugin_s, bare_s = [], []
-        for _ in range(runs):
+        for k in range(runs + 1):       # run 0 warms the driver's shader cache: not counted
             t = time.perf_counter()
             r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                                 "-p", "no:xdist", "stages"], cwd=tmp, capture_output=True,
                                text=True)
-            plugin_s.append(time.perf_counter() - t)
+            if k:
+                plugin_s.append(time.perf_counter() - t)
             if "20 passed" not in r.stdout:
                 raise SystemExit(r.stdout[-3000:])
             t = time.perf_counter()
             r = subprocess.run([sys.executable, str(tmp / "bare.py"), *paths], cwd=tmp,
                                capture_output=True, text=True, check=True)
-            bare_s.append(time.perf_counter() - t)
+            if k:
+                bare_s.append(time.perf_counter() - t)
             assert r.stdout.strip() == "20", r.stdout
     p, b = statistics.median(plugin_s), statistics.median(bare_s)
     return {"stages": len(STAGES), "width": 160, "runs": runs,
