@@ -93,6 +93,7 @@ class Comparison:
     over: list[str] = field(default_factory=list)
     comparer: object = None
     identical: bool = False           # equal at the baseline's precision: FLIP not run
+    fmap: np.ndarray | None = None    # the HDR-FLIP error map
 
     def describe(self) -> str:
         parts = []
@@ -125,6 +126,7 @@ def compare(expected: np.ndarray, actual: np.ndarray, flip: float | None,
     deterministic render of an unchanged stage) every error is exactly 0 and FLIP, ~1 s
     per 160 px image on a 2-core llvmpipe machine, is not run."""
     from hdfx.reference.metrics import Comparer
+    from hdfx.reference.metrics import rel_mse as metrics_rel_mse
 
     limits = {"flip_mean": flip, "flip_p99": p99, "rel_mse": rel_mse}
     actual = at_baseline_precision(actual)
@@ -134,10 +136,15 @@ def compare(expected: np.ndarray, actual: np.ndarray, flip: float | None,
                  or np.array_equal(exp[..., 3], actual[..., 3])):
         return Comparison({"flip_mean": 0.0, "flip_p99": 0.0, "rel_mse": 0.0}, limits,
                           identical=True)
+    # One FLIP evaluation for the errors and the heat map (Comparer.errors' mean and 99th
+    # percentile are those of its error map).
     comparer = Comparer(expected)
-    e = comparer.errors(actual).as_dict()
+    fmap = comparer.error_map(actual)
+    e = {"flip_mean": float(np.mean(fmap, dtype=np.float64)),
+         "flip_p99": float(np.percentile(fmap, 99.0)),
+         "rel_mse": metrics_rel_mse(expected, actual)}
     over = [k for k, lim in limits.items() if lim is not None and not e[k] <= lim]
-    return Comparison(e, limits, over, comparer)
+    return Comparison(e, limits, over, comparer, fmap=fmap)
 
 
 # ---------------------------------------------------------------------- report files
@@ -201,10 +208,9 @@ def write_report(folder: Path, name: str, title: str, message: str, actual: np.n
     if expected is not None:
         files.expected = folder / f"{stem}.expected.png"
         write_image(str(files.expected), _display(expected), kind="color")
-    if comparison is not None and comparison.comparer is not None:
+    if comparison is not None and comparison.fmap is not None:
         files.flip = folder / f"{stem}.flip.png"
-        write_image(str(files.flip), _heat(comparison.comparer.error_map(
-            at_baseline_precision(actual))), kind="color")
+        write_image(str(files.flip), _heat(comparison.fmap), kind="color")
     h, w = actual.shape[:2]
     scale = max(1, min(4, 480 // max(w, 1)))
     style = (f"img{{width:{w * scale}px;height:{h * scale}px;image-rendering:pixelated;"
