@@ -49,16 +49,18 @@ class Baseline:
 def read_baseline(path: Path) -> Baseline:
     import OpenImageIO as oiio
 
-    buf = oiio.ImageBuf(str(path))
-    if buf.has_error:
-        raise ValueError(f"cannot read baseline {path}: {buf.geterror()}")
-    spec = buf.spec()
-    px = np.asarray(buf.get_pixels(oiio.FLOAT), np.float32).reshape(
-        spec.height, spec.width, spec.nchannels)
-    meta = {}
-    for attr in spec.extra_attribs:
-        if attr.name.startswith("hdfx:"):
-            meta[attr.name] = attr.value
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise ValueError(f"cannot read baseline {path}: {oiio.geterror()}")
+    try:
+        spec = inp.spec()
+        px = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
+        if px is None:
+            raise ValueError(f"cannot read baseline {path}: {inp.geterror()}")
+        meta = {a.name: a.value for a in spec.extra_attribs if a.name.startswith("hdfx:")}
+    finally:
+        inp.close()
+    px = np.asarray(px, np.float32).reshape(spec.height, spec.width, spec.nchannels)
     return Baseline(path, px, meta)
 
 
