@@ -17,8 +17,15 @@ import OpenImageIO as oiio
 import pytest
 
 # Imported here, before any pytester snapshot of sys.modules, so that the in-process
-# sessions find them loaded (usd-core and the GL bindings cannot be imported twice).
-import flip_evaluator  # noqa: F401
+# sessions find them loaded (pytester drops the modules a session imported; usd-core and
+# PyOpenGL cannot be imported a second time). PyOpenGL's platform is EGL, as
+# hdfx.gl.context sets it before its first import.
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+import flip_evaluator  # noqa: E402,F401
+import moderngl  # noqa: E402,F401
+import OpenGL.EGL  # noqa: E402,F401
+import OpenGL.error  # noqa: E402,F401
+import OpenGL.GL  # noqa: E402,F401
 import hdfx.engine  # noqa: F401
 import hdfx.output.frames  # noqa: F401
 import hdfx.pytest_plugin.checks  # noqa: F401
@@ -232,6 +239,9 @@ def test_marker_wins(hdfx_render, hdfx_engine):
     assert (frame.width, frame.height, frame.request.quality) == (32, 32, "preview")
     assert hdfx_engine.open("cube.usda", "preview").settings.dome_occlusion == "shadowmaps"
     assert hdfx_render("cube.usda", width=36).width == 36     # an argument beats both
+    from pxr import Usd
+    frame = hdfx_render(Usd.Stage.Open("cube.usda"), width=20)  # a composed stage object
+    assert frame.width == 20 and frame.aovs["color"][10, 10, 3] == 1.0
 
 @pytest.mark.hdfx(width=32, renderer="reference", spp=4)
 def test_reference(hdfx_render):

@@ -51,10 +51,26 @@ class _EGLCurrent:
             return a is b
         return _address(a[3]) == _address(b[3])
 
-    def set(self, state) -> None:
-        if self.EGL is None or state is None or not _address(state[0]):
-            return                 # nothing was current: leave ours current
-        self.EGL.eglMakeCurrent(*state)
+    def set(self, state) -> bool:
+        """Make ``state`` current; False (and nothing changed) when nothing was current or
+        that context no longer exists (a released one of an earlier session)."""
+        if self.EGL is None or state is None or not _address(state[0]) \
+                or not _address(state[3]):
+            return False
+        try:
+            return bool(self.EGL.eglMakeCurrent(*state))
+        except Exception:
+            return False
+
+    def release(self, state) -> None:
+        """Make no context current on ``state``'s display (after ours was released)."""
+        E = self.EGL
+        if E is None or state is None or not _address(state[0]):
+            return
+        try:
+            E.eglMakeCurrent(state[0], E.EGL_NO_SURFACE, E.EGL_NO_SURFACE, E.EGL_NO_CONTEXT)
+        except Exception:
+            pass
 
 
 def _address(handle) -> int:
@@ -130,12 +146,17 @@ class EngineSession:
     def close(self) -> None:
         if self._gl is None:
             return
-        with self.current():
-            for engine in self._engines.values():
-                engine.close()
-            self._engines.clear()
-            self._references.clear()
-            self._gl.release()
+        before = self._egl.get()
+        self._egl.set(self._ours)
+        for engine in self._engines.values():
+            engine.close()
+        self._engines.clear()
+        self._references.clear()
+        self._gl.release()
+        # Give back what was current before, else leave nothing current (never a
+        # released context).
+        if self._egl.same(before, self._ours) or not self._egl.set(before):
+            self._egl.release(self._ours)
         self._gl = None
 
     # ------------------------------------------------------------------ engines

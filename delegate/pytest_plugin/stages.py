@@ -113,8 +113,11 @@ class StageItem(pytest.Item):
         if not engine.index.rprims:
             return ["has nothing to render (no meshes or gprims)"]
         stage = engine.stage
-        frames = sample_frames(self._ini("hdfx_frames"), stage.GetStartTimeCode(),
-                               stage.GetEndTimeCode(), stage.HasAuthoredTimeCodeRange())
+        try:
+            frames = sample_frames(self._ini("hdfx_frames"), stage.GetStartTimeCode(),
+                                   stage.GetEndTimeCode(), stage.HasAuthoredTimeCodeRange())
+        except HdfxError as exc:
+            return [f"hdfx_frames = {self._ini('hdfx_frames')!r}: {exc}"]
         problems: list[str] = []
         ctx = checks.CheckContext(self.nodeid, command, state.update, state.report_dir,
                                   self.user_properties, state.environment())
