@@ -253,12 +253,12 @@ def _marker_defaults(node) -> dict:
     out: dict = {}
     for mark in reversed(list(node.iter_markers("hdfx"))):
         if mark.args:
-            raise pytest.UsageError(f"{node.nodeid}: @pytest.mark.hdfx takes keyword "
-                                    f"arguments only ({', '.join(MARKER_KEYS)})")
+            pytest.fail(f"hdfx: @pytest.mark.hdfx takes keyword arguments only "
+                        f"({', '.join(MARKER_KEYS)})", pytrace=False)
         unknown = [k for k in mark.kwargs if k not in MARKER_KEYS]
         if unknown:
-            raise pytest.UsageError(f"{node.nodeid}: unknown @pytest.mark.hdfx argument "
-                                    f"{unknown[0]!r}; one of {', '.join(MARKER_KEYS)}")
+            pytest.fail(f"hdfx: unknown @pytest.mark.hdfx argument {unknown[0]!r}; one of "
+                        f"{', '.join(MARKER_KEYS)}", pytrace=False)
         out.update(mark.kwargs)
     return out
 
@@ -345,8 +345,8 @@ class HdfxImage:
             while name in self._names:
                 name, k = f"image_{k}", k + 1
         if name in self._names:
-            raise pytest.UsageError(f"{self._node.nodeid}: hdfx_image.check name {name!r} "
-                                    f"used twice in one test")
+            pytest.fail(f"hdfx: hdfx_image.check name {name!r} used twice in one test (each "
+                        f"check of a test needs its own name: its baseline file)", pytrace=False)
         self._names.add(name)
         flip = flip if flip is not None else m.get("flip", images.DEFAULT_FLIP)
         p99 = p99 if p99 is not None else m.get("p99")
@@ -361,17 +361,15 @@ class HdfxImage:
         if (request is not None and m.get("baseline") == "reference"
                 and request.renderer == "gl"):
             spp = m.get("spp") or DEFAULT_REFERENCE_SPP
-            holder: dict = {}
 
-            def source():
+            def source():          # only called by --hdfx-update-baselines
                 ref = self._state.engine_session().render_request(request, "reference", spp)
-                holder["meta"] = self._meta(ref, baseline)
                 meta.clear()
-                meta.update(holder["meta"])
+                meta.update(self._meta(ref, baseline))
                 return ref.aovs["color"]
         elif m.get("baseline") not in (None, "reference", "gl"):
-            raise pytest.UsageError(f"{self._node.nodeid}: @pytest.mark.hdfx(baseline=...) "
-                                    f"is 'reference' or 'gl', not {m.get('baseline')!r}")
+            pytest.fail(f"hdfx: @pytest.mark.hdfx(baseline=...) is 'reference' or 'gl', not "
+                        f"{m.get('baseline')!r}", pytrace=False)
         rel = os.path.relpath(baseline, self._node.config.invocation_params.dir)
         ctx = self._context()
         msg = checks.check(ctx, pixels, baseline, name, flip=flip, p99=p99, rel_mse=rel_mse,

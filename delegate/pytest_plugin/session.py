@@ -32,6 +32,8 @@ class _EGLCurrent:
     the same libEGL the driver loaded), to restore what was current before a call."""
 
     def __init__(self) -> None:
+        # PyOpenGL picks its platform on first import: EGL, as hdfx.gl.context sets it.
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
         try:
             from OpenGL import EGL
         except Exception:      # no EGL binding: nothing to switch (single-context sessions)
@@ -109,7 +111,7 @@ class EngineSession:
         self._egl = _EGLCurrent()
         self._ours = None
         self._before = None
-        self._engines: dict[tuple, Any] = {}      # (stage key, quality) -> Engine
+        self._engines: dict[tuple, Any] = {}      # (stage, mtime, quality, renderer) -> Engine
         self._references: dict[int, Any] = {}     # id(engine) -> ReferenceRenderer
 
     # ------------------------------------------------------------------ context
