@@ -286,6 +286,11 @@ def test_stage_glob_collection(pytester):
     r.stdout.fnmatch_lines(["shots/empty.usda::render", "shots/good.usda::render",
                             "shots/nan_points.usda::render", "shots/seq/corrupt.usda::render",
                             "shots/seq/moving.usda::render", "5 tests collected*"])
+    # The flag instead of the ini option (relative to the working folder).
+    r = pytester.runpytest("-p", "no:cacheprovider", "--collect-only", "-q", "-o",
+                           "hdfx_stages=", "--hdfx-stages", "shots/seq/*.usda")
+    r.stdout.fnmatch_lines(["shots/seq/corrupt.usda::render", "shots/seq/moving.usda::render",
+                            "2 tests collected*"])
     r = pytester.runpytest("-p", "no:cacheprovider", "--junitxml=out.xml")
     # The broken stages are failing items; the session ran all five.
     r.assert_outcomes(passed=2, failed=3)
