@@ -166,6 +166,12 @@ def test_missing_update_pass_and_fail_with_report(project, make_engine):
     assert np.abs(pixels - bare.aovs["color"]).max() < 2e-3
     assert pixels[24, 24, 0] > 4 * pixels[24, 24, 2] > 0     # the red cube in the middle
 
+    # An update of an unchanged image keeps the file as it is.
+    before = baseline.read_bytes()
+    r = pytester.runpytest("-p", "no:cacheprovider", "--hdfx-update-baselines")
+    r.stdout.fnmatch_lines(["kept 1 unchanged baseline(s)*"])
+    assert baseline.read_bytes() == before
+
     # 3. Unchanged: it passes; the measured errors are JUnit properties.
     r = pytester.runpytest("-p", "no:cacheprovider", "--junitxml=out.xml")
     r.assert_outcomes(passed=1)

@@ -52,6 +52,7 @@ class _State:
         self._session = None
         self.written: list[str] = []
         self.replaced: list[str] = []
+        self.unchanged: list[str] = []
         self.pages: list[tuple[str, str, str]] = []
         self.stage_paths: set[Path] | None = None
         self.stage_globs: list[str] = []
@@ -118,13 +119,15 @@ class _State:
     def pytest_runtest_logreport(self, report) -> None:
         if report.when != "teardown":
             return
-        from hdfx.pytest_plugin.checks import REPLACED, WRITTEN
+        from hdfx.pytest_plugin.checks import REPLACED, UNCHANGED, WRITTEN
 
         for key, value in report.user_properties:
             if key == WRITTEN:
                 self.written.append(value)
             elif key == REPLACED:
                 self.replaced.append(value)
+            elif key == UNCHANGED:
+                self.unchanged.append(value)
             elif key.startswith("hdfx_report["):
                 self.pages.append((report.nodeid, key[len("hdfx_report["):-1], value))
 
@@ -137,7 +140,7 @@ class _State:
 
     def pytest_terminal_summary(self, terminalreporter, config) -> None:
         tr = terminalreporter
-        if self.written or self.replaced:
+        if self.written or self.replaced or self.unchanged:
             tr.section("hdfx baselines")
             if self.written:
                 tr.write_line(f"wrote {len(self.written)} new baseline(s):")
@@ -147,6 +150,9 @@ class _State:
                 tr.write_line(f"replaced {len(self.replaced)} baseline(s):")
                 for line in sorted(self.replaced):
                     tr.write_line(f"  {line}")
+            if self.unchanged:
+                tr.write_line(f"kept {len(self.unchanged)} unchanged baseline(s) (identical "
+                              f"pixels, same maker; not rewritten)")
         if self.pages:
             tr.write_line(f"hdfx: {len(self.pages)} failing image(s); report: "
                           f"{getattr(self, 'index', None) or self.report_dir}")

@@ -12,6 +12,7 @@ from hdfx.pytest_plugin import images
 
 WRITTEN = "hdfx_baseline_written"       # user_properties keys the terminal summary reads
 REPLACED = "hdfx_baseline_replaced"
+UNCHANGED = "hdfx_baseline_unchanged"
 MISMATCH = "hdfx_baseline_environment"
 
 
@@ -72,7 +73,13 @@ def check(ctx: CheckContext, pixels: np.ndarray, baseline: Path, name: str, *,
                 old = images.read_baseline(baseline)
                 if old.pixels.shape[:2] == store.shape[:2]:
                     c = images.compare(old.pixels, store, None, None, None)
-                    was = (" (unchanged)" if c.identical else
+                    same_maker = all(old.meta.get(k) == meta.get(k) for k in
+                                     ("hdfx:version", "hdfx:glRenderer", "hdfx:source"))
+                    if c.identical and same_maker:
+                        # Not rewritten: the file (and its DateTime) stays as committed.
+                        ctx.properties.append((UNCHANGED, shown))
+                        return None
+                    was = (" (same pixels, new maker)" if c.identical else
                            f" (it differed by FLIP mean {c.errors['flip_mean']:.4f})")
                 else:
                     was = (f" (it was {old.pixels.shape[1]}x{old.pixels.shape[0]}, now "
