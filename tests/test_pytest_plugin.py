@@ -21,18 +21,18 @@ import pytest
 # PyOpenGL cannot be imported a second time). PyOpenGL's platform is EGL, as
 # hdfx.gl.context sets it before its first import.
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-import flip_evaluator  # noqa: E402,F401
-import moderngl  # noqa: E402,F401
-import OpenGL.EGL  # noqa: E402,F401
-import OpenGL.error  # noqa: E402,F401
-import OpenGL.GL  # noqa: E402,F401
-import hdfx.engine  # noqa: F401
-import hdfx.output.frames  # noqa: F401
-import hdfx.pytest_plugin.checks  # noqa: F401
-import hdfx.pytest_plugin.stages  # noqa: F401
-import hdfx.quality  # noqa: F401
+import flip_evaluator  # noqa: F401
+import hdfx.engine
+import hdfx.output.frames
+import hdfx.pytest_plugin.checks
+import hdfx.pytest_plugin.stages
+import hdfx.quality
 import hdfx.reference.integrator  # noqa: F401
 import matplotlib.colors  # noqa: F401
+import moderngl  # noqa: F401
+import OpenGL.EGL
+import OpenGL.error
+import OpenGL.GL  # noqa: F401
 from matplotlib import colormaps  # noqa: F401
 
 pytest_plugins = ["pytester"]
@@ -146,9 +146,9 @@ def test_missing_update_pass_and_fail_with_report(project, make_engine):
     # 1. No baseline: the test fails and names the command that creates it.
     r = pytester.runpytest("-p", "no:cacheprovider")
     r.assert_outcomes(failed=1)
-    r.stdout.fnmatch_lines(["*no baseline for image 'beauty'*baselines/test_cube/beauty.exr "
-                            "does not exist. Create it with: pytest --hdfx-update-baselines "
-                            "test_cube.py::test_cube*"])
+    r.stdout.fnmatch_lines([("*no baseline for image 'beauty'*baselines/test_cube/beauty.exr "
+                             "does not exist. Create it with: pytest --hdfx-update-baselines "
+                             "test_cube.py::test_cube*")])
     assert not baseline.exists()
 
     # 2. --hdfx-update-baselines writes it and says which.
@@ -225,8 +225,8 @@ def test_other_driver_baseline_is_compared_and_reported(project):
     before = baseline.read_bytes()
     r = pytester.runpytest("-p", "no:cacheprovider", "-W", "default")
     r.assert_outcomes(passed=1)
-    r.stdout.fnmatch_lines(["*HdfxBaselineWarning*the baseline was made by GL driver "
-                            "'Some GPU/PCIe/SSE2' (now *"])
+    r.stdout.fnmatch_lines([("*HdfxBaselineWarning*the baseline was made by GL driver "
+                             "'Some GPU/PCIe/SSE2' (now *")])
     assert baseline.read_bytes() == before                    # compared, not replaced
 
 
@@ -263,8 +263,8 @@ def test_gl_against_reference(hdfx_render, hdfx_image):
     r = pytester.runpytest("-p", "no:cacheprovider", "--hdfx-width=40", "--hdfx-quality=draft",
                            "--hdfx-update-baselines")
     r.assert_outcomes(passed=4)
-    pixels, meta = read_exr(pytester.path / "baselines" / "test_gl_against_reference" /
-                            "image.exr")
+    _, meta = read_exr(pytester.path / "baselines" / "test_gl_against_reference" /
+                       "image.exr")
     assert meta["hdfx:source"] == "reference" and meta["hdfx:spp"] == 16
     assert "hdfx:glRenderer" not in meta
     # The GL frame passes against the reference's image within the documented tolerance.

@@ -31,7 +31,6 @@ import warnings
 from pathlib import Path
 
 import pytest
-
 from hdfx.pytest_plugin.session import DEFAULT_QUALITY, DEFAULT_WIDTH, QUALITIES
 
 MARKER_KEYS = ("quality", "width", "height", "camera", "frame", "renderer", "spp", "baseline",

@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 from hdfx.pytest_plugin import images
 
 WRITTEN = "hdfx_baseline_written"       # user_properties keys the terminal summary reads

@@ -134,7 +134,8 @@ def overhead(n: int, width: int, stage: str) -> dict:
                        capture_output=True)
         order = [f"test_overhead.py::{k}[{i}]" for i in range(n) for k in ("test_bare",
                                                                            "test_plugin")]
-        r = subprocess.run(args + order, cwd=tmp, env=env, capture_output=True, text=True)
+        r = subprocess.run(args + order, cwd=tmp, env=env, capture_output=True, text=True,
+                           check=False)
         if r.returncode:
             raise SystemExit(r.stdout[-3000:] + r.stderr[-3000:])
         times = json.loads((tmp / "times.json").read_text())
@@ -172,7 +173,7 @@ def stages(runs: int) -> dict:
             t = time.perf_counter()
             r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                                 "-p", "no:xdist", "stages"], cwd=tmp, capture_output=True,
-                               text=True)
+                               text=True, check=False)
             if k:
                 plugin_s.append(time.perf_counter() - t)
             if "20 passed" not in r.stdout:

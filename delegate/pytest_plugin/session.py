@@ -36,7 +36,7 @@ class _EGLCurrent:
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
         try:
             from OpenGL import EGL
-        except Exception:      # no EGL binding: nothing to switch (single-context sessions)
+        except Exception:  # noqa: BLE001 - no EGL binding: nothing to switch (one context)
             EGL = None
         self.EGL = EGL
 
@@ -59,9 +59,11 @@ class _EGLCurrent:
         if self.EGL is None or state is None or not _address(state[0]) \
                 or not _address(state[3]):
             return False
+        from OpenGL.error import Error as GLError
+
         try:
             return bool(self.EGL.eglMakeCurrent(*state))
-        except Exception:
+        except GLError:               # EGL_BAD_CONTEXT: a released context
             return False
 
     def release(self, state) -> None:
@@ -69,16 +71,16 @@ class _EGLCurrent:
         E = self.EGL
         if E is None or state is None or not _address(state[0]):
             return
-        try:
+        from OpenGL.error import Error as GLError
+
+        with contextlib.suppress(GLError):
             E.eglMakeCurrent(state[0], E.EGL_NO_SURFACE, E.EGL_NO_SURFACE, E.EGL_NO_CONTEXT)
-        except Exception:
-            pass
 
 
 def _address(handle) -> int:
     try:
         return int(ctypes.cast(handle, ctypes.c_void_p).value or 0)
-    except Exception:
+    except (TypeError, ctypes.ArgumentError):
         return 0
 
 
@@ -279,14 +281,13 @@ def refresh_layers() -> None:
     same file again reuses it as it was read: reload the file-backed layers whose file changed
     on disk (Sdf.Layer.Reload does nothing for unchanged ones; ~20 us a layer), so a stage
     edited between two renders of a session (or between in-process sessions) is read anew."""
-    from pxr import Sdf
+    from pxr import Sdf, Tf
 
     for layer in Sdf.Layer.GetLoadedLayers():
         if not layer.anonymous and layer.realPath:
-            try:
+            # A file that no longer parses stays as it was: opening it reports the error.
+            with contextlib.suppress(Tf.ErrorException):
                 layer.Reload()
-            except Exception:           # a file that no longer parses: the open reports it
-                pass
 
 
 def resolve_stage(stage, test_dir: Path | None) -> Any:

@@ -16,7 +16,6 @@ import time as _time
 
 import numpy as np
 import pytest
-
 from hdfx.pytest_plugin import checks, images
 
 
@@ -107,7 +106,7 @@ class StageItem(pytest.Item):
             engine.open(str(self.path))
         except HdfxError as exc:
             return [f"does not open: {exc}"]
-        except Exception as exc:        # usd-core's own errors (Tf.ErrorException, ...)
+        except Exception as exc:  # noqa: BLE001 - usd-core's own (Tf.ErrorException, ...)
             return [f"does not open: {type(exc).__name__}: {str(exc).strip().splitlines()[-1]}"
                     if str(exc).strip() else f"does not open: {type(exc).__name__}"]
         if not engine.index.rprims:
