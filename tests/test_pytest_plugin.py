@@ -394,3 +394,37 @@ def test_example_project_passes(pytester):
                             "test_shot.py::test_shot_looks_as_approved PASSED*"])
     assert os.path.getsize(pytester.path / "baselines" / "test_shot_looks_as_approved" /
                            "beauty.exr") > 1000
+
+
+def test_array_checks_size_and_non_finite(pytester, monkeypatch):
+    """hdfx_image on plain arrays (no render, no GL context): a size change and NaN pixels
+    fail with their own messages."""
+    pytester.makepyfile(test_arr="""
+import os
+import numpy as np
+
+def test_square(hdfx_image):
+    n = int(os.environ.get("SIDE", "16"))
+    img = np.zeros((n, n, 4), np.float32)
+    img[4:12, 4:12] = (1.0, 0.5, 0.25, 1.0)
+    if os.environ.get("NAN"):
+        img[5, 5, 0] = np.nan
+    hdfx_image.check(img, name="square")
+""")
+    pytester.runpytest("-p", "no:cacheprovider", "--hdfx-update-baselines").assert_outcomes(
+        passed=1)
+    pixels, meta = read_exr(pytester.path / "baselines" / "test_square" / "square.exr")
+    assert meta["hdfx:source"] == "array" and "hdfx:glRenderer" not in meta
+    assert pixels.shape == (16, 16, 4) and tuple(pixels[8, 8]) == (1.0, 0.5, 0.25, 1.0)
+    monkeypatch.setenv("SIDE", "20")
+    r = pytester.runpytest("-p", "no:cacheprovider")
+    r.assert_outcomes(failed=1)
+    r.stdout.fnmatch_lines([("*image 'square' is 20x20, its baseline "
+                             "baselines/test_square/square.exr is 16x16*")])
+    assert (pytester.path / ".hdfx-report" / "test_arr.py--test_square" /
+            "square.expected.png").is_file()
+    monkeypatch.setenv("SIDE", "16")
+    monkeypatch.setenv("NAN", "1")
+    r = pytester.runpytest("-p", "no:cacheprovider")
+    r.assert_outcomes(failed=1)
+    r.stdout.fnmatch_lines(["*image 'square' has 1 non-finite pixel value(s)*"])
