@@ -98,6 +98,7 @@ class RenderRequest:
     renderer: str
     spp: int | None
     seed: int
+    source: Any = None                # the path or Usd.Stage given (rendered again as is)
 
 
 class EngineSession:
@@ -264,13 +265,14 @@ class EngineSession:
             stage, os.PathLike) else getattr(stage.GetRootLayer(), "identifier", "<stage>")
         out.request = RenderRequest(stage=name, frame=frame, camera=camera, width=width,
                                     height=height, quality=quality, renderer=renderer,
-                                    spp=n, seed=seed)
+                                    spp=n, seed=seed, source=stage)
         return out
 
     def render_request(self, request: RenderRequest, renderer: str | None = None,
                        spp: int | None = None):
         """Render ``request`` again, optionally with another renderer / sample count."""
-        return self.render(request.stage, request.frame, request.camera, request.width,
+        return self.render(request.source if request.source is not None else request.stage,
+                           request.frame, request.camera, request.width,
                            request.height, request.quality, renderer=renderer or
                            request.renderer, spp=spp or request.spp, seed=request.seed,
                            first_frame=False)
