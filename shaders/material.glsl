@@ -146,7 +146,9 @@ layout(binding = 11) uniform sampler2D u_tex7;
 // A slot's st transform (UsdTransform2d, or a constant st folded in by the block).
 mat2 slot_matrix(TextureSlot slot) { return mat2(slot.xf0.x, slot.xf1.x, slot.xf0.y, slot.xf1.y); }
 
-// UsdUVTexture: fallback, filter, then texel * scale + bias. Wrapping (black, clamp, repeat,
+// UsdUVTexture: texel * scale + bias, or the authored fallback as it stands where the file
+// could not be read (the spec: "fallback value used when texture can not be read"; Storm
+// passes the fallback through scale and bias too, hdfx does not). Wrapping (black, clamp, repeat,
 // mirror) is the bound sampler object's hardware wrap mode (black = clamp-to-border with a
 // transparent black border), so filtering and mip selection stay right at the edges.
 vec4 sample_slot(sampler2D s, TextureSlot slot, vec2 st) {
@@ -156,8 +158,7 @@ vec4 sample_slot(sampler2D s, TextureSlot slot, vec2 st) {
     // values loaded from the material buffer, which helper invocations outside the
     // triangle do not load (llvmpipe masks their memory reads), so their uv is garbage.
     vec4 texel = textureGrad(s, uv, m * dFdx(st), m * dFdy(st));
-    vec4 t = slot.mode.z != 0 ? slot.fallback : texel;
-    return t * slot.scale + slot.bias;
+    return slot.mode.z != 0 ? slot.fallback : texel * slot.scale + slot.bias;
 }
 
 // The array layer of the UDIM tile holding uv (tile 1001 + u + 10 v, u and v in 0..9): the
@@ -176,15 +177,15 @@ int udim_layer(uvec4 mask, vec2 uv) {
 
 // A UDIM slot: the tile's layer at the coordinate inside the tile (clamp-to-edge, as Storm:
 // filtering never bleeds into a neighbouring tile), mip-mapped per layer with the
-// derivatives of the continuous st; st outside every present tile gives the fallback.
+// derivatives of the continuous st; st outside every present tile gives the fallback (as
+// authored, like a file that cannot be read).
 vec4 sample_slot(sampler2DArray s, TextureSlot slot, vec2 st) {
     mat2 m = slot_matrix(slot);
     vec2 uv = m * st + vec2(slot.xf0.z, slot.xf1.z);
     int layer = udim_layer(slot.udim, uv);
     vec4 texel = textureGrad(s, vec3(fract(uv), float(max(layer, 0))), m * dFdx(st),
                              m * dFdy(st));
-    vec4 t = (slot.mode.z != 0 || layer < 0) ? slot.fallback : texel;
-    return t * slot.scale + slot.bias;
+    return (slot.mode.z != 0 || layer < 0) ? slot.fallback : texel * slot.scale + slot.bias;
 }
 
 // Texture slot K (a literal or a define) sampled at its own coordinate set.

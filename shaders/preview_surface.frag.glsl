@@ -136,7 +136,9 @@ void main() {
 #ifdef HAS_NORMAL_MAP
     {
 #if NORMAL_SRC == SRC_TEX
-        vec3 nt = pick3(TEX(NORMAL_TEX), 4);
+        // A normal map whose file could not be read is no normal map (its load was warned).
+        vec3 nt = materials[v_material].tex[NORMAL_TEX].mode.z != 0 ? vec3(0.0)
+                                                                       : pick3(TEX(NORMAL_TEX), 4);
 #else
         vec3 nt = pick3(HDFX_PV(NORMAL_PV), NORMAL_CH);
 #endif

@@ -151,25 +151,27 @@ class MaterialEvaluator:
         return st
 
     def texture_rgba(self, node: TextureNode, hits: Hits, sel: np.ndarray) -> np.ndarray:
-        """(M,4) UsdUVTexture output (scale and bias applied) at the selected hits."""
+        """(M,4) UsdUVTexture output at the selected hits: texel * scale + bias, or the authored
+        fallback where the file cannot be read (or st is outside every UDIM tile)."""
         tex = self._texture(node)
         m = int(sel.sum())
-        if tex is None:
-            return np.broadcast_to(np.asarray(node.fallback, float), (m, 4)).copy()
+        fallback = np.broadcast_to(np.asarray(node.fallback, float), (m, 4)).copy()
+        if tex is None:     # the spec's fallback, as authored (not through scale and bias)
+            return fallback
         st = self._st(node, hits, sel)
+        scale, bias = np.asarray(node.scale, float), np.asarray(node.bias, float)
         if tex[0] == "udim":
-            out = np.broadcast_to(np.asarray(node.fallback, float), (m, 4)).copy()
+            out = fallback
             tu, tv = np.floor(st[:, 0]), np.floor(st[:, 1])
             tile = (1001 + tu + 10 * tv).astype(np.int64)
             for k, (img, meta) in tex[1].items():
                 here = (tile == k) & (tu >= 0) & (tu < 10)
                 if here.any():
                     out[here] = self._lookup(node, img, meta, st[here] - np.stack(
-                        [tu[here], tv[here]], -1))
-        else:
-            img, meta = tex[1]
-            out = self._lookup(node, img, meta, st)
-        return out * np.asarray(node.scale, float) + np.asarray(node.bias, float)
+                        [tu[here], tv[here]], -1)) * scale + bias
+            return out
+        img, meta = tex[1]
+        return self._lookup(node, img, meta, st) * scale + bias
 
     @staticmethod
     def _lookup(node: TextureNode, img, meta, st) -> np.ndarray:
@@ -250,8 +252,14 @@ class MaterialEvaluator:
         return Shading(params, normal, emission, alpha, w_d, w_s, occlusion, glass)
 
     def _has_normal_map(self, hits: Hits, materials) -> np.ndarray:
-        mapped = np.array([not self.network(m).input("normal").is_constant for m in materials],
-                          bool)
+        def has_map(m) -> bool:
+            inp = self.network(m).input("normal")
+            if inp.is_constant:
+                return False
+            # a normal map whose file cannot be read is no normal map (warned once on load)
+            return not (inp.kind == "texture" and inp.texture is not None
+                        and self._texture(inp.texture) is None)
+        mapped = np.array([has_map(m) for m in materials], bool)
         return mapped[hits.item]
 
     @staticmethod
