@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 from pxr import Usd
 
-from hdfx.camera import camera_state, image_size
+from hdfx.camera import camera_state, framing_camera, image_size
 from hdfx.errors import HdfxError
 from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
@@ -39,7 +39,7 @@ from hdfx.passes.main_pass import MainPass
 from hdfx.passes.post_aa_pass import MODES as POST_AA_MODES
 from hdfx.passes.post_aa_pass import PostAAPass
 from hdfx.passes.resolve_pass import ResolvePass
-from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
+from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate
 from hdfx.usd.stage import open_stage
 
 AOVS = ("color", "depth", "normal", "primId")
@@ -338,7 +338,8 @@ class Engine:
         path = self.resolve_camera(camera)
         if path is None:
             aspect = (width / height) if width and height else 4.0 / 3.0
-            gf = framing_camera(self.index.draw_items.scene_bounds(), aspect,
+            items = self.index.draw_items
+            gf = framing_camera(items.aabbs if len(items.aabbs) else None, aspect,
                                 self.delegate.up_axis)
             w, h = image_size(gf, width, height)
             return camera_state(gf, w, h, "<framing camera>", self.settings.conform_policy), w, h

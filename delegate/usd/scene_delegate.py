@@ -828,33 +828,3 @@ class SceneDelegate:
             "aspectRatioConformPolicy": s.GetAspectRatioConformPolicyAttr().Get(),
             "pixelAspectRatio": s.GetPixelAspectRatioAttr().Get(),
         }
-
-
-def framing_camera(bounds: np.ndarray | None, aspect: float, up_axis: str,
-                   fov_deg: float = 30.0) -> Gf.Camera:
-    """A perspective camera that frames ``bounds``, like usdview's free camera."""
-    if bounds is None:
-        bounds = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
-    centre = 0.5 * (bounds[0] + bounds[1])
-    radius = max(0.5 * float(np.linalg.norm(bounds[1] - bounds[0])), 1e-3)
-    cam = Gf.Camera()
-    cam.projection = Gf.Camera.Perspective
-    cam.horizontalAperture = 36.0
-    cam.verticalAperture = 36.0 / max(aspect, 1e-6)
-    vfov = min(fov_deg, fov_deg / max(1e-6, 1.0 / aspect))
-    half = math.radians(min(vfov, fov_deg)) * 0.5
-    cam.focalLength = 0.5 * min(cam.horizontalAperture, cam.verticalAperture) / math.tan(half)
-    dist = radius / math.sin(half) * 1.05
-    # usdview's default view: from the front, slightly above, up axis respected.
-    if up_axis == UsdGeom.Tokens.z:
-        direction = np.array([0.3, -1.0, 0.45])
-        up = Gf.Vec3d(0, 0, 1)
-    else:
-        direction = np.array([0.3, 0.45, 1.0])
-        up = Gf.Vec3d(0, 1, 0)
-    direction /= np.linalg.norm(direction)
-    eye = centre + direction * dist
-    view = Gf.Matrix4d().SetLookAt(Gf.Vec3d(*eye), Gf.Vec3d(*centre), up)
-    cam.transform = view.GetInverse()
-    cam.clippingRange = Gf.Range1f(max(dist - radius * 1.5, dist * 1e-3), dist + radius * 1.5)
-    return cam
