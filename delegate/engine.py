@@ -101,6 +101,19 @@ class RenderSettings:
     # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
     # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
     post_aa: str = "none"
+    # Subdivision surfaces: usdrecord's --complexity, low|medium|high|veryhigh = uniform
+    # refinement levels 0-3 (low draws the control cage; geometry/subdivision.py).
+    complexity: str = "low"
+
+
+def complexity_level(complexity: str) -> int:
+    """``RenderSettings.complexity`` -> the uniform subdivision level."""
+    from hdfx.geometry.subdivision import COMPLEXITY_LEVELS
+
+    if complexity not in COMPLEXITY_LEVELS:
+        raise HdfxError(f"unknown complexity {complexity!r}; one of "
+                        f"{', '.join(COMPLEXITY_LEVELS)}")
+    return COMPLEXITY_LEVELS[complexity]
 
 
 @dataclass
@@ -208,6 +221,7 @@ class Engine:
         self.stage = stage
         self.index = RenderIndex()
         self.delegate = SceneDelegate(stage, self.index, purposes=self.settings.purposes)
+        self.delegate.refine_level = complexity_level(self.settings.complexity)
         for w in opened:
             self.delegate.warn(w)
         self.populate_report = self.delegate.populate()

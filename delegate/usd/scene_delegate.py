@@ -11,13 +11,14 @@ It must not create GL objects, and nothing else may call into pxr.Usd* for scene
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade
 
-from hdfx.geometry import implicit, topology
+from hdfx.geometry import implicit, subdivision, topology
 from hdfx.geometry.tangents import vertex_tangents
 from hdfx.index.dirty_bits import DirtyBits
 from hdfx.index.prims import Camera, Instancer, LightParams, Light, Material, Mesh, MeshGeometry
@@ -78,6 +79,11 @@ class SceneDelegate:
         self._pi_memo: dict[tuple[str, float], dict[int, np.ndarray]] = {}
         self.up_axis = UsdGeom.GetStageUpAxis(stage)
         self.meters_per_unit = UsdGeom.GetStageMetersPerUnit(stage)
+        # Uniform subdivision level of subdivision surfaces (RenderSettings.complexity), and
+        # the stencils per mesh, rebuilt only when its topology signature changes.
+        self.refine_level = 0
+        self._refiners: dict[str, tuple[bytes, subdivision.Refiner | None]] = {}
+        self.refiner_builds = 0
 
     # ------------------------------------------------------------------ messages
     def warn(self, message: str) -> None:
@@ -167,7 +173,9 @@ class SceneDelegate:
     GEOMETRY_PROPS = {"points", "normals", "faceVertexCounts", "faceVertexIndices",
                       "holeIndices", "orientation", "subdivisionScheme", "radius", "size",
                       "height", "axis", "width", "length", "radiusTop", "radiusBottom",
-                      "extent"}
+                      "extent", "creaseIndices", "creaseLengths", "creaseSharpnesses",
+                      "cornerIndices", "cornerSharpnesses", "interpolateBoundary",
+                      "faceVaryingLinearInterpolation", "triangleSubdivisionRule"}
 
     def listen(self) -> None:
         """Feed Usd.Notice.ObjectsChanged into the dirty bits: edits through the USD API (or
@@ -332,7 +340,8 @@ class SceneDelegate:
         if prim.IsA(UsdGeom.Mesh):
             m = UsdGeom.Mesh(prim)
             attrs += [m.GetPointsAttr(), m.GetNormalsAttr(), m.GetFaceVertexCountsAttr(),
-                      m.GetFaceVertexIndicesAttr(), m.GetHoleIndicesAttr()]
+                      m.GetFaceVertexIndicesAttr(), m.GetHoleIndicesAttr(),
+                      m.GetCreaseSharpnessesAttr(), m.GetCornerSharpnessesAttr()]
         else:
             attrs += [a for a in prim.GetAttributes() if not a.GetName().startswith("primvars:")
                       and not a.GetName().startswith("xformOp")]
@@ -620,10 +629,21 @@ class SceneDelegate:
                                  f"NaN/Inf values")
             topology.validate_topology(counts, indices, len(points))
             flip = m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
+            ref = self._refiner(path, m, tc, counts, indices, holes, len(points))
+            if ref is not None:
+                # Subdivision: the refined points by the cached stencils (one sparse product
+                # for points and limit positions); the rest of the pipeline sees the refined
+                # mesh. Normals: smooth, of the limit-projected refined mesh.
+                points, limit = ref.refine_points(points)
+                counts, indices, holes = ref.counts, ref.indices, ref.holes
             tri = topology.triangulate(counts, indices, points, hole_indices=holes, flip=flip)
             positions = points[indices] if len(indices) else np.zeros((0, 3), np.float32)
-            normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
+            if ref is not None:
+                normals_fv = topology.smooth_normals(limit, counts, indices, flip)[indices]
+            else:
+                normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
         else:
+            ref = None
             data = self._tessellate(prim, tc)
             counts, indices, points = data.counts, data.indices, data.points
             tri = topology.triangulate(counts, indices, points)
@@ -631,20 +651,25 @@ class SceneDelegate:
             normals_fv = data.normals_fv
         colors = np.ones((len(indices), 4), np.float32)
         colors[:, :3] = self._primvar_fv(prim, "displayColor", tc, counts, indices, tri, 3,
-                                         (0.5, 0.5, 0.5))
+                                         (0.5, 0.5, 0.5), ref=ref)
         colors[:, 3:] = self._primvar_fv(prim, "displayOpacity", tc, counts, indices, tri, 1,
-                                         (1.0,))
-        st = self._primvar_fv(prim, needs.st, tc, counts, indices, tri, 2, needs.st_fallback)
+                                         (1.0,), ref=ref)
+        st = self._primvar_fv(prim, needs.st, tc, counts, indices, tri, 2, needs.st_fallback,
+                              ref=ref)
         has_st = bool(UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(needs.st))
         streams = None
         if needs.streams:
             streams = np.zeros((len(indices), 4 * len(needs.streams)), np.float32)
             for k, stream in enumerate(needs.streams):
                 streams[:, 4 * k:4 * k + stream.width] = self._stream_fv(
-                    prim, stream, tc, counts, indices, tri, positions, normals_fv)
+                    prim, stream, tc, counts, indices, tri, positions, normals_fv, ref=ref)
         tangents = vertex_tangents(positions, normals_fv, st, tri.tri_fv, indices) if has_st \
             else np.zeros((len(indices), 4), np.float32)
-        triangles, tri_face, groups = self._material_groups(prim, tri, len(counts))
+        if ref is not None:     # triangles name their base (control) face
+            tri = dataclasses.replace(tri, tri_face=ref.parent_face[tri.tri_face].astype(
+                tri.tri_face.dtype))
+        triangles, tri_face, groups = self._material_groups(
+            prim, tri, len(counts) if ref is None else len(ref.base_counts))
         if len(positions):
             extent = np.stack([positions.min(0), positions.max(0)]).astype(np.float64)
         else:
@@ -656,7 +681,7 @@ class SceneDelegate:
                             local_extent=extent, groups=groups, primvars=streams)
 
     def _stream_fv(self, prim, stream: PrimvarStream, tc, counts, indices, tri, positions,
-                   normals_fv) -> np.ndarray:
+                   normals_fv, ref=None) -> np.ndarray:
         """One generic primvar stream, face-varying, at the reader's width: the primvar (int
         converted to float; values as authored, object space, no transform), Hydra's
         ``points``/``normals`` for those names when no such primvar is authored (positions,
@@ -666,7 +691,7 @@ class SceneDelegate:
         pv = UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(stream.name)
         if pv and pv.HasValue():
             return self._primvar_fv(prim, stream.name, tc, counts, indices, tri, w,
-                                    stream.fallback[:w])
+                                    stream.fallback[:w], ref=ref)
         if stream.name in ("points", "normals") and w == 3:
             return positions if stream.name == "points" else normals_fv
         self.warn(f"{prim.GetPath()}: has no primvar {stream.name!r} (read by a "
@@ -736,7 +761,43 @@ class SceneDelegate:
             return np.zeros((0, 3), np.float32)
         return topology.smooth_normals(points, counts, indices, flip)[indices]
 
-    def _primvar_fv(self, prim, name, tc, counts, indices, tri, width, fallback) -> np.ndarray:
+    def _refiner(self, path: str, m: UsdGeom.Mesh, tc, counts, indices, holes,
+                 n_points: int) -> subdivision.Refiner | None:
+        """The subdivision stencils of a mesh at ``refine_level`` (None: drawn as its cage),
+        cached by topology: points-only changes reuse them."""
+        scheme = m.GetSubdivisionSchemeAttr().Get() or UsdGeom.Tokens.catmullClark
+        if self.refine_level <= 0 or scheme == UsdGeom.Tokens.none or len(counts) == 0:
+            return None
+
+        def arr(attr, dtype):
+            return _vt(attr.Get(tc), dtype)
+
+        creases = (arr(m.GetCreaseIndicesAttr(), np.int64), arr(m.GetCreaseLengthsAttr(),
+                   np.int64), arr(m.GetCreaseSharpnessesAttr(), np.float64))
+        corners = (arr(m.GetCornerIndicesAttr(), np.int64),
+                   arr(m.GetCornerSharpnessesAttr(), np.float64))
+        boundary = m.GetInterpolateBoundaryAttr().Get() or "edgeAndCorner"
+        sig = b"|".join([str((scheme, boundary, self.refine_level, n_points)).encode(),
+                         counts.tobytes(), indices.tobytes(), holes.tobytes(),
+                         *(a.tobytes() for a in creases + corners)])
+        got = self._refiners.get(path)
+        if got is not None and got[0] == sig:
+            return got[1]
+        try:
+            ref = subdivision.Refiner.build(
+                counts, indices, n_points, scheme, self.refine_level, *creases, *corners,
+                hole_indices=holes, interpolate_boundary=boundary)
+            ref.fvar_mode = (m.GetFaceVaryingLinearInterpolationAttr().Get()
+                             or "cornersPlus1")
+            self.refiner_builds += 1
+        except subdivision.SubdivisionError as exc:
+            self.warn(f"{path}: not subdivided ({exc}); drawn as its control cage")
+            ref = None
+        self._refiners[path] = (sig, ref)
+        return ref
+
+    def _primvar_fv(self, prim, name, tc, counts, indices, tri, width, fallback,
+                    ref=None) -> np.ndarray:
         n = len(indices)
         api = UsdGeom.PrimvarsAPI(prim)
         pv = api.FindPrimvarWithInheritance(name)
@@ -746,6 +807,12 @@ class SceneDelegate:
                 arr = np.asarray(value, np.float32).reshape(len(value), -1)
                 elem = _vt(pv.GetIndices(tc), np.int64) if pv.IsIndexed() else None
                 interp = pv.GetInterpolation()
+                if ref is not None and arr.shape[1] == width:
+                    try:
+                        arr, elem = ref.refine_primvar(arr, interp, elem, ref.fvar_mode)
+                    except (ValueError, IndexError) as exc:
+                        self.warn(f"{prim.GetPath()}: primvars:{name} ignored: {exc}")
+                        return np.tile(np.asarray(fallback, np.float32), (n, 1))
                 if arr.shape[1] != width:
                     self.warn(f"{prim.GetPath()}: primvars:{name} has {arr.shape[1]} components, "
                               f"expected {width}; ignored")
