@@ -50,6 +50,7 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "effects/mixed_effects.usda": {"/main_cam"},
     "bench/one_mover.usda": {"/cam"},
     "bench/clearcoat_anim.usda": {"/World/main_cam"},
+    "assets/subdiv_creases.usda": {"/main_cam"},
 }
 
 
@@ -704,10 +705,12 @@ def test_shot_instancing_and_animation(shot: Usd.Stage) -> None:
 BUILDERS = [
     (SHOT_DIR / "build_sample_shot.py", SHOT_DIR),
     (TEST_STAGES / "build_test_stages.py", TEST_STAGES),
+    (SCENES / "assets" / "build_assets.py", SCENES / "assets"),
 ]
 
 
-@pytest.mark.parametrize("script,committed", BUILDERS, ids=["sample_shot", "test_stages"])
+@pytest.mark.parametrize("script,committed", BUILDERS,
+                         ids=["sample_shot", "test_stages", "assets"])
 def test_build_scripts_reproduce_committed_files(
     script: Path, committed: Path, tmp_path: Path
 ) -> None:

@@ -6,15 +6,15 @@ control points:
 
 - ``vertex``: the refined points (rows) as weights of the control points (columns), the
   product of one matrix per level;
-- ``limit``: the refined points pushed to their limit positions (the scheme's limit masks at
-  the last level), used for the normals;
+- ``limit_mask``: the refined points pushed to their limit positions (the scheme's limit
+  masks at the last level), used for the normals;
 - ``varying``: the same refinement with linear (bilinear / midpoint) rules, for ``varying``
   primvars;
 - per face-varying channel (its own index topology), ``fvar_stencil``: linear or smooth as
   ``faceVaryingLinearInterpolation`` says.
 
-Animated points then cost one sparse product per frame (``refine_points``: the ``vertex``
-and ``limit`` rows stacked in one matrix) and no topology work.
+Animated points then cost one sparse product per frame (``refine_points``: the composed
+``vertex`` stencil, plus the limit masks on its result) and no topology work.
 
 Schemes and rules (DeRose, Kass & Truong 1998 for the sharpness; the masks are the classic
 ones):
@@ -420,9 +420,8 @@ class Refiner:
     holes: np.ndarray                  # refined faces to drop (holes, boundary "none")
     parent_face: np.ndarray            # base face of each refined face
     n_control: int
-    vertex: Stencil
-    limit: Stencil
-    _stacked: Stencil
+    vertex: Stencil                    # refined points x control points
+    limit_mask: Stencil                # limit positions x refined points
     _base_counts: np.ndarray
     _varying: Stencil | None = None
     _fvar: dict = field(default_factory=dict)
@@ -475,11 +474,10 @@ class Refiner:
             s, lv = _refine(lv, rule, corner_boundary, linear)
             stencil = s @ stencil
             levels.append(lv)
-        limit = (stencil if linear or level == 0
-                 else _limit(lv, rule, corner_boundary) @ stencil)
+        mask = (_identity(lv.n_points) if linear or level == 0
+                else _limit(lv, rule, corner_boundary))
         return cls(scheme, int(level), lv.counts, lv.indices, np.flatnonzero(lv.hole),
-                   lv.parent_face, n_points, stencil, limit, Stencil.vstack(stencil, limit),
-                   counts, _levels=levels)
+                   lv.parent_face, n_points, stencil, mask, counts, _levels=levels)
 
     fvar_mode: str = "cornersPlus1"    # the mesh's faceVaryingLinearInterpolation
 
@@ -491,10 +489,16 @@ class Refiner:
     def n_refined(self) -> int:
         return self.vertex.shape[0]
 
+    @property
+    def limit(self) -> Stencil:
+        """Limit positions x control points (composed on demand; tests, analysis)."""
+        return self.limit_mask @ self.vertex
+
     def refine_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(refined points, their limit positions), float32: one sparse product."""
-        both = self._stacked.apply(points).astype(np.float32)
-        return both[:self.n_refined], both[self.n_refined:]
+        """(refined points, their limit positions), float32: one sparse product of the
+        composed stencil, then the last level's limit masks (about 9 weights a point)."""
+        refined = self.vertex.apply(points)
+        return refined.astype(np.float32), self.limit_mask.apply(refined).astype(np.float32)
 
     @property
     def varying(self) -> Stencil:
@@ -572,3 +576,48 @@ def refine_direct(counts, indices, points, scheme="catmullClark", level=1, **kw)
         s, lv = _refine(lv, rule, kwb == "edgeAndCorner", scheme == "bilinear")
         pts = s.apply(pts)
     return pts, lv.counts, lv.indices
+
+
+def _torus(n: int = 32) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An n x n quad torus (closed, all valence 4): the benchmark mesh."""
+    u, v = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a, b = 2 * np.pi * u / n, 2 * np.pi * v / n
+    pts = np.stack([(2 + np.cos(b)) * np.cos(a), (2 + np.cos(b)) * np.sin(a), np.sin(b)],
+                   -1).reshape(-1, 3)
+    i = u * n + v
+    i1 = ((u + 1) % n) * n + v
+    faces = np.stack([i, i1, ((u + 1) % n) * n + (v + 1) % n, u * n + (v + 1) % n], -1)
+    return pts, np.full(n * n, 4), faces.reshape(-1)
+
+
+def bench(n: int = 32, levels=(1, 2, 3), repeats: int = 5) -> list[dict]:
+    """Cost per level on an n x n quad torus: stencil build (once per topology) and the
+    per-frame sparse product (refined + limit points), medians of ``repeats`` runs."""
+    import time
+
+    pts, counts, idx = _torus(n)
+    rows = []
+    for level in levels:
+        build, apply = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            ref = Refiner.build(counts, idx, len(pts), "catmullClark", level)
+            t1 = time.perf_counter()
+            ref.refine_points(pts)
+            t2 = time.perf_counter()
+            build.append(t1 - t0)
+            apply.append(t2 - t1)
+        rows.append({"level": level, "control_faces": len(counts),
+                     "refined_faces": len(ref.counts), "refined_points": ref.n_refined,
+                     "stencil_weights": len(ref.vertex.vals),
+                     "build_ms": 1e3 * float(np.median(build)),
+                     "apply_ms": 1e3 * float(np.median(apply))})
+    return rows
+
+
+if __name__ == "__main__":   # python -m hdfx.geometry.subdivision [N]
+    import sys
+
+    for row in bench(int(sys.argv[1]) if len(sys.argv) > 1 else 32):
+        print(" ".join(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}"
+                       for k, v in row.items()))
