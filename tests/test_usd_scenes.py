@@ -51,6 +51,7 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "bench/one_mover.usda": {"/cam"},
     "bench/clearcoat_anim.usda": {"/World/main_cam"},
     "assets/subdiv_creases.usda": {"/main_cam"},
+    "assets/skinned_character.usda": {"/main_cam"},
 }
 
 

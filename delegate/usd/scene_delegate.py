@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade, UsdSkel
 
 from hdfx.geometry import implicit, subdivision, topology
 from hdfx.geometry.tangents import vertex_tangents
@@ -26,6 +26,7 @@ from hdfx.index.render_index import RenderIndex
 from hdfx.materials.effect import primvar_needs
 from hdfx.materials.network import PrimvarNeeds, PrimvarStream
 from hdfx.usd import material_reader
+from hdfx.usd.skinning import SkelAdapter
 
 IMPLICIT_TYPES = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1",
                   "Plane")
@@ -84,6 +85,7 @@ class SceneDelegate:
         self.refine_level = 0
         self._refiners: dict[str, tuple[bytes, subdivision.Refiner | None]] = {}
         self.refiner_builds = 0
+        self.skel = SkelAdapter(self.warn)     # UsdSkel: the skinned meshes and their points
 
     # ------------------------------------------------------------------ messages
     def warn(self, message: str) -> None:
@@ -153,6 +155,8 @@ class SceneDelegate:
                 proto = prim.GetPrototype().GetPath().pathString
                 self._native_protos.setdefault(proto, []).append(prim.GetPath().pathString)
                 continue  # children live in the prototype, visited from the roots
+            if prim.IsA(UsdSkel.Root):
+                self.skel.add_root(prim)       # before its meshes: PrimRange is pre-order
             if prim.IsA(UsdShade.Material):
                 self._insert_material(prim)
                 it.PruneChildren()
@@ -326,6 +330,9 @@ class SceneDelegate:
         if self._vis_varies(prim):
             bits |= DirtyBits.VISIBILITY
         geo_attrs = self._geometry_attributes(prim)
+        if self.skel.is_skinned(path) and self.skel.might_vary(path, self._xform_varies):
+            # animated skinning: the vertex data changes, never the topology or materials
+            bits |= DirtyBits.POINTS | DirtyBits.NORMALS
         if any(a.ValueMightBeTimeVarying() for a in geo_attrs):
             bits |= DirtyBits.POINTS | DirtyBits.NORMALS | DirtyBits.PRIMVARS
             if prim.IsA(UsdGeom.Mesh):
@@ -628,6 +635,9 @@ class SceneDelegate:
                 raise ValueError(f"points contain {int((~np.isfinite(points)).any(1).sum())} "
                                  f"NaN/Inf values")
             topology.validate_topology(counts, indices, len(points))
+            skinned = self.skel.is_skinned(path)
+            if skinned:
+                points = self.skel.skin(path, points, time, self._xf(time))
             flip = m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
             ref = self._refiner(path, m, tc, counts, indices, holes, len(points))
             if ref is not None:
@@ -640,6 +650,8 @@ class SceneDelegate:
             positions = points[indices] if len(indices) else np.zeros((0, 3), np.float32)
             if ref is not None:
                 normals_fv = topology.smooth_normals(limit, counts, indices, flip)[indices]
+            elif skinned:   # normals of the deformed points (authored ones are bind-pose)
+                normals_fv = topology.smooth_normals(points, counts, indices, flip)[indices]
             else:
                 normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
         else:

@@ -17,7 +17,7 @@ import argparse
 import math
 from pathlib import Path
 
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, UsdSkel, Vt
 
 HERE = Path(__file__).resolve().parent
 
@@ -136,7 +136,152 @@ def build_subdiv(out: Path) -> None:
     stage.GetRootLayer().Save()
 
 
-BUILDERS = [build_subdiv]
+# ---------------------------------------------------------------- skinned character
+JOINTS = ["Hips", "Hips/Spine", "Hips/Spine/Head", "Hips/Spine/ArmL"]
+# rest (local) translations, in the skeleton's space (authored 2x: the Skeleton prim's
+# xform scales everything by 0.5, as converted assets often carry the scale there)
+REST_T = [(0.0, 1.2, 0.0), (0.0, 1.6, 0.0), (0.0, 1.0, 0.0), (0.7, 0.4, 0.0)]
+FRAMES = range(1, 25)
+
+
+def _world_bind() -> list:
+    acc, out = {}, []
+    for j, t in zip(JOINTS, REST_T):
+        parent = j.rsplit("/", 1)[0] if "/" in j else None
+        base = acc[parent] if parent else (0.0, 0.0, 0.0)
+        acc[j] = tuple(a + b for a, b in zip(base, t))
+        out.append(Gf.Matrix4d().SetTranslate(Gf.Vec3d(*acc[j])))
+    return out, acc
+
+
+def _mesh(stage, path, pts, faces, scheme="none"):
+    m = UsdGeom.Mesh.Define(stage, path)
+    m.CreatePointsAttr([Gf.Vec3f(*p) for p in pts])
+    m.CreateFaceVertexCountsAttr([len(f) for f in faces])
+    m.CreateFaceVertexIndicesAttr([i for f in faces for i in f])
+    m.CreateSubdivisionSchemeAttr(scheme)
+    lo = [min(p[k] for p in pts) for k in range(3)]
+    hi = [max(p[k] for p in pts) for k in range(3)]
+    m.CreateExtentAttr([Gf.Vec3f(*lo), Gf.Vec3f(*hi)])
+    return m
+
+
+def _tube(y0, y1, rings, sides, radius, axis_y=True, centre=(0.0, 0.0)):
+    pts, faces = [], []
+    for r in range(rings):
+        t = y0 + (y1 - y0) * r / (rings - 1)
+        for s in range(sides):
+            a = 2 * math.pi * s / sides
+            u, v = radius * math.cos(a), radius * math.sin(a)
+            pts.append((centre[0] + u, t, centre[1] + v) if axis_y
+                       else (t, centre[0] + u, centre[1] + v))
+    for r in range(rings - 1):
+        for s in range(sides):
+            a, b = r * sides + s, r * sides + (s + 1) % sides
+            f = [a, a + sides, b + sides, b] if axis_y else [a, b, b + sides, a + sides]
+            faces.append(f)
+    bottom = list(range(sides))
+    top = [(rings - 1) * sides + s for s in range(sides)]
+    faces.append(bottom if not axis_y else bottom)
+    faces.append(top[::-1])
+    return pts, faces
+
+
+def _set_influences(mesh, indices, weights, size, interpolation="vertex"):
+    api = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    api.CreateJointIndicesPrimvar(interpolation == "constant", size).Set(Vt.IntArray(indices))
+    api.CreateJointWeightsPrimvar(interpolation == "constant", size).Set(
+        Vt.FloatArray([round(w, 6) for w in weights]))
+    return api
+
+
+def _smooth(a, b, x):
+    t = min(max((x - a) / (b - a), 0.0), 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def build_skinned(out: Path) -> None:
+    stage = _new_stage(out / "skinned_character.usda", 1, 24)
+    stage.SetTimeCodesPerSecond(24)
+    _ground(stage, 8.0, 0.0)
+    _sun(stage, (-40.0, 35.0, 0.0))
+    root = UsdSkel.Root.Define(stage, "/World/Character")
+    skel = UsdSkel.Skeleton.Define(stage, "/World/Character/Skel")
+    skel.AddScaleOp().Set(Gf.Vec3f(0.5, 0.5, 0.5))
+    bind, world = _world_bind()
+    skel.CreateJointsAttr(JOINTS)
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray(bind))
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray(
+        [Gf.Matrix4d().SetTranslate(Gf.Vec3d(*t)) for t in REST_T]))
+    anim = UsdSkel.Animation.Define(stage, "/World/Character/Skel/Anim")
+    anim.CreateJointsAttr(JOINTS)
+    anim.CreateTranslationsAttr(Vt.Vec3fArray([Gf.Vec3f(*t) for t in REST_T]))
+    anim.CreateScalesAttr(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(JOINTS)))
+    rot = anim.CreateRotationsAttr()
+    anim.CreateBlendShapesAttr(["bulge"])
+    bsw = anim.CreateBlendShapeWeightsAttr()
+    for f in FRAMES:
+        ph = 2 * math.pi * (f - 1) / 23.0
+        angles = [(Gf.Vec3d(0, 1, 0), 25 * math.sin(ph)),           # hips: sway
+                  (Gf.Vec3d(0, 0, 1), 30 * math.sin(0.5 * ph)),     # spine: bend
+                  (Gf.Vec3d(1, 0, 0), 20 * math.sin(2 * ph)),       # head: nod
+                  (Gf.Vec3d(0, 0, 1), -60 + 90 * math.sin(0.5 * ph))]  # arm: raise
+        rot.Set(Vt.QuatfArray([Gf.Quatf(Gf.Rotation(a, d).GetQuat()) for a, d in angles]), f)
+        bsw.Set(Vt.FloatArray([round(0.5 - 0.5 * math.cos(ph), 6)]), f)
+    UsdSkel.BindingAPI.Apply(root.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+        [anim.GetPath()])
+    skin = _material(stage, "/World/Looks/Skin", (0.8, 0.55, 0.4), 0.55)
+    cloth = _material(stage, "/World/Looks/Cloth", (0.2, 0.35, 0.7), 0.7)
+    # body: a smooth tube over hips and spine (two influences a point), subdivided
+    pts, faces = _tube(0.4, 3.6, 9, 8, 0.45)
+    body = _mesh(stage, "/World/Character/Body", pts, faces, "catmullClark")
+    ji, jw = [], []
+    for p in pts:
+        w = _smooth(1.4, 2.6, p[1])
+        ji += [0, 1]
+        jw += [1 - w, w]
+    _set_influences(body, ji, jw, 2).CreateSkeletonRel().SetTargets([skel.GetPath()])
+    _bind(body, cloth)
+    # head: a box authored around the origin, placed by skel:geomBindTransform, rigidly
+    # bound (constant influence) to the head through a skel:joints subset, with a blend
+    # shape (and an in-between at weight 0.5) pushing its front out
+    h = 0.5
+    hp = [(x, y, z) for z in (-h, h) for y in (-h, h) for x in (-h, h)]
+    hf = [(1, 3, 7, 5), (0, 4, 6, 2), (2, 6, 7, 3), (0, 1, 5, 4), (4, 5, 7, 6), (0, 2, 3, 1)]
+    head = _mesh(stage, "/World/Character/Head", hp, [list(f) for f in hf])
+    hapi = _set_influences(head, [0], [1.0], 1, "constant")
+    hapi.CreateJointsAttr(["Hips/Spine/Head"])
+    hapi.CreateGeomBindTransformAttr(Gf.Matrix4d().SetTranslate(Gf.Vec3d(0, 4.15, 0)))
+    hapi.CreateBlendShapesAttr(["bulge"])
+    shape = UsdSkel.BlendShape.Define(stage, "/World/Character/Head/Bulge")
+    front = [4, 5, 6, 7]
+    shape.CreateOffsetsAttr(Vt.Vec3fArray([Gf.Vec3f(0, 0, 0.6)] * 4))
+    shape.CreatePointIndicesAttr(Vt.IntArray(front))
+    half = shape.CreateInbetween("half")
+    half.SetWeight(0.5)
+    half.SetOffsets(Vt.Vec3fArray([Gf.Vec3f(0.25, 0.2, 0.5)] * 4))
+    hapi.CreateBlendShapeTargetsRel().SetTargets([shape.GetPath()])
+    _bind(head, skin)
+    # arm: a horizontal tube from the shoulder, dual-quaternion skinned over a two-joint
+    # subset (spine, arm)
+    apts, afaces = _tube(0.45, 2.6, 8, 6, 0.16, axis_y=False, centre=(3.2, 0.0))
+    arm = _mesh(stage, "/World/Character/ArmL", apts, afaces, "catmullClark")
+    ji, jw = [], []
+    for p in apts:
+        w = _smooth(0.5, 1.1, p[0])
+        ji += [0, 1]
+        jw += [1 - w, w]
+    aapi = _set_influences(arm, ji, jw, 2)
+    aapi.CreateJointsAttr(["Hips/Spine", "Hips/Spine/ArmL"])
+    aapi.CreateSkinningMethodAttr("dualQuaternion")
+    _bind(arm, skin)
+    del world
+    _camera(stage, (2.0, 1.9, 4.0), (0.2, 1.05, 0.0), 35.0)
+    stage.GetRootLayer().Save()
+
+
+BUILDERS = [build_subdiv, build_skinned]
 
 
 def main() -> None:
