@@ -52,6 +52,7 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "bench/clearcoat_anim.usda": {"/World/main_cam"},
     "assets/subdiv_creases.usda": {"/main_cam"},
     "assets/skinned_character.usda": {"/main_cam"},
+    "assets/curves_points.usda": {"/main_cam"},
 }
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade, UsdSkel
 
-from hdfx.geometry import implicit, subdivision, topology
+from hdfx.geometry import curves, implicit, subdivision, topology
 from hdfx.geometry.tangents import vertex_tangents
 from hdfx.index.dirty_bits import DirtyBits
 from hdfx.index.prims import Camera, Instancer, LightParams, Light, Material, Mesh, MeshGeometry
@@ -314,7 +314,8 @@ class SceneDelegate:
 
     def _insert_mesh(self, prim) -> None:
         type_name = prim.GetTypeName()
-        if not (prim.IsA(UsdGeom.Mesh) or type_name in IMPLICIT_TYPES):
+        if not (prim.IsA(UsdGeom.Mesh) or type_name in IMPLICIT_TYPES
+                or prim.IsA(UsdGeom.BasisCurves) or prim.IsA(UsdGeom.Points)):
             self.warn(f"{prim.GetPath()}: {type_name} is not supported yet; not drawn")
             return
         path = prim.GetPath().pathString
@@ -456,6 +457,8 @@ class SceneDelegate:
 
     def get_double_sided(self, path: str) -> bool:
         prim = self._prim(path)
+        if prim.IsA(UsdGeom.BasisCurves):
+            return True      # ribbons have two sides (Storm draws curves unculled)
         g = UsdGeom.Gprim(prim)
         return bool(g.GetDoubleSidedAttr().Get()) if g else False
 
@@ -625,6 +628,8 @@ class SceneDelegate:
         needs = needs or PrimvarNeeds()
         prim = self._prim(path)
         tc = Usd.TimeCode(time)
+        if prim.IsA(UsdGeom.BasisCurves) or prim.IsA(UsdGeom.Points):
+            return self._curve_geometry(prim, tc, needs)
         if prim.IsA(UsdGeom.Mesh):
             m = UsdGeom.Mesh(prim)
             points = _vt(m.GetPointsAttr().Get(tc), np.float32, (3,))
@@ -691,6 +696,97 @@ class SceneDelegate:
                             colors=colors, st=st, tangents=tangents, triangles=triangles,
                             tri_face=tri_face,
                             local_extent=extent, groups=groups, primvars=streams)
+
+    def _curve_geometry(self, prim, tc, needs: PrimvarNeeds) -> MeshGeometry:
+        """BasisCurves as ribbons or tubes, Points as spheres (geometry/curves.py), with
+        their primvars interpolated by the curves' own stencils."""
+        api = UsdGeom.PrimvarsAPI(prim)
+        pb = UsdGeom.PointBased(prim)
+        points = _vt(pb.GetPointsAttr().Get(tc), np.float32, (3,))
+        if not np.isfinite(points).all():
+            raise ValueError("points contain NaN/Inf values")
+
+        def pv_values(name):
+            pv = api.FindPrimvarWithInheritance(name)
+            if pv and pv.HasValue():
+                v = pv.ComputeFlattened(tc)
+                if v is not None and len(v):
+                    return np.asarray(v, np.float64), pv.GetInterpolation()
+            return None, None
+
+        def attr_or_pv(name, getter, interp_getter):
+            v, interp = pv_values(name)
+            if v is None:
+                a = getter()
+                raw = a.Get(tc) if a else None
+                if raw is not None and len(raw):
+                    v, interp = np.asarray(raw, np.float64), interp_getter()
+            return v, interp
+
+        widths_of = UsdGeom.Curves(prim) if prim.IsA(UsdGeom.Curves) else UsdGeom.Points(prim)
+        widths, w_interp = attr_or_pv("widths", widths_of.GetWidthsAttr,
+                                      widths_of.GetWidthsInterpolation)
+        try:
+            if prim.IsA(UsdGeom.Points):
+                data = curves.tessellate_points(points, widths, w_interp or "vertex")
+            else:
+                bc = UsdGeom.BasisCurves(prim)
+                counts = _vt(bc.GetCurveVertexCountsAttr().Get(tc), np.int64)
+                normals, n_interp = attr_or_pv("normals", bc.GetNormalsAttr,
+                                               bc.GetNormalsInterpolation)
+                data = curves.tessellate_curves(
+                    points, counts, bc.GetTypeAttr().Get() or "cubic",
+                    bc.GetBasisAttr().Get() or "bezier", bc.GetWrapAttr().Get() or "nonperiodic",
+                    widths, w_interp or "vertex", normals, n_interp or "vertex",
+                    steps=6 + 4 * max(self.refine_level, 0))
+        except curves.CurveError as exc:
+            raise ValueError(str(exc)) from exc
+        idx = data.indices
+        tri = topology.triangulate(data.counts, idx, data.points)
+
+        def per_fv(name, width, fallback):
+            v, interp = pv_values(name)
+            if v is not None:
+                v = v.reshape(len(v), -1)
+                if v.shape[1] == width:
+                    try:
+                        return data.primvar(v, interp)[idx].astype(np.float32)
+                    except curves.CurveError as exc:
+                        self.warn(f"{prim.GetPath()}: primvars:{name} ignored: {exc}")
+            return None if fallback is None else np.tile(np.asarray(fallback, np.float32),
+                                                         (len(idx), 1))
+
+        colors = np.ones((len(idx), 4), np.float32)
+        colors[:, :3] = per_fv("displayColor", 3, (0.5, 0.5, 0.5))
+        colors[:, 3:] = per_fv("displayOpacity", 1, (1.0,))
+        st = per_fv(needs.st, 2, None)
+        if st is None:
+            st = data.st[idx]
+        streams = None
+        if needs.streams:
+            streams = np.zeros((len(idx), 4 * len(needs.streams)), np.float32)
+            for k, stream in enumerate(needs.streams):
+                w = stream.width
+                got = per_fv(stream.name, w, None)
+                if got is None:
+                    if stream.name == "points" and w == 3:
+                        got = data.points[idx]
+                    elif stream.name == "normals" and w == 3:
+                        got = data.normals[idx]
+                    else:
+                        got = np.tile(np.asarray(stream.fallback[:w], np.float32),
+                                      (len(idx), 1))
+                streams[:, 4 * k:4 * k + w] = got
+        positions = data.points[idx]
+        extent = np.stack([positions.min(0), positions.max(0)]).astype(np.float64) \
+            if len(positions) else np.zeros((2, 3))
+        triangles = tri.tri_fv.astype(np.uint32)
+        return MeshGeometry(positions=np.ascontiguousarray(positions, np.float32),
+                            normals=np.ascontiguousarray(data.normals[idx], np.float32),
+                            colors=colors, st=np.ascontiguousarray(st, np.float32),
+                            tangents=np.zeros((len(idx), 4), np.float32),
+                            triangles=triangles, tri_face=tri.tri_face, local_extent=extent,
+                            groups=((None, 0, len(triangles)),), primvars=streams)
 
     def _stream_fv(self, prim, stream: PrimvarStream, tc, counts, indices, tri, positions,
                    normals_fv, ref=None) -> np.ndarray:

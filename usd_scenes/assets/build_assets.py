@@ -281,7 +281,115 @@ def build_skinned(out: Path) -> None:
     stage.GetRootLayer().Save()
 
 
-BUILDERS = [build_subdiv, build_skinned]
+# ---------------------------------------------------------------- curves and points
+def _lcg(seed: int):
+    """A tiny deterministic generator (the build must reproduce byte for byte)."""
+    state = seed
+
+    def rnd() -> float:
+        nonlocal state
+        state = (1103515245 * state + 12345) % (1 << 31)
+        return state / float(1 << 31)
+    return rnd
+
+
+def build_curves_points(out: Path) -> None:
+    stage = _new_stage(out / "curves_points.usda")
+    _ground(stage, 8.0, 0.0)
+    _sun(stage, (-45.0, -30.0, 0.0), 3.0)
+    rnd = _lcg(7)
+    # grass: cubic bspline blades, pinned (they start at the ground), widths tapering
+    # per vertex, a colour per blade (uniform), a green material multiplying nothing:
+    # the diffuseColor comes from displayColor through a primvar reader
+    blades, pts, widths, cols = 60, [], [], []
+    for b in range(blades):
+        x, z = -2.6 + 2.0 * rnd(), -1.2 + 2.4 * rnd()
+        lean, h = 0.6 * (rnd() - 0.5), 0.6 + 0.5 * rnd()
+        for k in range(5):
+            t = k / 4
+            pts.append((round(x + lean * t * t, 5), round(h * t, 5), round(z + 0.1 * t, 5)))
+            widths.append(round(0.05 * (1 - 0.85 * t), 5))
+        g = 0.35 + 0.4 * rnd()
+        cols.append((round(0.25 * g, 4), round(g, 4), round(0.12 * g, 4)))
+    grass = UsdGeom.BasisCurves.Define(stage, "/World/Grass")
+    grass.CreateTypeAttr("cubic")
+    grass.CreateBasisAttr("bspline")
+    grass.CreateWrapAttr("pinned")
+    grass.CreateCurveVertexCountsAttr([5] * blades)
+    grass.CreatePointsAttr([Gf.Vec3f(*p) for p in pts])
+    grass.CreateWidthsAttr(widths)
+    grass.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+    pv = grass.CreateDisplayColorPrimvar(UsdGeom.Tokens.uniform)
+    pv.Set([Gf.Vec3f(*c) for c in cols])
+    mat = UsdShade.Material.Define(stage, "/World/Looks/Grass")
+    ps = UsdShade.Shader.Define(stage, "/World/Looks/Grass/PreviewSurface")
+    ps.CreateIdAttr("UsdPreviewSurface")
+    ps.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.6)
+    rd = UsdShade.Shader.Define(stage, "/World/Looks/Grass/Colour")
+    rd.CreateIdAttr("UsdPrimvarReader_float3")
+    rd.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("displayColor")
+    ps.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+        rd.CreateOutput("result", Sdf.ValueTypeNames.Float3))
+    mat.CreateSurfaceOutput().ConnectToSource(ps.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(grass.GetPrim()).Bind(mat)
+    # ribbons: linear and Catmull-Rom strips with authored normals (oriented), one periodic
+    # bezier ring lying flat
+    rib = UsdGeom.BasisCurves.Define(stage, "/World/Ribbons")
+    rib.CreateTypeAttr("cubic")
+    rib.CreateBasisAttr("catmullRom")
+    rib.CreateWrapAttr("pinned")
+    rpts = [(0.4 + 0.25 * math.sin(1.7 * k), 0.15 + 0.3 * k, 0.2 * math.cos(1.3 * k))
+            for k in range(6)]
+    rib.CreateCurveVertexCountsAttr([6])
+    rib.CreatePointsAttr([Gf.Vec3f(*[round(c, 5) for c in p]) for p in rpts])
+    rib.CreateWidthsAttr([0.22])
+    rib.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+    rib.CreateNormalsAttr([Gf.Vec3f(0, 0, 1)] * 6)
+    rib.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    _bind(rib, _material(stage, "/World/Looks/Ribbon", (0.85, 0.2, 0.25), 0.4))
+    ring = UsdGeom.BasisCurves.Define(stage, "/World/Ring")
+    ring.CreateTypeAttr("cubic")
+    ring.CreateBasisAttr("bezier")
+    ring.CreateWrapAttr("periodic")
+    k = 0.5523
+    rp = [(1, 0), (1, k), (k, 1), (0, 1), (-k, 1), (-1, k), (-1, 0), (-1, -k), (-k, -1),
+          (0, -1), (k, -1), (1, -k)]
+    ring.CreateCurveVertexCountsAttr([12])
+    ring.CreatePointsAttr([Gf.Vec3f(1.6 + 0.5 * x, 0.05, 0.6 + 0.5 * y) for x, y in rp])
+    ring.CreateWidthsAttr([0.08])
+    ring.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+    _bind(ring, _material(stage, "/World/Looks/Gold", (0.9, 0.7, 0.3), 0.25, 1.0))
+    # points: particles in a helix, widths and colours per point
+    ppts, pw, pc = [], [], []
+    for i in range(40):
+        a = 0.5 * i
+        ppts.append((round(-1.6 + 0.35 * math.cos(a), 5), round(0.1 + 0.04 * i, 5),
+                     round(0.9 + 0.35 * math.sin(a), 5)))
+        pw.append(round(0.05 + 0.002 * i, 5))
+        pc.append((round(0.2 + 0.02 * i, 4), 0.3, round(1.0 - 0.02 * i, 4)))
+    dots = UsdGeom.Points.Define(stage, "/World/Particles")
+    dots.CreatePointsAttr([Gf.Vec3f(*p) for p in ppts])
+    dots.CreateWidthsAttr(pw)
+    dots.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex).Set([Gf.Vec3f(*c) for c in pc])
+    # instancing: a PointInstancer of one hair tuft (three linear curves)
+    inst = UsdGeom.PointInstancer.Define(stage, "/World/Tufts")
+    proto = UsdGeom.BasisCurves.Define(stage, "/World/Tufts/Prototypes/Tuft")
+    proto.CreateTypeAttr("linear")
+    proto.CreateCurveVertexCountsAttr([3, 3, 3])
+    proto.CreatePointsAttr([(0, 0, 0), (0.05, 0.2, 0), (0.12, 0.35, 0),
+                            (0, 0, 0), (-0.02, 0.25, 0.04), (-0.06, 0.4, 0.1),
+                            (0, 0, 0), (-0.03, 0.22, -0.05), (-0.02, 0.3, -0.12)])
+    proto.CreateWidthsAttr([0.025])
+    proto.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+    proto.CreateDisplayColorAttr([(0.95, 0.9, 0.8)])
+    inst.CreatePrototypesRel().SetTargets([proto.GetPath()])
+    inst.CreateProtoIndicesAttr([0] * 5)
+    inst.CreatePositionsAttr([Gf.Vec3f(1.0 + 0.3 * i, 0.0, -0.8) for i in range(5)])
+    _camera(stage, (0.0, 1.6, 4.6), (0.0, 0.45, 0.0), 35.0)
+    stage.GetRootLayer().Save()
+
+
+BUILDERS = [build_subdiv, build_skinned, build_curves_points]
 
 
 def main() -> None:
