@@ -438,6 +438,8 @@ class Engine:
         t5 = _time.perf_counter()
         ms["resolve"] = (t5 - t4) * 1e3
         out = self._read_back(targets, aovs, w, h)
+        if "color" in out:
+            self._note_clipping(out["color"], t)
         display_px = self.color_pass.execute(targets, display) if display else None
         t6 = _time.perf_counter()
         ms["readback"] = (t6 - t5) * 1e3
@@ -448,6 +450,25 @@ class Engine:
                      counters=dict(counters), draw_calls=stats.draw_calls,
                      instances_drawn=stats.instances_visible, display=display_px,
                      shadows=shadow_stats)
+
+    CLIP_NOTE_FRACTION = 0.05
+
+    def _note_clipping(self, color: np.ndarray, t) -> None:
+        """One warning per engine when more than 5 % of a frame's covered pixels clip (a
+        channel above 1 before any view transform; every 4th pixel a side is looked at)."""
+        if getattr(self, "_clip_noted", False) or self.delegate is None:
+            return
+        c = color[::4, ::4]
+        covered = c[..., 3] > 0
+        n = int(covered.sum())
+        if n == 0:
+            return
+        frac = float((c[..., :3].max(-1)[covered] > 1.0).sum()) / n
+        if frac > self.CLIP_NOTE_FRACTION:
+            self._clip_noted = True
+            self.delegate.warn(f"{100 * frac:.0f}% of the pixels clip at frame {t} (UsdLux "
+                               f"lights read physically, as hdEmbree; usdview's Storm images "
+                               f"of the same lights are often darker: README, Exposure)")
 
     def _dome_occlusion(self, config):
         """The light configuration with the analytic split-sum when ``dfg`` is "analytic"
