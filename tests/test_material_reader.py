@@ -443,7 +443,27 @@ def Material "M"
 
 
 # ----------------------------------------------------------------------------- fallbacks
-def test_materialx_only_is_fallback_with_warning():
+def test_unmapped_materialx_surface_is_fallback_with_warning():
+    net = read(stage_from('''
+def Material "M"
+{
+    token outputs:mtlx:surface.connect = </M/SS.outputs:out>
+    def Shader "SS"
+    {
+        uniform token info:id = "ND_gltf_pbr_surfaceshader"
+        token outputs:out
+    }
+}
+'''))
+    assert net.surface == "fallback"
+    assert has_warning(net, "/M", MATERIALX_WARNING)
+    assert MATERIALX_WARNING == "MaterialX is not supported yet; displayColor is used"
+    assert net.input("diffuseColor").value == (0.18, 0.18, 0.18)
+
+
+def test_materialx_standard_surface_maps_to_preview_defaults():
+    """An unauthored standard_surface is its MaterialX defaults in the preview model (base
+    0.8 x 1, specular_roughness 0.2, coat_roughness 0.1), not displayColor."""
     net = read(stage_from('''
 def Material "M"
 {
@@ -455,13 +475,14 @@ def Material "M"
     }
 }
 '''))
-    assert net.surface == "fallback"
-    assert net.warnings == (f"/M: {MATERIALX_WARNING}",)
-    assert MATERIALX_WARNING == "MaterialX is not supported yet; displayColor is used"
-    assert net.input("diffuseColor").value == (0.18, 0.18, 0.18)
+    assert net.surface == "UsdPreviewSurface"
+    assert net.input("diffuseColor").value == pytest.approx((0.8, 0.8, 0.8))
+    assert net.input("roughness").value == pytest.approx((0.2,))
+    assert net.input("clearcoatRoughness").value == pytest.approx((0.1,))
+    assert net.warnings == ()
 
 
-def test_materialx_nodes_on_the_universal_output_are_fallback():
+def test_materialx_preview_surface_on_the_universal_output_is_exact():
     net = read(stage_from('''
 def Material "M"
 {
@@ -469,12 +490,15 @@ def Material "M"
     def Shader "SS"
     {
         uniform token info:id = "ND_UsdPreviewSurface_surfaceshader"
+        color3f inputs:diffuseColor = (0.1, 0.2, 0.3)
+        float inputs:metallic = 0.7
         token outputs:out
     }
 }
 '''))
-    assert net.surface == "fallback"
-    assert has_warning(net, "/M", MATERIALX_WARNING)
+    assert net.surface == "UsdPreviewSurface"
+    assert net.input("diffuseColor").value == pytest.approx((0.1, 0.2, 0.3))
+    assert net.input("metallic").value == pytest.approx((0.7,))
 
 
 def test_material_without_surface_is_fallback():

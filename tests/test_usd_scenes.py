@@ -53,6 +53,7 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "assets/subdiv_creases.usda": {"/main_cam"},
     "assets/skinned_character.usda": {"/main_cam"},
     "assets/curves_points.usda": {"/main_cam"},
+    "assets/materialx_look.usda": {"/main_cam"},
 }
 
 
@@ -71,6 +72,11 @@ def open_clean(path: Path) -> Usd.Stage:
     assert stage is not None, path
     assert mark.IsClean(), [e.commentary for e in mark.GetErrors()]
     errors = stage.GetCompositionErrors()
+    # A reference to a .mtlx document cannot compose with the pip usd-core (no usdMtlx);
+    # hdfx reads the document itself (usd/materialx.py).
+    errors = [e for e in errors if not (e.errorType == Pcp.ErrorType_InvalidAssetPath
+                                        and ".mtlx" in str(stage.GetPrimAtPath(
+                                            e.rootSite.path).GetMetadata("references")))]
     assert not errors, [e.errorType for e in errors]
     return stage
 
@@ -728,7 +734,7 @@ def test_build_scripts_reproduce_committed_files(
         target = committed / rel
         assert target.is_file(), f"{rel} is built but not committed"
         assert target.read_bytes() == (tmp_path / rel).read_bytes(), f"{rel} differs"
-    generated_suffixes = {".usda", ".png", ".exr"}
+    generated_suffixes = {".usda", ".png", ".exr", ".mtlx"}
     committed_files = {
         p.relative_to(committed)
         for p in committed.rglob("*")

@@ -67,6 +67,7 @@ from typing import Iterable
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
+from hdfx.usd import materialx as mtlx
 from hdfx.materials.network import (
     OPACITY_MODE_DEFAULT, OPACITY_MODES, PREVIEW_SURFACE_DEFAULTS, SOURCE_COLOR_SPACES,
     SURFACE_GLSLFX, SURFACE_PREVIEW, TEXTURE_CHANNELS, WRAP_MODES, InputValue, MaterialNetwork,
@@ -359,7 +360,8 @@ class _Reader:
         shader = UsdShade.Shader(prim)
         if shader.GetImplementationSource() != UsdShade.Tokens.id:
             return ""
-        return shader.GetShaderId() or ""
+        sid = shader.GetShaderId() or ""
+        return mtlx.ALIASES.get(sid, sid)     # MaterialX's own USD preview nodes
 
     def varname(self, reader: Usd.Prim) -> str:
         name = self.text(self.resolve_input(reader, "varname"))
@@ -506,6 +508,9 @@ class _Reader:
             self.warn(spath, f"UsdTransform2d feeds {where}; it can only feed a texture's st; "
                              "treated as unconnected")
         elif sid.startswith("ND_"):
+            value = self.mx_node(shader, sid, src.output, width, where)
+            if value is not None:
+                return value
             self.warn(spath, f"MaterialX node {sid} feeds {where}; not supported, treated as "
                              "unconnected")
         else:
@@ -649,10 +654,329 @@ class _Reader:
                                   "auto is used")
         return "auto"
 
+    # ------------------------------------------------------------------ MaterialX
+    def mx_input(self, prim: Usd.Prim, name: str, width: int,
+                 default: tuple[float, ...] | None) -> InputValue | None:
+        """A MaterialX node input as an InputValue (a connection, else its constant, else
+        ``default``; None when neither)."""
+        where = prim.GetPath().AppendProperty(f"inputs:{name}")
+        src = self.resolve_input(prim, name)
+        if src.kind == "output":
+            value = self.from_output(src, width, where)
+            if value is not None:
+                return value
+        if src.value_attr is not None:
+            return InputValue.constant(self.floats(src, width, default or (0.0,) * width,
+                                                   where))
+        return None if default is None else InputValue.constant(default)
+
+    def mx_texcoord(self, prim: Usd.Prim) -> StSource:
+        src = self.resolve_input(prim, "texcoord")
+        if src.kind != "output":
+            return StSource()                 # MaterialX's default: texcoord index 0
+        sid = self.shader_id(src.shader)
+        if sid.startswith("ND_geompropvalue"):
+            name = self.text(self.resolve_input(src.shader, "geomprop")) or "st"
+            return StSource(primvar=name)
+        if sid.startswith(READER_PREFIX) or sid == TRANSFORM_ID:
+            return self.st_source(prim, "texcoord", allow_transform=True)
+        return StSource()
+
+    def mx_texture(self, prim: Usd.Prim, sid: str) -> TextureNode:
+        path = prim.GetPath().pathString
+        cached = self._textures.get(path)
+        if cached is not None:
+            return cached[0]
+        file_src = self.resolve_input(prim, "file")
+        authored, anchor, resolved = "", None, ""
+        space = "raw"           # MaterialX: no colour space = the document's (linear)
+        if file_src.value_attr is not None:
+            authored, anchor, resolved = self.asset(file_src.value_attr, "texture file", prim)
+            for a in (prim.GetAttribute("inputs:file"), file_src.value_attr):
+                if a and a.HasColorSpace():
+                    space = self.color_space(a)
+                    break
+        if not authored:
+            self.warn(prim.GetPath(), f"{sid} has no file; its default is used")
+        dflt = self.const_input(prim, "default", 4, (0.0, 0.0, 0.0, 1.0)) \
+            if prim.GetAttribute("inputs:default") else (0.0, 0.0, 0.0, 1.0)
+        wrap = [mtlx.ADDRESS.get(self.text(self.resolve_input(prim, k)) or "periodic", "repeat")
+                for k in ("uaddressmode", "vaddressmode")]
+        st = self.mx_texcoord(prim)
+        if sid.startswith("ND_tiledimage"):
+            tiling = self.const_input(prim, "uvtiling", 2, (1.0, 1.0))
+            offset = self.const_input(prim, "uvoffset", 2, (0.0, 0.0))
+            st = replace(st, transform=Transform2d(translation=(-offset[0], -offset[1]),
+                                                   scale=tiling))
+        node = TextureNode(prim_path=path, asset_path=authored, anchor=anchor,
+                           resolved_path=resolved, wrap_s=wrap[0], wrap_t=wrap[1],
+                           source_color_space=space, fallback=tuple(dflt), st=st)
+        self._textures[path] = (node, [])
+        return node
+
+    def mx_node(self, prim: Usd.Prim, sid: str, output: str, width: int | None,
+                where: Sdf.Path) -> InputValue | None:
+        """MaterialX pattern nodes in a flattened network: images (textures), normal maps,
+        geometric properties (primvars), constants and constant-folded math."""
+        w = width or 3
+        kind = sid.rsplit("_", 1)[-1]
+        if sid.startswith(("ND_image_", "ND_tiledimage_")):
+            channel = "r" if kind in ("float",) or w == 1 else "rgb"
+            return InputValue(kind="texture", texture=self.mx_texture(prim, sid), channel=channel)
+        if sid.startswith("ND_normalmap"):
+            inner = self.mx_input(prim, "in", 3, None)
+            if inner is not None and inner.kind == "texture":
+                tex = replace(inner.texture, scale=(2.0, 2.0, 2.0, 1.0),
+                              bias=(-1.0, -1.0, -1.0, 0.0))
+                return replace(inner, texture=tex, channel="rgb")
+            return None
+        if sid.startswith("ND_geompropvalue_"):
+            name = self.text(self.resolve_input(prim, "geomprop")) or ""
+            rw = {"float": 1, "vector2": 2, "color3": 3, "vector3": 3, "color4": 4,
+                  "vector4": 4}.get(kind, w)
+            fb = self.const_input(prim, "default", rw, (0.0,) * rw) \
+                if prim.GetAttribute("inputs:default") else (0.0,) * rw
+            ptype = {1: "float", 2: "float2", 3: "float3", 4: "float4"}[rw]
+            channel = "" if rw == w else ("r" if w == 1 else "rgb")
+            return InputValue(kind="primvar", value=fb[:w] if rw >= w else fb * w,
+                              primvar=name, primvar_type=ptype, channel=channel,
+                              primvar_fallback=fb)
+        if sid.startswith("ND_constant_"):
+            return self.mx_input(prim, "value", w, (0.0,) * w)
+        if sid.startswith("ND_dot_"):
+            return self.mx_input(prim, "in", w, (0.0,) * w)
+        if sid.startswith(("ND_multiply_", "ND_add_")):
+            a = self.mx_input(prim, "in1", w, (0.0,) * w)
+            b = self.mx_input(prim, "in2", w, (1.0 if "multiply" in sid else 0.0,) * w)
+            return self.mx_fold(a, b, "mul" if "multiply" in sid else "add", prim.GetPath())
+        return None
+
+    def mx_fold(self, a: InputValue | None, b: InputValue | None, op: str,
+                where) -> InputValue | None:
+        """a * b or a + b with at most one non-constant side (its texture's scale or bias
+        absorbs the constant); two connected sides keep the first (warned)."""
+        if a is None or b is None:
+            return a if b is None else b
+        if a.kind == "constant" and b.kind == "constant":
+            va, vb = a.value, b.value
+            n = max(len(va), len(vb))
+            va, vb = (va * n)[:n] if len(va) == 1 else va, (vb * n)[:n] if len(vb) == 1 else vb
+            return InputValue.constant(tuple(x * y if op == "mul" else x + y
+                                             for x, y in zip(va, vb)))
+        tex, const = (a, b) if a.kind != "constant" else (b, a)
+        if const.kind != "constant" or tex.kind != "texture":
+            self.warn(where, f"MaterialX {op} of two connected inputs; only the first is kept")
+            return a
+        c = tuple(const.value) if len(const.value) >= 3 else tuple(const.value) * 3
+        c4 = (c[0], c[1], c[2], 1.0)
+        node = tex.texture
+        if op == "mul":
+            node = replace(node, scale=tuple(s * k for s, k in zip(node.scale, c4)),
+                           bias=tuple(s * k for s, k in zip(node.bias, c4)))
+        else:
+            node = replace(node, bias=tuple(s + k for s, k in zip(node.bias,
+                                                                    (c[0], c[1], c[2], 0.0))))
+        return replace(tex, texture=node)
+
+    def read_pbr(self, shader: Usd.Prim, sid: str) -> tuple[tuple[str, InputValue], ...]:
+        """standard_surface / open_pbr_surface mapped to UsdPreviewSurface inputs
+        (``materialx.py`` documents the mapping); what it loses is warned once."""
+
+        def get(name, width, default):
+            self._consulted = []
+            return self.mx_input(shader, name, width, default)
+
+        def lost_away(name, default):
+            attr = shader.GetAttribute(f"inputs:{name}")
+            if not attr:
+                return False
+            if UsdShade.Input(attr).HasConnectedSource():
+                return True
+            raw = self.get(attr)
+            if raw is None:
+                return False
+            if isinstance(default, bool):
+                return bool(raw) != default
+            vals = _to_floats(raw)
+            want = default if isinstance(default, tuple) else (default,)
+            return vals is not None and any(abs(x - y) > 1e-6 for x, y in zip(vals, want))
+
+        inputs = self.map_pbr(sid, get, shader.GetPath())
+        lost = [n for n, d in mtlx.PBR_LOST[sid].items() if lost_away(n, d)]
+        if lost:
+            self.warn(shader.GetPath(), f"{sid} mapped to UsdPreviewSurface loses "
+                                        f"{', '.join(lost)}")
+        return inputs
+
+    def map_pbr(self, sid: str, get, where) -> tuple[tuple[str, InputValue], ...]:
+        spec = mtlx.PBR_MAP[sid]
+        out = []
+        for name in sorted(PREVIEW_SURFACE_DEFAULTS):
+            default = PREVIEW_SURFACE_DEFAULTS[name]
+            if name not in spec:
+                out.append((name, InputValue.constant(default)))
+                continue
+            cname, cdef, wname, wdef = spec[name]
+            if cdef is None:                      # normal: a normal map or nothing
+                v = get(cname, 3, None)
+                out.append((name, v if v is not None and v.kind == "texture"
+                            else InputValue.constant(default)))
+                continue
+            v = get(cname, len(cdef), cdef)
+            if name == "opacity" and v.kind == "constant" and len(v.value) == 3:
+                v = InputValue.constant((sum(v.value) / 3.0,))
+            elif name == "opacity" and v.kind == "texture":
+                v = replace(v, channel="r")
+            if wname is not None:
+                v = self.mx_fold(v, get(wname, 1, (wdef,)), "mul", where)
+            if v.kind == "constant":
+                vals = tuple(v.value)
+                vals = vals * len(default) if len(vals) == 1 else vals[:len(default)]
+                v = InputValue.constant(self.sanitize(where, name, vals))
+            out.append((name, v))
+        return tuple(out)
+
+    def read_mtlx_document(self, authored: str, resolved: str, prim_path: str
+                           ) -> MaterialNetwork | None:
+        """A material whose USD reference to a ``.mtlx`` file did not compose: the document
+        read with the ``materialx`` package, its surface mapped like a flattened network."""
+        import os
+
+        where = self.path
+        if not os.path.isfile(resolved):
+            self.warn(where, f"MaterialX document {authored!r} not found")
+            return None
+        try:
+            doc = mtlx.MtlxDocument.load(resolved)
+        except Exception as exc:  # noqa: BLE001 - the package raises its own exceptions
+            self.warn(where, f"MaterialX document {authored!r} cannot be read: {exc}")
+            return None
+        if doc.problem:
+            self.warn(where, f"MaterialX document {authored!r} is invalid: {doc.problem}")
+        mat = doc.material(prim_path)
+        shader = doc.surface_shader(mat) if mat is not None else None
+        if shader is None:
+            self.warn(where, f"MaterialX document {authored!r} has no surface material "
+                             f"{prim_path or ''}".rstrip())
+            return None
+        sid = mtlx.CATEGORY_IDS.get(shader.getCategory())
+        if sid is None:
+            self.warn(where, f"MaterialX surface {shader.getCategory()!r} in {authored!r} is "
+                             "not one hdfx maps; displayColor is used")
+            return None
+
+        def value_of(node, name, width, default):
+            inp = node.getInput(name)
+            if inp is None:
+                return None if default is None else InputValue.constant(default)
+            up = inp.getConnectedNode()
+            if up is not None:
+                return node_value(up, width)
+            v = inp.getValue()
+            if v is None:
+                return None if default is None else InputValue.constant(default)
+            vals = _to_floats(tuple(v) if hasattr(v, "__iter__") and not isinstance(v, str)
+                              else v)
+            if vals is None:
+                return None if default is None else InputValue.constant(default)
+            if len(vals) == 1 and width > 1:
+                vals = vals * width
+            return InputValue.constant(vals[:width] if len(vals) >= width else
+                                       (default or vals))
+
+        def text_of(node, name, default=""):
+            inp = node.getInput(name)
+            return inp.getValueString() if inp is not None else default
+
+        def node_value(node, width):
+            cat = node.getCategory()
+            if cat in ("image", "tiledimage"):
+                file_in = node.getInput("file")
+                path = doc.file_path(file_in) if file_in is not None else ""
+                cs = (file_in.getColorSpace() if file_in is not None else "") or \
+                    doc.doc.getColorSpace()
+                space = "sRGB" if "srgb" in cs.lower() and not cs.lower().startswith("lin") \
+                    else "raw"
+                dv = value_of(node, "default", 4, (0.0, 0.0, 0.0, 1.0))
+                fb = tuple(dv.value) + (0.0, 0.0, 0.0, 1.0)[len(dv.value):] \
+                    if dv is not None and dv.kind == "constant" else (0.0, 0.0, 0.0, 1.0)
+                st = StSource()
+                tc = node.getInput("texcoord")
+                up = tc.getConnectedNode() if tc is not None else None
+                if up is not None and up.getCategory() == "geompropvalue":
+                    st = StSource(primvar=text_of(up, "geomprop", "st"))
+                if cat == "tiledimage":
+                    t = value_of(node, "uvtiling", 2, (1.0, 1.0)).value
+                    o = value_of(node, "uvoffset", 2, (0.0, 0.0)).value
+                    st = replace(st, transform=Transform2d(translation=(-o[0], -o[1]),
+                                                           scale=tuple(t)))
+                wrap = [mtlx.ADDRESS.get(text_of(node, k, "periodic"), "repeat")
+                        for k in ("uaddressmode", "vaddressmode")]
+                tnode = TextureNode(prim_path=f"{resolved}:{node.getNamePath()}",
+                                    asset_path=path, anchor=None, resolved_path=path,
+                                    wrap_s=wrap[0], wrap_t=wrap[1], source_color_space=space,
+                                    fallback=fb[:4], st=st)
+                if not os.path.isfile(path):
+                    self.warn(where, f"texture file {path!r} (from {authored}) not found")
+                return InputValue(kind="texture", texture=tnode,
+                                  channel="r" if node.getType() == "float" or width == 1
+                                  else "rgb")
+            if cat == "normalmap":
+                inner = value_of(node, "in", 3, None)
+                if inner is not None and inner.kind == "texture":
+                    tex = replace(inner.texture, scale=(2.0, 2.0, 2.0, 1.0),
+                                  bias=(-1.0, -1.0, -1.0, 0.0))
+                    return replace(inner, texture=tex, channel="rgb")
+                return None
+            if cat == "constant":
+                return value_of(node, "value", width, (0.0,) * width)
+            if cat == "dot":
+                return value_of(node, "in", width, (0.0,) * width)
+            if cat in ("multiply", "add"):
+                a = value_of(node, "in1", width, (0.0,) * width)
+                b = value_of(node, "in2", width, ((1.0 if cat == "multiply" else 0.0),) * width)
+                return self.mx_fold(a, b, "mul" if cat == "multiply" else "add", where)
+            if cat == "geompropvalue":
+                name = text_of(node, "geomprop")
+                return InputValue(kind="primvar", value=(0.0,) * width, primvar=name,
+                                  primvar_type={1: "float", 2: "float2", 3: "float3"}.get(
+                                      width, "float3"), primvar_fallback=(0.0,) * width)
+            self.warn(where, f"MaterialX node {cat!r} ({node.getNamePath()}) in {authored} is "
+                             "not supported; the input's default is used")
+            return None
+
+        if sid == "ND_UsdPreviewSurface_surfaceshader":
+            inputs = tuple((name, value_of(shader, name, len(d), d) or InputValue.constant(d))
+                           for name, d in sorted(PREVIEW_SURFACE_DEFAULTS.items()))
+            inputs = tuple((n, v if v.kind != "constant" else InputValue.constant(
+                self.sanitize(where, n, tuple(v.value)))) for n, v in inputs)
+        else:
+            inputs = self.map_pbr(sid, lambda n, w, d: value_of(shader, n, w, d), where)
+            lost = []
+            for n, d in mtlx.PBR_LOST[sid].items():
+                inp = shader.getInput(n)
+                if inp is None:
+                    continue
+                if inp.getConnectedNode() is not None:
+                    lost.append(n)
+                    continue
+                v = inp.getValue()
+                want = d if isinstance(d, tuple) else (d,)
+                got = tuple(v) if hasattr(v, "__iter__") else (v,)
+                if any(abs(float(x) - float(y)) > 1e-6 for x, y in zip(got, want)):
+                    lost.append(n)
+            if lost:
+                self.warn(where, f"{shader.getCategory()} ({authored}) mapped to "
+                                 f"UsdPreviewSurface loses {', '.join(lost)}")
+        return MaterialNetwork(path=self.path, surface=SURFACE_PREVIEW,
+                               surface_prim=f"{authored}:{shader.getNamePath()}",
+                               render_context="mtlx", inputs=inputs,
+                               opacity_mode=OPACITY_MODE_DEFAULT, warnings=tuple(self.warnings))
+
     # ------------------------------------------------------------------ material
     def read(self) -> MaterialNetwork:
         materialx = False
-        for context in RENDER_CONTEXTS:
+        for context in RENDER_CONTEXTS + ("mtlx",):
             output = self.material.GetSurfaceOutput(context)
             if not output or not output.GetAttr().HasAuthoredConnections():
                 continue
@@ -680,15 +1004,29 @@ class _Reader:
                                        surface_prim=spath, render_context=context,
                                        inputs=inputs, opacity_mode=mode,
                                        warnings=tuple(self.warnings))
+            if sid in mtlx.PBR_IDS:
+                inputs = self.read_pbr(shader, sid)
+                return MaterialNetwork(path=self.path, surface=SURFACE_PREVIEW,
+                                       surface_prim=spath, render_context=context,
+                                       inputs=inputs, opacity_mode=OPACITY_MODE_DEFAULT,
+                                       warnings=tuple(self.warnings))
             if sid.startswith("ND_") or shader.GetAttribute("info:mtlx:sourceAsset"):
                 materialx = True
+                self.warn(spath, f"MaterialX surface {sid or '(sourceAsset)'} is not one "
+                                 "hdfx maps (UsdPreviewSurface, standard_surface, "
+                                 "open_pbr_surface)")
                 continue
             kind = UsdShade.Shader(shader).GetImplementationSource()
             what = f"unknown surface shader id {sid!r}" if sid else \
                 f"unsupported surface shader (implementationSource {kind!r})"
             self.warn(spath, f"{what} behind {label}; ignored")
-        mtlx = self.material.GetSurfaceOutput("mtlx")
-        if materialx or (mtlx and mtlx.GetAttr().HasAuthoredConnections()):
+        refs = mtlx.mtlx_references(self.material.GetPrim())
+        if refs:
+            got = self.read_mtlx_document(*refs[0])
+            if got is not None:
+                return got
+        out_mtlx = self.material.GetSurfaceOutput("mtlx")
+        if materialx or (out_mtlx and out_mtlx.GetAttr().HasAuthoredConnections()):
             self.warn(self.path, MATERIALX_WARNING)
         else:
             others = sorted({o.GetBaseName() for o in self.material.GetSurfaceOutputs()}

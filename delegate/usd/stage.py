@@ -73,6 +73,8 @@ def open_stage(path: str, mask: list[str] | None = None,
         for line in printed:
             m = USD_WARNING_RE.match(line.strip())
             text = m.group(1) if m else line.strip()
+            if ".mtlx" in text and "Cannot determine file format" in text:
+                continue    # no usdMtlx in the pip usd-core: the material reader reads it
             if text and warnings is not None:
                 warnings.append(f"composition: {text}")
             elif text:

@@ -10,6 +10,7 @@ committed files byte for byte; ``tests/test_usd_scenes.py`` checks it)::
   ``--complexity high`` (at ``low``, the default, the control cages are drawn).
 - ``skinned_character.usda``: a small skinned character (see ``build_skinned``).
 - ``curves_points.usda``: BasisCurves and Points (see ``build_curves_points``).
+- ``materialx_look.usda`` + ``looks.mtlx``: MaterialX looks (see ``build_materialx``).
 """
 from __future__ import annotations
 
@@ -389,7 +390,117 @@ def build_curves_points(out: Path) -> None:
     stage.GetRootLayer().Save()
 
 
-BUILDERS = [build_subdiv, build_skinned, build_curves_points]
+# ---------------------------------------------------------------- MaterialX looks
+LOOKS_MTLX = """<?xml version="1.0"?>
+<materialx version="1.39">
+  <!-- A brick look for hdfx's MaterialX reader (usd_scenes/assets/materialx_look.usda
+       references it; the pip usd-core cannot compose .mtlx, hdfx reads it itself). -->
+  <image name="brick_colour" type="color3">
+    <input name="file" type="filename" value="../sample_shot/textures/brick_diffuse.png"
+           colorspace="srgb_texture" />
+  </image>
+  <image name="brick_normal_map" type="vector3">
+    <input name="file" type="filename" value="../sample_shot/textures/brick_normal.png" />
+  </image>
+  <normalmap name="brick_normal" type="vector3">
+    <input name="in" type="vector3" nodename="brick_normal_map" />
+  </normalmap>
+  <standard_surface name="Brick_SS" type="surfaceshader">
+    <input name="base" type="float" value="0.9" />
+    <input name="base_color" type="color3" nodename="brick_colour" />
+    <input name="specular_roughness" type="float" value="0.55" />
+    <input name="normal" type="vector3" nodename="brick_normal" />
+  </standard_surface>
+  <surfacematerial name="Brick" type="material">
+    <input name="surfaceshader" type="surfaceshader" nodename="Brick_SS" />
+  </surfacematerial>
+</materialx>
+"""
+
+
+def _mx_shader(stage, path, sid, **inputs):
+    sh = UsdShade.Shader.Define(stage, path)
+    sh.CreateIdAttr(sid)
+    for name, (tn, value) in inputs.items():
+        inp = sh.CreateInput(name, getattr(Sdf.ValueTypeNames, tn))
+        if isinstance(value, UsdShade.Shader):
+            inp.ConnectToSource(value.ConnectableAPI(), "out")
+        else:
+            inp.Set(value)
+    return sh
+
+
+def _mx_material(stage, path, surface) -> UsdShade.Material:
+    mat = UsdShade.Material.Define(stage, path)
+    mat.CreateSurfaceOutput("mtlx").ConnectToSource(surface.ConnectableAPI(), "out")
+    return mat
+
+
+def _uv_sphere(stage, path, radius, around=32, rings=16) -> UsdGeom.Mesh:
+    """A lat-long sphere mesh with st (u around, v from the bottom), seams split."""
+    pts, st, faces = [], [], []
+    for r in range(rings + 1):
+        lat = math.pi * r / rings
+        for a in range(around + 1):
+            lon = 2 * math.pi * a / around
+            pts.append((round(radius * math.sin(lat) * math.cos(lon), 6),
+                        round(radius * math.cos(lat), 6),
+                        round(-radius * math.sin(lat) * math.sin(lon), 6)))
+            st.append((round(2 * a / around, 6), round(1 - r / rings, 6)))
+    for r in range(rings):
+        for a in range(around):
+            i = r * (around + 1) + a
+            faces.append([i, i + around + 1, i + around + 2, i + 1])
+    m = _mesh(stage, path, pts, faces, "catmullClark")
+    UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                         UsdGeom.Tokens.vertex).Set(
+        [Gf.Vec2f(*p) for p in st])
+    return m
+
+
+def build_materialx(out: Path) -> None:
+    (out / "looks.mtlx").write_text(LOOKS_MTLX)
+    stage = _new_stage(out / "materialx_look.usda")
+    _ground(stage, 8.0, 0.0)
+    _sun(stage, (-40.0, 25.0, 0.0), 3.0)
+    looks = "/World/Looks"
+    # 1. the .mtlx document, referenced (hdfx reads it with the materialx package)
+    doc_mat = UsdShade.Material.Define(stage, looks + "/BrickDoc")
+    doc_mat.GetPrim().GetReferences().AddReference("./looks.mtlx", "/MaterialX/Materials/Brick")
+    # 2. the same look as a flattened network in USD
+    img = _mx_shader(stage, looks + "/BrickFlat/colour", "ND_image_color3",
+                     file=("Asset", Sdf.AssetPath("../sample_shot/textures/brick_diffuse.png")))
+    img.GetInput("file").GetAttr().SetColorSpace("srgb_texture")
+    nimg = _mx_shader(stage, looks + "/BrickFlat/normal_map", "ND_image_vector3",
+                      file=("Asset", Sdf.AssetPath("../sample_shot/textures/brick_normal.png")))
+    nmap = _mx_shader(stage, looks + "/BrickFlat/normal", "ND_normalmap", **{"in": ("Float3",
+                                                                                  nimg)})
+    ss = _mx_shader(stage, looks + "/BrickFlat/Brick_SS", "ND_standard_surface_surfaceshader",
+                    base=("Float", 0.9), base_color=("Color3f", img),
+                    specular_roughness=("Float", 0.55), normal=("Float3", nmap))
+    flat = _mx_material(stage, looks + "/BrickFlat", ss)
+    # 3. open_pbr_surface: a blue metal with a coat
+    op = _mx_shader(stage, looks + "/BlueMetal/SS", "ND_open_pbr_surface_surfaceshader",
+                    base_color=("Color3f", Gf.Vec3f(0.25, 0.45, 0.9)),
+                    base_metalness=("Float", 1.0), specular_roughness=("Float", 0.3),
+                    coat_weight=("Float", 0.6), coat_roughness=("Float", 0.05))
+    blue = _mx_material(stage, looks + "/BlueMetal", op)
+    # 4. ND_UsdPreviewSurface: exactly a UsdPreviewSurface
+    pv = _mx_shader(stage, looks + "/Gold/SS", "ND_UsdPreviewSurface_surfaceshader",
+                    diffuseColor=("Color3f", Gf.Vec3f(0.9, 0.65, 0.25)),
+                    metallic=("Float", 1.0), roughness=("Float", 0.35))
+    gold = _mx_material(stage, looks + "/Gold", pv)
+    for k, (name, mat) in enumerate((("BallDoc", doc_mat), ("BallFlat", flat),
+                                     ("BallOpenPBR", blue), ("BallPreview", gold))):
+        ball = _uv_sphere(stage, f"/World/{name}", 0.5)
+        ball.AddTranslateOp().Set(Gf.Vec3d(-1.8 + 1.2 * k, 0.5, 0.0))
+        ball.CreateDisplayColorAttr([(0.5, 0.5, 0.5)])
+        UsdShade.MaterialBindingAPI.Apply(ball.GetPrim()).Bind(mat)
+    _camera(stage, (0.0, 1.6, 4.2), (0.0, 0.45, 0.0), 35.0)
+    stage.GetRootLayer().Save()
+
+
+BUILDERS = [build_subdiv, build_skinned, build_curves_points, build_materialx]
 
 
 def main() -> None:
