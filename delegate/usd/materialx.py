@@ -124,7 +124,7 @@ class MtlxDocument:
 
     @classmethod
     def load(cls, path: str) -> "MtlxDocument":
-        key = os.path.abspath(path)
+        key = f"{os.path.abspath(path)}@{os.stat(path).st_mtime_ns}"   # an edit reloads
         if key not in cls._cache:
             cls._cache[key] = cls(path)
         return cls._cache[key]

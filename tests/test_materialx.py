@@ -1,0 +1,155 @@
+"""MaterialX looks (usd/materialx.py): the .mtlx document referenced from USD and the same
+look flattened in USD give the same network and the same pixels; both equal the
+UsdPreviewSurface written by hand from the documented mapping, on the GL path and in the
+reference renderer; losses are warned once; a broken document is warned."""
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdShade
+
+from hdfx.engine import Engine, RenderSettings
+from hdfx.reference.integrator import ReferenceRenderer
+from hdfx.usd.material_reader import read_material
+
+ASSETS = Path(__file__).resolve().parents[1] / "usd_scenes" / "assets"
+STAGE = ASSETS / "materialx_look.usda"
+LOOKS = "/World/Looks"
+
+
+def _copy(tmp_path) -> Path:
+    """The look stage, its .mtlx and the textures it points at, in tmp_path."""
+    d = tmp_path / "assets"
+    shutil.copytree(ASSETS, d, ignore=shutil.ignore_patterns("*.py"))
+    shutil.copytree(ASSETS.parent / "sample_shot" / "textures",
+                    tmp_path / "sample_shot" / "textures")
+    return d / "materialx_look.usda"
+
+
+def _strip(value):
+    """An InputValue without the prim paths that name where it came from."""
+    if value.kind == "texture":
+        t = value.texture
+        return replace(value, texture=replace(t, prim_path="", anchor=None,
+                                              asset_path=str(Path(t.resolved_path).resolve()),
+                                              resolved_path=""))
+    return value
+
+
+def _net(stage, path):
+    return read_material(UsdShade.Material(stage.GetPrimAtPath(path)))
+
+
+def test_document_and_flattened_networks_agree_with_the_mapping():
+    stage = Usd.Stage.Open(str(STAGE))
+    doc, flat = _net(stage, LOOKS + "/BrickDoc"), _net(stage, LOOKS + "/BrickFlat")
+    assert doc.surface == flat.surface == "UsdPreviewSurface"
+    assert doc.warnings == () and flat.warnings == ()
+    for name, value in flat.inputs:
+        assert _strip(doc.input(name)) == _strip(value), name
+    base = flat.input("diffuseColor")
+    assert base.kind == "texture" and base.texture.scale == pytest.approx((0.9, 0.9, 0.9, 1))
+    assert base.texture.source_color_space == "sRGB"
+    n = flat.input("normal")
+    assert n.kind == "texture" and n.texture.scale[:3] == (2, 2, 2) and n.texture.bias[0] == -1
+    assert flat.input("roughness").value == pytest.approx((0.55,))
+    blue = _net(stage, LOOKS + "/BlueMetal")
+    assert blue.input("diffuseColor").value == pytest.approx((0.25, 0.45, 0.9))
+    assert blue.input("metallic").value == pytest.approx((1.0,))
+    assert blue.input("clearcoat").value == pytest.approx((0.6,))
+    assert blue.input("clearcoatRoughness").value == pytest.approx((0.05,))
+    gold = _net(stage, LOOKS + "/Gold")
+    assert gold.input("diffuseColor").value == pytest.approx((0.9, 0.65, 0.25))
+
+
+def _hand_written_preview(stage):
+    """The documented mapping of the brick look, written as a UsdPreviewSurface."""
+    mat = UsdShade.Material.Define(stage, LOOKS + "/BrickPreview")
+    ps = UsdShade.Shader.Define(stage, LOOKS + "/BrickPreview/PS")
+    ps.CreateIdAttr("UsdPreviewSurface")
+    rd = UsdShade.Shader.Define(stage, LOOKS + "/BrickPreview/St")
+    rd.CreateIdAttr("UsdPrimvarReader_float2")
+    rd.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+    st = rd.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    for name, f, space, scale, bias in (
+            ("Colour", "brick_diffuse.png", "sRGB", (0.9, 0.9, 0.9, 1), (0, 0, 0, 0)),
+            ("Normal", "brick_normal.png", "raw", (2, 2, 2, 1), (-1, -1, -1, 0))):
+        t = UsdShade.Shader.Define(stage, f"{LOOKS}/BrickPreview/{name}")
+        t.CreateIdAttr("UsdUVTexture")
+        t.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(f"../sample_shot/textures/{f}")
+        t.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set(space)
+        t.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set("repeat")
+        t.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set("repeat")
+        t.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*scale))
+        t.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*bias))
+        t.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(st)
+        out = t.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+        target = "diffuseColor" if name == "Colour" else "normal"
+        ps.CreateInput(target, Sdf.ValueTypeNames.Color3f if name == "Colour"
+                       else Sdf.ValueTypeNames.Normal3f).ConnectToSource(out)
+    ps.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.55)
+    ps.CreateInput("ior", Sdf.ValueTypeNames.Float).Set(1.5)
+    mat.CreateSurfaceOutput().ConnectToSource(ps.ConnectableAPI(), "surface")
+    return mat
+
+
+def _variant(tmp_path, name, look):
+    """The look stage with every ball bound to ``look``."""
+    src = _copy(tmp_path / name)
+    stage = Usd.Stage.Open(str(src))
+    if look == "BrickPreview":
+        _hand_written_preview(stage)
+    mat = UsdShade.Material(stage.GetPrimAtPath(f"{LOOKS}/{look}"))
+    for ball in ("BallDoc", "BallFlat", "BallOpenPBR", "BallPreview"):
+        UsdShade.MaterialBindingAPI(stage.GetPrimAtPath(f"/World/{ball}")).Bind(mat)
+    stage.GetRootLayer().Save()
+    return src
+
+
+@pytest.mark.parametrize("renderer", ["gl", "reference"])
+def test_mapped_looks_render_like_the_hand_written_preview_surface(tmp_path, renderer):
+    images = {}
+    for look in ("BrickDoc", "BrickFlat", "BrickPreview"):
+        eng = Engine(settings=RenderSettings(samples=1, color_target="f4"))
+        eng.open(str(_variant(tmp_path, look, look)))
+        try:
+            if renderer == "gl":
+                img = eng.render(None, camera="main_cam", width=96, height=64).aovs["color"]
+            else:
+                img = ReferenceRenderer(eng).render(None, camera="main_cam", width=48,
+                                                    height=32, spp=2, seed=5).aovs["color"]
+            assert not [w for w in eng.warnings if "MaterialX" in w or "mtlx" in w], \
+                eng.warnings
+        finally:
+            eng.close()
+        images[look] = img
+    assert images["BrickPreview"][..., :3].std() > 0.02       # a textured image
+    for look in ("BrickDoc", "BrickFlat"):
+        assert np.abs(images[look] - images["BrickPreview"]).max() < 1e-4, look
+
+
+def test_losses_are_warned_once_per_material(make_engine, tmp_path):
+    src = _copy(tmp_path)
+    stage = Usd.Stage.Open(str(src))
+    ss = UsdShade.Shader(stage.GetPrimAtPath(LOOKS + "/BrickFlat/Brick_SS"))
+    ss.CreateInput("transmission", Sdf.ValueTypeNames.Float).Set(0.4)
+    ss.CreateInput("sheen", Sdf.ValueTypeNames.Float).Set(0.2)
+    stage.GetRootLayer().Save()
+    eng = make_engine(src, samples=1)
+    for t in (1, 2):
+        eng.render(t, camera="main_cam", width=32, height=24)
+    lost = [w for w in eng.warnings if "loses" in w]
+    assert len(lost) == 1 and "transmission" in lost[0] and "sheen" in lost[0], lost
+
+
+def test_broken_document_is_warned_and_falls_back(tmp_path):
+    src = _copy(tmp_path)
+    (src.parent / "looks.mtlx").write_text("<materialx version=\"1.39\"><image name=")
+    stage = Usd.Stage.Open(str(src))
+    net = _net(stage, LOOKS + "/BrickDoc")
+    assert net.surface == "fallback"
+    assert any("looks.mtlx" in w and "cannot be read" in w for w in net.warnings), net.warnings
