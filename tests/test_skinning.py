@@ -42,8 +42,15 @@ def _render(make_engine, path, frames=FRAMES, **kw):
     out = {}
     for f in frames:
         frame = eng.render(f, camera="main_cam", width=160, height=120)
-        out[f] = (frame.aovs["color"], frame.rebuilt, {p: _world(eng, p) for p in SKINNED})
+        out[f] = (frame.aovs["color"], frame.rebuilt, {p: _world(eng, p) for p in SKINNED},
+                  _world_normals(eng, "/World/Character/Head"))
     return eng, out
+
+
+def _world_normals(eng, path):
+    mesh = eng.index.rprims[path]
+    n = mesh.geometry.normals.astype(np.float64) @ np.linalg.inv(mesh.transform[:3, :3])
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 def _world(eng, path):
@@ -61,6 +68,8 @@ def test_skinning_matches_bake_skinning(make_engine, baked):
             a, b = ours[f][2][p], oracle[f][2][p]
             world = np.abs(b).max()
             assert np.abs(a - b).max() < 1e-5 * max(world, 1.0), (f, p, np.abs(a - b).max())
+        # the head's authored normals are skinned (the bake moves its prim instead)
+        assert np.abs(ours[f][3] - oracle[f][3]).max() < 1e-5, f
         ca, cb = ours[f][0], oracle[f][0]
         assert ca[..., 3].mean() > 0.3                       # the frame is not empty
         assert np.abs(ca - cb).max() < 2e-3, (f, np.abs(ca - cb).max())
@@ -128,3 +137,39 @@ def test_reference_renderer_draws_the_skinned_points(tmp_path):
         eng.close()
     a, b = gl[..., 3] > 0.5, ref[..., 3] > 0.5
     assert (a & b).sum() / max((a | b).sum(), 1) > 0.97
+
+
+def test_authored_normals_are_skinned_like_bake_skinning(make_engine, tmp_path):
+    """The body with authored vertex normals (subdivisionScheme none): its linear-blend
+    skinned normals against the ones UsdSkel.BakeSkinning writes."""
+    from pxr import UsdGeom, Vt
+
+    src = tmp_path / "normals.usda"
+    shutil.copy(STAGE, src)
+    stage = Usd.Stage.Open(str(src))
+    body = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Character/Body"))
+    body.CreateSubdivisionSchemeAttr("none")
+    pts = np.array(body.GetPointsAttr().Get(), np.float64)
+    radial = pts * np.array([1.0, 0.0, 1.0])
+    radial[:, 1] = 0.3                                   # tilted, not plain radial
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    body.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(radial.astype(np.float32)))
+    body.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    stage.GetRootLayer().Save()
+    baked = tmp_path / "normals_baked.usda"
+    shutil.copy(src, baked)
+    bstage = Usd.Stage.Open(str(baked))
+    assert UsdSkel.BakeSkinning(UsdSkel.Root(bstage.GetPrimAtPath("/World/Character")),
+                                Gf.Interval(1, 24))
+    bstage.GetPrimAtPath("/World/Character").SetTypeName("Xform")
+    bstage.GetRootLayer().Save()
+    ours = make_engine(src, samples=1)
+    oracle = make_engine(baked, samples=1)
+    for f in (7, 20):
+        for e in (ours, oracle):
+            e.render(f, camera="main_cam", width=32, height=24)
+        a = _world_normals(ours, "/World/Character/Body")
+        b = _world_normals(oracle, "/World/Character/Body")
+        assert np.abs(a - b).max() < 1e-4, (f, np.abs(a - b).max())
+        # and they moved: not the bind-pose normals
+        assert np.abs(a - radial[np.asarray(body.GetFaceVertexIndicesAttr().Get())]).max() > 0.1

@@ -655,8 +655,13 @@ class SceneDelegate:
             positions = points[indices] if len(indices) else np.zeros((0, 3), np.float32)
             if ref is not None:
                 normals_fv = topology.smooth_normals(limit, counts, indices, flip)[indices]
-            elif skinned:   # normals of the deformed points (authored ones are bind-pose)
-                normals_fv = topology.smooth_normals(points, counts, indices, flip)[indices]
+            elif skinned:
+                # authored normals (scheme none) are bind-pose: skinned like the points;
+                # otherwise smooth normals of the deformed points
+                normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
+                if self._has_authored_normals(prim, m):
+                    normals_fv = self.skel.skin_normals(path, normals_fv, indices, time,
+                                                        self._xf(time))
             else:
                 normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
         else:
@@ -838,6 +843,13 @@ class SceneDelegate:
             # not need new geometry).
             groups.append((None if g < 0 else materials[g], int(idx[0]), len(idx)))
         return triangles, tri_face, tuple(groups)
+
+    @staticmethod
+    def _has_authored_normals(prim, m) -> bool:
+        if m.GetSubdivisionSchemeAttr().Get() != UsdGeom.Tokens.none:
+            return False
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
+        return bool((pv and pv.HasAuthoredValue()) or m.GetNormalsAttr().HasAuthoredValue())
 
     def _mesh_normals(self, prim, m, tc, points, counts, indices, tri, flip) -> np.ndarray:
         """Authored normals when subdivisionScheme is "none" (Storm's rule), else smooth."""

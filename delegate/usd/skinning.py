@@ -125,3 +125,45 @@ class SkelAdapter:
         m = np.array(to_local, np.float64)
         p = np.asarray(pts, np.float64)
         return (p @ m[:3, :3] + m[3, :3]).astype(np.float32)
+
+    def skin_normals(self, path: str, normals_fv: np.ndarray, point_of_fv: np.ndarray,
+                     time: float, xf_cache: UsdGeom.XformCache) -> np.ndarray:
+        """Authored (bind-pose) normals, one per face-vertex, skinned as UsdSkel skins them
+        (``UsdSkelSkinNormalsLBS``): the weighted sum of the normal through the inverse
+        transpose of each joint's skinning transform, after skel:geomBindTransform's; rigid
+        bindings through the skinned transform; then into the mesh's space. Dual-quaternion
+        meshes take the same linear blend (an approximation for their normals)."""
+        b = self.bound[path]
+        if not b.skinning.HasJointInfluences():
+            return normals_fv
+        tc = Usd.TimeCode(time)
+        xforms = b.skel.ComputeSkinningTransforms(tc)
+        if xforms is None:
+            return normals_fv
+        def inv_t(m):   # row vectors: p' = p A  ->  n' = n (A^-1)^T
+            return np.swapaxes(np.linalg.inv(m), -1, -2)
+
+        to_local = (xf_cache.GetLocalToWorldTransform(b.skel.GetPrim())
+                    * xf_cache.GetLocalToWorldTransform(b.skinning.GetPrim()).GetInverse())
+        local_t = inv_t(np.array(to_local, np.float64)[:3, :3])
+        n = np.asarray(normals_fv, np.float64)
+        if b.skinning.IsRigidlyDeformed():
+            m = np.array(b.skinning.ComputeSkinnedTransform(xforms, tc), np.float64)[:3, :3]
+            n = n @ inv_t(m) @ local_t
+        else:
+            # UsdSkel's rule: the weighted sum of the normal through each joint's inverse
+            # transpose, after the geomBindTransform's
+            x = np.array(xforms, np.float64)[:, :3, :3]
+            order = b.skinning.GetJointOrder()
+            if order:
+                skel_order = {j: i for i, j in enumerate(b.skel.GetJointOrder())}
+                x = x[[skel_order.get(j, 0) for j in order]]
+            idx, w = b.skinning.ComputeJointInfluences(tc)
+            k = b.skinning.GetNumInfluencesPerComponent()
+            idx = np.asarray(idx, np.int64).reshape(-1, k)[point_of_fv]
+            w = np.asarray(w, np.float64).reshape(-1, k)[point_of_fv]
+            g = np.array(b.skinning.GetGeomBindTransform(tc), np.float64)[:3, :3]
+            blend = np.einsum("pk,pkij->pij", w, inv_t(x)[np.clip(idx, 0, len(x) - 1)])
+            n = np.einsum("pi,pij->pj", n @ inv_t(g), blend) @ local_t
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        return (n / np.where(length > 1e-20, length, 1.0)).astype(np.float32)

@@ -251,6 +251,9 @@ def build_skinned(out: Path) -> None:
     hp = [(x, y, z) for z in (-h, h) for y in (-h, h) for x in (-h, h)]
     hf = [(1, 3, 7, 5), (0, 4, 6, 2), (2, 6, 7, 3), (0, 1, 5, 4), (4, 5, 7, 6), (0, 2, 3, 1)]
     head = _mesh(stage, "/World/Character/Head", hp, [list(f) for f in hf])
+    face_n = [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)]
+    head.CreateNormalsAttr([Gf.Vec3f(*face_n[k]) for k in range(6) for _ in range(4)])
+    head.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
     hapi = _set_influences(head, [0], [1.0], 1, "constant")
     hapi.CreateJointsAttr(["Hips/Spine/Head"])
     hapi.CreateGeomBindTransformAttr(Gf.Matrix4d().SetTranslate(Gf.Vec3d(0, 4.15, 0)))
