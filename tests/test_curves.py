@@ -7,11 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pxr import Gf, Usd, UsdGeom
-
 from hdfx.engine import Engine, RenderSettings
 from hdfx.geometry.curves import CurveError, tessellate_curves, tessellate_points
 from hdfx.reference.integrator import ReferenceRenderer
+from pxr import Gf, Usd, UsdGeom
 
 STAGE = Path(__file__).resolve().parents[1] / "usd_scenes" / "assets" / "curves_points.usda"
 P4 = np.array([(0, 0, 0), (1, 2, 0), (3, 2, 1), (4, 0, 1)], float)

@@ -4,9 +4,8 @@ few pixels as a bounding sphere did."""
 from __future__ import annotations
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom
-
 from hdfx.camera import FRAME_FIT, camera_state, framing_camera
+from pxr import Gf, Usd, UsdGeom
 
 
 def _ndc(state, pts):

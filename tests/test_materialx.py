@@ -10,11 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdShade
-
 from hdfx.engine import Engine, RenderSettings
 from hdfx.reference.integrator import ReferenceRenderer
 from hdfx.usd.material_reader import read_material
+from pxr import Gf, Sdf, Usd, UsdShade
 
 ASSETS = Path(__file__).resolve().parents[1] / "usd_scenes" / "assets"
 STAGE = ASSETS / "materialx_look.usda"

@@ -12,10 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pxr import Gf, Usd, UsdSkel
-
 from hdfx.engine import Engine, RenderSettings
 from hdfx.reference.integrator import ReferenceRenderer
+from pxr import Gf, Usd, UsdSkel
 
 STAGE = Path(__file__).resolve().parents[1] / "usd_scenes" / "assets" / "skinned_character.usda"
 SKINNED = ("/World/Character/Body", "/World/Character/Head", "/World/Character/ArmL")

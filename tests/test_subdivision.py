@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom
-
 from hdfx.errors import HdfxError
 from hdfx.geometry.subdivision import Refiner, SubdivisionError, refine_direct
+from pxr import Gf, Sdf, Usd, UsdGeom
 
 # A unit cube (points +-1), outward faces; the ring 2-3-5-4 bounds the top (y = 1) face.
 CUBE_PTS = np.array([(-1, -1, 1), (1, -1, 1), (-1, 1, 1), (1, 1, 1), (-1, 1, -1), (1, 1, -1),

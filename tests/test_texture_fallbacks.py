@@ -11,10 +11,9 @@ from __future__ import annotations
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
-
 from hdfx.engine import Engine, RenderSettings
 from hdfx.reference.integrator import ReferenceRenderer
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
 
 FALLBACK = (0.2, 0.4, 0.6, 1.0)
 

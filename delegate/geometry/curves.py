@@ -30,10 +30,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from hdfx.geometry.subdivision import Stencil
 
-__all__ = ["CurveTessellation", "tessellate_curves", "tessellate_points", "CurveError"]
+__all__ = ["CurveError", "CurveTessellation", "tessellate_curves", "tessellate_points"]
 
 _BASIS = {
     "bezier": np.array([[-1, 3, -3, 1], [3, -6, 3, 0], [-3, 3, 0, 0], [1, 0, 0, 0]], float),

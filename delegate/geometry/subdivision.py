@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["SubdivisionError", "Stencil", "Refiner", "COMPLEXITY_LEVELS", "INFINITE"]
+__all__ = ["COMPLEXITY_LEVELS", "INFINITE", "Refiner", "Stencil", "SubdivisionError"]
 
 #: ``RenderSettings.complexity`` -> uniform refinement level (usdrecord's names).
 COMPLEXITY_LEVELS = {"low": 0, "medium": 1, "high": 2, "veryhigh": 3}
@@ -82,7 +82,7 @@ class Stencil:
     vals: np.ndarray
 
     @classmethod
-    def from_coo(cls, rows, cols, vals, shape) -> "Stencil":
+    def from_coo(cls, rows, cols, vals, shape) -> Stencil:
         rows = np.asarray(rows, np.int64)
         cols = np.asarray(cols, np.int64)
         vals = np.asarray(vals, np.float64)
@@ -108,7 +108,7 @@ class Stencil:
         prod = self.vals.reshape((-1,) + (1,) * (v.ndim - 1)) * v[self.cols]
         return np.add.reduceat(prod, self.indptr[:-1], axis=0)
 
-    def __matmul__(self, other: "Stencil") -> "Stencil":
+    def __matmul__(self, other: Stencil) -> Stencil:
         if self.shape[1] != other.shape[0]:
             raise ValueError("stencil shapes do not chain")
         lens = np.diff(other.indptr)[self.cols]
@@ -119,7 +119,7 @@ class Stencil:
                                 (self.shape[0], other.shape[1]))
 
     @staticmethod
-    def vstack(a: "Stencil", b: "Stencil") -> "Stencil":
+    def vstack(a: Stencil, b: Stencil) -> Stencil:
         return Stencil((a.shape[0] + b.shape[0], a.shape[1]),
                        np.concatenate([a.indptr, b.indptr[1:] + a.indptr[-1]]),
                        np.concatenate([a.cols, b.cols]), np.concatenate([a.vals, b.vals]))
@@ -431,7 +431,7 @@ class Refiner:
     def build(cls, counts, indices, n_points: int, scheme: str = "catmullClark",
               level: int = 1, crease_indices=None, crease_lengths=None,
               crease_sharpnesses=None, corner_indices=None, corner_sharpnesses=None,
-              hole_indices=None, interpolate_boundary: str = "edgeAndCorner") -> "Refiner":
+              hole_indices=None, interpolate_boundary: str = "edgeAndCorner") -> Refiner:
         counts = np.asarray(counts, np.int64)
         indices = np.asarray(indices, np.int64)
         if scheme not in ("catmullClark", "loop", "bilinear"):

@@ -111,7 +111,7 @@ def mtlx_references(prim) -> list[tuple[str, str, str]]:
 class MtlxDocument:
     """One ``.mtlx`` file read with the ``materialx`` package (cached per path)."""
 
-    _cache: dict[str, "MtlxDocument"] = {}
+    _cache: dict[str, MtlxDocument] = {}
 
     def __init__(self, path: str) -> None:
         import MaterialX as mx
@@ -123,7 +123,7 @@ class MtlxDocument:
         self.problem = None if ok else message.strip().splitlines()[0] if message else "invalid"
 
     @classmethod
-    def load(cls, path: str) -> "MtlxDocument":
+    def load(cls, path: str) -> MtlxDocument:
         key = f"{os.path.abspath(path)}@{os.stat(path).st_mtime_ns}"   # an edit reloads
         if key not in cls._cache:
             cls._cache[key] = cls(path)

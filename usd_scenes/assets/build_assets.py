@@ -183,7 +183,7 @@ def _tube(y0, y1, rings, sides, radius, axis_y=True, centre=(0.0, 0.0)):
             faces.append(f)
     bottom = list(range(sides))
     top = [(rings - 1) * sides + s for s in range(sides)]
-    faces.append(bottom if not axis_y else bottom)
+    faces.append(bottom)
     faces.append(top[::-1])
     return pts, faces
 
