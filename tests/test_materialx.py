@@ -152,3 +152,58 @@ def test_broken_document_is_warned_and_falls_back(tmp_path):
     net = _net(stage, LOOKS + "/BrickDoc")
     assert net.surface == "fallback"
     assert any("looks.mtlx" in w and "cannot be read" in w for w in net.warnings), net.warnings
+
+
+def test_pattern_nodes_fold_into_textures_and_primvars(tmp_path):
+    text = '''#usda 1.0
+def Material "M"
+{
+    token outputs:mtlx:surface.connect = </M/SS.outputs:out>
+    def Shader "SS"
+    {
+        uniform token info:id = "ND_standard_surface_surfaceshader"
+        color3f inputs:base_color.connect = </M/Mul.outputs:out>
+        float inputs:specular_roughness.connect = </M/Rough.outputs:out>
+        color3f inputs:emission_color.connect = </M/Geo.outputs:out>
+        float inputs:emission = 2
+        token outputs:out
+    }
+    def Shader "Tile"
+    {
+        uniform token info:id = "ND_tiledimage_color3"
+        asset inputs:file = @tile.png@
+        float2 inputs:uvtiling = (4, 2)
+        string inputs:uaddressmode = "mirror"
+        color3f outputs:out
+    }
+    def Shader "Mul"
+    {
+        uniform token info:id = "ND_multiply_color3"
+        color3f inputs:in1.connect = </M/Tile.outputs:out>
+        color3f inputs:in2 = (0.5, 0.25, 1)
+        color3f outputs:out
+    }
+    def Shader "Rough"
+    {
+        uniform token info:id = "ND_constant_float"
+        float inputs:value = 0.7
+        float outputs:out
+    }
+    def Shader "Geo"
+    {
+        uniform token info:id = "ND_geompropvalue_color3"
+        string inputs:geomprop = "displayColor"
+        color3f outputs:out
+    }
+}
+'''
+    (tmp_path / "m.usda").write_text(text)
+    net = _net(Usd.Stage.Open(str(tmp_path / "m.usda")), "/M")
+    base = net.input("diffuseColor")
+    assert base.kind == "texture"
+    assert base.texture.scale == pytest.approx((0.5, 0.25, 1.0, 1.0))   # 0.8 x ... folded
+    assert base.texture.st.transform.scale == pytest.approx((4, 2))
+    assert base.texture.wrap_s == "mirror" and base.texture.wrap_t == "repeat"
+    assert net.input("roughness").value == pytest.approx((0.7,))
+    em = net.input("emissiveColor")
+    assert em.kind == "primvar" and em.primvar == "displayColor"

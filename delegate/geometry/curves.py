@@ -83,8 +83,22 @@ class CurveTessellation:
         return per_sample[self.sample_of_point]
 
 
+_STENCILS: dict[tuple, tuple] = {}
+
+
 def _curve_stencils(counts: np.ndarray, type_: str, basis: str, wrap: str, steps: int):
+    """The sample stencils of a curve topology, cached (animated points re-apply them)."""
     counts = np.asarray(counts, np.int64)
+    key = (counts.tobytes(), type_, basis, wrap, steps)
+    got = _STENCILS.get(key)
+    if got is None:
+        if len(_STENCILS) > 64:
+            _STENCILS.clear()
+        got = _STENCILS[key] = _build_curve_stencils(counts, type_, basis, wrap, steps)
+    return got
+
+
+def _build_curve_stencils(counts: np.ndarray, type_: str, basis: str, wrap: str, steps: int):
     n_ctrl = int(counts.sum())
     starts = np.cumsum(counts) - counts
     rows_v, cols_v, vals_v = [], [], []

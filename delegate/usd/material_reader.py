@@ -764,9 +764,13 @@ class _Reader:
             return InputValue.constant(tuple(x * y if op == "mul" else x + y
                                              for x, y in zip(va, vb)))
         tex, const = (a, b) if a.kind != "constant" else (b, a)
-        if const.kind != "constant" or tex.kind != "texture":
+        if const.kind != "constant":
             self.warn(where, f"MaterialX {op} of two connected inputs; only the first is kept")
             return a
+        if tex.kind != "texture":
+            self.warn(where, f"MaterialX {op} of a primvar by the constant {const.value} is "
+                             "not folded; the constant is dropped")
+            return tex
         c = tuple(const.value) if len(const.value) >= 3 else tuple(const.value) * 3
         c4 = (c[0], c[1], c[2], 1.0)
         node = tex.texture
@@ -916,7 +920,7 @@ class _Reader:
                                     asset_path=path, anchor=None, resolved_path=path,
                                     wrap_s=wrap[0], wrap_t=wrap[1], source_color_space=space,
                                     fallback=fb[:4], st=st)
-                if not os.path.isfile(path):
+                if "<UDIM>" not in path and not os.path.isfile(path):
                     self.warn(where, f"texture file {path!r} (from {authored}) not found")
                 return InputValue(kind="texture", texture=tnode,
                                   channel="r" if node.getType() == "float" or width == 1
