@@ -207,3 +207,31 @@ def Material "M"
     assert net.input("roughness").value == pytest.approx((0.7,))
     em = net.input("emissiveColor")
     assert em.kind == "primvar" and em.primvar == "displayColor"
+
+
+USD_WG_MTLX = (Path(__file__).resolve().parents[2] / "shared" / "usd-wg" / "test_assets"
+               / "TextureCoordinateTest" / "TextureCoordinateTestMaterialX.usda")
+
+
+@pytest.mark.skipif(not USD_WG_MTLX.is_file(), reason="usd-wg corpus not present")
+def test_usd_wg_materialx_scope_reference(make_engine):
+    """The corpus asset references a whole .mtlx Materials scope; its meshes bind materials
+    that exist only in the document (usdMtlx would compose them): they are read from it."""
+    eng = make_engine(USD_WG_MTLX, samples=1, color_target="f4")
+    c = eng.render(None, width=120, height=90, aovs=("color", "primId"))
+    mats = {p.path: p.network for p in eng.index.prims_of(
+        __import__("hdfx.index.prims", fromlist=["Material"]).Material)}
+    back = mats["/Asset/Materials/MaterialX/Materials/BackPlaneMat"]
+    assert back.surface == "UsdPreviewSurface"
+    assert back.input("diffuseColor").value == pytest.approx((0.16, 0.16, 0.16), abs=1e-6)
+    top = mats["/Asset/Materials/MaterialX/Materials/TopLeftMat"]
+    assert top.input("diffuseColor").kind == "texture"
+    assert not [w for w in eng.warnings if "mtlx" in w.lower() or "MaterialX" in w]
+    # the cards show the white template, not their yellow/red/blue/green displayColor
+    ids = c.aovs["primId"][..., 0]
+    names = eng.prim_id_map()
+    card = [i for i, p in names.items() if "TopLeft" in p]
+    px = c.aovs["color"][np.isin(ids, card), :3]
+    assert len(px) > 50
+    med = np.median(px, 0)
+    assert med.min() > 0.5 * med.max()                 # neutral, not displayColor yellow

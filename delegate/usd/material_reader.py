@@ -136,6 +136,22 @@ def _to_floats(value) -> tuple[float, ...] | None:
     return None
 
 
+def _mx_floats(value) -> tuple[float, ...] | None:
+    """A MaterialX value (number, bool, Color3/Vector2/... or sequence) as floats."""
+    if isinstance(value, bool):
+        return (1.0 if value else 0.0,)
+    if isinstance(value, (int, float)):
+        return (float(value),)
+    if hasattr(value, "asTuple"):
+        value = value.asTuple()
+    if isinstance(value, (tuple, list)):
+        try:
+            return tuple(float(x) for x in value)
+        except (TypeError, ValueError):
+            return None
+    return None
+
+
 def _finite(values: Iterable[float]) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -879,8 +895,7 @@ class _Reader:
             v = inp.getValue()
             if v is None:
                 return None if default is None else InputValue.constant(default)
-            vals = _to_floats(tuple(v) if hasattr(v, "__iter__") and not isinstance(v, str)
-                              else v)
+            vals = _mx_floats(v)
             if vals is None:
                 return None if default is None else InputValue.constant(default)
             if len(vals) == 1 and width > 1:
@@ -964,10 +979,9 @@ class _Reader:
                 if inp.getConnectedNode() is not None:
                     lost.append(n)
                     continue
-                v = inp.getValue()
-                want = d if isinstance(d, tuple) else (d,)
-                got = tuple(v) if hasattr(v, "__iter__") else (v,)
-                if any(abs(float(x) - float(y)) > 1e-6 for x, y in zip(got, want)):
+                got = _mx_floats(inp.getValue()) or ()
+                want = d if isinstance(d, tuple) else (float(d),)
+                if any(abs(x - float(y)) > 1e-6 for x, y in zip(got, want)):
                     lost.append(n)
             if lost:
                 self.warn(where, f"{shader.getCategory()} ({authored}) mapped to "
@@ -1063,6 +1077,18 @@ def read_material(material: UsdShade.Material,
     ``TypeError``/``ValueError`` for a non-material argument.
     """
     return _Reader(_material_of(material), _as_time(time)).read()
+
+
+def read_mtlx_material(path: str, authored: str, resolved: str,
+                       name: str) -> MaterialNetwork:
+    """A material that exists only in a referenced ``.mtlx`` document (its USD prim did not
+    compose): document material ``name`` mapped like any MaterialX surface, at ``path``."""
+    reader = _Reader.__new__(_Reader)
+    reader.warnings, reader.input_attrs, reader.file_attrs = [], {}, {}
+    reader._consulted, reader._textures = [], {}
+    reader.path = path
+    got = reader.read_mtlx_document(authored, resolved, f"/MaterialX/Materials/{name}")
+    return got if got is not None else fallback_network(path, tuple(reader.warnings))
 
 
 def time_varying_inputs(material: UsdShade.Material) -> set[str]:

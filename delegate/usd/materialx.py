@@ -108,6 +108,19 @@ def mtlx_references(prim) -> list[tuple[str, str, str]]:
     return out
 
 
+def virtual_path(prim_path: str, doc_prim_path: str, material: str) -> str:
+    """Where usdMtlx would compose document material ``material`` (at
+    ``/MaterialX/Materials/<material>`` in the document) under a prim referencing
+    ``doc_prim_path`` of the document (empty: its default prim ``/MaterialX``)."""
+    inside = f"/MaterialX/Materials/{material}"
+    root = doc_prim_path.rstrip("/") or "/MaterialX"
+    if inside == root:
+        return prim_path
+    if inside.startswith(root + "/"):
+        return prim_path.rstrip("/") + inside[len(root):]
+    return ""
+
+
 class MtlxDocument:
     """One ``.mtlx`` file read with the ``materialx`` package (cached per path)."""
 

@@ -86,6 +86,9 @@ class SceneDelegate:
         self._refiners: dict[str, tuple[bytes, subdivision.Refiner | None]] = {}
         self.refiner_builds = 0
         self.skel = SkelAdapter(self.warn)     # UsdSkel: the skinned meshes and their points
+        # materials that exist only in a referenced .mtlx document (no usdMtlx in the pip
+        # usd-core): path -> (authored file, resolved file, document material name)
+        self._mtlx_materials: dict[str, tuple[str, str, str]] = {}
 
     # ------------------------------------------------------------------ messages
     def warn(self, message: str) -> None:
@@ -161,6 +164,8 @@ class SceneDelegate:
                 self._insert_material(prim)
                 it.PruneChildren()
                 continue
+            if prim.HasAuthoredReferences():
+                self._insert_mtlx_materials(prim)
             if self._is_light(prim):
                 self._insert_light(prim)
                 continue
@@ -366,7 +371,32 @@ class SceneDelegate:
         if material_reader.time_varying_inputs(UsdShade.Material(prim)):
             self._set_varying(path, DirtyBits.PARAMS)
 
+    def _insert_mtlx_materials(self, prim) -> None:
+        """The materials of ``.mtlx`` documents referenced by a non-material prim (usdMtlx
+        would compose them beneath it), as render-index materials at the paths bindings
+        name."""
+        from hdfx.usd import materialx as mtlx
+
+        for authored, resolved, doc_path in mtlx.mtlx_references(prim):
+            try:
+                doc = mtlx.MtlxDocument.load(resolved)
+            except Exception as exc:  # noqa: BLE001 - missing file or the package's errors
+                self.warn(f"{prim.GetPath()}: MaterialX document {authored!r} cannot be read: "
+                          f"{exc}")
+                continue
+            for node in doc.doc.getMaterialNodes():
+                vpath = mtlx.virtual_path(prim.GetPath().pathString, doc_path, node.getName())
+                if vpath and self.index.get(vpath) is None and \
+                        not self.stage.GetPrimAtPath(vpath):
+                    self._mtlx_materials[vpath] = (authored, resolved, node.getName())
+                    self.index.insert(Material(vpath))
+
     def get_material(self, path: str, time: float):
+        if path in self._mtlx_materials:
+            network = material_reader.read_mtlx_material(path, *self._mtlx_materials[path])
+            for w in network.warnings:
+                self.warn(w)
+            return network
         network = material_reader.read_material(UsdShade.Material(self._prim(path)),
                                                 Usd.TimeCode(time))
         for w in network.warnings:
@@ -466,7 +496,19 @@ class SceneDelegate:
         prim = self._prim(path)
         mat, _rel = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(
             materialPurpose=UsdShade.Tokens.preview)
-        return mat.GetPath().pathString if mat else None
+        if mat:
+            return mat.GetPath().pathString
+        if self._mtlx_materials:     # a direct binding to a material of a .mtlx document
+            p = prim
+            while p and not p.IsPseudoRoot():
+                api = UsdShade.MaterialBindingAPI(p)
+                for purpose in (UsdShade.Tokens.preview, UsdShade.Tokens.allPurpose):
+                    rel = api.GetDirectBindingRel(purpose)
+                    for t in (rel.GetTargets() if rel else []):
+                        if t.pathString in self._mtlx_materials:
+                            return t.pathString
+                p = p.GetParent()
+        return None
 
     def get_camera(self, path: str, time: float):
         prim = self._prim(path)
@@ -600,6 +642,10 @@ class SceneDelegate:
         not animate); cached per material, dropped when the material is edited."""
         cache = self._primvar_needs
         if material_path not in cache:
+            if material_path in self._mtlx_materials:
+                cache[material_path] = material_reader.read_mtlx_material(
+                    material_path, *self._mtlx_materials[material_path])
+                return cache[material_path]
             prim = self._prim(material_path)
             cache[material_path] = material_reader.read_material(UsdShade.Material(prim)) \
                 if prim and prim.IsA(UsdShade.Material) else None
