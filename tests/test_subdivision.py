@@ -270,3 +270,40 @@ def test_engine_complexity_refines_and_keeps_stencils(make_engine, tmp_path):
 def test_engine_rejects_an_unknown_complexity(make_engine, tmp_path):
     with pytest.raises(HdfxError, match="complexity"):
         make_engine(_stage(tmp_path / "c.usda"), complexity="ultra")
+
+
+def test_engine_refines_face_varying_st_and_keeps_geom_subsets(make_engine, tmp_path):
+    from pxr import UsdShade
+
+    path = _stage(tmp_path / "fv.usda")
+    stage = Usd.Stage.Open(str(path))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Cube"))
+    uv = [(0, 0), (1, 0), (1, 1), (0, 1)]
+    pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                 UsdGeom.Tokens.faceVarying)
+    pv.Set(uv)
+    pv.SetIndices([0, 1, 2, 3] * 6)
+    mesh.CreateFaceVaryingLinearInterpolationAttr("all")
+    # the front (+z) face, base face 0, in a subset with its own material
+    mat = UsdShade.Material.Define(stage, "/Front")
+    ps = UsdShade.Shader.Define(stage, "/Front/PS")
+    ps.CreateIdAttr("UsdPreviewSurface")
+    ps.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(1, 1, 1))
+    mat.CreateSurfaceOutput().ConnectToSource(ps.ConnectableAPI(), "surface")
+    sub = UsdGeom.Subset.Define(stage, "/Cube/front")
+    sub.CreateElementTypeAttr("face")
+    sub.CreateIndicesAttr([0])
+    sub.CreateFamilyNameAttr("materialBind")
+    UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(mat)
+    stage.GetRootLayer().Save()
+    eng = make_engine(path, samples=1, complexity="high", color_target="f4")
+    c = eng.render(1, camera="/cam", width=64, height=64).aovs["color"]
+    geo = eng.index.rprims["/Cube"].geometry
+    # linear face-varying st: the refined values sit on the 1/4 grid of each face's square
+    grid = np.round(geo.st * 4) / 4
+    assert np.allclose(geo.st, grid, atol=1e-5) and geo.st.min() >= 0 and geo.st.max() <= 1
+    # the subset keeps base face 0's 16 refined faces (32 triangles) in its own group
+    groups = {m: n for m, _first, n in geo.groups}
+    assert groups.get("/Front") == 2 * 16
+    r, g, b = c[32, 32, :3]
+    assert min(r, g, b) > 0.5 * max(r, g, b)           # the white subset material, not red
