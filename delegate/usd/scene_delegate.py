@@ -84,6 +84,7 @@ class SceneDelegate:
         # the stencils per mesh, rebuilt only when its topology signature changes.
         self.refine_level = 0
         self._refiners: dict[str, tuple[bytes, subdivision.Refiner | None]] = {}
+        self._refiners_by_sig: dict[bytes, tuple[subdivision.Refiner | None, str]] = {}
         self.refiner_builds = 0
         self.skel = SkelAdapter(self.warn)     # UsdSkel: the skinned meshes and their points
         # materials that exist only in a referenced .mtlx document (no usdMtlx in the pip
@@ -943,22 +944,34 @@ class SceneDelegate:
         corners = (arr(m.GetCornerIndicesAttr(), np.int64),
                    arr(m.GetCornerSharpnessesAttr(), np.float64))
         boundary = m.GetInterpolateBoundaryAttr().Get() or "edgeAndCorner"
-        sig = b"|".join([str((scheme, boundary, self.refine_level, n_points)).encode(),
+        fvar = m.GetFaceVaryingLinearInterpolationAttr().Get() or "cornersPlus1"
+        sig = b"|".join([str((scheme, boundary, fvar, self.refine_level, n_points)).encode(),
                          counts.tobytes(), indices.tobytes(), holes.tobytes(),
                          *(a.tobytes() for a in creases + corners)])
         got = self._refiners.get(path)
         if got is not None and got[0] == sig:
             return got[1]
+        # meshes of the same topology (referenced copies of an asset) share the stencils
+        shared = self._refiners_by_sig.get(sig)
+        if shared is not None:
+            self._refiners[path] = (sig, shared[0])
+            if shared[1]:
+                self.warn(f"{path}: not subdivided ({shared[1]}); drawn as its control cage")
+            return shared[0]
+        problem = ""
         try:
             ref = subdivision.Refiner.build(
                 counts, indices, n_points, scheme, self.refine_level, *creases, *corners,
                 hole_indices=holes, interpolate_boundary=boundary)
-            ref.fvar_mode = (m.GetFaceVaryingLinearInterpolationAttr().Get()
-                             or "cornersPlus1")
+            ref.fvar_mode = fvar
             self.refiner_builds += 1
         except subdivision.SubdivisionError as exc:
+            problem = str(exc)
             self.warn(f"{path}: not subdivided ({exc}); drawn as its control cage")
             ref = None
+        if len(self._refiners_by_sig) > 256:
+            self._refiners_by_sig.clear()
+        self._refiners_by_sig[sig] = (ref, problem)
         self._refiners[path] = (sig, ref)
         return ref
 
