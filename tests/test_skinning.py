@@ -172,3 +172,24 @@ def test_authored_normals_are_skinned_like_bake_skinning(make_engine, tmp_path):
         assert np.abs(a - b).max() < 1e-4, (f, np.abs(a - b).max())
         # and they moved: not the bind-pose normals
         assert np.abs(a - radial[np.asarray(body.GetFaceVertexIndicesAttr().Get())]).max() > 0.1
+
+
+def test_live_edit_of_the_animation_reskins(make_engine, tmp_path):
+    """A USD-API edit of the SkelAnimation reaches the next render as vertex data of the
+    skinned meshes only."""
+    from pxr import Vt
+
+    src = tmp_path / "live.usda"
+    shutil.copy(STAGE, src)
+    eng = make_engine(src, samples=1)
+    eng.render(5, camera="main_cam", width=48, height=36)
+    before = _world(eng, "/World/Character/ArmL").copy()
+    anim = UsdSkel.Animation(eng.stage.GetPrimAtPath("/World/Character/Skel/Anim"))
+    rot = list(anim.GetRotationsAttr().Get(5))
+    rot[3] = Gf.Quatf(1, 0, 0, 0)                        # the arm back to rest
+    anim.GetRotationsAttr().Set(Vt.QuatfArray(rot), 5)
+    f = eng.render(5, camera="main_cam", width=48, height=36)
+    after = _world(eng, "/World/Character/ArmL")
+    assert np.abs(after - before).max() > 0.05
+    assert f.rebuilt["programs"] == 0 and f.rebuilt["textures"] == 0
+    assert 1 <= f.rebuilt["buffers"] <= len(SKINNED)

@@ -253,6 +253,38 @@ class SceneDelegate:
         for prop_path in info:
             prim_path, _, prop = prop_path.partition(".")
             touched += self._dirty_for_property(prim_path, prop)
+        touched += self._skel_edits(resync, info)
+        return touched
+
+    def _skel_edits(self, resync: list[str], info: list[str]) -> int:
+        """An edit on a Skeleton, SkelAnimation or BlendShape (or a skinned mesh's skel:
+        properties): the UsdSkel cache is rebuilt and the meshes it skins re-skinned."""
+        if not self.skel.bound and not resync:
+            return 0
+        paths = set(resync) | {p.partition(".")[0] for p in info}
+        hit = False
+        for path in paths:
+            prim = self.stage.GetPrimAtPath(path)
+            if prim and (prim.IsA(UsdSkel.Skeleton) or prim.IsA(UsdSkel.Animation)
+                         or prim.IsA(UsdSkel.BlendShape) or prim.IsA(UsdSkel.Root)
+                         or path in self.skel.bound):
+                hit = True
+                break
+        if not hit:
+            return 0
+        old = set(self.skel.bound)
+        self.skel = SkelAdapter(self.warn)
+        for prim in self.stage.Traverse():
+            if prim.IsA(UsdSkel.Root):
+                self.skel.add_root(prim)
+        bits = DirtyBits.POINTS | DirtyBits.NORMALS
+        touched = 0
+        for path in old | set(self.skel.bound):
+            if self.index.get(path) is not None:
+                self.index.mark_dirty(path, bits)
+                if path in self.skel.bound and self.skel.might_vary(path, self._xform_varies):
+                    self._set_varying(path, self.time_index.get(path, DirtyBits.CLEAN) | bits)
+                touched += 1
         return touched
 
     def _dirty_for_property(self, prim_path: str, prop: str) -> int:
