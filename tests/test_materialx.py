@@ -235,3 +235,37 @@ def test_usd_wg_materialx_scope_reference(make_engine):
     assert len(px) > 50
     med = np.median(px, 0)
     assert med.min() > 0.5 * med.max()                 # neutral, not displayColor yellow
+
+
+def test_usd_preview_nodes_inside_a_document(tmp_path):
+    """A .mtlx document made of MaterialX's own UsdPreviewSurface / UsdUVTexture /
+    UsdPrimvarReader definitions maps one to one (and validates clean)."""
+    tex = ASSETS.parent / "sample_shot" / "textures" / "brick_diffuse.png"
+    (tmp_path / "uv.mtlx").write_text(f'''<?xml version="1.0"?>
+<materialx version="1.39">
+  <UsdPrimvarReader name="st_reader" type="vector2">
+    <input name="varname" type="string" value="uv" />
+  </UsdPrimvarReader>
+  <UsdUVTexture name="tex" type="multioutput">
+    <input name="file" type="filename" value="{tex}" />
+    <input name="st" type="vector2" nodename="st_reader" />
+    <input name="scale" type="color4" value="0.5, 0.25, 1, 1" />
+    <input name="wrapS" type="string" value="mirror" />
+  </UsdUVTexture>
+  <UsdPreviewSurface name="PS" type="surfaceshader">
+    <input name="diffuseColor" type="color3" nodename="tex" output="rgb" />
+    <input name="roughness" type="float" value="0.3" />
+  </UsdPreviewSurface>
+  <surfacematerial name="M" type="material">
+    <input name="surfaceshader" type="surfaceshader" nodename="PS" />
+  </surfacematerial>
+</materialx>
+''')
+    (tmp_path / "s.usda").write_text('#usda 1.0\ndef Material "M" (references = '
+                                     '@./uv.mtlx@</MaterialX/Materials/M>)\n{\n}\n')
+    net = _net(Usd.Stage.Open(str(tmp_path / "s.usda")), "/M")
+    assert net.warnings == (), net.warnings
+    d = net.input("diffuseColor")
+    assert d.kind == "texture" and d.texture.scale == pytest.approx((0.5, 0.25, 1, 1))
+    assert d.texture.wrap_s == "mirror" and d.texture.st.primvar == "uv"
+    assert net.input("roughness").value == pytest.approx((0.3,))

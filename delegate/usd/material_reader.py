@@ -940,6 +940,29 @@ class _Reader:
                 return InputValue(kind="texture", texture=tnode,
                                   channel="r" if node.getType() == "float" or width == 1
                                   else "rgb")
+            if cat == "UsdUVTexture":
+                file_in = node.getInput("file")
+                path = doc.file_path(file_in) if file_in is not None else ""
+                cs = text_of(node, "sourceColorSpace", "auto")
+
+                def vec4(name, dflt):
+                    v = value_of(node, name, 4, dflt)
+                    return tuple(v.value) if v is not None and v.kind == "constant" else dflt
+
+                st = StSource()
+                sti = node.getInput("st")
+                up = sti.getConnectedNode() if sti is not None else None
+                if up is not None and up.getCategory().startswith("UsdPrimvarReader"):
+                    st = StSource(primvar=text_of(up, "varname", "st"))
+                tnode = TextureNode(
+                    prim_path=f"{resolved}:{node.getNamePath()}", asset_path=path, anchor=None,
+                    resolved_path=path, wrap_s=text_of(node, "wrapS", "useMetadata"),
+                    wrap_t=text_of(node, "wrapT", "useMetadata"),
+                    source_color_space=cs if cs in SOURCE_COLOR_SPACES else "auto",
+                    fallback=vec4("fallback", TEX_FALLBACK), scale=vec4("scale", TEX_SCALE),
+                    bias=vec4("bias", TEX_BIAS), st=st)
+                return InputValue(kind="texture", texture=tnode,
+                                  channel="r" if width == 1 else "rgb")
             if cat == "normalmap":
                 inner = value_of(node, "in", 3, None)
                 if inner is not None and inner.kind == "texture":

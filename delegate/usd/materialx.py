@@ -121,6 +121,25 @@ def virtual_path(prim_path: str, doc_prim_path: str, material: str) -> str:
     return ""
 
 
+_LIB: list = []
+
+
+def _library():
+    """MaterialX's standard data libraries (node definitions), loaded once; None when the
+    package has none to load."""
+    if not _LIB:
+        import MaterialX as mx
+
+        try:
+            lib = mx.createDocument()
+            mx.loadLibraries(mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(),
+                             lib)
+            _LIB.append(lib if lib.getNodeDefs() else None)
+        except Exception:  # noqa: BLE001 - an install without libraries: no validation
+            _LIB.append(None)
+    return _LIB[0]
+
+
 class MtlxDocument:
     """One ``.mtlx`` file read with the ``materialx`` package (cached per path)."""
 
@@ -132,8 +151,15 @@ class MtlxDocument:
         self.path = path
         self.doc = mx.createDocument()
         mx.readFromXmlFile(self.doc, path)
-        ok, message = self.doc.validate()
-        self.problem = None if ok else message.strip().splitlines()[0] if message else "invalid"
+        self.problem = None
+        lib = _library()
+        if lib is not None:      # validation needs the node definitions of the stdlib
+            check = mx.createDocument()
+            check.copyContentFrom(self.doc)
+            check.importLibrary(lib)
+            ok, message = check.validate()
+            if not ok:
+                self.problem = message.strip().splitlines()[0] if message else "invalid"
 
     @classmethod
     def load(cls, path: str) -> MtlxDocument:
