@@ -26,16 +26,20 @@ else the spec default.
 
 Fallback rules (each adds a warning ``"<prim path>: <message>"``; nothing here raises for bad
 content):
-- no usable surface in any of the three contexts -> surface ``"fallback"`` (displayColor). The
-  MaterialX case (a connected ``outputs:mtlx:surface`` or an ``ND_*`` terminal) warns
+- no usable surface in any of the contexts -> surface ``"fallback"`` (displayColor).
+  MaterialX (``outputs:mtlx:surface`` or an ``ND_*`` terminal, usd/materialx.py): the USD
+  preview nodes under their ``ND_`` names are exact, ``standard_surface`` and
+  ``open_pbr_surface`` are mapped (losses warned once), a ``.mtlx`` reference is read with
+  the ``materialx`` package; any other MaterialX surface warns
   ``"MaterialX is not supported yet; displayColor is used"``.
 - a connection to a missing prim or property, a connection cycle, several connections on one
   input (the first is used), a connection to a shader *input* or to a non-shading prim ->
   treated as unconnected (deepest authored value, else default).
 - a connection to an output a shader does not declare -> accepted (warned: USD itself drops
   such connections).
-- a source shader of unknown id (or MaterialX, UsdTransform2d, a string/matrix reader, a
-  texture output other than r/g/b/a/rgb) feeding an input -> as unconnected.
+- a source shader of unknown id (or a MaterialX node other than image, tiledimage,
+  normalmap, geompropvalue, constant, dot, multiply, add; UsdTransform2d, a string/matrix
+  reader, a texture output other than r/g/b/a/rgb) feeding an input -> as unconnected.
 - width mismatches: a texture ``rgb`` (or a 3/4-wide primvar) into a scalar input -> first
   channel (``"r"``); a scalar channel into a colour input -> broadcast; a float4 primvar into a
   colour -> ``"rgb"``; a float2 primvar into a colour -> as unconnected. Constants: a scalar
