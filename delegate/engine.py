@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 from pxr import Usd
 
-from hdfx.camera import camera_state, image_size
+from hdfx.camera import camera_state, framing_camera, image_size
 from hdfx.errors import HdfxError
 from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
@@ -39,7 +39,7 @@ from hdfx.passes.main_pass import MainPass
 from hdfx.passes.post_aa_pass import MODES as POST_AA_MODES
 from hdfx.passes.post_aa_pass import PostAAPass
 from hdfx.passes.resolve_pass import ResolvePass
-from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
+from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate
 from hdfx.usd.stage import open_stage
 
 AOVS = ("color", "depth", "normal", "primId")
@@ -101,6 +101,19 @@ class RenderSettings:
     # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
     # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
     post_aa: str = "none"
+    # Subdivision surfaces: usdrecord's --complexity, low|medium|high|veryhigh = uniform
+    # refinement levels 0-3 (low draws the control cage; geometry/subdivision.py).
+    complexity: str = "low"
+
+
+def complexity_level(complexity: str) -> int:
+    """``RenderSettings.complexity`` -> the uniform subdivision level."""
+    from hdfx.geometry.subdivision import COMPLEXITY_LEVELS
+
+    if complexity not in COMPLEXITY_LEVELS:
+        raise HdfxError(f"unknown complexity {complexity!r}; one of "
+                        f"{', '.join(COMPLEXITY_LEVELS)}")
+    return COMPLEXITY_LEVELS[complexity]
 
 
 @dataclass
@@ -208,6 +221,7 @@ class Engine:
         self.stage = stage
         self.index = RenderIndex()
         self.delegate = SceneDelegate(stage, self.index, purposes=self.settings.purposes)
+        self.delegate.refine_level = complexity_level(self.settings.complexity)
         for w in opened:
             self.delegate.warn(w)
         self.populate_report = self.delegate.populate()
@@ -338,7 +352,8 @@ class Engine:
         path = self.resolve_camera(camera)
         if path is None:
             aspect = (width / height) if width and height else 4.0 / 3.0
-            gf = framing_camera(self.index.draw_items.scene_bounds(), aspect,
+            items = self.index.draw_items
+            gf = framing_camera(items.aabbs if len(items.aabbs) else None, aspect,
                                 self.delegate.up_axis)
             w, h = image_size(gf, width, height)
             return camera_state(gf, w, h, "<framing camera>", self.settings.conform_policy), w, h
@@ -423,6 +438,8 @@ class Engine:
         t5 = _time.perf_counter()
         ms["resolve"] = (t5 - t4) * 1e3
         out = self._read_back(targets, aovs, w, h)
+        if "color" in out:
+            self._note_clipping(out["color"], t)
         display_px = self.color_pass.execute(targets, display) if display else None
         t6 = _time.perf_counter()
         ms["readback"] = (t6 - t5) * 1e3
@@ -433,6 +450,25 @@ class Engine:
                      counters=dict(counters), draw_calls=stats.draw_calls,
                      instances_drawn=stats.instances_visible, display=display_px,
                      shadows=shadow_stats)
+
+    CLIP_NOTE_FRACTION = 0.05
+
+    def _note_clipping(self, color: np.ndarray, t) -> None:
+        """One warning per engine when more than 5 % of a frame's covered pixels clip (a
+        channel above 1 before any view transform; every 4th pixel a side is looked at)."""
+        if getattr(self, "_clip_noted", False) or self.delegate is None:
+            return
+        c = color[::4, ::4]
+        covered = c[..., 3] > 0
+        n = int(covered.sum())
+        if n == 0:
+            return
+        frac = float((c[..., :3].max(-1)[covered] > 1.0).sum()) / n
+        if frac > self.CLIP_NOTE_FRACTION:
+            self._clip_noted = True
+            self.delegate.warn(f"{100 * frac:.0f}% of the pixels clip at frame {t} (UsdLux "
+                               f"lights read physically, as hdEmbree; usdview's Storm images "
+                               f"of the same lights are often darker: README, Exposure)")
 
     def _dome_occlusion(self, config):
         """The light configuration with the analytic split-sum when ``dfg`` is "analytic"

@@ -50,6 +50,10 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "effects/mixed_effects.usda": {"/main_cam"},
     "bench/one_mover.usda": {"/cam"},
     "bench/clearcoat_anim.usda": {"/World/main_cam"},
+    "assets/subdiv_creases.usda": {"/main_cam"},
+    "assets/skinned_character.usda": {"/main_cam"},
+    "assets/curves_points.usda": {"/main_cam"},
+    "assets/materialx_look.usda": {"/main_cam"},
 }
 
 
@@ -68,6 +72,11 @@ def open_clean(path: Path) -> Usd.Stage:
     assert stage is not None, path
     assert mark.IsClean(), [e.commentary for e in mark.GetErrors()]
     errors = stage.GetCompositionErrors()
+    # A reference to a .mtlx document cannot compose with the pip usd-core (no usdMtlx);
+    # hdfx reads the document itself (usd/materialx.py).
+    errors = [e for e in errors if not (e.errorType == Pcp.ErrorType_InvalidAssetPath
+                                        and ".mtlx" in str(stage.GetPrimAtPath(
+                                            e.rootSite.path).GetMetadata("references")))]
     assert not errors, [e.errorType for e in errors]
     return stage
 
@@ -704,10 +713,12 @@ def test_shot_instancing_and_animation(shot: Usd.Stage) -> None:
 BUILDERS = [
     (SHOT_DIR / "build_sample_shot.py", SHOT_DIR),
     (TEST_STAGES / "build_test_stages.py", TEST_STAGES),
+    (SCENES / "assets" / "build_assets.py", SCENES / "assets"),
 ]
 
 
-@pytest.mark.parametrize("script,committed", BUILDERS, ids=["sample_shot", "test_stages"])
+@pytest.mark.parametrize("script,committed", BUILDERS,
+                         ids=["sample_shot", "test_stages", "assets"])
 def test_build_scripts_reproduce_committed_files(
     script: Path, committed: Path, tmp_path: Path
 ) -> None:
@@ -723,7 +734,7 @@ def test_build_scripts_reproduce_committed_files(
         target = committed / rel
         assert target.is_file(), f"{rel} is built but not committed"
         assert target.read_bytes() == (tmp_path / rel).read_bytes(), f"{rel} differs"
-    generated_suffixes = {".usda", ".png", ".exr"}
+    generated_suffixes = {".usda", ".png", ".exr", ".mtlx"}
     committed_files = {
         p.relative_to(committed)
         for p in committed.rglob("*")

@@ -11,13 +11,14 @@ It must not create GL objects, and nothing else may call into pxr.Usd* for scene
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade, UsdSkel
 
-from hdfx.geometry import implicit, topology
+from hdfx.geometry import curves, implicit, subdivision, topology
 from hdfx.geometry.tangents import vertex_tangents
 from hdfx.index.dirty_bits import DirtyBits
 from hdfx.index.prims import Camera, Instancer, LightParams, Light, Material, Mesh, MeshGeometry
@@ -25,6 +26,7 @@ from hdfx.index.render_index import RenderIndex
 from hdfx.materials.effect import primvar_needs
 from hdfx.materials.network import PrimvarNeeds, PrimvarStream
 from hdfx.usd import material_reader
+from hdfx.usd.skinning import SkelAdapter
 
 IMPLICIT_TYPES = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1",
                   "Plane")
@@ -78,6 +80,16 @@ class SceneDelegate:
         self._pi_memo: dict[tuple[str, float], dict[int, np.ndarray]] = {}
         self.up_axis = UsdGeom.GetStageUpAxis(stage)
         self.meters_per_unit = UsdGeom.GetStageMetersPerUnit(stage)
+        # Uniform subdivision level of subdivision surfaces (RenderSettings.complexity), and
+        # the stencils per mesh, rebuilt only when its topology signature changes.
+        self.refine_level = 0
+        self._refiners: dict[str, tuple[bytes, subdivision.Refiner | None]] = {}
+        self._refiners_by_sig: dict[bytes, tuple[subdivision.Refiner | None, str]] = {}
+        self.refiner_builds = 0
+        self.skel = SkelAdapter(self.warn)     # UsdSkel: the skinned meshes and their points
+        # materials that exist only in a referenced .mtlx document (no usdMtlx in the pip
+        # usd-core): path -> (authored file, resolved file, document material name)
+        self._mtlx_materials: dict[str, tuple[str, str, str]] = {}
 
     # ------------------------------------------------------------------ messages
     def warn(self, message: str) -> None:
@@ -147,10 +159,14 @@ class SceneDelegate:
                 proto = prim.GetPrototype().GetPath().pathString
                 self._native_protos.setdefault(proto, []).append(prim.GetPath().pathString)
                 continue  # children live in the prototype, visited from the roots
+            if prim.IsA(UsdSkel.Root):
+                self.skel.add_root(prim)       # before its meshes: PrimRange is pre-order
             if prim.IsA(UsdShade.Material):
                 self._insert_material(prim)
                 it.PruneChildren()
                 continue
+            if prim.HasAuthoredReferences():
+                self._insert_mtlx_materials(prim)
             if self._is_light(prim):
                 self._insert_light(prim)
                 continue
@@ -167,7 +183,9 @@ class SceneDelegate:
     GEOMETRY_PROPS = {"points", "normals", "faceVertexCounts", "faceVertexIndices",
                       "holeIndices", "orientation", "subdivisionScheme", "radius", "size",
                       "height", "axis", "width", "length", "radiusTop", "radiusBottom",
-                      "extent"}
+                      "extent", "creaseIndices", "creaseLengths", "creaseSharpnesses",
+                      "cornerIndices", "cornerSharpnesses", "interpolateBoundary",
+                      "faceVaryingLinearInterpolation", "triangleSubdivisionRule"}
 
     def listen(self) -> None:
         """Feed Usd.Notice.ObjectsChanged into the dirty bits: edits through the USD API (or
@@ -235,6 +253,38 @@ class SceneDelegate:
         for prop_path in info:
             prim_path, _, prop = prop_path.partition(".")
             touched += self._dirty_for_property(prim_path, prop)
+        touched += self._skel_edits(resync, info)
+        return touched
+
+    def _skel_edits(self, resync: list[str], info: list[str]) -> int:
+        """An edit on a Skeleton, SkelAnimation or BlendShape (or a skinned mesh's skel:
+        properties): the UsdSkel cache is rebuilt and the meshes it skins re-skinned."""
+        if not self.skel.bound and not resync:
+            return 0
+        paths = set(resync) | {p.partition(".")[0] for p in info}
+        hit = False
+        for path in paths:
+            prim = self.stage.GetPrimAtPath(path)
+            if prim and (prim.IsA(UsdSkel.Skeleton) or prim.IsA(UsdSkel.Animation)
+                         or prim.IsA(UsdSkel.BlendShape) or prim.IsA(UsdSkel.Root)
+                         or path in self.skel.bound):
+                hit = True
+                break
+        if not hit:
+            return 0
+        old = set(self.skel.bound)
+        self.skel = SkelAdapter(self.warn)
+        for prim in self.stage.Traverse():
+            if prim.IsA(UsdSkel.Root):
+                self.skel.add_root(prim)
+        bits = DirtyBits.POINTS | DirtyBits.NORMALS
+        touched = 0
+        for path in old | set(self.skel.bound):
+            if self.index.get(path) is not None:
+                self.index.mark_dirty(path, bits)
+                if path in self.skel.bound and self.skel.might_vary(path, self._xform_varies):
+                    self._set_varying(path, self.time_index.get(path, DirtyBits.CLEAN) | bits)
+                touched += 1
         return touched
 
     def _dirty_for_property(self, prim_path: str, prop: str) -> int:
@@ -302,7 +352,8 @@ class SceneDelegate:
 
     def _insert_mesh(self, prim) -> None:
         type_name = prim.GetTypeName()
-        if not (prim.IsA(UsdGeom.Mesh) or type_name in IMPLICIT_TYPES):
+        if not (prim.IsA(UsdGeom.Mesh) or type_name in IMPLICIT_TYPES
+                or prim.IsA(UsdGeom.BasisCurves) or prim.IsA(UsdGeom.Points)):
             self.warn(f"{prim.GetPath()}: {type_name} is not supported yet; not drawn")
             return
         path = prim.GetPath().pathString
@@ -318,6 +369,9 @@ class SceneDelegate:
         if self._vis_varies(prim):
             bits |= DirtyBits.VISIBILITY
         geo_attrs = self._geometry_attributes(prim)
+        if self.skel.is_skinned(path) and self.skel.might_vary(path, self._xform_varies):
+            # animated skinning: the vertex data changes, never the topology or materials
+            bits |= DirtyBits.POINTS | DirtyBits.NORMALS
         if any(a.ValueMightBeTimeVarying() for a in geo_attrs):
             bits |= DirtyBits.POINTS | DirtyBits.NORMALS | DirtyBits.PRIMVARS
             if prim.IsA(UsdGeom.Mesh):
@@ -332,7 +386,8 @@ class SceneDelegate:
         if prim.IsA(UsdGeom.Mesh):
             m = UsdGeom.Mesh(prim)
             attrs += [m.GetPointsAttr(), m.GetNormalsAttr(), m.GetFaceVertexCountsAttr(),
-                      m.GetFaceVertexIndicesAttr(), m.GetHoleIndicesAttr()]
+                      m.GetFaceVertexIndicesAttr(), m.GetHoleIndicesAttr(),
+                      m.GetCreaseSharpnessesAttr(), m.GetCornerSharpnessesAttr()]
         else:
             attrs += [a for a in prim.GetAttributes() if not a.GetName().startswith("primvars:")
                       and not a.GetName().startswith("xformOp")]
@@ -349,7 +404,32 @@ class SceneDelegate:
         if material_reader.time_varying_inputs(UsdShade.Material(prim)):
             self._set_varying(path, DirtyBits.PARAMS)
 
+    def _insert_mtlx_materials(self, prim) -> None:
+        """The materials of ``.mtlx`` documents referenced by a non-material prim (usdMtlx
+        would compose them beneath it), as render-index materials at the paths bindings
+        name."""
+        from hdfx.usd import materialx as mtlx
+
+        for authored, resolved, doc_path in mtlx.mtlx_references(prim):
+            try:
+                doc = mtlx.MtlxDocument.load(resolved)
+            except Exception as exc:  # noqa: BLE001 - missing file or the package's errors
+                self.warn(f"{prim.GetPath()}: MaterialX document {authored!r} cannot be read: "
+                          f"{exc}")
+                continue
+            for node in doc.doc.getMaterialNodes():
+                vpath = mtlx.virtual_path(prim.GetPath().pathString, doc_path, node.getName())
+                if vpath and self.index.get(vpath) is None and \
+                        not self.stage.GetPrimAtPath(vpath):
+                    self._mtlx_materials[vpath] = (authored, resolved, node.getName())
+                    self.index.insert(Material(vpath))
+
     def get_material(self, path: str, time: float):
+        if path in self._mtlx_materials:
+            network = material_reader.read_mtlx_material(path, *self._mtlx_materials[path])
+            for w in network.warnings:
+                self.warn(w)
+            return network
         network = material_reader.read_material(UsdShade.Material(self._prim(path)),
                                                 Usd.TimeCode(time))
         for w in network.warnings:
@@ -440,6 +520,8 @@ class SceneDelegate:
 
     def get_double_sided(self, path: str) -> bool:
         prim = self._prim(path)
+        if prim.IsA(UsdGeom.BasisCurves):
+            return True      # ribbons have two sides (Storm draws curves unculled)
         g = UsdGeom.Gprim(prim)
         return bool(g.GetDoubleSidedAttr().Get()) if g else False
 
@@ -447,7 +529,19 @@ class SceneDelegate:
         prim = self._prim(path)
         mat, _rel = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(
             materialPurpose=UsdShade.Tokens.preview)
-        return mat.GetPath().pathString if mat else None
+        if mat:
+            return mat.GetPath().pathString
+        if self._mtlx_materials:     # a direct binding to a material of a .mtlx document
+            p = prim
+            while p and not p.IsPseudoRoot():
+                api = UsdShade.MaterialBindingAPI(p)
+                for purpose in (UsdShade.Tokens.preview, UsdShade.Tokens.allPurpose):
+                    rel = api.GetDirectBindingRel(purpose)
+                    for t in (rel.GetTargets() if rel else []):
+                        if t.pathString in self._mtlx_materials:
+                            return t.pathString
+                p = p.GetParent()
+        return None
 
     def get_camera(self, path: str, time: float):
         prim = self._prim(path)
@@ -581,6 +675,10 @@ class SceneDelegate:
         not animate); cached per material, dropped when the material is edited."""
         cache = self._primvar_needs
         if material_path not in cache:
+            if material_path in self._mtlx_materials:
+                cache[material_path] = material_reader.read_mtlx_material(
+                    material_path, *self._mtlx_materials[material_path])
+                return cache[material_path]
             prim = self._prim(material_path)
             cache[material_path] = material_reader.read_material(UsdShade.Material(prim)) \
                 if prim and prim.IsA(UsdShade.Material) else None
@@ -609,6 +707,8 @@ class SceneDelegate:
         needs = needs or PrimvarNeeds()
         prim = self._prim(path)
         tc = Usd.TimeCode(time)
+        if prim.IsA(UsdGeom.BasisCurves) or prim.IsA(UsdGeom.Points):
+            return self._curve_geometry(prim, tc, needs)
         if prim.IsA(UsdGeom.Mesh):
             m = UsdGeom.Mesh(prim)
             points = _vt(m.GetPointsAttr().Get(tc), np.float32, (3,))
@@ -619,11 +719,32 @@ class SceneDelegate:
                 raise ValueError(f"points contain {int((~np.isfinite(points)).any(1).sum())} "
                                  f"NaN/Inf values")
             topology.validate_topology(counts, indices, len(points))
+            skinned = self.skel.is_skinned(path)
+            if skinned:
+                points = self.skel.skin(path, points, time, self._xf(time))
             flip = m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
+            ref = self._refiner(path, m, tc, counts, indices, holes, len(points))
+            if ref is not None:
+                # Subdivision: the refined points by the cached stencils (one sparse product
+                # for points and limit positions); the rest of the pipeline sees the refined
+                # mesh. Normals: smooth, of the limit-projected refined mesh.
+                points, limit = ref.refine_points(points)
+                counts, indices, holes = ref.counts, ref.indices, ref.holes
             tri = topology.triangulate(counts, indices, points, hole_indices=holes, flip=flip)
             positions = points[indices] if len(indices) else np.zeros((0, 3), np.float32)
-            normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
+            if ref is not None:
+                normals_fv = topology.smooth_normals(limit, counts, indices, flip)[indices]
+            elif skinned:
+                # authored normals (scheme none) are bind-pose: skinned like the points;
+                # otherwise smooth normals of the deformed points
+                normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
+                if self._has_authored_normals(prim, m):
+                    normals_fv = self.skel.skin_normals(path, normals_fv, indices, time,
+                                                        self._xf(time))
+            else:
+                normals_fv = self._mesh_normals(prim, m, tc, points, counts, indices, tri, flip)
         else:
+            ref = None
             data = self._tessellate(prim, tc)
             counts, indices, points = data.counts, data.indices, data.points
             tri = topology.triangulate(counts, indices, points)
@@ -631,20 +752,25 @@ class SceneDelegate:
             normals_fv = data.normals_fv
         colors = np.ones((len(indices), 4), np.float32)
         colors[:, :3] = self._primvar_fv(prim, "displayColor", tc, counts, indices, tri, 3,
-                                         (0.5, 0.5, 0.5))
+                                         (0.5, 0.5, 0.5), ref=ref)
         colors[:, 3:] = self._primvar_fv(prim, "displayOpacity", tc, counts, indices, tri, 1,
-                                         (1.0,))
-        st = self._primvar_fv(prim, needs.st, tc, counts, indices, tri, 2, needs.st_fallback)
+                                         (1.0,), ref=ref)
+        st = self._primvar_fv(prim, needs.st, tc, counts, indices, tri, 2, needs.st_fallback,
+                              ref=ref)
         has_st = bool(UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(needs.st))
         streams = None
         if needs.streams:
             streams = np.zeros((len(indices), 4 * len(needs.streams)), np.float32)
             for k, stream in enumerate(needs.streams):
                 streams[:, 4 * k:4 * k + stream.width] = self._stream_fv(
-                    prim, stream, tc, counts, indices, tri, positions, normals_fv)
+                    prim, stream, tc, counts, indices, tri, positions, normals_fv, ref=ref)
         tangents = vertex_tangents(positions, normals_fv, st, tri.tri_fv, indices) if has_st \
             else np.zeros((len(indices), 4), np.float32)
-        triangles, tri_face, groups = self._material_groups(prim, tri, len(counts))
+        if ref is not None:     # triangles name their base (control) face
+            tri = dataclasses.replace(tri, tri_face=ref.parent_face[tri.tri_face].astype(
+                tri.tri_face.dtype))
+        triangles, tri_face, groups = self._material_groups(
+            prim, tri, len(counts) if ref is None else len(ref.base_counts))
         if len(positions):
             extent = np.stack([positions.min(0), positions.max(0)]).astype(np.float64)
         else:
@@ -655,8 +781,99 @@ class SceneDelegate:
                             tri_face=tri_face,
                             local_extent=extent, groups=groups, primvars=streams)
 
+    def _curve_geometry(self, prim, tc, needs: PrimvarNeeds) -> MeshGeometry:
+        """BasisCurves as ribbons or tubes, Points as spheres (geometry/curves.py), with
+        their primvars interpolated by the curves' own stencils."""
+        api = UsdGeom.PrimvarsAPI(prim)
+        pb = UsdGeom.PointBased(prim)
+        points = _vt(pb.GetPointsAttr().Get(tc), np.float32, (3,))
+        if not np.isfinite(points).all():
+            raise ValueError("points contain NaN/Inf values")
+
+        def pv_values(name):
+            pv = api.FindPrimvarWithInheritance(name)
+            if pv and pv.HasValue():
+                v = pv.ComputeFlattened(tc)
+                if v is not None and len(v):
+                    return np.asarray(v, np.float64), pv.GetInterpolation()
+            return None, None
+
+        def attr_or_pv(name, getter, interp_getter):
+            v, interp = pv_values(name)
+            if v is None:
+                a = getter()
+                raw = a.Get(tc) if a else None
+                if raw is not None and len(raw):
+                    v, interp = np.asarray(raw, np.float64), interp_getter()
+            return v, interp
+
+        widths_of = UsdGeom.Curves(prim) if prim.IsA(UsdGeom.Curves) else UsdGeom.Points(prim)
+        widths, w_interp = attr_or_pv("widths", widths_of.GetWidthsAttr,
+                                      widths_of.GetWidthsInterpolation)
+        try:
+            if prim.IsA(UsdGeom.Points):
+                data = curves.tessellate_points(points, widths, w_interp or "vertex")
+            else:
+                bc = UsdGeom.BasisCurves(prim)
+                counts = _vt(bc.GetCurveVertexCountsAttr().Get(tc), np.int64)
+                normals, n_interp = attr_or_pv("normals", bc.GetNormalsAttr,
+                                               bc.GetNormalsInterpolation)
+                data = curves.tessellate_curves(
+                    points, counts, bc.GetTypeAttr().Get() or "cubic",
+                    bc.GetBasisAttr().Get() or "bezier", bc.GetWrapAttr().Get() or "nonperiodic",
+                    widths, w_interp or "vertex", normals, n_interp or "vertex",
+                    steps=6 + 4 * max(self.refine_level, 0))
+        except curves.CurveError as exc:
+            raise ValueError(str(exc)) from exc
+        idx = data.indices
+        tri = topology.triangulate(data.counts, idx, data.points)
+
+        def per_fv(name, width, fallback):
+            v, interp = pv_values(name)
+            if v is not None:
+                v = v.reshape(len(v), -1)
+                if v.shape[1] == width:
+                    try:
+                        return data.primvar(v, interp)[idx].astype(np.float32)
+                    except curves.CurveError as exc:
+                        self.warn(f"{prim.GetPath()}: primvars:{name} ignored: {exc}")
+            return None if fallback is None else np.tile(np.asarray(fallback, np.float32),
+                                                         (len(idx), 1))
+
+        colors = np.ones((len(idx), 4), np.float32)
+        colors[:, :3] = per_fv("displayColor", 3, (0.5, 0.5, 0.5))
+        colors[:, 3:] = per_fv("displayOpacity", 1, (1.0,))
+        st = per_fv(needs.st, 2, None)
+        if st is None:
+            st = data.st[idx]
+        streams = None
+        if needs.streams:
+            streams = np.zeros((len(idx), 4 * len(needs.streams)), np.float32)
+            for k, stream in enumerate(needs.streams):
+                w = stream.width
+                got = per_fv(stream.name, w, None)
+                if got is None:
+                    if stream.name == "points" and w == 3:
+                        got = data.points[idx]
+                    elif stream.name == "normals" and w == 3:
+                        got = data.normals[idx]
+                    else:
+                        got = np.tile(np.asarray(stream.fallback[:w], np.float32),
+                                      (len(idx), 1))
+                streams[:, 4 * k:4 * k + w] = got
+        positions = data.points[idx]
+        extent = np.stack([positions.min(0), positions.max(0)]).astype(np.float64) \
+            if len(positions) else np.zeros((2, 3))
+        triangles = tri.tri_fv.astype(np.uint32)
+        return MeshGeometry(positions=np.ascontiguousarray(positions, np.float32),
+                            normals=np.ascontiguousarray(data.normals[idx], np.float32),
+                            colors=colors, st=np.ascontiguousarray(st, np.float32),
+                            tangents=np.zeros((len(idx), 4), np.float32),
+                            triangles=triangles, tri_face=tri.tri_face, local_extent=extent,
+                            groups=((None, 0, len(triangles)),), primvars=streams)
+
     def _stream_fv(self, prim, stream: PrimvarStream, tc, counts, indices, tri, positions,
-                   normals_fv) -> np.ndarray:
+                   normals_fv, ref=None) -> np.ndarray:
         """One generic primvar stream, face-varying, at the reader's width: the primvar (int
         converted to float; values as authored, object space, no transform), Hydra's
         ``points``/``normals`` for those names when no such primvar is authored (positions,
@@ -666,7 +883,7 @@ class SceneDelegate:
         pv = UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance(stream.name)
         if pv and pv.HasValue():
             return self._primvar_fv(prim, stream.name, tc, counts, indices, tri, w,
-                                    stream.fallback[:w])
+                                    stream.fallback[:w], ref=ref)
         if stream.name in ("points", "normals") and w == 3:
             return positions if stream.name == "points" else normals_fv
         self.warn(f"{prim.GetPath()}: has no primvar {stream.name!r} (read by a "
@@ -706,6 +923,13 @@ class SceneDelegate:
             groups.append((None if g < 0 else materials[g], int(idx[0]), len(idx)))
         return triangles, tri_face, tuple(groups)
 
+    @staticmethod
+    def _has_authored_normals(prim, m) -> bool:
+        if m.GetSubdivisionSchemeAttr().Get() != UsdGeom.Tokens.none:
+            return False
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
+        return bool((pv and pv.HasAuthoredValue()) or m.GetNormalsAttr().HasAuthoredValue())
+
     def _mesh_normals(self, prim, m, tc, points, counts, indices, tri, flip) -> np.ndarray:
         """Authored normals when subdivisionScheme is "none" (Storm's rule), else smooth."""
         scheme = m.GetSubdivisionSchemeAttr().Get()
@@ -736,7 +960,55 @@ class SceneDelegate:
             return np.zeros((0, 3), np.float32)
         return topology.smooth_normals(points, counts, indices, flip)[indices]
 
-    def _primvar_fv(self, prim, name, tc, counts, indices, tri, width, fallback) -> np.ndarray:
+    def _refiner(self, path: str, m: UsdGeom.Mesh, tc, counts, indices, holes,
+                 n_points: int) -> subdivision.Refiner | None:
+        """The subdivision stencils of a mesh at ``refine_level`` (None: drawn as its cage),
+        cached by topology: points-only changes reuse them."""
+        scheme = m.GetSubdivisionSchemeAttr().Get() or UsdGeom.Tokens.catmullClark
+        if self.refine_level <= 0 or scheme == UsdGeom.Tokens.none or len(counts) == 0:
+            return None
+
+        def arr(attr, dtype):
+            return _vt(attr.Get(tc), dtype)
+
+        creases = (arr(m.GetCreaseIndicesAttr(), np.int64), arr(m.GetCreaseLengthsAttr(),
+                   np.int64), arr(m.GetCreaseSharpnessesAttr(), np.float64))
+        corners = (arr(m.GetCornerIndicesAttr(), np.int64),
+                   arr(m.GetCornerSharpnessesAttr(), np.float64))
+        boundary = m.GetInterpolateBoundaryAttr().Get() or "edgeAndCorner"
+        fvar = m.GetFaceVaryingLinearInterpolationAttr().Get() or "cornersPlus1"
+        sig = b"|".join([str((scheme, boundary, fvar, self.refine_level, n_points)).encode(),
+                         counts.tobytes(), indices.tobytes(), holes.tobytes(),
+                         *(a.tobytes() for a in creases + corners)])
+        got = self._refiners.get(path)
+        if got is not None and got[0] == sig:
+            return got[1]
+        # meshes of the same topology (referenced copies of an asset) share the stencils
+        shared = self._refiners_by_sig.get(sig)
+        if shared is not None:
+            self._refiners[path] = (sig, shared[0])
+            if shared[1]:
+                self.warn(f"{path}: not subdivided ({shared[1]}); drawn as its control cage")
+            return shared[0]
+        problem = ""
+        try:
+            ref = subdivision.Refiner.build(
+                counts, indices, n_points, scheme, self.refine_level, *creases, *corners,
+                hole_indices=holes, interpolate_boundary=boundary)
+            ref.fvar_mode = fvar
+            self.refiner_builds += 1
+        except subdivision.SubdivisionError as exc:
+            problem = str(exc)
+            self.warn(f"{path}: not subdivided ({exc}); drawn as its control cage")
+            ref = None
+        if len(self._refiners_by_sig) > 256:
+            self._refiners_by_sig.clear()
+        self._refiners_by_sig[sig] = (ref, problem)
+        self._refiners[path] = (sig, ref)
+        return ref
+
+    def _primvar_fv(self, prim, name, tc, counts, indices, tri, width, fallback,
+                    ref=None) -> np.ndarray:
         n = len(indices)
         api = UsdGeom.PrimvarsAPI(prim)
         pv = api.FindPrimvarWithInheritance(name)
@@ -746,6 +1018,12 @@ class SceneDelegate:
                 arr = np.asarray(value, np.float32).reshape(len(value), -1)
                 elem = _vt(pv.GetIndices(tc), np.int64) if pv.IsIndexed() else None
                 interp = pv.GetInterpolation()
+                if ref is not None and arr.shape[1] == width:
+                    try:
+                        arr, elem = ref.refine_primvar(arr, interp, elem, ref.fvar_mode)
+                    except (ValueError, IndexError) as exc:
+                        self.warn(f"{prim.GetPath()}: primvars:{name} ignored: {exc}")
+                        return np.tile(np.asarray(fallback, np.float32), (n, 1))
                 if arr.shape[1] != width:
                     self.warn(f"{prim.GetPath()}: primvars:{name} has {arr.shape[1]} components, "
                               f"expected {width}; ignored")
@@ -828,33 +1106,3 @@ class SceneDelegate:
             "aspectRatioConformPolicy": s.GetAspectRatioConformPolicyAttr().Get(),
             "pixelAspectRatio": s.GetPixelAspectRatioAttr().Get(),
         }
-
-
-def framing_camera(bounds: np.ndarray | None, aspect: float, up_axis: str,
-                   fov_deg: float = 30.0) -> Gf.Camera:
-    """A perspective camera that frames ``bounds``, like usdview's free camera."""
-    if bounds is None:
-        bounds = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
-    centre = 0.5 * (bounds[0] + bounds[1])
-    radius = max(0.5 * float(np.linalg.norm(bounds[1] - bounds[0])), 1e-3)
-    cam = Gf.Camera()
-    cam.projection = Gf.Camera.Perspective
-    cam.horizontalAperture = 36.0
-    cam.verticalAperture = 36.0 / max(aspect, 1e-6)
-    vfov = min(fov_deg, fov_deg / max(1e-6, 1.0 / aspect))
-    half = math.radians(min(vfov, fov_deg)) * 0.5
-    cam.focalLength = 0.5 * min(cam.horizontalAperture, cam.verticalAperture) / math.tan(half)
-    dist = radius / math.sin(half) * 1.05
-    # usdview's default view: from the front, slightly above, up axis respected.
-    if up_axis == UsdGeom.Tokens.z:
-        direction = np.array([0.3, -1.0, 0.45])
-        up = Gf.Vec3d(0, 0, 1)
-    else:
-        direction = np.array([0.3, 0.45, 1.0])
-        up = Gf.Vec3d(0, 1, 0)
-    direction /= np.linalg.norm(direction)
-    eye = centre + direction * dist
-    view = Gf.Matrix4d().SetLookAt(Gf.Vec3d(*eye), Gf.Vec3d(*centre), up)
-    cam.transform = view.GetInverse()
-    cam.clippingRange = Gf.Range1f(max(dist - radius * 1.5, dist * 1e-3), dist + radius * 1.5)
-    return cam
