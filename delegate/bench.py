@@ -66,6 +66,8 @@ def add_parser(sub) -> None:
     i.add_argument("--repeats", type=int, default=200)
     i.add_argument("--imageWidth", type=int, default=64)
     i.add_argument("--json", metavar="FILE")
+    from hdfx.bench_hardcases import add_parser as add_hardcases
+    add_hardcases(bsub)
 
 
 def _engine(args):
@@ -194,9 +196,15 @@ def bench_accuracy(args) -> dict:
     return report.as_dict()
 
 
+def bench_hardcases(args) -> dict:
+    from hdfx.bench_hardcases import bench_hardcases as run
+    return run(args)
+
+
 def run_bench(args: argparse.Namespace) -> int:
     out = {"frames": bench_frames, "idle": bench_idle, "tracking": bench_tracking,
-           "accuracy": bench_accuracy}[args.bench](args)
+           "accuracy": bench_accuracy,
+           "hardcases": bench_hardcases}[args.bench](args)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
