@@ -121,8 +121,15 @@ void main() {
 #ifdef ALPHA_TO_COVERAGE
     // Under MSAA the cut-out edge becomes sample coverage (alpha-to-coverage with
     // alpha-to-one), antialiased over one pixel of the opacity gradient.
+#if OPACITY_SRC == SRC_CONST
+    // A constant opacity has no cut-out edge to antialias: the plain test, so an opacity
+    // equal to the threshold is kept as without MSAA (the ramp below gave it half the
+    // samples).
+    float coverage = opacity < m.params1.y ? 0.0 : 1.0;
+#else
     float coverage = clamp((opacity - m.params1.y) / max(fwidth(opacity), 1e-4) + 0.5,
                            0.0, 1.0);
+#endif
     if (coverage <= 0.0) discard;
 #else
     if (opacity < m.params1.y) discard;
@@ -150,7 +157,10 @@ void main() {
                 // No usable vertex tangent (zero-area UVs): derivative frame from st.
                 vec3 dp1 = dFdx(v_world_pos), dp2 = dFdy(v_world_pos);
                 vec2 du1 = dFdx(NORMAL_ST), du2 = dFdy(NORMAL_ST);
-                t = dp1 * du2.y - dp2 * du1.y;
+                // Collinear st (a UV line) give parallel derivatives: no frame either.
+                float det = du1.x * du2.y - du2.x * du1.y;
+                bool frame = abs(det) > 1e-4 * (dot(du1, du1) + dot(du2, du2)) + 1e-30;
+                t = frame ? dp1 * du2.y - dp2 * du1.y : vec3(0.0);
                 t = t - ng * dot(ng, t);
             }
             if (dot(t, t) > 1e-12 && !any(isnan(t))) {

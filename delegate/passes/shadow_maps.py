@@ -199,7 +199,7 @@ def cube_face_basis(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def perspective(half_deg: float, near: float, far: float, margin: float = 1.05) -> np.ndarray:
     """A square reversed-Z perspective frustum of the given half-angle (plus a small margin
     for the filter kernels), z = B / d - A with A = n/(f-n), B = n f/(f-n)."""
-    half = math.radians(min(max(half_deg, 0.5), 89.0)) * margin
+    half = math.radians(min(max(half_deg, 0.01), 89.0)) * margin
     f = 1.0 / math.tan(half)
     p = np.zeros((4, 4))
     p[0, 0] = p[1, 1] = f
@@ -215,14 +215,34 @@ def _corners(box: np.ndarray) -> np.ndarray:
 def _near_far(pos: np.ndarray, axis: np.ndarray | None, bounds: np.ndarray | None
               ) -> tuple[float, float]:
     """Depth range of the scene bounds seen from ``pos`` (along ``axis``, or radially). The
-    near plane is 1/500 of the far one: the maps are 24-bit, and reversed-Z depth resolution
-    there is ~6e-8 d^2 / near."""
-    far = 100.0
+    near plane is 1/500 of the far one, or the bounds' nearest depth when that is farther:
+    the maps are 24-bit, and reversed-Z depth resolution is ~6e-8 d^2 / near (a light 1e4
+    away with near = far / 500 resolved 0.3 units, and its shadows vanished)."""
+    far, nearest = 100.0, 0.0
     if bounds is not None:
         c = _corners(bounds) - pos
         depth = c @ axis if axis is not None else np.linalg.norm(c, axis=1)
         far = max(float(depth.max()) * 1.01, 1e-2)
-    return max(far * 2e-3, 1e-4), far
+        if axis is not None:        # depth along the axis is linear: least at a corner
+            nearest = float(depth.min())
+        else:                       # a cube face's depth is at least 1/sqrt(3) of the radius
+            gap = np.maximum(np.maximum(bounds[0] - pos, pos - bounds[1]), 0.0)
+            nearest = float(np.linalg.norm(gap)) / math.sqrt(3.0)
+    return max(far * 2e-3, 0.99 * nearest, 1e-4), far
+
+
+def _bounds_half_angle(pos: np.ndarray, axis: np.ndarray, bounds: np.ndarray | None
+                       ) -> float | None:
+    """Half-angle (degrees) about ``axis`` of the cone from ``pos`` holding the scene bounds
+    (exact: a convex box lies in a cone when its corners do); None when they reach behind."""
+    if bounds is None:
+        return None
+    c = _corners(bounds) - pos
+    d = c @ axis
+    if not np.isfinite(c).all() or (d <= 0).any():
+        return None
+    lateral = np.linalg.norm(c - np.outer(d, axis), axis=1)
+    return math.degrees(math.atan(float((lateral / d).max())))
 
 
 def light_view(pos: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -798,7 +818,10 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
         else:
             v = light_view(req.position, req.rotation)
             near, far = _near_far(req.position, -req.rotation[:, 2], bounds)
-            p = perspective(req.cone, near, far)
+            # A spot far from the scene: a frustum of its cone spends the map on empty space
+            # (1e4 away with a 0.5-degree cone: 0.7 units a texel, no shadow of a 0.8 cube).
+            fitted = _bounds_half_angle(req.position, -req.rotation[:, 2], bounds)
+            p = perspective(req.cone if fitted is None else min(req.cone, fitted), near, far)
             depth = (p[2, 2], p[2, 3], 2.0 / p[0, 0])
             matrix = p @ v
             view = ShadowView(req.path, req.record, v, p, r, rect=(x, y, r, r), kind="spot")

@@ -220,13 +220,17 @@ class Emitter:
             b = np.sum(dirs * w, -1)
             c = np.sum(w * w, -1) - self.radius ** 2
             disc = b * b - c
-            hit = (disc >= 0) & (b > 0) & (c > 0)
-            th = b - np.sqrt(np.maximum(disc, 0.0))
+            # A point inside the sphere meets it in every direction, at distance 0; its
+            # light samples are cosine-distributed (sample()), pdf -1 tells the caller so.
+            inside = c <= 0
+            hit = ((disc >= 0) & (b > 0) & (c > 0)) | inside
+            th = np.where(inside, 0.0, b - np.sqrt(np.maximum(disc, 0.0)))
             t = np.where(hit, th, np.inf)
             d = np.sqrt(np.maximum(np.sum(w * w, -1), 1e-300))
             s = np.clip(self.radius / d, 0.0, 1.0)
             cos_max = np.sqrt(np.maximum(1.0 - s * s, 0.0))
             pdf = np.where(hit, 1.0 / (2.0 * np.pi * np.maximum(1.0 - cos_max, 1e-12)), 0.0)
+            pdf = np.where(inside, -1.0, pdf)
             rad = np.where(hit[:, None], self.radiance[None] * self._shape(p), 0.0)
             return t, rad, pdf
         if k in ("rect", "disk"):
@@ -313,6 +317,7 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
     from hdfx.passes.lighting import light_radiance
 
     out: list[Emitter] = []
+    zero_area = False
     for light in lights:
         st = light.state
         if st is None or not st.visible:
@@ -361,6 +366,7 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
                 hu, hv = m[:3, 0] * r0, m[:3, 1] * r0
                 area = math.pi * float(np.linalg.norm(np.cross(hu, hv)))
             if area <= 0.0:
+                zero_area = True            # still a light: no headlight (the GL rule)
                 continue
             tex = texture_of(light) if (texture_of is not None and t == "RectLight") else None
             out.append(Emitter(kind="rect" if t == "RectLight" else "disk",
@@ -374,6 +380,7 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
             half_axis = m[:3, 0] * 0.5 * length
             area = 2.0 * math.pi * r * 2.0 * float(np.linalg.norm(half_axis))
             if area <= 0.0:
+                zero_area = True            # still a light: no headlight (the GL rule)
                 continue
             out.append(Emitter(kind="cylinder", radiance=L / area if norm else L, u=half_axis,
                                radius=r, area=area, ies=_ies(p, m, light.path, warn),
@@ -383,7 +390,7 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
             out.append(Emitter(kind="dome", radiance=L, environment=env, **common))
         elif warn is not None:
             warn(f"{light.path} ({t}): the reference renderer does not emit this light type")
-    if not out and headlight and camera_view is not None:
+    if not out and not zero_area and headlight and camera_view is not None:
         cam_to_world = np.linalg.inv(camera_view)
         toward = _unit(cam_to_world[:3, 2])
         out.append(Emitter(path="<headlight>", kind="distant", radiance=np.full(3, np.pi),

@@ -241,6 +241,9 @@ class ReferenceRenderer:
                 if time_budget is not None and _time.perf_counter() - t0 >= time_budget:
                     break
         color = (accum / max(done_spp, 1)).astype(np.float32)
+        # The GL path's store clamp (shaders/safe_math.glsl): colour beyond fp16 would be
+        # written to a half EXR as Inf.
+        color[..., :3] = np.clip(color[..., :3], 0.0, 65000.0)
         out = {"color": color}
         if any(a in aovs for a in ("depth", "normal", "primId")):
             out.update(self._aovs(ctx, inv_vp, w, h, cam))
@@ -535,8 +538,9 @@ class _Context:
                 continue
             # BRDF sampling towards this light.
             t_l, le_b, pdf_lb = em.intersect(p, lb)
-            if em.kind == "dome" and em.environment is None:
-                pdf_lb = np.maximum(np.sum(lb * n, -1), 0.0) / np.pi
+            # pdf -1: the light samples these rows by the cosine at their own normal (a
+            # textureless dome; a point inside a sphere light).
+            pdf_lb = np.where(pdf_lb < 0, np.maximum(np.sum(lb * n, -1), 0.0) / np.pi, pdf_lb)
             hit = on & ok_b & np.isfinite(t_l) & (np.sum(le_b, -1) > 0)
             if hit.any():
                 tr, k = self.transmittance(j, p[hit], lb[hit], np.minimum(t_l[hit], FAR),

@@ -84,6 +84,15 @@ def flatten(draw_items) -> FlatScene:
         if len(tris) == 0 or count == 0:
             continue
         models = draw_items.models[first:first + count]              # (C,4,4)
+        prim = draw_items.prim_ids[first:first + count].astype(np.int64)
+        # A copy scaled to zero (or with a non-finite transform) covers nothing, and its
+        # normal matrix does not exist.
+        vol = np.linalg.det(models[:, :3, :3])
+        keep = np.isfinite(vol) & (vol != 0.0)
+        if not keep.all():
+            models, prim = models[keep], prim[keep]
+            if len(models) == 0:
+                continue
         rot = models[:, :3, :3]
         normal_m = np.linalg.inv(rot).transpose(0, 2, 1)             # inverse transpose
         det = np.sign(np.linalg.det(rot))
@@ -107,7 +116,6 @@ def flatten(draw_items) -> FlatScene:
         gn.append(g.reshape(-1, 3))
         n_tri = c_n * len(tris)
         item.append(np.full(n_tri, i, np.int64))
-        prim = draw_items.prim_ids[first:first + count].astype(np.int64)
         pid.append(np.repeat(prim, len(tris)))
         ds.append(np.full(n_tri, bool(mesh.double_sided)))
     if not pos:
