@@ -262,7 +262,7 @@ class CorpusRunner:
                     worst = rel if np.isfinite(rel) else math.inf
                     worst_err, worst_allowed = (err if np.isfinite(err) else math.inf), allowed
                     worst_txt = f"frame {f}: {got:.6g} vs closed form {v:.6g}"
-            return Row(name, renderer, f"closed form ({check.get('stat', 'mean')}): |error|",
+            return Row(name, renderer, f"closed form ({check.get('stat', 'mean')}), abs. error",
                        worst_err, f"<= {worst_allowed:.3g}", ok, worst_txt)
         if kind == "bound":
             if ref:     # Monte Carlo noise: the reference may bound another statistic
@@ -417,6 +417,33 @@ def markdown(rows: list[Row]) -> str:
     return "\n".join(out)
 
 
+def summary_markdown(rows: list[Row]) -> str:
+    """One line per case and property, the measured value per renderer (x: failed)."""
+    renderers = [r for r in RENDERERS if any(row.renderer == r for row in rows)]
+    table: dict[tuple[str, str], dict[str, Row]] = {}
+    for row in rows:
+        if row.property in ("every AOV finite", "EXR colour in [0, half max]") and row.passed:
+            continue                   # shown as a count below the table
+        table.setdefault((row.case, row.property), {})[row.renderer] = row
+    out = ["| case | property | bound | " + " | ".join(renderers) + " |",
+           "|---|---|---|" + "---:|" * len(renderers)]
+    for (case, prop), by in table.items():
+        bound = next(iter(by.values())).bound
+        cells = []
+        for r in renderers:
+            row = by.get(r)
+            cells.append("" if row is None else
+                         f"{row.measured:.3g}" + ("" if row.passed else " **x**"))
+        out.append(f"| `{case}` | {prop} | {bound} | " + " | ".join(cells) + " |")
+    universal = [r for r in rows if r.property in ("every AOV finite",
+                                                   "EXR colour in [0, half max]")]
+    out.append("")
+    out.append(f"Every AOV finite and the EXR colour in [0, 65504]: "
+               f"{sum(r.passed for r in universal)} of {len(universal)} case/renderer pairs "
+               "(failures are listed in the table).")
+    return "\n".join(out)
+
+
 def run_corpus(corpus=None, renderers=RENDERERS, cases=None, slow=False, gl=None,
                log=print) -> dict:
     runner = CorpusRunner(corpus, gl=gl)
@@ -446,7 +473,7 @@ def run_corpus(corpus=None, renderers=RENDERERS, cases=None, slow=False, gl=None
         runner.close()
     return {"gl_renderer": renderer_name, "rows": [asdict(r) for r in rows],
             "seconds": seconds, "passed": sum(r.passed for r in rows), "total": len(rows),
-            "markdown": markdown(rows)}
+            "markdown": markdown(rows), "summary": summary_markdown(rows)}
 
 
 def add_parser(bsub) -> None:
@@ -466,11 +493,14 @@ def bench_hardcases(args) -> dict:
                      slow=args.slow, log=lambda s: print(s, flush=True))
     print()
     print(out["markdown"])
+    print()
+    print(out["summary"])
     print(f"\n{out['passed']}/{out['total']} rows pass on {out['gl_renderer']} "
           "(GL presets) and the reference renderer")
     if args.markdown:
-        Path(args.markdown).write_text(out["markdown"] + "\n")
+        Path(args.markdown).write_text(out["markdown"] + "\n\n" + out["summary"] + "\n")
+    data = {k: v for k, v in out.items() if k not in ("markdown", "summary")}
     if args.json == "-":
-        print(json.dumps({k: v for k, v in out.items() if k != "markdown"}, indent=1))
+        print(json.dumps(data, indent=1))
         args.json = None
-    return {k: v for k, v in out.items() if k != "markdown"}
+    return data

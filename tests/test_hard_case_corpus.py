@@ -14,9 +14,12 @@ and the ``preview`` preset (between draft and final: final's shadow filter and p
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+from pxr import Tf, Usd
 
 from conftest import SCENES, run_cli
 from hdfx.bench_hardcases import RENDERERS, CorpusRunner, load_cases
@@ -169,3 +172,26 @@ def test_bench_hardcases_prints_the_table(tmp_path):
     assert peak and 6e4 <= peak[0]["measured"] <= 65504
     assert data["passed"] == sum(bool(row["passed"]) for row in rows)
     assert np.isfinite([row["measured"] for row in rows]).all()
+
+
+def test_stages_open_cleanly():
+    stages = sorted(CORPUS.glob("*.usda"))
+    assert len(stages) >= len(CASES)
+    for path in stages:
+        mark = Tf.Error.Mark()
+        stage = Usd.Stage.Open(str(path))
+        assert stage is not None and mark.IsClean(), path.name
+        assert not stage.GetCompositionErrors(), path.name
+
+
+def test_build_reproduces_the_committed_corpus(tmp_path):
+    subprocess.run([sys.executable, str(CORPUS / "build.py"), "--out", str(tmp_path)],
+                   check=True, capture_output=True, timeout=300)
+    built = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert len(built) > len(CASES)
+    for rel in built:
+        assert (CORPUS / rel).read_bytes() == (tmp_path / rel).read_bytes(), f"{rel} differs"
+    committed = {p.relative_to(CORPUS) for p in CORPUS.rglob("*") if p.is_file()
+                 and p.suffix in (".usda", ".png", ".exr", ".json")
+                 and p.name != "spot_far_1e4_fix.png"}
+    assert committed == set(built)

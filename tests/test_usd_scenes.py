@@ -58,6 +58,9 @@ def composable_stages() -> list[str]:
         p.relative_to(SCENES).as_posix()
         for p in SCENES.rglob("*.usda")
         if "bad" not in p.relative_to(SCENES).parts
+        # The hard-case corpus breaks the house rules on purpose (metersPerUnit 0.001 and
+        # 1000, bare meshes); tests/test_hard_case_corpus.py checks its stages.
+        and p.relative_to(SCENES).parts[0] != "hard_cases"
     )
 
 

@@ -87,7 +87,8 @@ def flatten(draw_items) -> FlatScene:
         prim = draw_items.prim_ids[first:first + count].astype(np.int64)
         # A copy scaled to zero (or with a non-finite transform) covers nothing, and its
         # normal matrix does not exist.
-        vol = np.linalg.det(models[:, :3, :3])
+        with np.errstate(invalid="ignore"):
+            vol = np.linalg.det(models[:, :3, :3])
         keep = np.isfinite(vol) & (vol != 0.0)
         if not keep.all():
             models, prim = models[keep], prim[keep]

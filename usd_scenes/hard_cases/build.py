@@ -2,7 +2,7 @@
 ``cases.json`` (what each case must satisfy, read by ``hdfx bench hardcases`` and
 tests/test_hard_case_corpus.py) and the case table of README.md.
 
-    .venv/bin/python usd_scenes/hard_cases/build.py
+    .venv/bin/python usd_scenes/hard_cases/build.py [--out DIR]
 
 Every expected value written here is a closed form computed from the scene's own numbers
 (Lambert, sphere and polygon form factors, areas), never a value rendered by hdfx.
@@ -26,7 +26,7 @@ import numpy as np
 import OpenImageIO as oiio
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, Vt
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parent      # where the output goes (--out changes it)
 TEX = HERE / "textures"
 CASES: list[dict] = []
 HALF_MAX = 65504.0
@@ -111,12 +111,12 @@ def plate(st, path="/World/Plate", size=2.0, z=0.0, mat=None, st_coords=None, x0
     return m
 
 
-def ortho_cam(st, aperture=25.0, z=10.0, tilt=0.0, path="/cam"):
+def ortho_cam(st, aperture=25.0, z=10.0, tilt=0.0, path="/cam", far=100.0):
     cam = UsdGeom.Camera.Define(st, path)
     cam.CreateProjectionAttr("orthographic")
     cam.CreateHorizontalApertureAttr(aperture)
     cam.CreateVerticalApertureAttr(aperture)
-    cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 100))
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, far))
     if tilt:
         cam.AddRotateXOp().Set(tilt)       # rotate first, then the view goes off along +Z
     cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, z))
@@ -137,7 +137,7 @@ def oblique_cam(st, aperture=40.0):
 
 
 def sun(st, intensity=math.pi, angle_deg=0.0, about_y=0.0, path="/World/Sun", shadow=True,
-        size=0.0):
+        size=0.0, about_x=None):
     light = UsdLux.DistantLight.Define(st, path)
     if isinstance(intensity, dict):
         set_anim(light.CreateIntensityAttr(), intensity)
@@ -145,6 +145,8 @@ def sun(st, intensity=math.pi, angle_deg=0.0, about_y=0.0, path="/World/Sun", sh
         light.CreateIntensityAttr(intensity)
     light.CreateNormalizeAttr(True)
     light.CreateAngleAttr(size)
+    if about_x is not None:
+        light.AddRotateXOp().Set(about_x)
     if isinstance(about_y, dict):
         set_anim(light.AddRotateYOp(), about_y)
     elif about_y:
@@ -169,6 +171,7 @@ def write_exr(path: Path, pixels: np.ndarray):
     out = oiio.ImageOutput.create(str(path))
     spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2], "float")
     spec.attribute("compression", "zip")
+    spec.attribute("DateTime", "2026:01:01 00:00:00")     # reproducible bytes
     out.open(str(path), spec)
     out.write_image(np.ascontiguousarray(pixels, np.float32))
     out.close()
@@ -318,13 +321,15 @@ def grazing():
     g.CreateSubdivisionSchemeAttr("none")
     g.AddRotateXOp().Set(-89.5)                 # the view meets the plate at 89.5 degrees
     bind(g, m)
-    sun(st, intensity=math.pi, about_y=89.0, shadow=False)
-    ortho_cam(st)
-    case("grazing_view", save(st), "view at 89.5 and light at 89 degrees from the normal "
-         "(glossy dielectric): bounded by the mirror-direction bound 1 / n.v... in practice "
-         "<= 1, and >= 0", "Smith's visibility divides by n.v ~ 0.009",
-         [{"kind": "bound", "stat": "max", "region": "covered", "le": 1.0},
-          {"kind": "bound", "stat": "min", "region": "covered", "ge": 0.0}])
+    # The mirror side of the view, 89 degrees from the normal: both directions grazing.
+    sun(st, intensity=math.pi, about_x=-178.5, shadow=False)
+    ortho_cam(st, z=300.0, far=1000.0)          # the whole plate inside the clipping range
+    case("grazing_view", save(st), "view at 89.5 and light at 89 degrees from the normal, "
+         "near the mirror direction (glossy dielectric, roughness 0.3): finite, >= 0 and "
+         "within the preset's FLIP budget of the traced image (the BRDF evaluated exactly)",
+         "Smith's visibility divides by n.l n.v ~ 1.5e-4 while Fresnel goes to 1",
+         [{"kind": "bound", "stat": "min", "region": "covered", "ge": 0.0},
+          {"kind": "reference"}], spp=32)
 
 
 # ----------------------------------------------------------------------------- normals
@@ -1146,12 +1151,25 @@ def bad_values():
                                       "/World/NanLight", "/Looks/N"]}])
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    global HERE, TEX
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", help="write the corpus here (default: beside this script; "
+                    "the README table is only updated there)")
+    args = ap.parse_args(argv)
+    in_place = args.out is None
+    if not in_place:
+        HERE = Path(args.out).resolve()
+        TEX = HERE / "textures"
+    HERE.mkdir(parents=True, exist_ok=True)
     for p in HERE.glob("*.usda"):
         p.unlink()
+    TEX.mkdir(exist_ok=True)
     for p in TEX.glob("*"):
         p.unlink()
-    TEX.mkdir(exist_ok=True)
+    os.chdir(HERE)
     for build in (furnaces, mirrors, grazing, normal_maps, lights, dome_cases, shadows,
                   geometry, textures, placement, animation, bad_values):
         build()
@@ -1160,7 +1178,8 @@ def main() -> None:
     with open(HERE / "cases.json", "w") as f:
         json.dump({"cases": CASES}, f, indent=1)
         f.write("\n")
-    write_readme_table()
+    if in_place:
+        write_readme_table()
     print(f"{len(CASES)} cases, {len(list(HERE.glob('*.usda')))} stages")
 
 
@@ -1178,5 +1197,4 @@ def write_readme_table() -> None:
 
 
 if __name__ == "__main__":
-    os.chdir(HERE)
     main()
