@@ -201,8 +201,7 @@ class CorpusRunner:
         lo, hi, bad = math.inf, -math.inf, 0
         path = os.path.join(self._tmp.name, f"{case['name']}.{renderer}.exr")
         for im in imgs:
-            write_image(path, np.nan_to_num(im["color"], nan=0.0, posinf=np.inf),
-                        kind="color")
+            write_image(path, im["color"], kind="color")
             buf = oiio.ImageBuf(path)
             px = buf.get_pixels(oiio.FLOAT)
             if px is None:
