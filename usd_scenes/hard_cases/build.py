@@ -960,7 +960,7 @@ def textures():
     ortho_cam(st)
     case("texture_grazing", save(st), "the checker on a plate seen at 85 degrees (each "
          "pixel column spans ~12 texels along the view), lit along its normal: the mean "
-         "0.5 (closed form) +-0.05, no sparkles (std over the far half <= 0.08)",
+         "0.5 (closed form) +-0.05, no sparkles (pixel std over the plate <= 0.08)",
          "anisotropic footprints: isotropic mips over-blur, no mips alias",
          [{"kind": "closed", "stat": "mean", "region": "covered", "value": 0.5,
            "atol": 0.05, "ref_atol": 0.05},
