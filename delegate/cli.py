@@ -246,7 +246,7 @@ def run_render(args) -> int:
     from hdfx.output.color import ColorCorrection
     from hdfx.output.frames import parse_frame_spec
     from hdfx.output.paths import OutputPattern, aov_path
-    from hdfx.output.writers import check_output_writable, write_image
+    from hdfx.output.writers import check_output_writable, frame_files_done, write_image
 
     pattern = OutputPattern(args.output)
     frames_given = parse_frame_spec(args.frames) if args.frames else None
@@ -342,7 +342,7 @@ def run_render(args) -> int:
     try:
         for t, path in zip(times, names):
             files = {a: (path if a == "color" else aov_path(path, a)) for a in aovs}
-            if args.skip_existing and all(os.path.exists(f) for f in files.values()):
+            if args.skip_existing and frame_files_done(files, args.imageWidth, args.imageHeight):
                 skipped += 1
                 progress.step(f"skip {os.path.basename(path)}")
                 continue
@@ -472,54 +472,16 @@ def _reference_args(args) -> tuple | None:
 
 
 def _remove_stale_temporaries(folder: str) -> int:
-    """Delete temporary files left by a killed hdfx (``.name.tmp-PID.ext``, PID gone)."""
-    import re
+    """Delete temporaries left by a killed hdfx (unlocked ones: see output/writers.py)."""
+    from hdfx.output.writers import remove_stale_temporaries
 
-    removed = 0
-    try:
-        entries = os.listdir(folder)
-    except OSError:
-        return 0
-    for name in entries:
-        m = re.match(r"^\..+\.tmp-(\d+)", name)
-        if not m:
-            continue
-        pid = int(m.group(1))
-        if pid == os.getpid():
-            continue
-        try:
-            os.kill(pid, 0)
-            continue            # still running: another render's file
-        except ProcessLookupError:
-            pass
-        except PermissionError:
-            continue
-        try:
-            os.unlink(os.path.join(folder, name))
-            removed += 1
-        except OSError:
-            pass
-    return removed
+    return remove_stale_temporaries(folder)
 
 
 def _write_json_atomic(path: str, data) -> None:
-    from hdfx.errors import OutputError
+    from hdfx.output.writers import write_json
 
-    folder = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.tmp-{os.getpid()}")
-    try:
-        os.makedirs(folder, exist_ok=True)
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=1, default=_json_default)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    write_json(path, data, default=_json_default)
 
 
 def _json_default(o):

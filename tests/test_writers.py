@@ -292,20 +292,18 @@ def test_too_many_channels_for_png(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
-def test_oiio_open_error_is_reported(tmp_path):
-    # Something that is not ours occupies the temporary name: OIIO cannot open
-    # it, the error names the path and carries OIIO's message, and the
-    # occupant is left alone.
+def test_occupied_temporary_name_is_left_alone(tmp_path):
+    # Something that is not ours occupies the temporary name (another PID namespace's
+    # writer with our PID, or a folder): the write claims the next free name, succeeds,
+    # and the occupant is left alone.
     path = tmp_path / "shot.exr"
     os.mkdir(temp_path_for(str(path)))
-    with pytest.raises(OutputError) as info:
-        write_image(str(path), np.zeros((2, 2, 4), np.float32), kind="color", metadata={})
-    message = str(info.value)
-    assert message.startswith(f"cannot write {path}: ")
-    assert len(message) > len(f"cannot write {path}: ") + 5
-    assert "\n" not in message
-    assert not path.exists()
+    write_image(str(path), np.full((2, 2, 4), 0.5, np.float32), kind="color", metadata={})
+    _, pixels = _read(path)
+    assert pixels.shape == (2, 2, 4) and np.all(pixels == 0.5)
     assert os.path.isdir(temp_path_for(str(path)))
+    assert sorted(os.listdir(tmp_path)) == sorted([os.path.basename(temp_path_for(str(path))),
+                                                   "shot.exr"])
 
 
 def test_unwritable_folder(tmp_path):

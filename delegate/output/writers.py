@@ -47,11 +47,21 @@ Metadata (``metadata=`` dict) becomes file attributes:
   an ``ImageDescription`` entry is given) and ``renderer`` also becomes
   ``Software``.
 
-Atomic: the image goes to ``.<stem>.tmp-<pid><ext>`` in the destination
-folder (e.g. ``.shot.0101.tmp-1234.exr``, the extension last so OIIO picks
-the format), is fsync'ed and then ``os.replace``'d onto the final name.  On
-any failure the temporary file is removed and :class:`OutputError` names the
-path and OIIO's message.  Missing parent folders are created first.
+Atomic and verified: the image goes to ``.<stem>.tmp-<pid><ext>`` in the
+destination folder (e.g. ``.shot.0101.tmp-1234.exr``, the extension last so
+OIIO picks the format; ``.<stem>.tmp-<pid>.<n><ext>`` when that name is taken,
+e.g. by a process with the same PID in another PID namespace).  The temporary
+is *claimed*: created with ``O_EXCL`` and held under an exclusive ``flock``
+until it has been renamed, so :func:`remove_stale_temporaries` can tell a
+live writer's file (locked, in any PID namespace, on any host sharing the
+lock) from a dead one's (unlocked) without looking at PIDs.  After OIIO
+closes the file it is fsync'ed and *verified* (:func:`verify_image`: the
+file is not empty, its header reads back with the size and channels written,
+and its pixels decode to the end, which catches a truncated file that a
+full disk left behind) and only then ``os.replace``'d onto the final name.
+On any failure the temporary file is removed and :class:`OutputError` names
+the frame (from ``metadata["frame"]``), the path and the cause.  Missing
+parent folders are created first.
 
 This module writes files only: it must not colour-transform, flip or
 unpremultiply pixels, and must not decide file names (see ``paths.py``).
@@ -59,7 +69,13 @@ unpremultiply pixels, and must not decide file names (see ``paths.py``).
 
 from __future__ import annotations
 
+import errno
+import fcntl
+import json
+import math
 import os
+import re
+import stat
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -71,7 +87,13 @@ from ..errors import OutputError
 
 __all__ = [
     "write_image",
+    "write_json",
     "check_output_writable",
+    "verify_image",
+    "expected_channels",
+    "frame_files_done",
+    "claim_temp",
+    "remove_stale_temporaries",
     "quantise",
     "aov_channel_names",
     "default_channel_names",
@@ -183,6 +205,82 @@ def temp_path_for(path: str) -> str:
     return os.path.join(folder, f".{stem}.tmp-{os.getpid()}{ext}")
 
 
+#: Names of hdfx temporaries: ``.<name>.tmp-<pid>[.<n>][<ext>]`` (and the probe files).
+TEMP_NAME_RE = re.compile(r"^\..+\.tmp-\d+")
+
+
+def claim_temp(path: str) -> tuple[str, int]:
+    """Create and lock a fresh temporary for ``path``: ``(temp_path, fd)``.
+
+    The file is created with ``O_EXCL`` (never another process's file) and held under an
+    exclusive ``flock`` on ``fd`` until the caller closes it (after the rename).  When the
+    lock is taken the name is checked to still be that file: a cleaner that removed it in
+    between makes us try again.  ``OSError`` when the folder cannot take a file."""
+    base = temp_path_for(path)
+    stem, ext = os.path.splitext(base)
+    for n in range(64):
+        candidate = base if n == 0 else f"{stem}.{n}{ext}"
+        try:
+            fd = os.open(candidate, os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+        except FileExistsError:
+            continue            # another writer's (or a stale) file: never touched here
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            if os.stat(candidate).st_ino == os.fstat(fd).st_ino:
+                return candidate, fd
+        except OSError:
+            pass
+        os.close(fd)            # removed by a cleaner before we locked it: next name
+    raise OSError(errno.EEXIST, f"no free temporary name beside {path}")
+
+
+def _release_temp(fd: int | None) -> None:
+    if fd is not None:
+        try:
+            os.close(fd)        # drops the flock
+        except OSError:
+            pass
+
+
+def remove_stale_temporaries(folder: str) -> int:
+    """Delete hdfx temporaries in ``folder`` that no live process holds; the count.
+
+    A temporary is stale when its ``flock`` can be taken: a live writer holds it from
+    creation to rename, whatever its PID namespace.  Only regular files matching
+    :data:`TEMP_NAME_RE` are considered (opened without following links and without
+    blocking, so a FIFO of that name is left alone)."""
+    removed = 0
+    try:
+        entries = os.listdir(folder or ".")
+    except OSError:
+        return 0
+    for name in entries:
+        if not TEMP_NAME_RE.match(name):
+            continue
+        full = os.path.join(folder, name)
+        try:
+            fd = os.open(full, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
+        except OSError:
+            continue
+        try:
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode):
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue        # held: a live writer's file
+            try:
+                if os.lstat(full).st_ino == st.st_ino:
+                    os.unlink(full)
+                    removed += 1
+            except OSError:
+                pass
+        finally:
+            os.close(fd)
+    return removed
+
+
 def _make_parent(path: str) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     try:
@@ -202,14 +300,6 @@ def _remove_quietly(path: str) -> None:
         pass
     except OSError:
         pass
-
-
-def _fsync_file(path: str) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _fsync_folder(folder: str) -> None:
@@ -339,6 +429,114 @@ def _quantise(pixels: np.ndarray, pixel_type: str) -> np.ndarray:
     return np.floor(values * top + 0.5).astype(dtype)
 
 
+def expected_channels(path: str, aov: str = "color") -> int:
+    """How many channels hdfx writes for AOV ``aov`` into ``path``'s format."""
+    n = {"color": 4, "depth": 1, "normal": 3, "primId": 1}.get(aov, 1)
+    if aov == "color" and not image_format(path).keeps_alpha:
+        n = 3
+    return n
+
+
+def verify_image(path: str, width: int | None = None, height: int | None = None,
+                 nchannels: int | None = None, *, pixels: bool = True) -> str | None:
+    """Why the image file at ``path`` is not a complete image, or None when it is.
+
+    Checks that it is a non-empty regular file, that OIIO reads its header (with the
+    given size and channel count, where given) and, with ``pixels``, that every pixel
+    decodes (a file cut short by a full disk fails here even when its header is whole)."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if st.st_size == 0:
+        return "the file is empty"
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        return f"its header does not read back ({_oiio_message(oiio.geterror())})"
+    try:
+        spec = inp.spec()
+        if width is not None and height is not None and (spec.width, spec.height) != (
+                width, height):
+            return f"it is {spec.width}x{spec.height}, expected {width}x{height}"
+        if nchannels is not None and spec.nchannels != nchannels:
+            return f"it has {spec.nchannels} channels, expected {nchannels}"
+        if pixels:
+            data = inp.read_image(0, 0, 0, spec.nchannels, oiio.UNKNOWN)
+            if data is None or inp.has_error:
+                return f"its pixels do not read back ({_oiio_message(inp.geterror())})"
+    finally:
+        inp.close()
+    return None
+
+
+def _oiio_message(text: str) -> str:
+    text = " ".join((text or "").split())
+    return text[:200] or "unreadable"
+
+
+def frame_files_done(files: Mapping[str, str], width: int | None = None,
+                     height: int | None = None) -> bool:
+    """``--skip-existing``: whether frame files ``{aov: path}`` are all complete images.
+
+    Each must verify (:func:`verify_image`: readable header, the channels hdfx writes for
+    that AOV, all pixels decodable, ``width``x``height`` where given) and all must have
+    one size.  A missing, empty, truncated or foreign file makes the frame render again."""
+    sizes = set()
+    for aov, path in files.items():
+        try:
+            channels = expected_channels(path, aov)
+        except OutputError:
+            return False
+        if verify_image(path, width, height, channels) is not None:
+            return False
+        inp = oiio.ImageInput.open(path)
+        if inp is None:
+            return False
+        sizes.add((inp.spec().width, inp.spec().height))
+        inp.close()
+    return len(sizes) <= 1
+
+
+def _frame_label(metadata: Mapping[str, Any] | None) -> str:
+    frame = (metadata or {}).get("frame")
+    try:
+        value = float(frame)
+    except (TypeError, ValueError):
+        return ""
+    if not math.isfinite(value):
+        return "frame (default time): "
+    return f"frame {value:g}: "
+
+
+def write_json(path: str, data: Any, default=None) -> None:
+    """Write ``data`` as JSON to ``path`` atomically (claimed temporary, fsync, read back
+    as JSON, rename); :class:`OutputError` names the path and the cause."""
+    path = os.fspath(path)
+    _make_parent(path)
+    temp, fd = None, None
+    try:
+        temp, fd = claim_temp(path)
+        text = json.dumps(data, indent=1, default=default).encode()
+        view = memoryview(text)
+        while view:
+            written = os.write(fd, view)
+            view = view[written:]
+        os.fsync(fd)
+        if os.path.getsize(temp) != len(text):
+            raise OutputError(f"cannot write {path}: only {os.path.getsize(temp)} of "
+                              f"{len(text)} bytes reached the disk")
+        os.replace(temp, path)
+        temp = None
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        if temp is not None:
+            _remove_quietly(temp)
+        _release_temp(fd)
+
+
 def write_image(
     path: str,
     pixels: np.ndarray,
@@ -424,33 +622,41 @@ def write_image(
     _make_parent(path)
     if os.path.isdir(path):
         raise OutputError(f"cannot write {path}: it is a folder")
-    temp = temp_path_for(path)
+    label = _frame_label(metadata)
+    temp, fd = None, None
     try:
+        temp, fd = claim_temp(path)
         out = oiio.ImageOutput.create(temp)
         if out is None:
-            raise OutputError(f"cannot write {path}: {oiio.geterror() or 'no writer for this format'}")
+            raise OutputError(f"{label}cannot write {path}: "
+                              f"{oiio.geterror() or 'no writer for this format'}")
         try:
             if not out.open(temp, spec):
-                raise OutputError(f"cannot write {path}: {out.geterror() or 'open failed'}")
+                raise OutputError(f"{label}cannot write {path}: {out.geterror() or 'open failed'}")
             ok = out.write_image(data)
             error = "" if ok else (out.geterror() or "write failed")
         finally:
             closed = out.close()
         if not ok:
-            raise OutputError(f"cannot write {path}: {error}")
+            raise OutputError(f"{label}cannot write {path}: {error}")
         if not closed:
-            raise OutputError(f"cannot write {path}: {out.geterror() or 'close failed'}")
-        _fsync_file(temp)
+            raise OutputError(f"{label}cannot write {path}: {out.geterror() or 'close failed'}")
+        os.fsync(fd)
+        if os.stat(temp).st_ino != os.fstat(fd).st_ino:
+            raise OutputError(f"{label}cannot write {path}: its temporary {temp} was replaced "
+                              "while it was written")
+        problem = verify_image(temp, width, height, nchannels)
+        if problem is not None:
+            raise OutputError(f"{label}cannot write {path}: the written file does not verify "
+                              f"({problem}; is the disk full?)")
         os.replace(temp, path)
-    except OutputError:
-        _remove_quietly(temp)
-        raise
+        temp = None
     except OSError as exc:
-        _remove_quietly(temp)
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    except BaseException:
-        _remove_quietly(temp)
-        raise
+        raise OutputError(f"{label}cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        if temp is not None:
+            _remove_quietly(temp)
+        _release_temp(fd)
     _fsync_folder(os.path.dirname(os.path.abspath(path)))
 
 
