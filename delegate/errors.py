@@ -11,7 +11,8 @@ hold program logic: it only defines the exception types.
 
 from __future__ import annotations
 
-__all__ = ["HdfxError", "FrameSpecError", "OutputError", "ColorConfigError"]
+__all__ = ["HdfxError", "FrameSpecError", "OutputError", "ColorConfigError", "AssetFileError",
+           "EffectError", "InvalidPrimError"]
 
 
 def _one_line(message: object) -> str:
@@ -41,3 +42,17 @@ class OutputError(HdfxError):
 
 class ColorConfigError(HdfxError):
     """A colour-correction setting that cannot be honoured (config, display, view)."""
+
+
+class AssetFileError(HdfxError):
+    """An asset path that is not a readable regular file (a FIFO, a device, a folder, a
+    link loop): never opened, so it can never block the render."""
+
+
+class EffectError(HdfxError):
+    """An external GLSL effect that cannot be used: an include outside its allow-list, a
+    binary file, a compile error (the message points at the effect's file and line)."""
+
+
+class InvalidPrimError(HdfxError):
+    """A prim whose values make the frame impossible (an invalid camera at a time)."""

@@ -486,8 +486,13 @@ def effect_parameters(path: str) -> tuple[EffectParameter, ...]:
     """The parameter-listing API: every parameter the effect file at ``path`` declares, with
     type, default, range and doc, in declaration order (the viewer builds its GUI from it).
     Raises ``OSError`` for an unreadable file, ``EffectDeclarationError`` for a bad line."""
-    with open(path, "rb") as f:
-        data = f.read()
+    from hdfx.errors import AssetFileError
+    from hdfx.safe_io import read_regular_file
+
+    try:
+        data = read_regular_file(path, "effect file")
+    except AssetFileError as exc:
+        raise OSError(str(exc)) from None
     return _declarations(data, hashlib.sha1(data).hexdigest(), path)
 
 
@@ -510,15 +515,16 @@ def _external_features(network: MaterialNetwork, warn) -> SurfaceFeatures:
     texture parameters take texture slots (TEXTURE_<name>). A file that declares parameters
     (``// @param``) binds exactly those; one that declares none binds every numeric input
     by name (no textures)."""
+    from hdfx.errors import AssetFileError
+    from hdfx.safe_io import read_regular_file
+
     path = network.glslfx_source
     try:
-        with open(path, "rb") as f:
-            data = f.read()
+        data = read_regular_file(path, "effect file")     # never blocks on a FIFO
         digest = hashlib.sha1(data).hexdigest()
-    except OSError as exc:
+    except AssetFileError as exc:
         if warn:
-            warn(f"{network.path}: effect file {path!r} cannot be read ({exc.strerror or exc}); "
-                 f"displayColor is used")
+            warn(f"{network.path}: {exc}; displayColor is used")
         return surface_features(fallback_network(network.path))
     try:
         declared = _declarations(data, digest, path)

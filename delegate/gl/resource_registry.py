@@ -16,7 +16,9 @@ import moderngl
 import numpy as np
 
 from hdfx.gl.context import GLContext
-from hdfx.gl.shader_source import AssembledSource, assemble, format_compile_error
+from hdfx.errors import EffectError
+from hdfx.gl.shader_source import (AssembledSource, ShaderSourceError, assemble,
+                                   effect_compile_error, format_compile_error)
 from hdfx.textures.loader import to_rgba
 
 VERTEX_FLOATS = 16          # position 3, normal 3, color 4, st 2, tangent 4
@@ -339,15 +341,23 @@ class ResourceRegistry:
             return rec
         defines = dict(key.defines)
         ext = {name: path for name, path, _ in key.externals}
-        sources: dict[str, AssembledSource] = {
-            "vertex": assemble(key.vertex, defines, externals=ext),
-            "fragment": assemble(key.fragment, defines, externals=ext),
-        }
+        try:
+            sources: dict[str, AssembledSource] = {
+                "vertex": assemble(key.vertex, defines, externals=ext),
+                "fragment": assemble(key.fragment, defines, externals=ext),
+            }
+        except ShaderSourceError as exc:
+            if exc.effect:          # a fault of the user's effect file: a user error
+                raise EffectError(str(exc)) from None
+            raise
         t0 = time.perf_counter()
         try:
             prog = self.ctx.program(vertex_shader=sources["vertex"].text,
                                     fragment_shader=sources["fragment"].text)
         except Exception as exc:  # moderngl.Error carries the driver's log
+            if key.externals:       # the user's effect: one line at its file and line
+                raise EffectError(effect_compile_error(str(exc), sources,
+                                                       key.externals[0][1])) from None
             raise ShaderError(f"program {key.describe()} failed:\n"
                               f"{format_compile_error(str(exc), sources)}") from None
         link_ms = (time.perf_counter() - t0) * 1e3
