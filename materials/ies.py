@@ -203,10 +203,13 @@ def _load_cached(path: str, mtime_ns: int, size: int) -> IESProfile:
 
 def load(path: str) -> IESProfile:
     """Read and parse ``path`` (cached by path, size and modification time)."""
+    from hdfx.errors import AssetFileError
+    from hdfx.safe_io import check_regular_file
+
     try:
-        st = os.stat(path)
-    except OSError as exc:
-        raise IESError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+        st = check_regular_file(path, "IES profile")      # a FIFO would block the read
+    except AssetFileError as exc:
+        raise IESError(str(exc)) from None
     return _load_cached(path, st.st_mtime_ns, st.st_size)
 
 

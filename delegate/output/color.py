@@ -158,6 +158,14 @@ class ColorCorrection:
             env = os.environ.get("OCIO", "").strip()
             ocio_config = env if env else DEFAULT_OCIO_CONFIG
         self.config_source = str(ocio_config)
+        if not self.config_source.startswith("ocio://"):
+            from ..errors import AssetFileError
+            from ..safe_io import check_regular_file
+
+            try:       # never hand OCIO a FIFO or a device: it would block on the read
+                check_regular_file(self.config_source, "OCIO config")
+            except AssetFileError as exc:
+                raise ColorConfigError(f"cannot load {exc}") from None
         try:
             config = ocio.Config.CreateFromFile(self.config_source)
         except Exception as exc:

@@ -85,7 +85,8 @@ import OpenImageIO as oiio
 from OpenImageIO import ImageBufAlgo
 from pxr import Ar, Sdf
 
-from ..errors import HdfxError
+from ..errors import AssetFileError, HdfxError
+from ..safe_io import check_regular_file
 
 __all__ = [
     "TextureError",
@@ -699,6 +700,11 @@ def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> Textu
     resolver = Ar.GetResolver()
     hash_future: Future[str] | None = None
     digest = ""
+    if not Ar.IsPackageRelativePath(resolved) and os.path.lexists(resolved):
+        try:        # a FIFO, device or folder is never opened: it could block the render
+            check_regular_file(resolved, "file")
+        except AssetFileError as exc:
+            raise TextureError(f"{label}: {exc}") from None
     if not Ar.IsPackageRelativePath(resolved) and os.path.isfile(resolved):
         decode_path = resolved
         hash_future = _pool().submit(_sha1_file, resolved)

@@ -13,7 +13,8 @@ import tempfile
 
 from pxr import Sdf, Tf, Usd
 
-from hdfx.errors import HdfxError
+from hdfx.errors import AssetFileError, HdfxError
+from hdfx.safe_io import check_regular_file
 
 
 TF_ERROR_RE = re.compile(r"Error in '.*?' at line \d+ in file .*? : '(.*)'")
@@ -54,21 +55,28 @@ def open_stage(path: str, mask: list[str] | None = None,
                warnings: list[str] | None = None) -> Usd.Stage:
     """Open ``path`` (any format usd-core reads) with payloads loaded. Composition problems
     (missing references, payloads, sublayers) are appended to ``warnings``."""
-    if not os.path.exists(path):
+    if not os.path.lexists(path):
         raise HdfxError(f"stage not found: {path}")
     if os.path.isdir(path):
         raise HdfxError(f"stage is a folder, not a file: {path}")
+    try:
+        check_regular_file(path, "stage")
+    except AssetFileError as exc:
+        raise HdfxError(str(exc)) from None
     if not os.access(path, os.R_OK):
         raise HdfxError(f"stage is not readable: {path}")
     try:
-        if Sdf.Layer.FindOrOpen(path) is None:
+        root = Sdf.Layer.FindOrOpen(path)
+        if root is None:
             raise HdfxError(f"cannot open stage {path}: not a USD file usd-core can read")
     except Tf.ErrorException as exc:
         raise HdfxError(f"cannot open stage {path}: {tf_message(exc)}") from None
     printed: list[str] = []
     try:
         with _captured_stderr(printed):
+            held = check_layer_files(root)      # keeps the checked layers open for _open
             stage = _open(path, mask)
+            del held
     finally:
         for line in printed:
             m = USD_WARNING_RE.match(line.strip())
@@ -78,6 +86,42 @@ def open_stage(path: str, mask: list[str] | None = None,
             elif text:
                 print(line, file=sys.stderr)
     return stage
+
+
+def check_layer_files(root: Sdf.Layer, limit: int = 10_000) -> list[Sdf.Layer]:
+    """Walk the layers ``root`` composes (sublayers, references, payloads, in every
+    variant) before usd-core does, so that none is a FIFO, a device, a folder or a link
+    loop: usd-core would block reading a FIFO. Each regular local layer is opened here (and
+    returned, so it stays open while the stage composes); a missing one is left to
+    usd-core's own warning. Raises HdfxError naming the layer and the layer that uses it."""
+    seen = {root.identifier}
+    held, todo = [root], [root]
+    while todo and len(seen) < limit:
+        layer = todo.pop()
+        for dep in layer.GetCompositionAssetDependencies():
+            if not dep:
+                continue
+            target = layer.ComputeAbsolutePath(dep) if not layer.anonymous else dep
+            if not target or target in seen or "://" in target:
+                continue
+            seen.add(target)
+            if Sdf.Layer.IsAnonymousLayerIdentifier(target) or "[" in target:
+                continue            # anonymous or inside a package: no file to block on
+            if os.path.lexists(target):
+                try:
+                    check_regular_file(target, "layer")
+                except AssetFileError as exc:
+                    raise HdfxError(f"{exc} (used by {layer.identifier})") from None
+            elif os.path.isabs(target):
+                continue            # missing: usd-core warns about it
+            try:
+                sub = Sdf.Layer.FindOrOpen(target)
+            except Tf.ErrorException:
+                sub = None          # usd-core reports it while composing
+            if sub is not None:
+                held.append(sub)
+                todo.append(sub)
+    return held
 
 
 def _open(path: str, mask: list[str] | None) -> Usd.Stage:
