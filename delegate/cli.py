@@ -244,7 +244,8 @@ def _median(values: list[float]) -> float:
 def run_render(args) -> int:
     from hdfx.errors import HdfxError
     from hdfx.output.color import ColorCorrection
-    from hdfx.output.frames import parse_frame_spec
+    from hdfx.errors import InvalidPrimError
+    from hdfx.output.frames import FrameFailures, parse_frame_spec
     from hdfx.output.paths import OutputPattern, aov_path
     from hdfx.output.writers import check_output_writable, frame_files_done, write_image
 
@@ -337,7 +338,7 @@ def run_render(args) -> int:
                                                args.colorCorrectionMode in ("sRGB",
                                                                             "disabled")) else None
     progress = Progress(len(times), not args.quiet)
-    records, skipped = [], 0
+    records, skipped, failures = [], 0, FrameFailures()
     writer = FrameWriter(write_image, _write_json_atomic)
     try:
         for t, path in zip(times, names):
@@ -346,17 +347,24 @@ def run_render(args) -> int:
                 skipped += 1
                 progress.step(f"skip {os.path.basename(path)}")
                 continue
-            if reference is not None:
-                frame = reference.render(t, camera=camera, width=width, height=height,
-                                         aovs=aovs, spp=args.spp, seed=args.seed,
-                                         time_budget=args.timeBudget, crop=crop)
-                label = (f"hdfx reference (Embree, {frame.counters['reference_spp']} spp, "
-                         f"{args.bounces} bounce{'s' if args.bounces > 1 else ''}, "
-                         f"seed {args.seed})")
-            else:
-                frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
-                                      display=gpu_display)
-                label = f"hdfx (GL: {engine.gl.renderer})"
+            try:
+                if reference is not None:
+                    frame = reference.render(t, camera=camera, width=width, height=height,
+                                             aovs=aovs, spp=args.spp, seed=args.seed,
+                                             time_budget=args.timeBudget, crop=crop)
+                    label = (f"hdfx reference (Embree, {frame.counters['reference_spp']} "
+                             f"spp, {args.bounces} bounce{'s' if args.bounces > 1 else ''}, "
+                             f"seed {args.seed})")
+                else:
+                    frame = engine.render(t, camera=camera, width=width, height=height,
+                                          aovs=aovs, display=gpu_display)
+                    label = f"hdfx (GL: {engine.gl.renderer})"
+            except InvalidPrimError as exc:       # this frame fails, the range goes on
+                note = failures.add(t, str(exc))
+                if note:
+                    print(f"hdfx: warning: {note}", file=sys.stderr)
+                progress.step(f"failed {os.path.basename(path)}")
+                continue
             tw = time.perf_counter()
             meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
                     "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
@@ -437,6 +445,8 @@ def run_render(args) -> int:
         else:
             print("nothing to do", file=sys.stderr)
     engine.close()
+    if failures:
+        raise HdfxError(failures.summary(len(times)))
     return 0
 
 

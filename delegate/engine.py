@@ -24,7 +24,7 @@ import numpy as np
 from pxr import Usd
 
 from hdfx.camera import camera_state, image_size
-from hdfx.errors import HdfxError
+from hdfx.errors import HdfxError, InvalidPrimError
 from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
 from hdfx.index.prims import Camera, CameraState, Light
@@ -41,6 +41,7 @@ from hdfx.passes.post_aa_pass import PostAAPass
 from hdfx.passes.resolve_pass import ResolvePass
 from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate, framing_camera
 from hdfx.usd.stage import open_stage
+from hdfx.usd.validity import camera_problem, format_time
 
 AOVS = ("color", "depth", "normal", "primId")
 REBUILT_KEYS = ("programs", "textures", "buffers", "shadow_maps")
@@ -271,7 +272,11 @@ class Engine:
         for t in times:
             report, _ = self.sync(t)
             pending.update((id(p), p) for p in report.changed)
-            cam, w, h = self._camera(camera, width, height)
+            try:
+                cam, w, h = self._camera(camera, width, height)
+            except InvalidPrimError:
+                continue            # that frame fails when it renders
+
             items = self.index.draw_items
             if items.layout_version != layout_seen:
                 frame_pairs = self._texture_pairs(items, keys)
@@ -343,6 +348,9 @@ class Engine:
             w, h = image_size(gf, width, height)
             return camera_state(gf, w, h, "<framing camera>", self.settings.conform_policy), w, h
         prim: Camera = self.index.sprims[path]
+        problem = camera_problem(prim.gf_camera)
+        if problem is not None:
+            raise InvalidPrimError(f"camera {path}: {problem}")
         w, h = image_size(prim.gf_camera, width, height)
         return camera_state(prim.gf_camera, w, h, path, self.settings.conform_policy,
                             prim.exposure_scale), w, h
@@ -385,7 +393,10 @@ class Engine:
         self.registry.commit(self.index, report.changed)
         t2 = _time.perf_counter()
         ms["commit"] = (t2 - t1) * 1e3
-        cam, w, h = self._camera(camera, width, height)
+        try:
+            cam, w, h = self._camera(camera, width, height)
+        except InvalidPrimError as exc:     # this frame only: the others still render
+            raise InvalidPrimError(f"{format_time(t)}: {exc}") from None
         packed = self._lights(cam)
         ms["dome_prefilter"], self._dome_ms = self._dome_ms, 0.0
         ts = _time.perf_counter()
@@ -529,8 +540,11 @@ class Engine:
             cams = []
             for t in times:
                 gf, scale = self.delegate.get_camera(cam.path, _time_code(t))
+                if camera_problem(gf) is not None:
+                    continue        # that frame fails on its own; it frames no shadow
                 cams.append(camera_state(gf, width, height, cam.path,
                                          self.settings.conform_policy, scale))
+            cams = cams or [cam]
             self._shadow_cams = (key, cams)
         return self._shadow_cams[1]
 

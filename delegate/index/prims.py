@@ -74,6 +74,8 @@ class Mesh(Prim):
         self.proto_relative = np.eye(4)     # transform relative to the prototype root
         self.prim_id = -1                   # assigned by the render index (primId AOV)
         self.error: str | None = None       # why the mesh is not drawn (bad data), warned once
+        self.authored_visible = True
+        self.bad_transform = False          # non-finite at this frame: hidden, warned once
         self.geometry_version = 0           # bumped when vertex data changes
         self.topology_version = 0           # bumped when vertex/triangle counts may change
         self.transform_version = 0
@@ -93,8 +95,13 @@ class Mesh(Prim):
             else:
                 self.proto_relative = m
             self.transform_version += 1
+            # A non-finite transform hides the mesh for this frame (usd/validity.py).
+            self.bad_transform = not bool(np.isfinite(m).all())
+            if self.bad_transform:
+                _warn_bad(self, delegate, time, "transform")
         if dirty & (DirtyBits.VISIBILITY | DirtyBits.PURPOSE):
-            self.visible = delegate.get_visible(self.path, time)
+            self.authored_visible = delegate.get_visible(self.path, time)
+        self.visible = self.authored_visible and not self.bad_transform
         if dirty & DirtyBits.DOUBLE_SIDED:
             self.double_sided = delegate.get_double_sided(self.path)
         if dirty & DirtyBits.MATERIAL_ID:
@@ -242,8 +249,14 @@ class Light(Prim):
         return DirtyBits.TRANSFORM | DirtyBits.PARAMS | DirtyBits.VISIBILITY
 
     def sync(self, delegate: "SceneDelegate", time: float, dirty: DirtyBits) -> None:
+        from hdfx.usd.validity import light_problem
+
         self.state = delegate.get_light(self.path, time)
         self.links = delegate.get_light_links(self.path)   # (light link, shadow link) or None
+        bad = light_problem(self.state)
+        if bad is not None:         # skipped for this frame: it emits nothing
+            _warn_bad(self, delegate, time, bad)
+            self.state = LightParams(self.state.type_name, np.eye(4), False, {})
 
     def linked(self, paths: list[str]) -> tuple[np.ndarray | None, np.ndarray | None]:
         """(lit, casts) over prim ``paths``: whether this light lights each one
@@ -254,6 +267,21 @@ class Light(Prim):
         light_q, shadow_q = self.links if self.links else (None, None)
         return tuple(None if q is None else np.array(
             [q.IsPathIncluded(Sdf.Path(p)) for p in paths], bool) for q in (light_q, shadow_q))
+
+
+def _warn_bad(prim: Prim, delegate: "SceneDelegate", time: float, attribute: str) -> None:
+    """One warning per prim and attribute for a non-finite value, naming the first frame."""
+    from hdfx.usd.validity import format_time, nonfinite_xform_attr
+
+    if attribute == "transform":
+        usd_prim = delegate.stage.GetPrimAtPath(prim.path)
+        attribute = nonfinite_xform_attr(usd_prim, time) or "its world transform"
+    warned = prim.__dict__.setdefault("_bad_warned", set())
+    if attribute in warned:
+        return
+    warned.add(attribute)
+    delegate.warn(f"{prim.path}: {attribute} is not finite at {format_time(time)}; the "
+                  f"{prim.kind} is skipped at every frame where it is not finite")
 
 
 class Material(Prim):

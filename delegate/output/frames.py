@@ -27,8 +27,9 @@ Order is kept as given and duplicates are KEPT, like usdrecord (which simply
 chains the ranges): ``1:3,2`` gives ``[1, 2, 3, 2]``.
 
 Errors raise :class:`hdfx.errors.FrameSpecError` whose message quotes the
-offending item.  This module only parses numbers: it must not touch the stage,
-the file system or output paths.
+offending item.  This module only parses numbers (and, in :class:`FrameFailures`,
+collects which frames failed): it must not touch the stage, the file system or
+output paths.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from collections.abc import Iterable
 
 from ..errors import FrameSpecError
 
-__all__ = ["parse_frame_spec", "frame_digits", "MAX_FRAMES", "MAX_FRAC_DIGITS"]
+__all__ = ["parse_frame_spec", "frame_digits", "FrameFailures", "MAX_FRAMES", "MAX_FRAC_DIGITS"]
 
 #: Upper bound on the number of frames one spec may expand to.
 MAX_FRAMES = 1_000_000
@@ -177,3 +178,44 @@ def frame_digits(frames: Iterable[float]) -> tuple[int, int]:
         whole = f"{abs(frame):.{frac}f}".split(".")[0]
         int_digits = max(int_digits, len(whole))
     return int_digits, frac_digits
+
+
+class FrameFailures:
+    """Frames of a range that could not be rendered (an invalid camera at that frame, a
+    watchdog timeout): the range goes on, the run's exit status says some failed.
+
+    ``add`` returns the warning to print now (only when the reason differs from the
+    previous failure's, so a camera invalid at every frame is reported once);
+    ``summary`` is the one-line error for the end of the run."""
+
+    _PREFIX = re.compile(r"^(?:frame [-+0-9.e]+|the default time): ")
+
+    def __init__(self) -> None:
+        self.failed: list[tuple[float | None, str]] = []
+
+    def __bool__(self) -> bool:
+        return bool(self.failed)
+
+    def add(self, frame: float | None, message: str) -> str | None:
+        reason = self._PREFIX.sub("", str(message))
+        previous = self.failed[-1][1] if self.failed else None
+        self.failed.append((frame, reason))
+        if reason == previous:
+            return None
+        return f"{_frame_name(frame)} failed: {reason}"
+
+    def summary(self, total: int) -> str:
+        by_reason: dict[str, list[float | None]] = {}
+        for frame, reason in self.failed:
+            by_reason.setdefault(reason, []).append(frame)
+        parts = []
+        for reason, frames in by_reason.items():
+            shown = ", ".join(_frame_name(f).removeprefix("frame ") for f in frames[:8])
+            more = f" and {len(frames) - 8} more" if len(frames) > 8 else ""
+            label = "frame" if len(frames) == 1 else "frames"
+            parts.append(f"{reason} ({label} {shown}{more})")
+        return f"{len(self.failed)} of {total} frame(s) failed: " + "; ".join(parts)
+
+
+def _frame_name(frame: float | None) -> str:
+    return "the default time" if frame is None else f"frame {float(frame):g}"
