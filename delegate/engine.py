@@ -160,6 +160,13 @@ class Engine:
         self._owns_gl = gl is None
         self.gl = gl or create_context()
         self.settings = settings or RenderSettings()
+        self._closed = False
+        self._fresh_state()
+
+    def _fresh_state(self) -> None:
+        """Everything that belongs to one stage: the registry (every GL object but the
+        context), the passes and their caches, the index. ``open()`` on a used engine
+        releases the previous set (``_release_state``) and starts from here again."""
         self.registry = ResourceRegistry(self.gl)
         software = any(k in self.gl.renderer.lower() for k in ("llvmpipe", "softpipe", "swrast"))
         self.registry.anisotropy = float(self.settings.anisotropy if self.settings.anisotropy
@@ -203,9 +210,17 @@ class Engine:
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
+        """Open ``stage`` (a path or a Usd.Stage). On an engine that already had a stage,
+        everything of the previous stage is released first (GL objects, caches, the index,
+        the change listener), so an engine can open any number of stages in turn."""
+        if self._closed:
+            raise HdfxError("the engine is closed")
         opened: list[str] = []
         if isinstance(stage, str):
             stage = open_stage(stage, mask, warnings=opened)
+        if self.index is not None:
+            self._release_state()
+            self._fresh_state()
         self.stage = stage
         self.index = RenderIndex()
         self.delegate = SceneDelegate(stage, self.index, purposes=self.settings.purposes)
@@ -376,6 +391,8 @@ class Engine:
         """Render ``time`` (None: the Default time code). ``display`` ("sRGB" or "disabled")
         also runs the GPU colour pass: ``frame.display`` is then (H,W,4) uint8, straight
         alpha, for 8-bit display-referred files."""
+        if self._closed:
+            raise HdfxError("the engine is closed")
         if self.delegate is None:
             raise HdfxError("no stage is open")
         unknown = [a for a in aovs if a not in AOVS]
@@ -715,10 +732,26 @@ class Engine:
     def prim_id_map(self) -> dict[int, str]:
         return dict(self.index.prim_id_paths)
 
-    def close(self) -> None:
-        """Release the GL resources; the context too when this engine created it."""
+    def _release_state(self) -> None:
+        """Release what ``_fresh_state`` made: the passes' own GL objects, the registry's,
+        and the previous stage's change listener."""
+        listener = getattr(self.delegate, "_listener", None)
+        if listener is not None:
+            listener.Revoke()
+            self.delegate._listener = None
+        self.shadow_pass.forget()
         self.post_aa_pass.release()
         self.registry.release()
+        self._dome_envs.clear()
+        self.index = self.delegate = self.stage = None
+
+    def close(self) -> None:
+        """Release the GL resources; the context too when this engine created it. Safe to
+        call more than once."""
+        if self._closed:
+            return
+        self._closed = True
+        self._release_state()
         if self._owns_gl:
             self.gl.release()
 
