@@ -71,6 +71,10 @@ def _render_parser(sub) -> None:
                    help="anisotropic texture filtering (default 16 on GPUs, 1 on llvmpipe)")
     p.add_argument("--textureMaxSize", type=int, metavar="PX",
                    help="cap every texture's largest side (faster loads, less memory)")
+    p.add_argument("--textureMemory", type=int, metavar="MB",
+                   help="texture memory budget in MiB: least recently drawn textures are "
+                        "released past it, none is decoded above a quarter of it (default: "
+                        "an eighth of the machine's memory, at most 2048; 0: no budget)")
     p.add_argument("--transparency", default="sorted", choices=("sorted", "oit"),
                    help="translucent surfaces: sorted back to front per object (default) or "
                         "weighted blended order-independent transparency")
@@ -277,6 +281,7 @@ def run_render(args) -> int:
     settings = RenderSettings(samples=args.aa, purposes=purposes,
                               headlight=not args.no_headlight, shading=args.shading,
                               anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
+                              texture_memory=args.textureMemory,
                               specialisation=args.specialisation,
                               dome_visible=args.enableDomeLightVisibility,
                               transparency=args.transparency, texture_size=args.textureSize,

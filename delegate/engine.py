@@ -14,6 +14,7 @@ registry; no USD is read outside the scene delegate.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time as _time
 from dataclasses import dataclass, field
@@ -59,6 +60,11 @@ class RenderSettings:
     # anisotropic filter measured 37 s per sample-shot frame at 4x against 57 ms at 1x.
     anisotropy: float | None = None
     texture_max_size: int | None = None   # cap on a texture's largest side (None: no cap)
+    # Texture memory budget in MiB (textures/loader.py, gl/resource_registry.py): past it
+    # the least recently drawn textures are released, and no texture is decoded larger than
+    # a quarter of it. None: default_texture_memory_mb() (an eighth of the machine's
+    # memory, at most 2 GiB); 0: no budget.
+    texture_memory: int | None = None
     # "union": an animated material's feature set is decided over the frame range being
     # rendered (one program); "segment": per time (a new program when features change).
     specialisation: str = "union"
@@ -144,6 +150,14 @@ class Engine:
             if value not in allowed:
                 raise HdfxError(f"RenderSettings.{name} must be one of {', '.join(allowed)}, "
                                 f"not {value!r}")
+        tms = (settings or RenderSettings()).texture_max_size
+        if tms is not None and not (isinstance(tms, int) and tms >= 1):
+            raise HdfxError(f"texture max size (--textureMaxSize) must be a positive number "
+                            f"of texels, not {tms!r}")
+        tmem = (settings or RenderSettings()).texture_memory
+        if tmem is not None and not (isinstance(tmem, int) and tmem >= 0):
+            raise HdfxError(f"texture memory (--textureMemory) must be a number of MiB >= 0 "
+                            f"(0: no budget), not {tmem!r}")
         radius = (settings or RenderSettings()).dome_occlusion_radius
         if radius is not None and not (math.isfinite(radius) and radius > 0):
             raise HdfxError(f"RenderSettings.dome_occlusion_radius must be a positive world "
@@ -172,6 +186,9 @@ class Engine:
         self.registry.anisotropy = float(self.settings.anisotropy if self.settings.anisotropy
                                          is not None else (1.0 if software else 16.0))
         self.registry.texture_max_size = self.settings.texture_max_size
+        mb = self.settings.texture_memory
+        mb = default_texture_memory_mb() if mb is None else mb
+        self.registry.texture_budget = int(mb) * 2**20 if mb else None
         self.main_pass = MainPass(self.registry)
         self.main_pass.transparency = self.settings.transparency
         self.resolve_pass = ResolvePass(self.registry)
@@ -757,6 +774,17 @@ class Engine:
 
 
 AUTO_TEXTURE_MIN = 64       # px: the smallest automatic texture size
+
+
+def default_texture_memory_mb() -> int:
+    """The default texture budget: an eighth of the machine's physical memory, between
+    256 MiB and 2 GiB (so with 2 GiB a single texture is decoded at 4096 texels a side at
+    most)."""
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 8 * 2**30
+    return int(min(2048, max(256, total // 8 // 2**20)))
 
 
 def _texture_screen_sizes(rows: list[tuple], cams: list[tuple], n_items: int,

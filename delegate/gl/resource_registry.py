@@ -52,6 +52,10 @@ def _fit_tile(pixels: np.ndarray, w: int, h: int) -> np.ndarray:
     return np.clip(out, pixels.min(axis=(0, 1)), pixels.max(axis=(0, 1)))
 
 
+#: Bytes per texel of an uploaded texture file (half-float RGBA).
+TEXEL_BYTES = 8
+
+
 class ShaderError(Exception):
     """A program failed to compile or link; the message names the key and source lines."""
 
@@ -229,6 +233,11 @@ class ResourceRegistry:
         self._dome_env = None          # (content key, texture) of the textured dome
         self._ao_targets: dict | None = None           # dome occlusion (ao_targets)
         self.texture_max_size: int | None = None
+        # --textureMemory: bytes of texture uploads kept resident (None: no limit); the
+        # least recently drawn textures are released past it (_evict_textures) and every
+        # texture is decoded at no more than texture_budget_cap() texels a side.
+        self.texture_budget: int | None = None
+        self._frame = 0                 # bumped per commit: the "recently used" clock
         # --textureSize auto: (asset path, anchor) -> the size decided for the frame range
         # (Engine.prepare_range); the explicit cap above still applies on top.
         self.texture_auto_sizes: dict[tuple, int] = {}
@@ -391,6 +400,7 @@ class ResourceRegistry:
         from hdfx.index.prims import Mesh
 
         report = CommitReport()
+        self._frame += 1
         for prim in changed:
             if not isinstance(prim, Mesh):
                 continue
@@ -583,6 +593,10 @@ class ResourceRegistry:
         out = []
         for n in f.textures:
             rec = self._texture_records.get(n)
+            if rec is not None and rec.get("evicted"):     # released for the budget: again
+                rec = self._texture_records[n] = self._load_texture(n)
+            if rec is not None:
+                rec["used"] = self._frame
             tex = rec["texture"] if rec is not None else None
             if n.is_udim:
                 out.append((tex if tex is not None else self._dummy_texture_array(),
@@ -627,9 +641,54 @@ class ResourceRegistry:
         """The largest side a texture file is uploaded at: the explicit cap and the
         automatic size of the range, whichever is smaller (None: the file's own)."""
         caps = [c for c in (self.texture_max_size,
-                            self.texture_auto_sizes.get((node.asset_path, node.anchor)))
+                            self.texture_auto_sizes.get((node.asset_path, node.anchor)),
+                            self.texture_budget_cap())
                 if c is not None]
         return min(caps) if caps else None
+
+    def texture_budget_cap(self) -> int | None:
+        """The largest power-of-two side whose upload (half-float RGBA with MIP levels)
+        takes at most a quarter of ``texture_budget``: no single texture can take the
+        whole budget, and the decode stays near that size (textures/loader.py reduces
+        while it reads)."""
+        if self.texture_budget is None:
+            return None
+        side = 1
+        while TEXEL_BYTES * (2 * side) ** 2 * 4 // 3 <= self.texture_budget // 4:
+            side *= 2
+        return max(side, 16)
+
+    def texture_bytes(self) -> int:
+        """Bytes of the texture files resident on the GPU (with their MIP levels)."""
+        return sum(r.get("bytes", 0) for r in self._texture_files.values()
+                   if r.get("texture") is not None)
+
+    def _evict_textures(self) -> int:
+        """Release the least recently drawn textures until the resident ones fit
+        ``texture_budget``; textures drawn in the last frame or loaded now stay. An evicted
+        texture is decoded again when a material draws it. Returns the count released."""
+        if self.texture_budget is None:
+            return 0
+        total = self.texture_bytes()
+        if total <= self.texture_budget:
+            return 0
+        evicted = 0
+        order = sorted(((r.get("used", -1), k) for k, r in self._texture_files.items()
+                        if r.get("texture") is not None), key=lambda e: e[0])
+        for used, key in order:
+            if total <= self.texture_budget or used >= self._frame - 1:
+                break
+            rec = self._texture_files.pop(key)
+            total -= rec.get("bytes", 0)
+            rec["texture"].release()
+            rec["texture"] = None
+            rec["evicted"] = True
+            evicted += 1
+        self.counters["textures_evicted"] += evicted
+        if total > self.texture_budget:
+            self._warn(f"the textures drawn in one frame take {total / 2**20:.0f} MB, more "
+                       f"than --textureMemory {self.texture_budget / 2**20:.0f} MB")
+        return evicted
 
     def set_texture_auto_sizes(self, sizes: dict[tuple, int]) -> bool:
         """New automatic sizes (once per frame range); materials whose textures change size
@@ -680,7 +739,8 @@ class ResourceRegistry:
         tex.anisotropy = self.anisotropy
         tex.repeat_x = tex.repeat_y = True
         rec = {"texture": tex, "ok": True, "wrap": img.wrap_metadata, "ms": img.load_ms,
-               "path": img.resolved_path}
+               "path": img.resolved_path, "bytes": TEXEL_BYTES * w * h * 4 // 3,
+               "used": self._frame}
         self._texture_files[key] = rec
         self.counters["textures"] += 1
         return rec
@@ -706,7 +766,8 @@ class ResourceRegistry:
         self.counters["textures"] += 1
         return {"texture": tex, "ok": True, "wrap": None, "tiles": tuple(order),
                 "ms": sum(tiles[t].load_ms for t in order),
-                "path": tiles[order[0]].resolved_path}
+                "path": tiles[order[0]].resolved_path,
+                "bytes": TEXEL_BYTES * w * h * len(order) * 4 // 3, "used": self._frame}
 
     def _dummy_texture_array(self):
         if self._dummy_array is None:
@@ -761,6 +822,7 @@ class ResourceRegistry:
                                                offset=slot * self._effect_bytes)
             self.counters["material_updates"] += 1
         self._material_dirty.clear()
+        self._evict_textures()
 
     # ------------------------------------------------------------------ per-draw data
     def upload_slots(self, slots: np.ndarray) -> None:

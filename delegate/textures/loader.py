@@ -511,6 +511,39 @@ class _Reader:
             out = _place_in_display_window(out, spec)
         return out
 
+    def read_reduced(self, spec: oiio.ImageSpec, plan: _Plan, factor: int) -> tuple[np.ndarray, int]:
+        """Decode level 0 straight to 1/``factor`` of its size: bands of rows (scanlines, or
+        rows of tiles) are decoded, converted and box-averaged over ``factor`` x ``factor``
+        blocks (exactly the 2x2 halvings ``_resize`` would do, ``factor`` = 2**k) before the
+        next band is read, so a 16k^2 file never exists in memory at full size. Returns
+        (pixels bottom row first, texels that held NaN/Inf and were zeroed)."""
+        h, w, c = spec.height, spec.width, plan.channels
+        out = np.empty((h // factor, w // factor, c), dtype=np.float32)
+        step = max(factor, spec.tile_height or 1)
+        rows = step * max(1, 128 // step)
+        rows -= rows % factor
+        band = np.empty((rows, w, c), dtype=np.float32)
+        bad = 0
+        for y0 in range(0, h, rows):
+            y1 = min(y0 + rows, h)
+            if spec.tile_width:
+                data = self.inp.read_tiles(0, 0, spec.x, spec.x + w, spec.y + y0, spec.y + y1,
+                                           spec.z, spec.z + max(spec.depth, 1), 0, c,
+                                           plan.read_format)
+            else:
+                data = self.inp.read_scanlines(0, 0, spec.y + y0, spec.y + y1, 0, 0, c,
+                                               plan.read_format)
+            if data is None or self.inp.has_error:
+                raise self.fail("corrupt or truncated image data")
+            part = band[: y1 - y0]
+            _convert(np.asarray(data).reshape(y1 - y0, w, c), part, plan)
+            if plan.is_float:
+                bad += _sanitize(part)
+            n = (y1 - y0) // factor
+            out[(h - y1) // factor: (h - y0) // factor] = part.reshape(
+                n, factor, w // factor, factor, c).mean(axis=(1, 3), dtype=np.float32)
+        return out, bad
+
     def _read_bands(self, spec: oiio.ImageSpec, plan: _Plan, out: np.ndarray) -> None:
         """Decode row bands on a worker while this thread converts the previous band.
 
@@ -566,6 +599,26 @@ def _halve(pixels: np.ndarray) -> np.ndarray:
     out = pairs[:, :, 0] + pairs[:, :, 1]
     out *= np.float32(0.25)
     return out
+
+
+def _stream_factor(specs: list, max_size: int | None) -> int:
+    """The power of two by which a file without MIP levels can be reduced while it is
+    read: the 2x2 halvings ``_resize`` would make of the full image (1: read it whole)."""
+    if max_size is None or len(specs) != 1:
+        return 1
+    spec = specs[0]
+    if (spec.full_x, spec.full_y, spec.full_width, spec.full_height) != (
+            spec.x, spec.y, spec.width, spec.height) or spec.depth > 1:
+        return 1
+    h, w = spec.height, spec.width
+    scale = max_size / max(w, h)
+    nw, nh = max(1, round(w * scale)), max(1, round(h * scale))
+    factor = 1
+    while h % 2 == 0 and w % 2 == 0 and h // 2 >= nh and w // 2 >= nw:
+        h, w, factor = h // 2, w // 2, factor * 2
+    if spec.tile_width and (spec.tile_height % factor and factor % spec.tile_height):
+        return 1
+    return factor
 
 
 def _resize(pixels: np.ndarray, max_size: int) -> np.ndarray:
@@ -743,14 +796,20 @@ def _load_one(request: TextureRequest, resolved: str, tile: int | None) -> Textu
             fitting = [i for i, s in enumerate(specs)
                        if max(s.full_width, s.full_height) <= request.max_size]
             first = fitting[0] if fitting else len(specs) - 1
-        levels = [reader.read_level(i, specs[i], plan) for i in range(first, len(specs))]
+        factor = _stream_factor(specs, request.max_size)
+        streamed = 0
+        if factor > 1:      # decode at the used size: never the whole image
+            reduced, streamed = reader.read_reduced(specs[0], plan, factor)
+            levels = [reduced]
+        else:
+            levels = [reader.read_level(i, specs[i], plan) for i in range(first, len(specs))]
     finally:
         reader.close()
 
     pixels = levels[0]
-    sanitized = 0
+    sanitized = streamed
     if plan.is_float:  # integer samples cannot hold NaN or Inf
-        sanitized = _sanitize(pixels)
+        sanitized += _sanitize(pixels)
         for level in levels[1:]:
             _sanitize(level)
     if request.max_size is not None and max(pixels.shape[:2]) > request.max_size:
