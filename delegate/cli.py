@@ -251,7 +251,7 @@ def run_render(args) -> int:
     from hdfx.errors import InvalidPrimError
     from hdfx.output.frames import FrameFailures, parse_frame_spec
     from hdfx.output.paths import OutputPattern, aov_path
-    from hdfx.output.writers import check_output_writable, frame_files_done, write_image
+    from hdfx.output.writers import check_run_outputs, frame_files_done, write_image
 
     pattern = OutputPattern(args.output)
     frames_given = parse_frame_spec(args.frames) if args.frames else None
@@ -334,7 +334,7 @@ def run_render(args) -> int:
         times, names = frames, pattern.paths(frames)
     specialisation = engine.prepare_range(times, camera=camera, width=width, height=height)
     aovs = tuple(dict.fromkeys(["color"] + list(args.aov)))
-    check_output_writable(names[0])
+    check_run_outputs(names, aovs, args.stats)     # every output path, before any frame
     _remove_stale_temporaries(os.path.dirname(os.path.abspath(names[0])))
 
     # 8-bit display-referred files in sRGB/disabled mode: the GPU colour pass encodes them.

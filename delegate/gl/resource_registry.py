@@ -19,7 +19,7 @@ from hdfx.gl.context import GLContext
 from hdfx.errors import EffectError
 from hdfx.gl.shader_source import (AssembledSource, ShaderSourceError, assemble,
                                    effect_compile_error, format_compile_error)
-from hdfx.textures.loader import to_rgba
+from hdfx.textures.loader import to_half, to_rgba
 
 VERTEX_FLOATS = 16          # position 3, normal 3, color 4, st 2, tangent 4
 VERTEX_BYTES = VERTEX_FLOATS * 4
@@ -733,7 +733,13 @@ class ResourceRegistry:
             self._warn(f"{node.prim_path}: {w}")
         rgba = to_rgba(img.pixels)
         h, w = rgba.shape[:2]
-        tex = self.ctx.texture((w, h), 4, rgba.astype(np.float16).tobytes(), dtype="f2")
+        half, clipped = to_half(rgba)
+        if img.sanitized or clipped:        # one warning per texture file
+            parts = ([f"{img.sanitized} NaN/Inf texels read as 0"] if img.sanitized else []) \
+                + ([f"{clipped} texels beyond the half-float range clipped to +-65504"]
+                   if clipped else [])
+            self._warn(f"{node.prim_path}: texture {img.resolved_path}: {'; '.join(parts)}")
+        tex = self.ctx.texture((w, h), 4, half.tobytes(), dtype="f2")
         tex.build_mipmaps()
         tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         tex.anisotropy = self.anisotropy

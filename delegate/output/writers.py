@@ -89,6 +89,7 @@ __all__ = [
     "write_image",
     "write_json",
     "check_output_writable",
+    "check_run_outputs",
     "verify_image",
     "expected_channels",
     "frame_files_done",
@@ -335,6 +336,56 @@ def check_output_writable(path: str) -> None:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
         _remove_quietly(probe)
+
+
+#: AOVs that hold data (distances, directions, ids), not display colour.
+DATA_AOVS = ("depth", "normal", "primId", "Neye", "instanceId", "elementId")
+
+
+def check_run_outputs(color_paths: Sequence[str], aovs: Sequence[str] = ("color",),
+                      stats: str | None = None) -> None:
+    """Before the first frame of a run: every file it will write can be written.
+
+    Every distinct folder of the frames' files (colour and AOVs) is created and probed
+    (:func:`check_output_writable`); a data AOV (depth, normal, primId) into a format that
+    stores 8-bit display values is refused (it would be clipped to [0, 1] and quantised);
+    the ``--stats`` path must be a file that can be created. Raises :class:`OutputError`
+    naming the path or the flag."""
+    from .paths import aov_path
+
+    if not color_paths:
+        return
+    first = os.fspath(color_paths[0])
+    for aov in aovs:
+        if aov in DATA_AOVS:
+            fmt = image_format(aov_path(first, aov))
+            if not fmt.scene_referred:
+                raise OutputError(
+                    f"--aov {aov}: {os.path.splitext(first)[1] or 'this'} files hold 8-bit "
+                    f"display values, and {aov} is data (it would be clipped to 0..1 and "
+                    f"quantised); write the frames as .exr")
+    seen: set[str] = set()
+    for path in color_paths:
+        folder = os.path.dirname(os.path.abspath(os.fspath(path)))
+        if folder in seen:
+            continue
+        seen.add(folder)
+        for aov in aovs:
+            check_output_writable(aov_path(os.fspath(path), aov))
+    if stats is not None:
+        stats = os.fspath(stats)
+        if os.path.isdir(stats):
+            raise OutputError(f"--stats {stats}: it is a folder")
+        try:
+            _make_parent(stats)
+        except OutputError as exc:
+            raise OutputError(f"--stats {exc}") from None
+        try:
+            temp, fd = claim_temp(stats)
+        except OSError as exc:
+            raise OutputError(f"--stats {stats}: cannot write: {exc.strerror or exc}") from None
+        _remove_quietly(temp)
+        _release_temp(fd)
 
 
 def _matrix_values(name: str, value: Any) -> tuple[float, ...] | None:

@@ -424,6 +424,21 @@ def _convert(src: np.ndarray, dst: np.ndarray, plan: _Plan) -> None:
                     dst[:, :, ch] = srgb_to_linear(dst[:, :, ch])
 
 
+HALF_MAX = 65504.0
+
+
+def to_half(pixels: np.ndarray) -> tuple[np.ndarray, int]:
+    """float16 texels for the upload and the count of texels outside the half-float range
+    (clipped to +-65504 rather than becoming Inf on the GPU)."""
+    px = np.asarray(pixels, np.float32)
+    over = np.abs(px) > HALF_MAX
+    count = int(np.count_nonzero(over.reshape(-1, px.shape[-1]).any(axis=-1))) if over.any() \
+        else 0
+    if count:
+        px = np.clip(px, -HALF_MAX, HALF_MAX)
+    return px.astype(np.float16), count
+
+
 def to_rgba(pixels: np.ndarray) -> np.ndarray:
     """(H, W, C) texels as RGBA by the UsdUVTexture channel rules: grey -> rgb, alpha 1."""
     px = np.ascontiguousarray(pixels, np.float32)
