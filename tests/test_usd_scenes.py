@@ -729,4 +729,5 @@ def test_build_scripts_reproduce_committed_files(
         for p in committed.rglob("*")
         if p.is_file() and p.suffix in generated_suffixes
     }
-    assert committed_files == set(built)
+    # (the bad-input corpus also builds .glsl/.json/.ies files: each checked above)
+    assert committed_files == {p for p in built if p.suffix in generated_suffixes}

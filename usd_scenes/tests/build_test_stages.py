@@ -562,6 +562,14 @@ def build_bad(out: Path) -> None:
         b'#usda 1.0\n(\n    defaultPrim = "World"\n)\n\ndef Xform "World" {\n'
         b"    point3f[] points = [(0, 0, 0), (1, }}} ]] \n" + garbage + b"\n"
     )
+    # The bad-input corpus of issue 15 (its own script, so it can be read on its own).
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "build_bad_corpus", Path(__file__).resolve().parent / "bad" / "build_bad_corpus.py")
+    corpus = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(corpus)
+    corpus.main(out / "bad")
 
 
 # --------------------------------------------------------------------------

@@ -1,0 +1,1 @@
+float unused_function() { return 1.0; }
