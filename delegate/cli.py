@@ -65,6 +65,9 @@ def _render_parser(sub) -> None:
                    help="AOVs to write: color depth normal primId (extra AOVs go beside the "
                    "colour file as NAME.AOV.ext)")
     p.add_argument("--stats", metavar="FILE.json", help="write per-frame timings and counts")
+    p.add_argument("--frameTimeout", type=float, metavar="SEC",
+                   help="fail a frame that renders longer than SEC seconds and go on with the "
+                        "next in a fresh worker process (README 'Failure behaviour')")
     p.add_argument("--skip-existing", action="store_true",
                    help="do not re-render frames whose files all exist (resume a render)")
     p.add_argument("--anisotropy", type=float, metavar="N",
@@ -250,11 +253,20 @@ def run_render(args) -> int:
     from hdfx.output.color import ColorCorrection
     from hdfx.errors import InvalidPrimError
     from hdfx.output.frames import FrameFailures, parse_frame_spec
+    from hdfx.output.watchdog import report_frame
     from hdfx.output.paths import OutputPattern, aov_path
     from hdfx.output.writers import check_run_outputs, frame_files_done, write_image
 
     pattern = OutputPattern(args.output)
     frames_given = parse_frame_spec(args.frames) if args.frames else None
+    if args.frameTimeout is not None:         # a supervisor of worker processes
+        from hdfx.output.watchdog import supervise
+
+        if not args.frameTimeout > 0:
+            raise HdfxError(f"--frameTimeout must be a positive number of seconds, got "
+                            f"{args.frameTimeout}")
+        return supervise(args.argv, frames_given or [None], args.frameTimeout, args.stats,
+                         args.quiet)
     for flag in ("imageWidth", "imageHeight"):
         v = getattr(args, flag)
         if v is not None and not (1 <= v <= 16384):
@@ -346,11 +358,13 @@ def run_render(args) -> int:
     records, skipped, failures = [], 0, FrameFailures()
     writer = FrameWriter(write_image, _write_json_atomic)
     try:
-        for t, path in zip(times, names):
+        for i, (t, path) in enumerate(zip(times, names)):
+            report_frame("start", i)                # to a --frameTimeout supervisor, if any
             files = {a: (path if a == "color" else aov_path(path, a)) for a in aovs}
             if args.skip_existing and frame_files_done(files, args.imageWidth, args.imageHeight):
                 skipped += 1
                 progress.step(f"skip {os.path.basename(path)}")
+                report_frame("done", i)
                 continue
             try:
                 if reference is not None:
@@ -369,6 +383,7 @@ def run_render(args) -> int:
                 if note:
                     print(f"hdfx: warning: {note}", file=sys.stderr)
                 progress.step(f"failed {os.path.basename(path)}")
+                report_frame("done", i)
                 continue
             tw = time.perf_counter()
             meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
@@ -396,6 +411,7 @@ def run_render(args) -> int:
             record["ms"]["total"] = round((time.perf_counter() - tw) * 1e3 + frame.ms["total"], 3)
             records.append(record)
             progress.step(os.path.basename(path))
+            report_frame("done", i)
     finally:
         writer.close()      # frames already rendered still reach the disk
     first_on_disk = writer.first_on_disk
