@@ -171,6 +171,7 @@ class Engine:
         if not (isinstance(k, int) and 1 <= k <= 16):
             raise HdfxError(f"RenderSettings.dome_shadow_directions must be an integer in "
                             f"1..16, not {k!r}")
+        bound_heap()
         self._owns_gl = gl is None
         self.gl = gl or create_context()
         self.settings = settings or RenderSettings()
@@ -774,6 +775,28 @@ class Engine:
 
 
 AUTO_TEXTURE_MIN = 64       # px: the smallest automatic texture size
+
+
+_HEAP_BOUNDED = False
+
+
+def bound_heap() -> None:
+    """Fix glibc's mmap threshold at 128 KiB (once per process). By default glibc raises the
+    threshold to the largest block freed so far, after which every per-frame image buffer
+    (readbacks, decoded textures) comes from the heap and its freed space is kept: a 200-frame
+    soak grew 140 kB per frame that way; with the fixed threshold large buffers are mapped and
+    returned to the system when freed (3 kB per frame, tests/test_soak.py)."""
+    global _HEAP_BOUNDED
+    if _HEAP_BOUNDED:
+        return
+    _HEAP_BOUNDED = True
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, 128 * 1024)      # M_MMAP_THRESHOLD
+    except (OSError, AttributeError):
+        pass                              # not glibc: nothing to do
 
 
 def default_texture_memory_mb() -> int:
