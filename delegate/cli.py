@@ -69,7 +69,8 @@ def _render_parser(sub) -> None:
                    help="fail a frame that renders longer than SEC seconds and go on with the "
                         "next in a fresh worker process (README 'Failure behaviour')")
     p.add_argument("--skip-existing", action="store_true",
-                   help="do not re-render frames whose files all exist (resume a render)")
+                   help="do not re-render frames whose files all exist and verify (resume a "
+                        "render)")
     p.add_argument("--anisotropy", type=float, metavar="N",
                    help="anisotropic texture filtering (default 16 on GPUs, 1 on llvmpipe)")
     p.add_argument("--textureMaxSize", type=int, metavar="PX",

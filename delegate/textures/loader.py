@@ -526,7 +526,8 @@ class _Reader:
             out = _place_in_display_window(out, spec)
         return out
 
-    def read_reduced(self, spec: oiio.ImageSpec, plan: _Plan, factor: int) -> tuple[np.ndarray, int]:
+    def read_reduced(self, spec: oiio.ImageSpec, plan: _Plan,
+                     factor: int) -> tuple[np.ndarray, int]:
         """Decode level 0 straight to 1/``factor`` of its size: bands of rows (scanlines, or
         rows of tiles) are decoded, converted and box-averaged over ``factor`` x ``factor``
         blocks (exactly the 2x2 halvings ``_resize`` would do, ``factor`` = 2**k) before the
