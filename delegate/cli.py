@@ -65,12 +65,20 @@ def _render_parser(sub) -> None:
                    help="AOVs to write: color depth normal primId (extra AOVs go beside the "
                    "colour file as NAME.AOV.ext)")
     p.add_argument("--stats", metavar="FILE.json", help="write per-frame timings and counts")
+    p.add_argument("--frameTimeout", type=float, metavar="SEC",
+                   help="fail a frame that renders longer than SEC seconds and go on with the "
+                        "next in a fresh worker process (README 'Failure behaviour')")
     p.add_argument("--skip-existing", action="store_true",
-                   help="do not re-render frames whose files all exist (resume a render)")
+                   help="do not re-render frames whose files all exist and verify (resume a "
+                        "render)")
     p.add_argument("--anisotropy", type=float, metavar="N",
                    help="anisotropic texture filtering (default 16 on GPUs, 1 on llvmpipe)")
     p.add_argument("--textureMaxSize", type=int, metavar="PX",
                    help="cap every texture's largest side (faster loads, less memory)")
+    p.add_argument("--textureMemory", type=int, metavar="MB",
+                   help="texture memory budget in MiB: least recently drawn textures are "
+                        "released past it, none is decoded above a quarter of it (default: "
+                        "an eighth of the machine's memory, at most 2048; 0: no budget)")
     p.add_argument("--transparency", default="sorted", choices=("sorted", "oit"),
                    help="translucent surfaces: sorted back to front per object (default) or "
                         "weighted blended order-independent transparency")
@@ -244,12 +252,22 @@ def _median(values: list[float]) -> float:
 def run_render(args) -> int:
     from hdfx.errors import HdfxError
     from hdfx.output.color import ColorCorrection
-    from hdfx.output.frames import parse_frame_spec
+    from hdfx.errors import InvalidPrimError
+    from hdfx.output.frames import FrameFailures, parse_frame_spec
+    from hdfx.output.watchdog import report_frame
     from hdfx.output.paths import OutputPattern, aov_path
-    from hdfx.output.writers import check_output_writable, write_image
+    from hdfx.output.writers import check_run_outputs, frame_files_done, write_image
 
     pattern = OutputPattern(args.output)
     frames_given = parse_frame_spec(args.frames) if args.frames else None
+    if args.frameTimeout is not None:         # a supervisor of worker processes
+        from hdfx.output.watchdog import supervise
+
+        if not args.frameTimeout > 0:
+            raise HdfxError(f"--frameTimeout must be a positive number of seconds, got "
+                            f"{args.frameTimeout}")
+        return supervise(args.argv, frames_given or [None], args.frameTimeout, args.stats,
+                         args.quiet)
     for flag in ("imageWidth", "imageHeight"):
         v = getattr(args, flag)
         if v is not None and not (1 <= v <= 16384):
@@ -276,6 +294,7 @@ def run_render(args) -> int:
     settings = RenderSettings(samples=args.aa, purposes=purposes,
                               headlight=not args.no_headlight, shading=args.shading,
                               anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
+                              texture_memory=args.textureMemory,
                               specialisation=args.specialisation,
                               dome_visible=args.enableDomeLightVisibility,
                               transparency=args.transparency, texture_size=args.textureSize,
@@ -328,7 +347,7 @@ def run_render(args) -> int:
         times, names = frames, pattern.paths(frames)
     specialisation = engine.prepare_range(times, camera=camera, width=width, height=height)
     aovs = tuple(dict.fromkeys(["color"] + list(args.aov)))
-    check_output_writable(names[0])
+    check_run_outputs(names, aovs, args.stats)     # every output path, before any frame
     _remove_stale_temporaries(os.path.dirname(os.path.abspath(names[0])))
 
     # 8-bit display-referred files in sRGB/disabled mode: the GPU colour pass encodes them.
@@ -337,26 +356,36 @@ def run_render(args) -> int:
                                                args.colorCorrectionMode in ("sRGB",
                                                                             "disabled")) else None
     progress = Progress(len(times), not args.quiet)
-    records, skipped = [], 0
+    records, skipped, failures = [], 0, FrameFailures()
     writer = FrameWriter(write_image, _write_json_atomic)
     try:
-        for t, path in zip(times, names):
+        for i, (t, path) in enumerate(zip(times, names)):
+            report_frame("start", i)                # to a --frameTimeout supervisor, if any
             files = {a: (path if a == "color" else aov_path(path, a)) for a in aovs}
-            if args.skip_existing and all(os.path.exists(f) for f in files.values()):
+            if args.skip_existing and frame_files_done(files, args.imageWidth, args.imageHeight):
                 skipped += 1
                 progress.step(f"skip {os.path.basename(path)}")
+                report_frame("done", i)
                 continue
-            if reference is not None:
-                frame = reference.render(t, camera=camera, width=width, height=height,
-                                         aovs=aovs, spp=args.spp, seed=args.seed,
-                                         time_budget=args.timeBudget, crop=crop)
-                label = (f"hdfx reference (Embree, {frame.counters['reference_spp']} spp, "
-                         f"{args.bounces} bounce{'s' if args.bounces > 1 else ''}, "
-                         f"seed {args.seed})")
-            else:
-                frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
-                                      display=gpu_display)
-                label = f"hdfx (GL: {engine.gl.renderer})"
+            try:
+                if reference is not None:
+                    frame = reference.render(t, camera=camera, width=width, height=height,
+                                             aovs=aovs, spp=args.spp, seed=args.seed,
+                                             time_budget=args.timeBudget, crop=crop)
+                    label = (f"hdfx reference (Embree, {frame.counters['reference_spp']} "
+                             f"spp, {args.bounces} bounce{'s' if args.bounces > 1 else ''}, "
+                             f"seed {args.seed})")
+                else:
+                    frame = engine.render(t, camera=camera, width=width, height=height,
+                                          aovs=aovs, display=gpu_display)
+                    label = f"hdfx (GL: {engine.gl.renderer})"
+            except InvalidPrimError as exc:       # this frame fails, the range goes on
+                note = failures.add(t, str(exc))
+                if note:
+                    print(f"hdfx: warning: {note}", file=sys.stderr)
+                progress.step(f"failed {os.path.basename(path)}")
+                report_frame("done", i)
+                continue
             tw = time.perf_counter()
             meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
                     "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
@@ -383,6 +412,7 @@ def run_render(args) -> int:
             record["ms"]["total"] = round((time.perf_counter() - tw) * 1e3 + frame.ms["total"], 3)
             records.append(record)
             progress.step(os.path.basename(path))
+            report_frame("done", i)
     finally:
         writer.close()      # frames already rendered still reach the disk
     first_on_disk = writer.first_on_disk
@@ -437,6 +467,8 @@ def run_render(args) -> int:
         else:
             print("nothing to do", file=sys.stderr)
     engine.close()
+    if failures:
+        raise HdfxError(failures.summary(len(times)))
     return 0
 
 
@@ -472,54 +504,16 @@ def _reference_args(args) -> tuple | None:
 
 
 def _remove_stale_temporaries(folder: str) -> int:
-    """Delete temporary files left by a killed hdfx (``.name.tmp-PID.ext``, PID gone)."""
-    import re
+    """Delete temporaries left by a killed hdfx (unlocked ones: see output/writers.py)."""
+    from hdfx.output.writers import remove_stale_temporaries
 
-    removed = 0
-    try:
-        entries = os.listdir(folder)
-    except OSError:
-        return 0
-    for name in entries:
-        m = re.match(r"^\..+\.tmp-(\d+)", name)
-        if not m:
-            continue
-        pid = int(m.group(1))
-        if pid == os.getpid():
-            continue
-        try:
-            os.kill(pid, 0)
-            continue            # still running: another render's file
-        except ProcessLookupError:
-            pass
-        except PermissionError:
-            continue
-        try:
-            os.unlink(os.path.join(folder, name))
-            removed += 1
-        except OSError:
-            pass
-    return removed
+    return remove_stale_temporaries(folder)
 
 
 def _write_json_atomic(path: str, data) -> None:
-    from hdfx.errors import OutputError
+    from hdfx.output.writers import write_json
 
-    folder = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.tmp-{os.getpid()}")
-    try:
-        os.makedirs(folder, exist_ok=True)
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=1, default=_json_default)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    write_json(path, data, default=_json_default)
 
 
 def _json_default(o):

@@ -14,6 +14,7 @@ registry; no USD is read outside the scene delegate.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time as _time
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ import numpy as np
 from pxr import Usd
 
 from hdfx.camera import camera_state, framing_camera, image_size
-from hdfx.errors import HdfxError
+from hdfx.errors import HdfxError, InvalidPrimError
 from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
 from hdfx.index.prims import Camera, CameraState, Light
@@ -41,6 +42,7 @@ from hdfx.passes.post_aa_pass import PostAAPass
 from hdfx.passes.resolve_pass import ResolvePass
 from hdfx.usd.scene_delegate import DEFAULT_PURPOSES, SceneDelegate
 from hdfx.usd.stage import open_stage
+from hdfx.usd.validity import camera_problem, format_time
 
 AOVS = ("color", "depth", "normal", "primId")
 REBUILT_KEYS = ("programs", "textures", "buffers", "shadow_maps")
@@ -58,6 +60,11 @@ class RenderSettings:
     # anisotropic filter measured 37 s per sample-shot frame at 4x against 57 ms at 1x.
     anisotropy: float | None = None
     texture_max_size: int | None = None   # cap on a texture's largest side (None: no cap)
+    # Texture memory budget in MiB (textures/loader.py, gl/resource_registry.py): past it
+    # the least recently drawn textures are released, and no texture is decoded larger than
+    # a quarter of it. None: default_texture_memory_mb() (an eighth of the machine's
+    # memory, at most 2 GiB); 0: no budget.
+    texture_memory: int | None = None
     # "union": an animated material's feature set is decided over the frame range being
     # rendered (one program); "segment": per time (a new program when features change).
     specialisation: str = "union"
@@ -156,6 +163,14 @@ class Engine:
             if value not in allowed:
                 raise HdfxError(f"RenderSettings.{name} must be one of {', '.join(allowed)}, "
                                 f"not {value!r}")
+        tms = (settings or RenderSettings()).texture_max_size
+        if tms is not None and not (isinstance(tms, int) and tms >= 1):
+            raise HdfxError(f"texture max size (--textureMaxSize) must be a positive number "
+                            f"of texels, not {tms!r}")
+        tmem = (settings or RenderSettings()).texture_memory
+        if tmem is not None and not (isinstance(tmem, int) and tmem >= 0):
+            raise HdfxError(f"texture memory (--textureMemory) must be a number of MiB >= 0 "
+                            f"(0: no budget), not {tmem!r}")
         radius = (settings or RenderSettings()).dome_occlusion_radius
         if radius is not None and not (math.isfinite(radius) and radius > 0):
             raise HdfxError(f"RenderSettings.dome_occlusion_radius must be a positive world "
@@ -169,14 +184,25 @@ class Engine:
         if not (isinstance(k, int) and 1 <= k <= 16):
             raise HdfxError(f"RenderSettings.dome_shadow_directions must be an integer in "
                             f"1..16, not {k!r}")
+        bound_heap()
         self._owns_gl = gl is None
         self.gl = gl or create_context()
         self.settings = settings or RenderSettings()
+        self._closed = False
+        self._fresh_state()
+
+    def _fresh_state(self) -> None:
+        """Everything that belongs to one stage: the registry (every GL object but the
+        context), the passes and their caches, the index. ``open()`` on a used engine
+        releases the previous set (``_release_state``) and starts from here again."""
         self.registry = ResourceRegistry(self.gl)
         software = any(k in self.gl.renderer.lower() for k in ("llvmpipe", "softpipe", "swrast"))
         self.registry.anisotropy = float(self.settings.anisotropy if self.settings.anisotropy
                                          is not None else (1.0 if software else 16.0))
         self.registry.texture_max_size = self.settings.texture_max_size
+        mb = self.settings.texture_memory
+        mb = default_texture_memory_mb() if mb is None else mb
+        self.registry.texture_budget = int(mb) * 2**20 if mb else None
         self.main_pass = MainPass(self.registry)
         self.main_pass.transparency = self.settings.transparency
         self.resolve_pass = ResolvePass(self.registry)
@@ -215,9 +241,17 @@ class Engine:
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
+        """Open ``stage`` (a path or a Usd.Stage). On an engine that already had a stage,
+        everything of the previous stage is released first (GL objects, caches, the index,
+        the change listener), so an engine can open any number of stages in turn."""
+        if self._closed:
+            raise HdfxError("the engine is closed")
         opened: list[str] = []
         if isinstance(stage, str):
             stage = open_stage(stage, mask, warnings=opened)
+        if self.index is not None:
+            self._release_state()
+            self._fresh_state()
         self.stage = stage
         self.index = RenderIndex()
         self.delegate = SceneDelegate(stage, self.index, purposes=self.settings.purposes)
@@ -285,7 +319,11 @@ class Engine:
         for t in times:
             report, _ = self.sync(t)
             pending.update((id(p), p) for p in report.changed)
-            cam, w, h = self._camera(camera, width, height)
+            try:
+                cam, w, h = self._camera(camera, width, height)
+            except InvalidPrimError:
+                continue            # that frame fails when it renders
+
             items = self.index.draw_items
             if items.layout_version != layout_seen:
                 frame_pairs = self._texture_pairs(items, keys)
@@ -358,6 +396,9 @@ class Engine:
             w, h = image_size(gf, width, height)
             return camera_state(gf, w, h, "<framing camera>", self.settings.conform_policy), w, h
         prim: Camera = self.index.sprims[path]
+        problem = camera_problem(prim.gf_camera)
+        if problem is not None:
+            raise InvalidPrimError(f"camera {path}: {problem}")
         w, h = image_size(prim.gf_camera, width, height)
         return camera_state(prim.gf_camera, w, h, path, self.settings.conform_policy,
                             prim.exposure_scale), w, h
@@ -383,6 +424,8 @@ class Engine:
         """Render ``time`` (None: the Default time code). ``display`` ("sRGB" or "disabled")
         also runs the GPU colour pass: ``frame.display`` is then (H,W,4) uint8, straight
         alpha, for 8-bit display-referred files."""
+        if self._closed:
+            raise HdfxError("the engine is closed")
         if self.delegate is None:
             raise HdfxError("no stage is open")
         unknown = [a for a in aovs if a not in AOVS]
@@ -400,7 +443,10 @@ class Engine:
         self.registry.commit(self.index, report.changed)
         t2 = _time.perf_counter()
         ms["commit"] = (t2 - t1) * 1e3
-        cam, w, h = self._camera(camera, width, height)
+        try:
+            cam, w, h = self._camera(camera, width, height)
+        except InvalidPrimError as exc:     # this frame only: the others still render
+            raise InvalidPrimError(f"{format_time(t)}: {exc}") from None
         packed = self._lights(cam)
         ms["dome_prefilter"], self._dome_ms = self._dome_ms, 0.0
         ts = _time.perf_counter()
@@ -565,8 +611,11 @@ class Engine:
             cams = []
             for t in times:
                 gf, scale = self.delegate.get_camera(cam.path, _time_code(t))
+                if camera_problem(gf) is not None:
+                    continue        # that frame fails on its own; it frames no shadow
                 cams.append(camera_state(gf, width, height, cam.path,
                                          self.settings.conform_policy, scale))
+            cams = cams or [cam]
             self._shadow_cams = (key, cams)
         return self._shadow_cams[1]
 
@@ -737,15 +786,64 @@ class Engine:
     def prim_id_map(self) -> dict[int, str]:
         return dict(self.index.prim_id_paths)
 
-    def close(self) -> None:
-        """Release the GL resources; the context too when this engine created it."""
+    def _release_state(self) -> None:
+        """Release what ``_fresh_state`` made: the passes' own GL objects, the registry's,
+        and the previous stage's change listener."""
+        listener = getattr(self.delegate, "_listener", None)
+        if listener is not None:
+            listener.Revoke()
+            self.delegate._listener = None
+        self.shadow_pass.forget()
         self.post_aa_pass.release()
         self.registry.release()
+        self._dome_envs.clear()
+        self.index = self.delegate = self.stage = None
+
+    def close(self) -> None:
+        """Release the GL resources; the context too when this engine created it. Safe to
+        call more than once."""
+        if self._closed:
+            return
+        self._closed = True
+        self._release_state()
         if self._owns_gl:
             self.gl.release()
 
 
 AUTO_TEXTURE_MIN = 64       # px: the smallest automatic texture size
+
+
+_HEAP_BOUNDED = False
+
+
+def bound_heap() -> None:
+    """Fix glibc's mmap threshold at 128 KiB (once per process). By default glibc raises the
+    threshold to the largest block freed so far, after which every per-frame image buffer
+    (readbacks, decoded textures) comes from the heap and its freed space is kept: a 200-frame
+    soak grew 140 kB per frame that way; with the fixed threshold large buffers are mapped and
+    returned to the system when freed (3 kB per frame, tests/test_soak.py)."""
+    global _HEAP_BOUNDED
+    if _HEAP_BOUNDED:
+        return
+    _HEAP_BOUNDED = True
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, 128 * 1024)      # M_MMAP_THRESHOLD
+    except (OSError, AttributeError):
+        pass                              # not glibc: nothing to do
+
+
+def default_texture_memory_mb() -> int:
+    """The default texture budget: an eighth of the machine's physical memory, between
+    256 MiB and 2 GiB (so with 2 GiB a single texture is decoded at 4096 texels a side at
+    most)."""
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 8 * 2**30
+    return int(min(2048, max(256, total // 8 // 2**20)))
 
 
 def _texture_screen_sizes(rows: list[tuple], cams: list[tuple], n_items: int,

@@ -54,6 +54,7 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "assets/skinned_character.usda": {"/main_cam"},
     "assets/curves_points.usda": {"/main_cam"},
     "assets/materialx_look.usda": {"/main_cam"},
+    "pytest_example/shot.usda": {"/main_cam"},
 }
 
 
@@ -61,7 +62,8 @@ def composable_stages() -> list[str]:
     return sorted(
         p.relative_to(SCENES).as_posix()
         for p in SCENES.rglob("*.usda")
-        if "bad" not in p.relative_to(SCENES).parts
+        # pytest_example/baselines/shot.usda/ is the folder of that stage's baselines.
+        if p.is_file() and "bad" not in p.relative_to(SCENES).parts
         # The hard-case corpus breaks the house rules on purpose (metersPerUnit 0.001 and
         # 1000, bare meshes); tests/test_hard_case_corpus.py checks its stages.
         and p.relative_to(SCENES).parts[0] != "hard_cases"
@@ -743,4 +745,5 @@ def test_build_scripts_reproduce_committed_files(
         for p in committed.rglob("*")
         if p.is_file() and p.suffix in generated_suffixes
     }
-    assert committed_files == set(built)
+    # (the bad-input corpus also builds .glsl/.json/.ies files: each checked above)
+    assert committed_files == {p for p in built if p.suffix in generated_suffixes}

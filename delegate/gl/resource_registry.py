@@ -16,8 +16,10 @@ import moderngl
 import numpy as np
 
 from hdfx.gl.context import GLContext
-from hdfx.gl.shader_source import AssembledSource, assemble, format_compile_error
-from hdfx.textures.loader import to_rgba
+from hdfx.errors import EffectError
+from hdfx.gl.shader_source import (AssembledSource, ShaderSourceError, assemble,
+                                   effect_compile_error, format_compile_error)
+from hdfx.textures.loader import to_half, to_rgba
 
 VERTEX_FLOATS = 16          # position 3, normal 3, color 4, st 2, tangent 4
 VERTEX_BYTES = VERTEX_FLOATS * 4
@@ -48,6 +50,10 @@ def _fit_tile(pixels: np.ndarray, w: int, h: int) -> np.ndarray:
         return np.ascontiguousarray(pixels[ys][:, xs])
     out = dst.get_pixels(oiio.FLOAT).reshape(h, w, c)
     return np.clip(out, pixels.min(axis=(0, 1)), pixels.max(axis=(0, 1)))
+
+
+#: Bytes per texel of an uploaded texture file (half-float RGBA).
+TEXEL_BYTES = 8
 
 
 class ShaderError(Exception):
@@ -227,6 +233,11 @@ class ResourceRegistry:
         self._dome_env = None          # (content key, texture) of the textured dome
         self._ao_targets: dict | None = None           # dome occlusion (ao_targets)
         self.texture_max_size: int | None = None
+        # --textureMemory: bytes of texture uploads kept resident (None: no limit); the
+        # least recently drawn textures are released past it (_evict_textures) and every
+        # texture is decoded at no more than texture_budget_cap() texels a side.
+        self.texture_budget: int | None = None
+        self._frame = 0                 # bumped per commit: the "recently used" clock
         # --textureSize auto: (asset path, anchor) -> the size decided for the frame range
         # (Engine.prepare_range); the explicit cap above still applies on top.
         self.texture_auto_sizes: dict[tuple, int] = {}
@@ -339,15 +350,23 @@ class ResourceRegistry:
             return rec
         defines = dict(key.defines)
         ext = {name: path for name, path, _ in key.externals}
-        sources: dict[str, AssembledSource] = {
-            "vertex": assemble(key.vertex, defines, externals=ext),
-            "fragment": assemble(key.fragment, defines, externals=ext),
-        }
+        try:
+            sources: dict[str, AssembledSource] = {
+                "vertex": assemble(key.vertex, defines, externals=ext),
+                "fragment": assemble(key.fragment, defines, externals=ext),
+            }
+        except ShaderSourceError as exc:
+            if exc.effect:          # a fault of the user's effect file: a user error
+                raise EffectError(str(exc)) from None
+            raise
         t0 = time.perf_counter()
         try:
             prog = self.ctx.program(vertex_shader=sources["vertex"].text,
                                     fragment_shader=sources["fragment"].text)
         except Exception as exc:  # moderngl.Error carries the driver's log
+            if key.externals:       # the user's effect: one line at its file and line
+                raise EffectError(effect_compile_error(str(exc), sources,
+                                                       key.externals[0][1])) from None
             raise ShaderError(f"program {key.describe()} failed:\n"
                               f"{format_compile_error(str(exc), sources)}") from None
         link_ms = (time.perf_counter() - t0) * 1e3
@@ -381,6 +400,7 @@ class ResourceRegistry:
         from hdfx.index.prims import Mesh
 
         report = CommitReport()
+        self._frame += 1
         for prim in changed:
             if not isinstance(prim, Mesh):
                 continue
@@ -573,6 +593,10 @@ class ResourceRegistry:
         out = []
         for n in f.textures:
             rec = self._texture_records.get(n)
+            if rec is not None and rec.get("evicted"):     # released for the budget: again
+                rec = self._texture_records[n] = self._load_texture(n)
+            if rec is not None:
+                rec["used"] = self._frame
             tex = rec["texture"] if rec is not None else None
             if n.is_udim:
                 out.append((tex if tex is not None else self._dummy_texture_array(),
@@ -617,9 +641,54 @@ class ResourceRegistry:
         """The largest side a texture file is uploaded at: the explicit cap and the
         automatic size of the range, whichever is smaller (None: the file's own)."""
         caps = [c for c in (self.texture_max_size,
-                            self.texture_auto_sizes.get((node.asset_path, node.anchor)))
+                            self.texture_auto_sizes.get((node.asset_path, node.anchor)),
+                            self.texture_budget_cap())
                 if c is not None]
         return min(caps) if caps else None
+
+    def texture_budget_cap(self) -> int | None:
+        """The largest power-of-two side whose upload (half-float RGBA with MIP levels)
+        takes at most a quarter of ``texture_budget``: no single texture can take the
+        whole budget, and the decode stays near that size (textures/loader.py reduces
+        while it reads)."""
+        if self.texture_budget is None:
+            return None
+        side = 1
+        while TEXEL_BYTES * (2 * side) ** 2 * 4 // 3 <= self.texture_budget // 4:
+            side *= 2
+        return max(side, 16)
+
+    def texture_bytes(self) -> int:
+        """Bytes of the texture files resident on the GPU (with their MIP levels)."""
+        return sum(r.get("bytes", 0) for r in self._texture_files.values()
+                   if r.get("texture") is not None)
+
+    def _evict_textures(self) -> int:
+        """Release the least recently drawn textures until the resident ones fit
+        ``texture_budget``; textures drawn in the last frame or loaded now stay. An evicted
+        texture is decoded again when a material draws it. Returns the count released."""
+        if self.texture_budget is None:
+            return 0
+        total = self.texture_bytes()
+        if total <= self.texture_budget:
+            return 0
+        evicted = 0
+        order = sorted(((r.get("used", -1), k) for k, r in self._texture_files.items()
+                        if r.get("texture") is not None), key=lambda e: e[0])
+        for used, key in order:
+            if total <= self.texture_budget or used >= self._frame - 1:
+                break
+            rec = self._texture_files.pop(key)
+            total -= rec.get("bytes", 0)
+            rec["texture"].release()
+            rec["texture"] = None
+            rec["evicted"] = True
+            evicted += 1
+        self.counters["textures_evicted"] += evicted
+        if total > self.texture_budget:
+            self._warn(f"the textures drawn in one frame take {total / 2**20:.0f} MB, more "
+                       f"than --textureMemory {self.texture_budget / 2**20:.0f} MB")
+        return evicted
 
     def set_texture_auto_sizes(self, sizes: dict[tuple, int]) -> bool:
         """New automatic sizes (once per frame range); materials whose textures change size
@@ -664,13 +733,20 @@ class ResourceRegistry:
             self._warn(f"{node.prim_path}: {w}")
         rgba = to_rgba(img.pixels)
         h, w = rgba.shape[:2]
-        tex = self.ctx.texture((w, h), 4, rgba.astype(np.float16).tobytes(), dtype="f2")
+        half, clipped = to_half(rgba)
+        if img.sanitized or clipped:        # one warning per texture file
+            parts = ([f"{img.sanitized} NaN/Inf texels read as 0"] if img.sanitized else []) \
+                + ([f"{clipped} texels beyond the half-float range clipped to +-65504"]
+                   if clipped else [])
+            self._warn(f"{node.prim_path}: texture {img.resolved_path}: {'; '.join(parts)}")
+        tex = self.ctx.texture((w, h), 4, half.tobytes(), dtype="f2")
         tex.build_mipmaps()
         tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         tex.anisotropy = self.anisotropy
         tex.repeat_x = tex.repeat_y = True
         rec = {"texture": tex, "ok": True, "wrap": img.wrap_metadata, "ms": img.load_ms,
-               "path": img.resolved_path}
+               "path": img.resolved_path, "bytes": TEXEL_BYTES * w * h * 4 // 3,
+               "used": self._frame}
         self._texture_files[key] = rec
         self.counters["textures"] += 1
         return rec
@@ -696,7 +772,8 @@ class ResourceRegistry:
         self.counters["textures"] += 1
         return {"texture": tex, "ok": True, "wrap": None, "tiles": tuple(order),
                 "ms": sum(tiles[t].load_ms for t in order),
-                "path": tiles[order[0]].resolved_path}
+                "path": tiles[order[0]].resolved_path,
+                "bytes": TEXEL_BYTES * w * h * len(order) * 4 // 3, "used": self._frame}
 
     def _dummy_texture_array(self):
         if self._dummy_array is None:
@@ -751,6 +828,7 @@ class ResourceRegistry:
                                                offset=slot * self._effect_bytes)
             self.counters["material_updates"] += 1
         self._material_dirty.clear()
+        self._evict_textures()
 
     # ------------------------------------------------------------------ per-draw data
     def upload_slots(self, slots: np.ndarray) -> None:
