@@ -54,7 +54,7 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "assets/skinned_character.usda": {"/main_cam"},
     "assets/curves_points.usda": {"/main_cam"},
     "assets/materialx_look.usda": {"/main_cam"},
-    "pytest_example/shot.usda": {"/main_cam"},
+    "pytest_example/shot.usda": {"/World/main_cam"},
 }
 
 
