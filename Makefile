@@ -4,6 +4,13 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.hdfx-installed
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libglx-mesa0
+# hdfx view (PySide6 wheels): the offscreen platform (tests) needs fontconfig, freetype,
+# xkbcommon, glib, dbus and a font; the xcb platform (a desktop or Xvfb) the xcb libraries.
+APT_PACKAGES += libfontconfig1 libfreetype6 libxkbcommon0 libglib2.0-0 libdbus-1-3 \
+	fonts-dejavu-core libx11-6 libx11-xcb1 libxcb1 libxkbcommon-x11-0 libxcb-cursor0 \
+	libxcb-icccm4 libxcb-image0 libxcb-keysyms1 libxcb-randr0 libxcb-render-util0 \
+	libxcb-shape0 libxcb-shm0 libxcb-sync1 libxcb-xfixes0 libxcb-xkb1 libxcb-render0 \
+	libxcb-util1
 SHOT   := usd_scenes/sample_shot/sample_shot.usda
 
 .PHONY: setup system-packages render test test-slow test-all lint clean
@@ -27,7 +34,7 @@ system-packages:
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test,viewer]' 'pytest-qt>=4.4'
 	@touch $(STAMP)
 
 render: setup
