@@ -197,3 +197,141 @@ def test_view_errors_are_one_line(tmp_path):
     proc = run_cli("view", str(SHOT), "--snapshot", "x.png", "--size", "12by4",
                    env={"QT_QPA_PLATFORM": "offscreen"})
     assert proc.returncode == 2 and "--size" in proc.stderr
+
+
+def build_small(tmp_path, colour=(0.9, 0.1, 0.1)):
+    """Three cubes (the middle one with a preview material), a textured plane behind them,
+    and a camera (lit by the headlight); the texture is an 8x8 PNG of one colour."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+
+    write_texture(tmp_path / "tex.png", colour)
+    p = tmp_path / "small.usda"
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    for i, x in enumerate((-2.0, 0.0, 2.0)):
+        c = UsdGeom.Cube.Define(stage, f"/W/C{i}")
+        c.GetSizeAttr().Set(1.0)
+        c.AddTranslateOp().Set(Gf.Vec3d(x, 0, 0))
+    plane = UsdGeom.Mesh.Define(stage, "/W/Back")
+    plane.GetPointsAttr().Set([(-4, -3, -2), (4, -3, -2), (4, 3, -2), (-4, 3, -2)])
+    plane.GetFaceVertexCountsAttr().Set([4])
+    plane.GetFaceVertexIndicesAttr().Set([0, 1, 2, 3])
+    plane.GetSubdivisionSchemeAttr().Set("none")
+    st = UsdGeom.PrimvarsAPI(plane).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                  UsdGeom.Tokens.vertex)
+    st.Set([(0, 0), (1, 0), (1, 1), (0, 1)])
+    mat = UsdShade.Material.Define(stage, "/Looks/M")
+    ps = UsdShade.Shader.Define(stage, "/Looks/M/PS")
+    ps.CreateIdAttr("UsdPreviewSurface")
+    ps.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set((0.2, 0.6, 0.2))
+    ps.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.5)
+    mat.CreateSurfaceOutput().ConnectToSource(ps.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath("/W/C1")).Bind(mat)
+    tm = UsdShade.Material.Define(stage, "/Looks/T")
+    tps = UsdShade.Shader.Define(stage, "/Looks/T/PS")
+    tps.CreateIdAttr("UsdPreviewSurface")
+    reader = UsdShade.Shader.Define(stage, "/Looks/T/st")
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+    tex = UsdShade.Shader.Define(stage, "/Looks/T/Tex")
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("tex.png")
+    tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+        reader.ConnectableAPI(), "result")
+    tps.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+        tex.ConnectableAPI(), "rgb")
+    tm.CreateSurfaceOutput().ConnectToSource(tps.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(plane.GetPrim()).Bind(tm)
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 9))
+    stage.SetStartTimeCode(1)
+    stage.SetEndTimeCode(1)
+    stage.GetRootLayer().Save()
+    return p
+
+
+def write_texture(path, colour) -> None:
+    px = np.empty((8, 8, 3), np.uint8)
+    px[:] = np.round(np.asarray(colour) * 255).astype(np.uint8)
+    out = oiio.ImageOutput.create(str(path))
+    tmp = str(path) + ".tmp.png"
+    out.open(tmp, oiio.ImageSpec(8, 8, 3, oiio.UINT8))
+    out.write_image(px)
+    out.close()
+    os.replace(tmp, path)      # as editors save: a new file under the old name
+
+
+def test_attribute_edit_rerenders_through_live_edits_only(qapp, qtbot, tmp_path):
+    win = open_window(qtbot, build_small(tmp_path), camera="/cam")
+    wait(qapp, win)
+    win.select("/Looks/M/PS")
+    before = wait(qapp, win)     # (a selection adds the primId AOV: its programs link here)
+    row = win.attributes.row_of("inputs:diffuseColor")
+    assert row >= 0 and win.attributes.item(row, 2).text() == "(0.2, 0.6, 0.2)"
+    win.attributes.item(row, 2).setText("(0.9, 0.1, 0.8)")      # typed into the inspector
+    qtbot.waitUntil(lambda: win.service._serial > before.request.serial, timeout=5000)
+    res = wait(qapp, win)
+    assert res.rebuilt == {"programs": 0, "textures": 0, "buffers": 0, "shadow_maps": 0}
+    assert res.counters.get("material_updates", 0) == 1
+    changed = np.abs(res.image.astype(int) - before.image.astype(int)).max(axis=2) > 10
+    # Only the middle cube's pixels change (its primId from the same frame's AOV).
+    eng_ids = win.service.call(lambda w: w.fine.render(
+        None, camera="/cam", width=W, height=H, aovs=("primId",)).aovs["primId"][..., 0])
+    paths = win.service.call(lambda w: w.fine.prim_id_map())
+    c1 = next(i for i, p in paths.items() if p == "/W/C1")
+    assert changed.any() and np.all(eng_ids[changed] == c1)
+    # Both stages hold the edit in their session layers, the file does not.
+    from pxr import Usd
+
+    assert win.stage.GetSessionLayer().GetAttributeAtPath(
+        "/Looks/M/PS.inputs:diffuseColor") is not None
+    assert "0.9, 0.1, 0.8" not in (tmp_path / "small.usda").read_text()
+    v = win.service.call(lambda w: w.stage.GetAttributeAtPath(
+        "/Looks/M/PS.inputs:diffuseColor").Get(Usd.TimeCode.Default()))
+    assert tuple(round(x, 3) for x in v) == (0.9, 0.1, 0.8)
+
+
+def test_tree_visibility_toggle_hides_the_prim(qapp, qtbot, tmp_path):
+    from PySide6.QtCore import Qt
+
+    win = open_window(qtbot, build_small(tmp_path), camera="/cam")
+    before = wait(qapp, win)
+    idx = win.tree_model.index_of("/W/C0").siblingAtColumn(2)
+    assert idx.isValid() and idx.data(Qt.ItemDataRole.CheckStateRole) == Qt.CheckState.Checked
+    assert win.tree_model.setData(idx, Qt.CheckState.Unchecked.value,
+                                  Qt.ItemDataRole.CheckStateRole)
+    res = wait(qapp, win)
+    assert res.rebuilt["programs"] == 0 and res.rebuilt["buffers"] == 0
+    changed = np.abs(res.image.astype(int) - before.image.astype(int)).max(axis=2) > 10
+    assert changed[:, : W // 3].sum() > 20 and changed[:, W // 2:].sum() == 0
+    # Deactivating the plane behind removes it from the image too (a session-layer edit).
+    idx = win.tree_model.index_of("/W/Back").siblingAtColumn(3)
+    assert win.tree_model.setData(idx, Qt.CheckState.Unchecked.value,
+                                  Qt.ItemDataRole.CheckStateRole)
+    res2 = wait(qapp, win)
+    assert res2.image[..., 3].astype(int).sum() < res.image[..., 3].astype(int).sum() * 0.6
+    assert not win.stage.GetPrimAtPath("/W/Back").IsActive()
+
+
+def test_touching_a_texture_file_reloads_it(qapp, qtbot, tmp_path):
+    stage = build_small(tmp_path, colour=(0.9, 0.1, 0.1))
+    win = open_window(qtbot, stage, camera="/cam")
+    before = wait(qapp, win)
+    assert str(tmp_path / "tex.png") in win.watcher.files
+    corner = before.image[2:10, 2:10, :3].astype(float).mean(axis=(0, 1))
+    assert corner[0] > corner[2] + 20                # red plane behind the cubes
+    write_texture(tmp_path / "tex.png", (0.1, 0.1, 0.9))
+    qtbot.waitUntil(lambda: win.watcher.reloads >= 1, timeout=10000)
+    res = wait(qapp, win)
+    after = res.image[2:10, 2:10, :3].astype(float).mean(axis=(0, 1))
+    assert after[2] > after[0] + 20                  # now blue
+    # A layer change reloads too, keeping the camera and the time.
+    text = stage.read_text().replace("(0, 0, 9)", "(0, 0, 12)")
+    stage.write_text(text)
+    qtbot.waitUntil(lambda: str(stage) in win.watcher.last_reloaded, timeout=10000)
+    res2 = wait(qapp, win)
+    assert res2.camera_path == "/cam"
+    def green_px(img):                               # the middle cube's material
+        c = img[..., :3].astype(int)
+        return int(((c[..., 1] > c[..., 0] + 30) & (c[..., 1] > c[..., 2] + 30)).sum())
+    assert green_px(res2.image) < 0.75 * green_px(res.image)    # seen from farther away

@@ -47,6 +47,7 @@ class Watcher(QtCore.QObject):
         self._timer.setSingleShot(True)
         self._timer.timeout.connect(self.reload_now)
         self.reloads = 0
+        self.last_reloaded: list[str] = []
         self.changed: set[str] = set()
         self._watch()
 
@@ -64,16 +65,18 @@ class Watcher(QtCore.QObject):
         self._timer.start(DEBOUNCE_MS)
 
     def reload_now(self) -> None:
-        missing = [p for p in self.changed if not os.path.exists(p)]
+        changed = sorted(self.changed)
+        missing = [p for p in changed if not os.path.exists(p)]
         self.changed.clear()
         win = self.win
         self.reloads += 1
+        self.last_reloaded = changed
         # The engine thread reloads the layers (shared with the window's stage, so the
         # panels see the new content; USD notices then fire on that thread) and rebuilds.
 
         def done(r):
             win.bridge.done.emit(self._reloaded, (r, missing))
-        win.service.reload(done)
+        win.service.reload(changed, done)
         win.request(refine_later=False)
 
     def _reloaded(self, args) -> None:

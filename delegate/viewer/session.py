@@ -253,9 +253,17 @@ class _Worker:
             self.fast = None
             self._prepared.pop("fast", None)
 
-    def reload(self) -> list[str]:
-        """Reload every layer from disk and rebuild the engines (textures and effect files
-        are read again); returns the warnings."""
+    def reload(self, changed: list[str] | None = None) -> list[str]:
+        """Reload the layers from disk (``changed`` files forced: a file rewritten within
+        its modification time's resolution still reloads) and rebuild the engines (textures
+        and effect files are read again); returns the warnings."""
+        import os
+
+        changed_set = {os.path.realpath(p) for p in changed or ()}
+        for layer in self.stage.GetUsedLayers():
+            p = layer.realPath
+            if p and os.path.realpath(p) in changed_set:
+                layer.Reload(force=True)
         self.stage.Reload()
         self._make_fine()
         if self.fast is not None:
@@ -442,8 +450,8 @@ class RenderService:
     def set_options(self, opts: ViewOptions, done: Callable | None = None) -> None:
         self.run(lambda w: w.set_options(opts), done)
 
-    def reload(self, done: Callable | None = None) -> None:
-        self.run(lambda w: w.reload(), done)
+    def reload(self, changed: list[str] | None = None, done: Callable | None = None) -> None:
+        self.run(lambda w: w.reload(changed), done)
 
     def call(self, fn: Callable) -> Any:
         """Run ``fn(worker)`` now and wait for it (for tests and the bench)."""
