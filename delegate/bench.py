@@ -66,6 +66,9 @@ def add_parser(sub) -> None:
     i.add_argument("--repeats", type=int, default=200)
     i.add_argument("--imageWidth", type=int, default=64)
     i.add_argument("--json", metavar="FILE")
+    from hdfx.viewer.bench import add_parser as add_view_bench      # `hdfx bench view`
+
+    add_view_bench(bsub)
 
 
 def _engine(args):
@@ -194,9 +197,15 @@ def bench_accuracy(args) -> dict:
     return report.as_dict()
 
 
+def _bench_view(args) -> dict:
+    from hdfx.viewer.bench import bench_view
+
+    return bench_view(args)
+
+
 def run_bench(args: argparse.Namespace) -> int:
     out = {"frames": bench_frames, "idle": bench_idle, "tracking": bench_tracking,
-           "accuracy": bench_accuracy}[args.bench](args)
+           "accuracy": bench_accuracy, "view": _bench_view}[args.bench](args)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)

@@ -11,6 +11,7 @@ import math
 import os
 import time as _time
 from collections import deque
+from dataclasses import replace
 
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
@@ -20,7 +21,7 @@ from hdfx.viewer.camera import FreeCamera
 from hdfx.viewer.session import (AOV_CHOICES, ColorChoice, Edit, RenderService, ViewOptions,
                                  ViewRequest, ViewResult, adapt_scale, apply_edit)
 
-SETTLE_MS = 180             # input quiet this long -> the refined frame
+SETTLE_MS = 350             # input quiet this long -> the refined frame
 FAST_TARGET_MS = 80.0       # interactive frame budget (>= 10 fps with the window's share)
 BACKGROUND = QtGui.QColor(0, 0, 0)
 
@@ -395,7 +396,9 @@ class ViewerWindow(QtWidgets.QMainWindow):
         from hdfx.viewer.reload import Watcher
 
         self.watcher = Watcher(self)
-        self.request(refine_later=False)
+        self._prewarmed = False
+        # First pixel early: a reduced frame of the refined engine, then the refined one.
+        self.request(fast=True, refine_later=True, first=True)
 
     # ------------------------------------------------------------ building
     def _build_timeline(self) -> None:
@@ -703,8 +706,6 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.request(refine_later=False)
 
     def set_options(self, **changes) -> None:
-        from dataclasses import replace
-
         self.opts = replace(self.opts, **changes)
         self.service.set_options(self.opts)
         self.request(refine_later=False)
@@ -763,16 +764,18 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.lights.refresh()
 
     # ------------------------------------------------------------ frames
-    def request(self, fast: bool = False, refine_later: bool = False, pick=None) -> int:
+    def request(self, fast: bool = False, refine_later: bool = False, pick=None,
+                first: bool = False) -> int:
         w, h = max(1, self.viewport.width()), max(1, self.viewport.height())
         cam = self.camera
         if isinstance(cam, FreeCamera):
-            from dataclasses import replace
-
             cam = replace(cam, centre=cam.centre.copy())
         req = ViewRequest(time=self.time, camera=cam, width=w, height=h, fast=fast,
                           scale=self.scale, aov=self.aov, exposure=self.exposure,
-                          color=self.color, selection=self.selection, pick=pick)
+                          color=self.color, selection=self.selection, pick=pick,
+                          first=first)
+        if first:
+            req.scale = 0.25
         self.refined = False
         serial = self.service.submit(req)
         if fast and refine_later:
@@ -788,6 +791,11 @@ class ViewerWindow(QtWidgets.QMainWindow):
 
     def _on_result(self, res: ViewResult) -> None:
         now = _time.perf_counter()
+        self._handle_result(res, now)
+        if self.history:
+            self.history[-1]["gui_ms"] = (_time.perf_counter() - now) * 1e3
+
+    def _handle_result(self, res: ViewResult, now: float) -> None:
         if res.error:
             self.status.showMessage(f"render failed: {res.error}")
             return
@@ -804,6 +812,13 @@ class ViewerWindow(QtWidgets.QMainWindow):
         if res.request.fast:
             self.scale = adapt_scale(self.scale, res.ms.get("total", 0.0), FAST_TARGET_MS)
         self.refined = not res.request.fast and res.request.reference is None
+        if self.refined and not self._prewarmed:
+            # Once the refined image is up, make the interactive engine (and link its
+            # programs) so that the first drag does not wait for it.
+            self._prewarmed = True
+            req = replace(res.request, fast=True, scale=self.scale, pick=None,
+                          selection=None)
+            self.service.run(lambda w: w.render(req))
         self.history.append({"serial": res.request.serial, "time": res.request.time,
                              "fast": res.request.fast, "size": (res.width, res.height),
                              "ms": res.ms, "rebuilt": res.rebuilt, "counters": res.counters,
@@ -815,6 +830,9 @@ class ViewerWindow(QtWidgets.QMainWindow):
         if res.kind == "reference":
             self._continue_reference(res)
         self._update_hud(res)
+        if res.request.first and self.last is res and not self.refined:
+            self._settle.stop()
+            self.request(refine_later=False)           # the first look came: refine now
         if self.playing and self.every_frame and res.request.fast:
             QtCore.QTimer.singleShot(0, self._advance_play)
 

@@ -86,6 +86,8 @@ class ViewRequest:
     selection: str | None = None          # prim path to outline
     pick: tuple[int, int] | None = None   # viewport pixel to identify (x, y)
     reference: dict | None = None         # progressive reference: {"spp", "seed", "pass"}
+    first: bool = False                   # the window's first frame: the refined engine at
+                                          # the reduced size (the fast engine is not made yet)
     serial: int = 0
     t_submit: float = 0.0
 
@@ -272,6 +274,12 @@ class _Worker:
         self._prepared.clear()
         return []
 
+    def ensure_fast(self) -> None:
+        """Make the interactive engine (on the same stage) if there is none yet."""
+        if self.fast is None:
+            self.fast = self._new_engine(True)
+            self._prepared.pop("fast", None)
+
     def info(self) -> dict:
         eng = self.fine
         d = eng.delegate
@@ -308,17 +316,19 @@ class _Worker:
 
     def render(self, req: ViewRequest) -> ViewResult:
         t0 = _time.perf_counter()
-        if req.fast and self.fast is None:
-            self.fast = self._new_engine(True)
-        engine = self.fast if req.fast else self.fine
-        key = "fast" if req.fast else "fine"
+        if req.fast and self.fast is None and not req.first:
+            self.ensure_fast()
+        engine = self.fast if req.fast and not req.first else self.fine
+        key = "fast" if engine is self.fast else "fine"
         w = max(1, int(round(req.width * (req.scale if req.fast else 1.0))))
         h = max(1, int(round(req.height * (req.scale if req.fast else 1.0))))
         cam = self._camera_for(engine, req, w, h)
         cam_key = ("free", cam.view.tobytes(), cam.projection.tobytes()) \
             if not isinstance(cam, (str, type(None))) else cam
         prep = (req.time, cam_key, w, h)
-        if not req.fast and self._prepared.get(key) != prep:
+        if req.first:
+            pass                    # a first look; the refined frame prepares its range
+        elif not req.fast and self._prepared.get(key) != prep:
             # What `hdfx render --frames F` does before rendering F (texture sizes, shadow
             # planning over the range, material specialisation).
             engine.prepare_range([req.time], camera=cam, width=w, height=h)
