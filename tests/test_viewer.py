@@ -170,6 +170,20 @@ def test_click_selects_the_prim_under_the_cursor(qapp, qtbot, shot_window, make_
     assert res.outline is not None and res.outline.any()
     assert np.all(ids[res.outline] == tid)
     assert win.attributes.row_of("points") >= 0
+    # A natively instanced mesh: the primId names its prototype; the viewer selects the
+    # instance under the cursor (its instance-proxy path, in the tree).
+    proto = {i: p for i, p in paths.items() if p.startswith("/__Prototype")}
+    hits = np.isin(ids, list(proto))
+    ys, xs = np.nonzero(hits)
+    k = len(xs) // 2
+    rel = proto[int(ids[ys[k], xs[k]])].split("/", 2)[2]
+    qtbot.mouseClick(win.viewport, Qt.MouseButton.LeftButton, pos=QPoint(int(xs[k]),
+                                                                         int(ys[k])))
+    qtbot.waitUntil(lambda: win.selection not in (None, target), timeout=60000)
+    wait(qapp, win)
+    assert win.selection.startswith("/World/") and win.selection.endswith("/" + rel)
+    assert win.stage.GetPrimAtPath(win.selection).IsInstanceProxy()
+    assert win.tree_model.path_of(win.tree.currentIndex()) == win.selection
 
 
 def test_snapshot_cli_writes_the_window_with_the_rendered_viewport(tmp_path):

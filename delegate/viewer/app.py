@@ -109,7 +109,7 @@ class Viewport(QtWidgets.QWidget):
         self.paint_ms.append((_time.perf_counter() - t0) * 1e3)
 
     def show_result(self, res: ViewResult) -> None:
-        self.image = to_qimage(res.image)
+        self.image = getattr(res, "qimage", None) or to_qimage(res.image)
         self.array = res.image
         if res.outline is not None and res.outline.any():
             o = np.zeros(res.outline.shape + (4,), np.uint8)
@@ -159,7 +159,8 @@ class Viewport(QtWidgets.QWidget):
 
     def resizeEvent(self, e) -> None:
         super().resizeEvent(e)
-        self.win.request(refine_later=True)
+        if getattr(self.win, "_started", False):
+            self.win.request(fast=True, refine_later=True)
 
 
 class PrimTreeModel(QtCore.QAbstractItemModel):
@@ -187,7 +188,8 @@ class PrimTreeModel(QtCore.QAbstractItemModel):
 
             prim = self.stage.GetPrimAtPath(self._paths[node]) if node >= 0 else \
                 self.stage.GetPseudoRoot()
-            kids = prim.GetFilteredChildren(Usd.PrimAllPrimsPredicate) if prim else []
+            kids = prim.GetFilteredChildren(Usd.TraverseInstanceProxies(
+                Usd.PrimAllPrimsPredicate)) if prim else []
             self._children[node] = [self._id(str(c.GetPath())) for c in kids]
         return self._children[node]
 
@@ -231,7 +233,7 @@ class PrimTreeModel(QtCore.QAbstractItemModel):
 
         prim = self.stage.GetPrimAtPath(self._paths[parent.internalId()])
         return bool(prim) and any(True for _ in prim.GetFilteredChildren(
-            Usd.PrimAllPrimsPredicate))
+            Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate)))
 
     def columnCount(self, parent=QtCore.QModelIndex()):
         return len(self.COLUMNS)
@@ -336,7 +338,7 @@ class ViewerWindow(QtWidgets.QMainWindow):
             policy = str(rs["aspectRatioConformPolicy"]) if rs["aspectRatioConformPolicy"] \
                 else None
         self.opts = ViewOptions(quality=quality, conform_policy=policy)
-        self.service = RenderService(stage_path, self.opts, self.bridge.result.emit, mask)
+        self.service = RenderService(stage_path, self.opts, self._deliver, mask)
         info = self.service.info
         self.info = info
         self.bounds = info["bounds"]
@@ -397,8 +399,26 @@ class ViewerWindow(QtWidgets.QMainWindow):
 
         self.watcher = Watcher(self)
         self._prewarmed = False
-        # First pixel early: a reduced frame of the refined engine, then the refined one.
-        self.request(fast=True, refine_later=True, first=True)
+        self._started = False
+        if not size:
+            self.resize(1200, 760)
+
+    def showEvent(self, e) -> None:
+        super().showEvent(e)
+        if not self._started:
+            self._started = True
+            # First pixel early: a reduced frame of the refined engine, then the refined one
+            # (once the layout has given the viewport its size).
+            QtCore.QTimer.singleShot(0, lambda: self.request(fast=True, refine_later=True,
+                                                             first=True))
+
+    def _deliver(self, res: ViewResult) -> None:
+        """On the service's thread: the frame as a QImage in the backing store's format
+        (premultiplied ARGB32), so the GUI thread only paints it."""
+        if res.image is not None:
+            res.qimage = to_qimage(res.image).convertToFormat(
+                QtGui.QImage.Format.Format_ARGB32_Premultiplied)
+        self.bridge.result.emit(res)
 
     # ------------------------------------------------------------ building
     def _build_timeline(self) -> None:
@@ -555,7 +575,12 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.lights = LightPanel(self)
         self._dock("Lights", self.lights, Qt.DockWidgetArea.RightDockWidgetArea)
         self.effects = EffectPanel(self)
-        self._dock("Effect", self.effects, Qt.DockWidgetArea.RightDockWidgetArea)
+        effect = self._dock("Effect", self.effects, Qt.DockWidgetArea.RightDockWidgetArea)
+        left = self.findChild(QtWidgets.QDockWidget, "Prims")
+        self.resizeDocks([left, effect], [230, 300], Qt.Orientation.Horizontal)
+        self.tree.setColumnWidth(0, 130)
+        self.tree.setColumnWidth(1, 60)
+        self.tree.setColumnWidth(2, 28)
 
     def _dock(self, title, widget, area) -> QtWidgets.QDockWidget:
         d = QtWidgets.QDockWidget(title, self)
@@ -715,7 +740,10 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.viewport.update()
 
     # ------------------------------------------------------------ selection, edits
-    def select(self, path: str | None, from_tree: bool = False) -> None:
+    def select(self, path: str | None, from_tree: bool = False,
+               from_pick: bool = False) -> None:
+        """Select ``path`` (tree, inspector, effect panel, outline). A pick's frame already
+        carries the outline, so it needs no new frame."""
         if path == self.selection:
             return
         self.selection = path
@@ -730,7 +758,8 @@ class ViewerWindow(QtWidgets.QMainWindow):
                 self.tree.scrollTo(idx)
         self.attributes.show_prim(path)
         self.effects.show_prim(path)
-        self.request(refine_later=False)
+        if not from_pick:
+            self.request(refine_later=False)
 
     def pick(self, x: int, y: int) -> None:
         """Identify the prim under viewport pixel (x, y) through the primId AOV."""
@@ -802,7 +831,7 @@ class ViewerWindow(QtWidgets.QMainWindow):
         if res.kind == "pick":
             self._pending_pick = None
             self.picked = res.picked
-            self.select(self._pick_target(res.picked) if res.picked else None)
+            self.select(res.picked or None, from_pick=True)
             self.status.showMessage(f"picked {res.picked or 'nothing'}")
         if res.kind != "reference":
             self.last = res
@@ -835,13 +864,6 @@ class ViewerWindow(QtWidgets.QMainWindow):
             self.request(refine_later=False)           # the first look came: refine now
         if self.playing and self.every_frame and res.request.fast:
             QtCore.QTimer.singleShot(0, self._advance_play)
-
-    def _pick_target(self, path: str) -> str:
-        """A picked prototype mesh (``/__Prototype_N/...``) has no place in the tree:
-        report the nearest real prim instead (the instance is not known from the id)."""
-        if path.startswith("/__Prototype"):
-            return path
-        return path
 
     def _continue_reference(self, res: ViewResult) -> None:
         from hdfx.viewer.compare import continue_reference

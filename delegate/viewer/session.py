@@ -341,6 +341,8 @@ class _Worker:
             aovs.append(req.aov)
         if (req.selection or req.pick) and "primId" not in aovs:
             aovs.append("primId")
+        if req.pick and "depth" not in aovs:
+            aovs.append("depth")
         color = self._color(req.color)
         gpu = req.color.mode if (req.color.mode in ("sRGB", "disabled") and req.exposure == 0
                                  and req.aov == "color") else None
@@ -372,15 +374,63 @@ class _Worker:
                 y = min(max(int(req.pick[1] * h / max(req.height, 1)), 0), h - 1)
                 pid = int(ids[y, x])
                 res.picked = engine.prim_id_map().get(pid) if pid >= 0 else ""
+                if res.picked and "__Prototype" in res.picked.split("/")[1]:
+                    res.picked = self._instance_of(res.picked, frame, x, y, w, h,
+                                                   req.time) or res.picked
                 res.kind = "pick"
-            if req.selection:
-                sel = req.selection.rstrip("/") + "/"
+            selection = res.picked if req.pick is not None else req.selection
+            if selection:
+                sel = selection.rstrip("/") + "/"
                 wanted = {i for i, p in engine.prim_id_map().items()
-                          if p == req.selection or p.startswith(sel)}
+                          if p == selection or p.startswith(sel)}
+                if not wanted and req.pick is not None and int(ids[y, x]) >= 0:
+                    wanted = {int(ids[y, x])}      # an instance: its prototype's pixels
                 res.outline = outline_of(ids, wanted)
         res.ms["display"] = (_time.perf_counter() - t1) * 1e3
         res.ms["service"] = (_time.perf_counter() - t0) * 1e3
         return res
+
+    def _instance_of(self, proto_path: str, frame, x: int, y: int, w: int, h: int,
+                     time: float | None) -> str | None:
+        """A picked prototype mesh (native instancing draws one prototype for all its
+        instances, and the primId AOV names the prototype): the instance whose world box
+        holds the hit point (from the depth AOV), as its instance-proxy path."""
+        from pxr import Usd, UsdGeom
+
+        depth = float(frame.aovs["depth"][y, x, 0])
+        if not depth > 0:
+            return None
+        cam = frame.camera
+        inv = np.linalg.inv(cam.projection @ cam.view)
+        ndc = np.array([(x + 0.5) / w * 2 - 1, 1 - (y + 0.5) / h * 2])
+        a = inv @ np.array([ndc[0], ndc[1], -1.0, 1.0])
+        b = inv @ np.array([ndc[0], ndc[1], 1.0, 1.0])
+        a, b = a[:3] / a[3], b[:3] / b[3]
+        eye = np.linalg.inv(cam.view)[:3, 3]
+        d = (b - a) / max(np.linalg.norm(b - a), 1e-12)
+        hit = eye + d * depth
+        parts = proto_path.split("/")
+        root, rel = "/".join(parts[:2]), "/".join(parts[2:])
+        proto = self.stage.GetPrimAtPath(root)
+        if not proto:
+            return None
+        tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+        cache = UsdGeom.BBoxCache(tc, [UsdGeom.Tokens.default_, UsdGeom.Tokens.proxy,
+                                       UsdGeom.Tokens.render])
+        best, best_d = None, math.inf
+        for inst in proto.GetInstances():
+            path = str(inst.GetPath()) + ("/" + rel if rel else "")
+            prim = self.stage.GetPrimAtPath(path)
+            if not prim:
+                continue
+            box = cache.ComputeWorldBound(prim).ComputeAlignedRange()
+            if box.IsEmpty():
+                continue
+            lo, hi = np.array(box.GetMin()), np.array(box.GetMax())
+            dist = float(np.linalg.norm(np.maximum(0, np.maximum(lo - hit, hit - hi))))
+            if dist < best_d:
+                best, best_d = path, dist
+        return best
 
     def _reference(self, req, engine, cam, w, h, color, t0) -> ViewResult:
         """One pass of the progressive reference render (``req.reference["spp"]`` more
