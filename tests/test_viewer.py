@@ -184,6 +184,12 @@ def test_click_selects_the_prim_under_the_cursor(qapp, qtbot, shot_window, make_
     assert win.selection.startswith("/World/") and win.selection.endswith("/" + rel)
     assert win.stage.GetPrimAtPath(win.selection).IsInstanceProxy()
     assert win.tree_model.path_of(win.tree.currentIndex()) == win.selection
+    # Its outline stays on the picked instance: fewer outlined pixels than the prototype's
+    # pixels over all its instances give, and the clicked pixel's region is outlined.
+    res = win.last
+    every = __import__("hdfx.viewer.session", fromlist=["x"]).outline_of(
+        ids, {int(ids[ys[k], xs[k]])})
+    assert res.outline.any() and res.outline.sum() < every.sum()
 
 
 def test_snapshot_cli_writes_the_window_with_the_rendered_viewport(tmp_path):

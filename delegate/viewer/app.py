@@ -467,9 +467,11 @@ class ViewerWindow(QtWidgets.QMainWindow):
         f.addSeparator()
         f.addAction("Quit", self.close, QtGui.QKeySequence("Ctrl+Q"))
         v = mb.addMenu("&View")
-        v.addAction("Frame all", self.frame_all, QtGui.QKeySequence("A"))
-        v.addAction("Frame selection", self.frame_selection, QtGui.QKeySequence("F"))
+        self._viewport_key(v.addAction("Frame all", self.frame_all, QtGui.QKeySequence("A")))
+        self._viewport_key(v.addAction("Frame selection", self.frame_selection,
+                                       QtGui.QKeySequence("F")))
         hud = v.addAction("HUD", lambda on: self._set_hud(on), QtGui.QKeySequence("H"))
+        self._viewport_key(hud)
         hud.setCheckable(True)
         hud.setChecked(True)
         self.camera_menu = v.addMenu("Camera")
@@ -518,10 +520,17 @@ class ViewerWindow(QtWidgets.QMainWindow):
         cmp_ = mb.addMenu("&Compare")
         cmp_.addAction("Reference (progressive)", lambda: self.set_compare("reference"))
         cmp_.addAction("Split GL | reference", lambda: self.set_compare("split"))
-        cmp_.addAction("Toggle GL / reference", lambda: self.set_compare("toggle"),
-                       QtGui.QKeySequence("T"))
+        self._viewport_key(cmp_.addAction("Toggle GL / reference",
+                                          lambda: self.set_compare("toggle"),
+                                          QtGui.QKeySequence("T")))
         cmp_.addAction("FLIP heat map", lambda: self.set_compare("flip"))
         cmp_.addAction("Off", lambda: self.set_compare(None))
+
+    def _viewport_key(self, action) -> None:
+        """A one-letter shortcut (usdview's A, F, ...) that acts only while the viewport has
+        the keyboard focus, so typing into the panels never frames the camera."""
+        action.setShortcutContext(Qt.ShortcutContext.WidgetShortcut)
+        self.viewport.addAction(action)
 
     def _ocio_menu(self, menu, group) -> None:
         """OCIO display / view choices of $OCIO or the pinned built-in config (the writers'
@@ -771,7 +780,9 @@ class ViewerWindow(QtWidgets.QMainWindow):
         try:
             apply_edit(self.stage, edit)
         except Exception as exc:
-            self.status.showMessage(f"edit refused: {exc}")
+            from hdfx.usd.stage import tf_message
+
+            self.status.showMessage(f"edit refused: {edit.describe()}: {tf_message(exc)}")
             return False
         self.service.edit(edit, lambda r: self.bridge.done.emit(self._edit_done, (edit, r)))
         self.request(refine_later=False)

@@ -200,6 +200,24 @@ def visualise(name: str, arr: np.ndarray) -> np.ndarray:
     return out
 
 
+def world_points(frame) -> np.ndarray:
+    """(H,W,3) world positions of the pixels' hits: the camera ray through each pixel
+    centre scaled by the depth AOV (the camera distance; 0 where nothing was hit)."""
+    cam = frame.camera
+    h, w = frame.height, frame.width
+    inv = np.linalg.inv(cam.projection @ cam.view)
+    xs = (np.arange(w) + 0.5) / w * 2 - 1
+    ys = 1 - (np.arange(h) + 0.5) / h * 2
+    nx, ny = np.meshgrid(xs, ys)
+    near = np.stack([nx, ny, -np.ones_like(nx), np.ones_like(nx)], -1) @ inv.T
+    far = np.stack([nx, ny, np.ones_like(nx), np.ones_like(nx)], -1) @ inv.T
+    near, far = near[..., :3] / near[..., 3:], far[..., :3] / far[..., 3:]
+    d = far - near
+    d /= np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+    eye = np.linalg.inv(cam.view)[:3, 3]
+    return eye + d * frame.aovs["depth"][..., :1]
+
+
 def outline_of(ids: np.ndarray, prim_ids: set[int]) -> np.ndarray:
     """The one-pixel outline (inside edge) of the pixels whose primId is in ``prim_ids``."""
     mask = np.isin(ids, list(prim_ids)) if prim_ids else np.zeros(ids.shape, bool)
@@ -341,7 +359,8 @@ class _Worker:
             aovs.append(req.aov)
         if (req.selection or req.pick) and "primId" not in aovs:
             aovs.append("primId")
-        if req.pick and "depth" not in aovs:
+        instanced = bool(req.selection) and self._is_instance_proxy(req.selection)
+        if (req.pick or instanced) and "depth" not in aovs:
             aovs.append("depth")
         color = self._color(req.color)
         gpu = req.color.mode if (req.color.mode in ("sRGB", "disabled") and req.exposure == 0
@@ -383,12 +402,46 @@ class _Worker:
                 sel = selection.rstrip("/") + "/"
                 wanted = {i for i, p in engine.prim_id_map().items()
                           if p == selection or p.startswith(sel)}
-                if not wanted and req.pick is not None and int(ids[y, x]) >= 0:
-                    wanted = {int(ids[y, x])}      # an instance: its prototype's pixels
-                res.outline = outline_of(ids, wanted)
+                region = None
+                if not wanted and self._is_instance_proxy(selection):
+                    # An instance: its prototype's pixels inside the instance's world box.
+                    wanted, region = self._instance_pixels(selection, frame, engine,
+                                                           req.time)
+                res.outline = outline_of(np.where(region, ids, -1) if region is not None
+                                         else ids, wanted)
         res.ms["display"] = (_time.perf_counter() - t1) * 1e3
         res.ms["service"] = (_time.perf_counter() - t0) * 1e3
         return res
+
+    def _is_instance_proxy(self, path: str) -> bool:
+        prim = self.stage.GetPrimAtPath(path)
+        return bool(prim) and prim.IsInstanceProxy()
+
+    def _instance_pixels(self, path: str, frame, engine, time):
+        """(prototype prim ids under ``path``, mask of the pixels whose hit point lies in
+        the instance's world box)."""
+        from pxr import Usd, UsdGeom
+
+        prim = self.stage.GetPrimAtPath(path)
+        proto = prim
+        while proto and proto.IsInstanceProxy():
+            proto = proto.GetParent()
+        # proto is now the instance prim; the prototype-side path of `path`:
+        rel = path[len(str(proto.GetPath())):]
+        proto_root = str(proto.GetPrototype().GetPath())
+        target = proto_root + rel
+        sel = target.rstrip("/") + "/"
+        wanted = {i for i, p in engine.prim_id_map().items()
+                  if p == target or p.startswith(sel)}
+        tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+        cache = UsdGeom.BBoxCache(tc, [UsdGeom.Tokens.default_, UsdGeom.Tokens.proxy,
+                                       UsdGeom.Tokens.render])
+        box = cache.ComputeWorldBound(prim).ComputeAlignedRange()
+        pts = world_points(frame)
+        lo, hi = np.array(box.GetMin()), np.array(box.GetMax())
+        pad = 1e-3 * max(float(np.linalg.norm(hi - lo)), 1e-6)
+        inside = np.all((pts >= lo - pad) & (pts <= hi + pad), axis=-1)
+        return wanted, inside
 
     def _instance_of(self, proto_path: str, frame, x: int, y: int, w: int, h: int,
                      time: float | None) -> str | None:
@@ -397,18 +450,9 @@ class _Worker:
         holds the hit point (from the depth AOV), as its instance-proxy path."""
         from pxr import Usd, UsdGeom
 
-        depth = float(frame.aovs["depth"][y, x, 0])
-        if not depth > 0:
+        if not float(frame.aovs["depth"][y, x, 0]) > 0:
             return None
-        cam = frame.camera
-        inv = np.linalg.inv(cam.projection @ cam.view)
-        ndc = np.array([(x + 0.5) / w * 2 - 1, 1 - (y + 0.5) / h * 2])
-        a = inv @ np.array([ndc[0], ndc[1], -1.0, 1.0])
-        b = inv @ np.array([ndc[0], ndc[1], 1.0, 1.0])
-        a, b = a[:3] / a[3], b[:3] / b[3]
-        eye = np.linalg.inv(cam.view)[:3, 3]
-        d = (b - a) / max(np.linalg.norm(b - a), 1e-12)
-        hit = eye + d * depth
+        hit = world_points(frame)[y, x]
         parts = proto_path.split("/")
         root, rel = "/".join(parts[:2]), "/".join(parts[2:])
         proto = self.stage.GetPrimAtPath(root)
