@@ -355,3 +355,20 @@ def test_touching_a_texture_file_reloads_it(qapp, qtbot, tmp_path):
         c = img[..., :3].astype(int)
         return int(((c[..., 1] > c[..., 0] + 30) & (c[..., 1] > c[..., 2] + 30)).sum())
     assert green_px(res2.image) < 0.75 * green_px(res.image)    # seen from farther away
+
+
+def test_moving_an_instanced_scene_prim_rebuilds_no_buffers(qapp, shot_window):
+    """A transform typed for one prop of the sample shot (a stage with native instancing):
+    its transform only, no mesh upload, no program."""
+    from hdfx.viewer.session import Edit
+
+    win = shot_window
+    win.set_camera("/World/main_cam")
+    win.set_time(1.0)
+    before = wait(qapp, win)
+    assert win.edit(Edit("value", "/World/Props/Torus", (0.35, 1.15, -0.2),
+                         attr="xformOp:translate"))
+    res = wait(qapp, win)
+    assert res.rebuilt["buffers"] == 0 and res.rebuilt["programs"] == 0
+    assert res.counters.get("instance_uploads", 0) >= 1
+    assert not np.array_equal(res.image, before.image)
