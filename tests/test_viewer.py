@@ -372,3 +372,94 @@ def test_moving_an_instanced_scene_prim_rebuilds_no_buffers(qapp, shot_window):
     assert res.rebuilt["buffers"] == 0 and res.rebuilt["programs"] == 0
     assert res.counters.get("instance_uploads", 0) >= 1
     assert not np.array_equal(res.image, before.image)
+
+
+def test_effect_parameter_gui_from_its_declarations(qapp, qtbot):
+    """The external effect's panel is built from its // @param lines; a slider edit
+    re-renders without a new program."""
+    from PySide6 import QtWidgets
+
+    from hdfx.materials.effect import effect_parameters
+
+    stage = ROOT / "usd_scenes" / "effects" / "mixed_effects.usda"
+    win = open_window(qtbot, stage)
+    wait(qapp, win)
+    win.select("/Looks/GoochBands")
+    before = wait(qapp, win)
+    file = ROOT / "materials" / "effects" / "gooch_bands.glsl"
+    declared = [p.name for p in effect_parameters(str(file))]
+    assert list(win.effects.widgets) == declared
+    assert isinstance(win.effects.widgets["warmColor"], QtWidgets.QPushButton)   # colour
+    slider = win.effects.widgets["scale"]
+    assert isinstance(slider, QtWidgets.QSlider) and tuple(slider.property("range")) == (0.0, 4.0)
+    slider.setValue(1000)                       # the top of the declared range(0, 4)
+    slider.sliderReleased.emit()
+    qtbot.waitUntil(lambda: win.service._serial > before.request.serial, timeout=5000)
+    res = wait(qapp, win)
+    from pxr import Usd
+
+    assert win.stage.GetAttributeAtPath("/Looks/GoochBands/Effect.inputs:scale").Get(
+        Usd.TimeCode(1)) == 4.0
+    assert res.rebuilt["programs"] == 0 and res.rebuilt["buffers"] == 0
+    assert np.abs(res.image.astype(int) - before.image.astype(int)).max() > 10
+
+
+def test_compare_with_the_reference_renderer(qapp, qtbot, tmp_path, monkeypatch):
+    """The reference accumulates pass by pass at the GL frame's view; split and FLIP."""
+    from hdfx.viewer import compare
+
+    monkeypatch.setattr(compare, "REFERENCE_PASSES", 3)
+    win = open_window(qtbot, build_small(tmp_path), camera="/cam", size=(48, 36))
+    gl = wait(qapp, win)
+    win.set_compare("reference")
+    qtbot.waitUntil(lambda: win.reference is not None and
+                    win.reference.counters["reference_passes"] == 3 and
+                    win.service.idle(), timeout=120000)
+    ref = win.reference
+    assert ref.counters["reference_spp"] == 3 * compare.SPP_PER_PASS
+    assert (ref.width, ref.height) == (gl.width, gl.height)
+    from hdfx.viewer.app import qimage_to_array
+
+    shown = qimage_to_array(win.viewport.image)
+    assert np.array_equal(shown, ref.image)                # the viewport shows the reference
+    # Both renderers see the same scene: the images agree broadly.
+    diff = np.abs(ref.image[..., :3].astype(int) - gl.image[..., :3].astype(int))
+    assert np.median(diff) < 40
+    win.set_compare("flip")
+    qtbot.waitUntil(lambda: getattr(win, "flip_mean", None) is not None and
+                    win.reference is not None and
+                    win.reference.counters["reference_passes"] == 3 and
+                    win.service.idle(), timeout=120000)
+    from hdfx.reference.metrics import Comparer
+
+    expect = float(np.mean(Comparer(win.reference.color).error_map(win.gl_result.color)))
+    assert abs(win.flip_mean - expect) < 1e-6 and 0.0 < win.flip_mean < 0.5
+    win.set_compare("split")
+    qtbot.waitUntil(lambda: win.viewport.split == 0.5, timeout=120000)
+    win.set_compare(None)
+    wait(qapp, win)
+    assert win.viewport.compare is None
+
+
+def test_render_range_dialog_runs_hdfx_render_beside_the_viewer(qapp, qtbot, tmp_path):
+    from hdfx.viewer.render_dialog import RenderDialog
+
+    win = open_window(qtbot, build_small(tmp_path), camera="/cam")
+    wait(qapp, win)
+    dlg = RenderDialog(win)
+    qtbot.addWidget(dlg)
+    dlg.folder.setText(str(tmp_path / "range"))
+    dlg.start.setValue(1)
+    dlg.end.setValue(2)
+    dlg.width_box.setValue(32)
+    dlg.start_render()
+    # The viewer stays interactive meanwhile: a new frame is served while it renders.
+    win.set_exposure(1.0)
+    wait(qapp, win)
+    assert win.last.request.exposure == 1.0
+    qtbot.waitUntil(lambda: dlg.proc is None, timeout=180000)
+    assert dlg.exit_code == 0
+    files = sorted((tmp_path / "range").glob("frame.*.png"))
+    assert [f.name for f in files] == ["frame.0001.png", "frame.0002.png"]
+    assert len(dlg.thumbs) == 2 and dlg.progress.value() == 2
+    assert read_png(files[0]).shape[1] == 32

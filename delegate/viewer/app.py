@@ -844,9 +844,12 @@ class ViewerWindow(QtWidgets.QMainWindow):
             self.picked = res.picked
             self.select(res.picked or None, from_pick=True)
             self.status.showMessage(f"picked {res.picked or 'nothing'}")
-        if res.kind != "reference":
-            self.last = res
-            self.viewport.show_result(res)
+        if res.kind == "reference":
+            self._continue_reference(res)
+            self._update_hud(res)
+            return
+        self.last = res
+        self.viewport.show_result(res)
         self.frame_times.append(now)
         self.latencies.append((now - res.request.t_submit) * 1e3)
         if res.request.fast:
@@ -867,8 +870,6 @@ class ViewerWindow(QtWidgets.QMainWindow):
             from hdfx.viewer.compare import update_compare
 
             update_compare(self, res)
-        if res.kind == "reference":
-            self._continue_reference(res)
         self._update_hud(res)
         if res.request.first and self.last is res and not self.refined:
             self._settle.stop()

@@ -39,7 +39,8 @@ def update_compare(win, res) -> None:
 
 
 def continue_reference(win, res) -> None:
-    if res.request.serial != getattr(win, "_reference_serial", None):
+    if win.compare_mode is None or res.request.serial != getattr(win, "_reference_serial",
+                                                                   None):
         return
     win.reference = res
     _show(win)
