@@ -463,3 +463,22 @@ def test_render_range_dialog_runs_hdfx_render_beside_the_viewer(qapp, qtbot, tmp
     assert [f.name for f in files] == ["frame.0001.png", "frame.0002.png"]
     assert len(dlg.thumbs) == 2 and dlg.progress.value() == 2
     assert read_png(files[0]).shape[1] == 32
+
+
+def test_a_broken_layer_on_disk_is_a_status_message(qapp, qtbot, tmp_path):
+    stage = build_small(tmp_path)
+    win = open_window(qtbot, stage, camera="/cam")
+    before = wait(qapp, win)
+    good = stage.read_text()
+    stage.write_text(good[:len(good) // 2])            # a half-written file
+    qtbot.waitUntil(lambda: str(stage) in win.watcher.last_reloaded, timeout=10000)
+    qtbot.waitUntil(lambda: "reload failed" in win.status.currentMessage(), timeout=30000)
+    assert "small.usda" in win.status.currentMessage()
+    res = wait(qapp, win)                                # still rendering the last good state
+    assert np.array_equal(res.image, before.image)
+    win.watcher.last_reloaded = []
+    stage.write_text(good.replace("(0.2, 0.6, 0.2)", "(0.6, 0.2, 0.2)"))
+    qtbot.waitUntil(lambda: str(stage) in win.watcher.last_reloaded, timeout=10000)
+    qtbot.waitUntil(lambda: win.status.currentMessage().startswith("reloaded"), timeout=30000)
+    res = wait(qapp, win)
+    assert not np.array_equal(res.image, before.image)

@@ -400,7 +400,9 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.watcher = Watcher(self)
         self._prewarmed = False
         self._started = False
-        if not size:
+        if size:
+            self.resize(size[0] + 540, max(size[1] + 110, 500))     # room for the panels
+        else:
             self.resize(1200, 760)
 
     def showEvent(self, e) -> None:
@@ -896,9 +898,10 @@ class ViewerWindow(QtWidgets.QMainWindow):
         lines = [f"{'interactive' if res.request.fast else 'refined'} {res.width}x{res.height}"
                  f"  {fps:4.1f} fps  latency {self.latencies[-1]:.0f} ms",
                  "ms: " + " ".join(f"{k} {ms[k]:.0f}" for k in
-                                   ("sync", "commit", "shadows", "draw", "resolve",
-                                    "readback", "total") if k in ms) +
-                 f" window {paint:.1f}",
+                                   ("sync", "commit", "shadows", "draw") if k in ms),
+                 "    " + " ".join(f"{k} {ms[k]:.0f}" for k in
+                                   ("resolve", "readback", "total") if k in ms) +
+                 f"  window {paint:.1f}",
                  f"rebuilt: programs {rb.get('programs', 0)} textures {rb.get('textures', 0)}"
                  f" buffers {rb.get('buffers', 0)} shadow_maps {rb.get('shadow_maps', 0)}",
                  f"t={res.request.time:g}  {res.camera_path}  {self.aov}"]

@@ -77,14 +77,21 @@ def bench_view(args) -> dict:
             inputs[:] = [(s, t) for s, t in inputs if s > res.request.serial]
     win.bridge.result.disconnect()
     win.bridge.result.connect(on_result)
-    t_end = time.perf_counter() + args.seconds
-    while time.perf_counter() < t_end:
+    # The drag runs in a Qt event loop, as a user's does (no polling in this thread).
+    from PySide6 import QtCore
+
+    loop = QtCore.QEventLoop()
+    timer = QtCore.QTimer()
+
+    def step():
         t = time.perf_counter()
         win.camera_input("tumble", 4.0, 0.5)
         inputs.append((win.service._serial, t))
-        while time.perf_counter() - t < args.step_ms / 1e3:
-            app.processEvents()
-            time.sleep(0.001)
+    timer.timeout.connect(step)
+    timer.start(int(args.step_ms))
+    QtCore.QTimer.singleShot(int(args.seconds * 1e3), loop.quit)
+    loop.exec()
+    timer.stop()
     tumble_frames = [h for h in win.history[n0:] if h["fast"]]
     span = (shown[-1][0] - shown[0][0]) if len(shown) > 1 else 0.0
     tumble_fps = (len(shown) - 1) / span if span > 0 else 0.0
@@ -99,10 +106,13 @@ def bench_view(args) -> dict:
     wait_refined(app, win, 600)
     n1 = len(win.history)
     t0 = time.perf_counter()
+    watch = QtCore.QTimer()
+    watch.timeout.connect(lambda: loop.quit() if len(win.history) - n1 >= args.play_frames
+                          or time.perf_counter() - t0 > 120 else None)
+    watch.start(5)
     win.play_button.setChecked(True)
-    while len(win.history) - n1 < args.play_frames and time.perf_counter() - t0 < 120:
-        app.processEvents()
-        time.sleep(0.001)
+    loop.exec()
+    watch.stop()
     t_play = time.perf_counter() - t0
     played = len(win.history) - n1
     win.play_button.setChecked(False)
