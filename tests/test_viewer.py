@@ -482,3 +482,31 @@ def test_a_broken_layer_on_disk_is_a_status_message(qapp, qtbot, tmp_path):
     qtbot.waitUntil(lambda: win.status.currentMessage().startswith("reloaded"), timeout=30000)
     res = wait(qapp, win)
     assert not np.array_equal(res.image, before.image)
+
+
+def test_display_settings_match_hdfx_render(qapp, qtbot, tmp_path):
+    """Quality preset, MSAA and an OCIO display/view in the Display menu give the image
+    `hdfx render` writes with the same flags; exposure brightens it."""
+    from hdfx.viewer.session import ColorChoice
+
+    stage = build_small(tmp_path)
+    win = open_window(qtbot, stage, camera="/cam")
+    base = wait(qapp, win).image.copy()
+    win.set_options(quality="draft", aa=1)
+    res = wait(qapp, win)
+    assert np.array_equal(res.image, render_png(tmp_path, stage, "--camera", "/cam",
+                                                "--quality", "draft", "--aa", "1",
+                                                name="draft.png"))
+    win.set_options(quality=None, aa=4)
+    assert np.array_equal(wait(qapp, win).image, base)
+    view = "ACES 2.0 - SDR 100 nits (Rec.709)"
+    win.set_color(ColorChoice("openColorIO", None, "sRGB - Display", view))
+    res = wait(qapp, win)
+    assert np.array_equal(res.image, render_png(
+        tmp_path, stage, "--camera", "/cam", "--colorCorrectionMode", "openColorIO",
+        "--ocioDisplay", "sRGB - Display", "--ocioView", view, name="ocio.png"))
+    win.set_color(ColorChoice())
+    win.set_exposure(1.0)
+    bright = wait(qapp, win).image
+    lit = base[..., 3] == 255
+    assert bright[..., :3][lit].astype(float).mean() > base[..., :3][lit].astype(float).mean() + 10
