@@ -435,7 +435,15 @@ def test_compare_with_the_reference_renderer(qapp, qtbot, tmp_path, monkeypatch)
     expect = float(np.mean(Comparer(win.reference.color).error_map(win.gl_result.color)))
     assert abs(win.flip_mean - expect) < 1e-6 and 0.0 < win.flip_mean < 0.5
     win.set_compare("split")
-    qtbot.waitUntil(lambda: win.viewport.split == 0.5, timeout=120000)
+    qtbot.waitUntil(lambda: win.viewport.split == 0.5 and win.service.idle() and
+                    win.reference.counters["reference_passes"] == 3, timeout=120000)
+    # What the window shows: GL on the left half, the reference on the right half.
+    win.viewport.repaint()
+    grab = qimage_to_array(win.viewport.grab().toImage())[..., :3].astype(int)
+    gl_over = over_black(win.gl_result.image)
+    ref_over = over_black(win.reference.image)
+    assert np.abs(grab[:, :22] - gl_over[:, :22]).max() <= 1
+    assert np.abs(grab[:, 26:] - ref_over[:, 26:]).max() <= 1
     win.set_compare(None)
     wait(qapp, win)
     assert win.viewport.compare is None

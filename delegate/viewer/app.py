@@ -86,8 +86,8 @@ class Viewport(QtWidgets.QWidget):
             p.drawImage(target, self.image)
             if self.compare is not None and self.split is not None:
                 x = int(self.split * self.width())
-                src = QtCore.QRect(int(self.split * self.compare.width()), 0,
-                                   self.compare.width(), self.compare.height())
+                sx = int(self.split * self.compare.width())
+                src = QtCore.QRect(sx, 0, self.compare.width() - sx, self.compare.height())
                 p.drawImage(QtCore.QRect(x, 0, self.width() - x, self.height()), self.compare,
                             src)
                 p.setPen(QtGui.QPen(QtGui.QColor(255, 255, 0), 1))
