@@ -518,3 +518,59 @@ def test_display_settings_match_hdfx_render(qapp, qtbot, tmp_path):
     bright = wait(qapp, win).image
     lit = base[..., 3] == 255
     assert bright[..., :3][lit].astype(float).mean() > base[..., :3][lit].astype(float).mean() + 10
+
+
+def test_playback_every_frame_then_refines(qapp, qtbot, shot_window):
+    win = shot_window
+    win.select(None)                   # (a selection adds the primId AOV's programs once)
+    win.set_camera("/World/main_cam")
+    win.set_time(3.0)
+    wait(qapp, win)
+    n = len(win.history)
+    win.play_button.setChecked(True)
+    qtbot.waitUntil(lambda: sum(h["fast"] for h in win.history[n:]) >= 4, timeout=60000)
+    win.play_button.setChecked(False)
+    res = wait(qapp, win)
+    played = [h["time"] for h in win.history[n:] if h["fast"]]
+    assert played[:4] == [4.0, 5.0, 6.0, 7.0]             # every frame, in order
+    assert all(h["rebuilt"]["programs"] == 0 for h in win.history[n:])
+    assert not res.request.fast and res.request.time == win.time
+
+
+def test_light_list_intensity_is_a_parameter_edit(qapp, shot_window):
+    win = shot_window
+    win.set_camera("/World/main_cam")
+    win.set_time(1.0)
+    before = wait(qapp, win)
+    rows = [win.lights.item(r, 0).text() for r in range(win.lights.rowCount())]
+    spin = win.lights.cellWidget(rows.index("SpotKey"), 2)
+    assert spin.value() == 1314.3
+    spin.setValue(300.0)
+    spin.editingFinished.emit()                           # as typed + Enter
+    res = wait(qapp, win)
+    assert res.rebuilt == {"programs": 0, "textures": 0, "buffers": 0,
+                           "shadow_maps": res.rebuilt["shadow_maps"]}
+    assert res.image[..., :3].astype(float).mean() < before.image[..., :3].astype(float).mean()
+    spin.setValue(1314.3)
+    spin.editingFinished.emit()
+    assert np.array_equal(wait(qapp, win).image, before.image)
+
+
+@pytest.mark.slow          # switching a light off re-specialises the programs (light counts)
+def test_light_list_switches_a_light(qapp, shot_window):
+    win = shot_window
+    win.set_camera("/World/main_cam")
+    win.set_time(1.0)
+    before = wait(qapp, win)
+    rows = [win.lights.item(r, 0).text() for r in range(win.lights.rowCount())]
+    assert rows == ["SpotKey", "SpotShelf", "SpotCrates", "SpotSweep", "Dome"]
+    box = win.lights.cellWidget(rows.index("SpotKey"), 1)
+    box.setChecked(False)                                 # as a click on the check box
+    res = wait(qapp, win)
+    # Invisible = off (UsdLux); the light counts are part of the program key, so the
+    # programs specialise again, but no mesh is uploaded.
+    assert res.rebuilt["buffers"] == 0
+    lum = lambda im: im[..., :3].astype(float).mean()      # noqa: E731
+    assert lum(res.image) < lum(before.image) - 1.0
+    box.setChecked(True)
+    assert np.array_equal(wait(qapp, win).image, before.image)
