@@ -115,6 +115,24 @@ def test_drag_tumbles_the_camera_and_refines(qapp, qtbot, shot_window):
     assert not new[-1]["fast"] and new[-1]["size"] == (W, H)
     changed = np.abs(after.image.astype(int) - before.astype(int)).max(axis=2) > 8
     assert changed.mean() > 0.1
+    # usdview's bindings: Alt+MMB pans (the centre moves), the wheel dollies (closer).
+    from PySide6 import QtCore, QtGui, QtWidgets
+
+    centre, dist = win.camera.centre.copy(), win.camera.distance
+    alt = Qt.KeyboardModifier.AltModifier
+    qtbot.mousePress(vp, Qt.MouseButton.MiddleButton, alt, QPoint(40, 40))
+    for x in range(44, 64, 5):
+        qtbot.mouseMove(vp, QPoint(x, 40))
+    qtbot.mouseRelease(vp, Qt.MouseButton.MiddleButton, alt, QPoint(64, 40))
+    assert np.linalg.norm(win.camera.centre - centre) > 1e-3
+    assert win.camera.distance == dist
+    wheel = QtGui.QWheelEvent(QtCore.QPointF(40, 40), QtCore.QPointF(40, 40),
+                              QtCore.QPoint(0, 0), QtCore.QPoint(0, 240),
+                              Qt.MouseButton.NoButton, Qt.KeyboardModifier.NoModifier,
+                              Qt.ScrollPhase.NoScrollPhase, False)
+    QtWidgets.QApplication.sendEvent(vp, wheel)
+    assert win.camera.distance == pytest.approx(dist * 0.81)
+    wait(qapp, win)
     # A frames all ('A') goes back to a framing free camera and keeps rendering.
     win.frame_all()
     wait(qapp, win)

@@ -311,7 +311,10 @@ class PrimTreeModel(QtCore.QAbstractItemModel):
 class ViewerWindow(QtWidgets.QMainWindow):
     def __init__(self, stage_path: str, camera: str | None = None, frame: float | None = None,
                  quality: str | None = None, render_settings_path: str | None = None,
-                 size: tuple[int, int] | None = None, mask: list[str] | None = None) -> None:
+                 size: tuple[int, int] | None = None, mask: list[str] | None = None,
+                 fixed: bool = False) -> None:
+        """``size``: a fixed viewport size; else the render settings' resolution, fixed
+        when ``fixed`` (snapshots), the initial size otherwise."""
         super().__init__()
         from hdfx.errors import HdfxError
         from hdfx.usd.stage import open_stage
@@ -378,10 +381,15 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self._play_start = self.start
 
         self.viewport = Viewport(self)
-        if size:
+        if not size and width and height:
+            size = (int(width), int(height))        # the render settings' resolution
+            self.fixed_size = fixed
+        else:
+            self.fixed_size = bool(size)
+        if size and self.fixed_size:
             self.viewport.setFixedSize(*size)
-        elif width and height:
-            self.viewport.resize(width, height)
+        elif size:
+            self.viewport.resize(*size)
         self.setCentralWidget(self.viewport)
         self._settle = QtCore.QTimer(self)
         self._settle.setSingleShot(True)
@@ -402,6 +410,9 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self._started = False
         if size:
             self.resize(size[0] + 540, max(size[1] + 110, 500))     # room for the panels
+            if not self.fixed_size:
+                self.viewport.setMinimumSize(*size)
+                QtCore.QTimer.singleShot(0, lambda: self.viewport.setMinimumSize(16, 16))
         else:
             self.resize(1200, 760)
 

@@ -73,7 +73,8 @@ def open_window(args):
     mask = [m.strip() for m in args.mask.split(",")] if getattr(args, "mask", None) else None
     return ViewerWindow(args.stage, camera=args.camera, frame=args.frame,
                         quality=args.quality, render_settings_path=args.renderSettingsPrimPath,
-                        size=parse_size(args.size), mask=mask)
+                        size=parse_size(args.size), mask=mask,
+                        fixed=bool(getattr(args, "snapshot", None)))
 
 
 def wait_refined(app, win, timeout: float) -> bool:
