@@ -235,6 +235,10 @@ def test_view_errors_are_one_line(tmp_path):
     proc = run_cli("view", str(SHOT), "--snapshot", "x.png", "--size", "12by4",
                    env={"QT_QPA_PLATFORM": "offscreen"})
     assert proc.returncode == 2 and "--size" in proc.stderr
+    proc = run_cli("view", str(SHOT), "--camera", "nope", "--snapshot", "x.png",
+                   env={"QT_QPA_PLATFORM": "offscreen"})
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [
+        "hdfx: error: camera 'nope' not found (/World/main_cam)"]
 
 
 def build_small(tmp_path, colour=(0.9, 0.1, 0.1)):

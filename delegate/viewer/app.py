@@ -351,7 +351,11 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.time = float(frame) if frame is not None else self.start
         self.fps = info["fps"]
         # The camera: a stage camera path, or the free camera.
-        cam_path = self.service.call(lambda w: w.fine.resolve_camera(camera))
+        try:
+            cam_path = self.service.call(lambda w: w.fine.resolve_camera(camera))
+        except BaseException:
+            self.service.close()        # no engine thread left behind on a user error
+            raise
         self.camera: str | FreeCamera | None = cam_path
         self.free: FreeCamera | None = None
         if cam_path is None:

@@ -116,7 +116,12 @@ def snapshot(app, win, path: str, timeout: float = 300.0) -> dict:
 
 def run_view(args) -> int:
     app = application()
-    win = open_window(args)
+    try:
+        win = open_window(args)
+    except BaseException:
+        if hasattr(app, "shutdown"):
+            app.shutdown()              # a clean interpreter exit after a user error
+        raise
     if args.snapshot and not args.hud:
         win.viewport.hud = False            # the viewport shows exactly the rendered image
     win.show()
