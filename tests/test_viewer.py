@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pytestqt")
 
-from conftest import ROOT, run_cli  # noqa: E402
+from conftest import ROOT, run_cli
 
 SHOT = ROOT / "usd_scenes" / "sample_shot" / "sample_shot.usda"
 W, H = 96, 72
@@ -95,9 +95,8 @@ def test_refined_view_is_hdfx_render_bit_for_bit(qapp, shot_window, tmp_path):
 
 
 def test_drag_tumbles_the_camera_and_refines(qapp, qtbot, shot_window):
-    from PySide6.QtCore import QPoint, Qt
-
     from hdfx.viewer.camera import FreeCamera
+    from PySide6.QtCore import QPoint, Qt
 
     win = shot_window
     before = wait(qapp, win).image.copy()
@@ -399,9 +398,8 @@ def test_moving_an_instanced_scene_prim_rebuilds_no_buffers(qapp, shot_window):
 def test_effect_parameter_gui_from_its_declarations(qapp, qtbot):
     """The external effect's panel is built from its // @param lines; a slider edit
     re-renders without a new program."""
-    from PySide6 import QtWidgets
-
     from hdfx.materials.effect import effect_parameters
+    from PySide6 import QtWidgets
 
     stage = ROOT / "usd_scenes" / "effects" / "mixed_effects.usda"
     win = open_window(qtbot, stage)
@@ -592,7 +590,17 @@ def test_light_list_switches_a_light(qapp, shot_window):
     # Invisible = off (UsdLux); the light counts are part of the program key, so the
     # programs specialise again, but no mesh is uploaded.
     assert res.rebuilt["buffers"] == 0
-    lum = lambda im: im[..., :3].astype(float).mean()      # noqa: E731
+    lum = lambda im: im[..., :3].astype(float).mean()
     assert lum(res.image) < lum(before.image) - 1.0
     box.setChecked(True)
     assert np.array_equal(wait(qapp, win).image, before.image)
+
+
+def test_save_the_current_view(qapp, shot_window, tmp_path):
+    win = shot_window
+    res = wait(qapp, win)
+    win.save_image(str(tmp_path / "view.png"))
+    assert np.array_equal(read_png(tmp_path / "view.png"), res.image)
+    win.save_image(str(tmp_path / "view.exr"))
+    exr = oiio.ImageBuf(str(tmp_path / "view.exr")).get_pixels(oiio.FLOAT)
+    assert np.allclose(exr, res.color, rtol=1e-3, atol=1e-3)      # half float, linear

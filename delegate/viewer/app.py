@@ -14,12 +14,20 @@ from collections import deque
 from dataclasses import replace
 
 import numpy as np
+from hdfx.viewer.camera import FreeCamera
+from hdfx.viewer.session import (
+    AOV_CHOICES,
+    ColorChoice,
+    Edit,
+    RenderService,
+    ViewOptions,
+    ViewRequest,
+    ViewResult,
+    adapt_scale,
+    apply_edit,
+)
 from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt
-
-from hdfx.viewer.camera import FreeCamera
-from hdfx.viewer.session import (AOV_CHOICES, ColorChoice, Edit, RenderService, ViewOptions,
-                                 ViewRequest, ViewResult, adapt_scale, apply_edit)
 
 SETTLE_MS = 350             # input quiet this long -> the refined frame
 FAST_TARGET_MS = 80.0       # interactive frame budget (>= 10 fps with the window's share)
@@ -53,7 +61,7 @@ class Viewport(QtWidgets.QWidget):
     """Paints the latest frame (scaled to the widget when it is a reduced fast frame), the
     selection outline and the HUD; turns mouse input into camera moves."""
 
-    def __init__(self, window: "ViewerWindow") -> None:
+    def __init__(self, window: ViewerWindow) -> None:
         super().__init__(window)
         self.win = window
         self.image: QtGui.QImage | None = None
@@ -169,7 +177,7 @@ class PrimTreeModel(QtCore.QAbstractItemModel):
 
     COLUMNS = ("Prim", "Type", "Vis", "Active")
 
-    def __init__(self, stage, window: "ViewerWindow") -> None:
+    def __init__(self, stage, window: ViewerWindow) -> None:
         super().__init__()
         self.stage, self.win = stage, window
         self._paths: list[str] = []
@@ -328,8 +336,8 @@ class ViewerWindow(QtWidgets.QMainWindow):
         width = height = None
         policy = None
         if render_settings_path:
-            from hdfx.usd.scene_delegate import SceneDelegate
             from hdfx.index.render_index import RenderIndex
+            from hdfx.usd.scene_delegate import SceneDelegate
 
             rs = SceneDelegate(self.stage, RenderIndex()).render_settings(render_settings_path)
             if rs is None:
@@ -554,7 +562,6 @@ class ViewerWindow(QtWidgets.QMainWindow):
         ColorCorrection decides the config the same way)."""
         try:
             import PyOpenColorIO as ocio
-
             from hdfx.output.color import DEFAULT_OCIO_CONFIG
 
             src = os.environ.get("OCIO", "").strip() or DEFAULT_OCIO_CONFIG
@@ -727,7 +734,7 @@ class ViewerWindow(QtWidgets.QMainWindow):
     def frame_selection(self) -> None:
         if not self.selection:
             return self.frame_all()
-        from pxr import Usd, UsdGeom
+        from pxr import UsdGeom
 
         prim = self.stage.GetPrimAtPath(self.selection)
         if not prim:

@@ -82,13 +82,13 @@ class FreeCamera:
         self.distance = radius / math.sin(half) * 1.05
 
     @classmethod
-    def framing(cls, bounds: np.ndarray | None, up_axis: str, aspect: float) -> "FreeCamera":
+    def framing(cls, bounds: np.ndarray | None, up_axis: str, aspect: float) -> FreeCamera:
         cam = cls(np.zeros(3), 10.0, yaw=16.7, pitch=23.0, up_axis=str(up_axis))
         cam.frame(bounds if bounds is not None else np.array([[-1.0] * 3, [1.0] * 3]), aspect)
         return cam
 
     @classmethod
-    def from_gf(cls, gf: Gf.Camera, bounds: np.ndarray | None, up_axis: str) -> "FreeCamera":
+    def from_gf(cls, gf: Gf.Camera, bounds: np.ndarray | None, up_axis: str) -> FreeCamera:
         """The free camera that starts where a stage camera is: same eye and direction, the
         centre of interest where the view ray passes the scene's centre."""
         m = np.array(gf.transform, np.float64).T             # column-vector camera-to-world

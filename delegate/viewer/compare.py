@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-
 from hdfx.viewer.session import ViewRequest
 
 REFERENCE_PASSES = 16

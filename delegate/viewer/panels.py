@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import ast
 
-from PySide6 import QtCore, QtGui, QtWidgets
-from PySide6.QtCore import Qt
-
 from hdfx.viewer.session import Edit
+from PySide6 import QtWidgets
+from PySide6.QtCore import Qt
 
 
 def parse_value(text: str, attr):

@@ -22,11 +22,11 @@ from __future__ import annotations
 import math
 import threading
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
-
 from hdfx.viewer.camera import FreeCamera
 
 AOV_CHOICES = ("color", "depth", "normal", "primId")
@@ -130,9 +130,8 @@ class Edit:
 
 def apply_edit(stage, edit: Edit) -> None:
     """Write ``edit`` into ``stage``'s session layer (raises HdfxError naming the prim)."""
-    from pxr import Sdf, Usd, UsdGeom
-
     from hdfx.errors import HdfxError
+    from pxr import Sdf, Usd, UsdGeom
 
     with Usd.EditContext(stage, stage.GetSessionLayer()):
         prim = stage.GetPrimAtPath(edit.path)
@@ -614,7 +613,7 @@ class RenderService:
                         done(r)
                 if req is not None:
                     try:
-                        res = self._et.call(lambda e: self._worker.render(req))
+                        res = self._et.call(lambda e, req=req: self._worker.render(req))
                     except Exception as exc:
                         res = ViewResult(request=req, error=_message(exc))
                     res.t_done = _time.perf_counter()
