@@ -71,8 +71,8 @@ class Watcher(QtCore.QObject):
         win = self.win
         self.reloads += 1
         self.last_reloaded = changed
-        # The engine thread reloads the layers (shared with the window's stage, so the
-        # panels see the new content; USD notices then fire on that thread) and rebuilds.
+        # The engine thread reloads the layers while this thread waits (they are shared
+        # with the window's stage, which must not be read meanwhile), then rebuilds.
 
         def done(r):
             win.bridge.done.emit(self._reloaded, (r, missing))

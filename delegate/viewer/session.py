@@ -272,10 +272,11 @@ class _Worker:
             self.fast = None
             self._prepared.pop("fast", None)
 
-    def reload(self, changed: list[str] | None = None) -> list[str]:
+    def reload_layers(self, changed: list[str] | None = None) -> None:
         """Reload the layers from disk (``changed`` files forced: a file rewritten within
-        its modification time's resolution still reloads) and rebuild the engines (textures
-        and effect files are read again); returns the warnings."""
+        its modification time's resolution still reloads). The layers are shared with the
+        window's stage, which recomposes too: the window waits for this call (the only
+        time both threads' stages change together)."""
         import os
 
         changed_set = {os.path.realpath(p) for p in changed or ()}
@@ -284,6 +285,16 @@ class _Worker:
             if p and os.path.realpath(p) in changed_set:
                 layer.Reload(force=True)
         self.stage.Reload()
+
+    def reload(self, changed: list[str] | None = None) -> list[str]:
+        """``reload_layers`` and rebuild the engines (textures and effect files are read
+        again)."""
+        self.reload_layers(changed)
+        self.rebuild()
+        return []
+
+    def rebuild(self) -> None:
+        """New engines on the (reloaded) stage: every texture and effect file read again."""
         self._make_fine()
         if self.fast is not None:
             self.fast.close()
@@ -573,7 +584,16 @@ class RenderService:
         self.run(lambda w: w.set_options(opts), done)
 
     def reload(self, changed: list[str] | None = None, done: Callable | None = None) -> None:
-        self.run(lambda w: w.reload(changed), done)
+        """Reload the changed layers with the calling (window) thread waiting, so that no
+        thread reads a stage while the shared layers change; then rebuild the engines
+        without waiting (``done`` gets None or the exception)."""
+        try:
+            self.call(lambda w: w.reload_layers(changed))
+        except BaseException as exc:
+            if done is not None:
+                done(exc)
+            return
+        self.run(lambda w: w.rebuild(), done)
 
     def call(self, fn: Callable) -> Any:
         """Run ``fn(worker)`` now and wait for it (for tests and the bench)."""
