@@ -89,8 +89,8 @@ class Viewport(QtWidgets.QWidget):
         if self.image is not None:
             target = QtCore.QRect(0, 0, self.width(), self.height())
             same = self.image.width() == self.width() and self.image.height() == self.height()
-            if not same:
-                p.setRenderHint(QtGui.QPainter.RenderHint.SmoothPixmapTransform, False)
+            if not same:       # a reduced interactive frame: filtered, not blocky
+                p.setRenderHint(QtGui.QPainter.RenderHint.SmoothPixmapTransform, True)
             p.drawImage(target, self.image)
             if self.compare is not None and self.split is not None:
                 x = int(self.split * self.width())

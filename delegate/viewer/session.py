@@ -663,7 +663,13 @@ def _message(exc: BaseException) -> str:
 
 def adapt_scale(scale: float, ms: float, target_ms: float = 80.0) -> float:
     """The next fast frame's image size factor: frame cost grows with the pixel count, so
-    scale by sqrt(target / measured), within 0.2..1."""
+    scale by sqrt(target / measured), within MIN_SCALE..1."""
     if ms <= 0 or not math.isfinite(ms):
         return scale
-    return float(min(1.0, max(0.2, scale * math.sqrt(target_ms / ms))))
+    return float(min(1.0, max(MIN_SCALE, scale * math.sqrt(target_ms / ms))))
+
+
+# The smallest interactive image, as a fraction of the viewport side. On the sample shot
+# (llvmpipe, 2 loaded cores) a draft frame took 35 / 52 / 93 / 322 ms at 32x24 / 64x48 /
+# 128x96 / 256x192: the cost follows the pixels, so a small floor is what keeps 10 fps.
+MIN_SCALE = 0.125
