@@ -604,3 +604,29 @@ def test_save_the_current_view(qapp, shot_window, tmp_path):
     win.save_image(str(tmp_path / "view.exr"))
     exr = oiio.ImageBuf(str(tmp_path / "view.exr")).get_pixels(oiio.FLOAT)
     assert np.allclose(exr, res.color, rtol=1e-3, atol=1e-3)      # half float, linear
+
+
+def test_real_time_playback_follows_the_clock(qapp, qtbot, shot_window):
+    """Real time: each frame shown is the one the wall clock says at its request (frames
+    that are not ready are skipped), not the next frame."""
+    win = shot_window
+    win.select(None)
+    win.set_time(1.0)
+    wait(qapp, win)
+    win.realtime_box.setChecked(True)
+    n = len(win.history)
+    win.play_button.setChecked(True)
+    qtbot.waitUntil(lambda: len([h for h in win.history[n:] if h["fast"]]) >= 4,
+                    timeout=60000)
+    win.play_button.setChecked(False)
+    win.realtime_box.setChecked(False)
+    wait(qapp, win)
+    shown = [h for h in win.history[n:] if h["fast"]]
+    span = win.end - win.start + 1
+    steps = []
+    for a, b in zip(shown, shown[1:]):
+        clock = (b["t_submit"] - a["t_submit"]) * win.fps        # frames the clock moved
+        moved = (b["time"] - a["time"]) % span
+        assert abs(moved - clock % span) <= 1.01 or abs(moved - clock % span) >= span - 1.01
+        steps.append(moved)
+    assert max(steps) > 1                     # frames were skipped to keep up with the clock

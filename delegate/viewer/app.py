@@ -889,7 +889,8 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.history.append({"serial": res.request.serial, "time": res.request.time,
                              "fast": res.request.fast, "size": (res.width, res.height),
                              "ms": res.ms, "rebuilt": res.rebuilt, "counters": res.counters,
-                             "latency_ms": self.latencies[-1], "kind": res.kind})
+                             "latency_ms": self.latencies[-1], "kind": res.kind,
+                             "t_submit": res.request.t_submit})
         if self.compare_mode and self.refined and res.kind != "pick":
             from hdfx.viewer.compare import update_compare
 
