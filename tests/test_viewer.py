@@ -305,6 +305,13 @@ def write_texture(path, colour) -> None:
 def test_attribute_edit_rerenders_through_live_edits_only(qapp, qtbot, tmp_path):
     win = open_window(qtbot, build_small(tmp_path), camera="/cam")
     wait(qapp, win)
+    win.select("/Looks/M")       # a material: the meshes drawn with it are outlined
+    sel = wait(qapp, win)
+    ids = win.service.call(lambda w: w.fine.render(
+        None, camera="/cam", width=W, height=H, aovs=("primId",)).aovs["primId"][..., 0])
+    c1 = next(i for i, p in win.service.call(lambda w: w.fine.prim_id_map()).items()
+              if p == "/W/C1")
+    assert sel.outline is not None and sel.outline.any() and np.all(ids[sel.outline] == c1)
     win.select("/Looks/M/PS")
     before = wait(qapp, win)     # (a selection adds the primId AOV: its programs link here)
     row = win.attributes.row_of("inputs:diffuseColor")

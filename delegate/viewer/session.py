@@ -432,6 +432,12 @@ class _Worker:
                 wanted = {i for i, p in engine.prim_id_map().items()
                           if p == selection or p.startswith(sel)}
                 region = None
+                if not wanted:
+                    # A material: the meshes drawn with it (GeomSubsets included).
+                    items = engine.index.draw_items
+                    wanted = {int(m.prim_id) for m, mat in zip(items.meshes,
+                                                               items.item_material)
+                              if mat == selection and m.prim_id >= 0}
                 if not wanted and self._is_instance_proxy(selection):
                     # An instance: its prototype's pixels inside the instance's world box.
                     wanted, region = self._instance_pixels(selection, frame, engine,
