@@ -913,7 +913,9 @@ class ViewerWindow(QtWidgets.QMainWindow):
         set_compare(self, mode)
 
     def _update_hud(self, res: ViewResult) -> None:
-        ft = self.frame_times
+        # Displayed frames per second over the last second (a refined frame before a drag
+        # must not dilute the drag's rate).
+        ft = [t for t in self.frame_times if t > self.frame_times[-1] - 1.0]
         fps = (len(ft) - 1) / (ft[-1] - ft[0]) if len(ft) > 1 and ft[-1] > ft[0] else 0.0
         ms = res.ms
         paint = float(np.median(self.viewport.paint_ms)) if self.viewport.paint_ms else 0.0
