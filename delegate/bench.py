@@ -68,6 +68,9 @@ def add_parser(sub) -> None:
     i.add_argument("--json", metavar="FILE")
     from hdfx.bench_hardcases import add_parser as add_hardcases
     add_hardcases(bsub)
+    from hdfx.viewer.bench import add_parser as add_view_bench      # `hdfx bench view`
+
+    add_view_bench(bsub)
 
 
 def _engine(args):
@@ -201,10 +204,16 @@ def bench_hardcases(args) -> dict:
     return run(args)
 
 
+def _bench_view(args) -> dict:
+    from hdfx.viewer.bench import bench_view
+
+    return bench_view(args)
+
+
 def run_bench(args: argparse.Namespace) -> int:
     out = {"frames": bench_frames, "idle": bench_idle, "tracking": bench_tracking,
-           "accuracy": bench_accuracy,
-           "hardcases": bench_hardcases}[args.bench](args)
+           "accuracy": bench_accuracy, "hardcases": bench_hardcases,
+           "view": _bench_view}[args.bench](args)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
