@@ -17,6 +17,14 @@ each such frame copies that rectangle into the atlas and draws only the dynamic 
 (counted under ``shadow_maps`` and ``shadow_maps_partial``). A new mover re-renders the static
 rectangle once;
 when most instances move, the map is redrawn whole.
+
+Cut-outs: items whose material is of the "masked" opacity class (``opacityThreshold`` > 0)
+are drawn with an alpha-tested variant of the depth program (``depth_only.frag.glsl`` with
+``OPACITY_MASKED`` and the material's opacity source defines, its textures bound as in the
+main pass), so the map holds the cut-out; every other caster keeps the plain depth-only
+program and a scene without masked casters renders its maps exactly as before (one
+multi-draw, the same program). With masked casters present a material edit re-renders the
+maps (their key holds the registry's materials version).
 """
 from __future__ import annotations
 
@@ -32,6 +40,27 @@ from hdfx.passes.shadow_maps import ShadowPlan, ShadowView
 SHADOW_UNIT_COMPARE = 12     # shaders/shadows.glsl: sampler2DShadow u_shadow_atlas
 SHADOW_UNIT_DEPTH = 13       # shaders/shadows.glsl: sampler2D u_shadow_depth
 SHADOW_BLOCK_BINDING = 2     # shaders/shadows.glsl: uniform block ShadowConstants
+DEPTH_KEY = ShaderKey("mesh.vert.glsl", "depth_only.frag.glsl")
+TEXTURE_UNIT0 = 4            # material.glsl: texture slot k on unit 4 + k
+
+
+def masked_depth_key(features) -> ShaderKey | None:
+    """The alpha-tested depth program of a material of the masked opacity class (its opacity
+    inputs only), or None: the plain depth-only program (opaque, translucent, external)."""
+    if features.opacity != "masked" or features.external is not None:
+        return None
+    defines = features.defines(inputs={"opacity"}) + [("OPACITY_MASKED", True)]
+    return ShaderKey("mesh.vert.glsl", "depth_only.frag.glsl", tuple(sorted(defines)))
+
+
+@dataclass
+class _CasterPlan:
+    """The draw order of the shadow casters: plain items first (one multi-draw), then one
+    group per (masked program, bound textures)."""
+
+    key: tuple                          # layout and materials versions it was built for
+    order: np.ndarray                   # item indices in command order
+    groups: list                        # (start, count, ShaderKey, textures), masked only
 
 
 @dataclass
@@ -61,6 +90,8 @@ class ShadowPass:
         self.last_rendered = 0
         self.last_partial = 0
         self.last_ms: dict[str, float] = {}     # light -> ms of its render this frame
+        self._casters: _CasterPlan | None = None
+        self.programs_used: set[ShaderKey] = set()
 
     def forget(self) -> None:
         """Treat every map as stale (untracked benchmark mode)."""
@@ -79,12 +110,15 @@ class ShadowPass:
         fbo = None
         if plan.views:
             _tex, fbo = reg.shadow_atlas(plan.atlas_size)
+            self._plan_casters(items)
+        masked = self._casters is not None and bool(self._casters.groups)
         for sv in plan.views:
             cast = casters.get(sv.light)
             key = (items.layout_version, light_versions.get(sv.light), sv.rect,
                    reg.shadow_atlas_version,
                    sv.view.tobytes(), sv.projection.tobytes(),
-                   None if cast is None else cast.tobytes())
+                   None if cast is None else cast.tobytes(),
+                   reg.materials_version if masked else None)
             mid = (sv.light, sv.slot)          # a distant light's cascades share its path
             state = self._maps.get(mid)
             t0 = time.perf_counter()
@@ -136,6 +170,33 @@ class ShadowPass:
         ctx.disable(moderngl.CULL_FACE)
         ctx.scissor = None
         return rendered
+
+    def _plan_casters(self, items: DrawItems) -> None:
+        """Which items cast through an alpha-tested program, grouped by (program, textures);
+        rebuilt only when the layout or a material changes."""
+        reg = self.registry
+        key = (items.layout_version, reg.materials_version)
+        if self._casters is not None and self._casters.key == key:
+            return
+        n = len(items)
+        groups: dict = {}
+        plain = []
+        for i in range(n):
+            layout = items.meshes[i].primvar_needs.streams
+            mat, disp = items.item_material[i], items.meshes[i].translucent
+            pkey = masked_depth_key(reg.features(mat, disp, layout))
+            if pkey is None:
+                plain.append(i)
+                continue
+            tex = reg.textures_of(mat, disp, layout)
+            k = (pkey, tuple((id(t), sm) for t, sm in tex))
+            groups.setdefault(k, (pkey, tex, []))[2].append(i)
+        order = list(plain)
+        out = []
+        for pkey, tex, members in groups.values():
+            out.append((len(order), len(members), pkey, tex))
+            order += members
+        self._casters = _CasterPlan(key, np.asarray(order, np.int64), out)
 
     def _update_dynamic(self, items: DrawItems, sv: ShadowView, fbo, cast,
                         state: _MapState, movers: np.ndarray) -> bool:
@@ -225,18 +286,62 @@ class ShadowPass:
         slots = np.flatnonzero(visible)
         if len(slots) == 0:
             return
-        counts = np.bincount(items.instance_item[slots], minlength=n_items)
+        plan = self._casters
+        if plan is None or not plan.groups:
+            # Opaque casters only: every item in one multi-draw of the depth-only program.
+            counts = np.bincount(items.instance_item[slots], minlength=n_items)
+            cmds = np.zeros((n_items, 5), np.uint32)
+            cmds[:, 0] = reg.item_index_count
+            cmds[:, 1] = counts
+            cmds[:, 2] = reg.item_first_index
+            cmds[:, 3] = reg.item_base_vertex
+            cmds[:, 4] = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            reg.upload_slots(slots)
+            reg.upload_commands(cmds)
+            rec = reg.program(DEPTH_KEY)
+            self.programs_used.add(DEPTH_KEY)
+            reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
+                                              count=n_items, first=0)
+            return
+        # Masked casters: the commands in the plan's order (plain items, then each group).
+        o = plan.order
+        rank = np.empty(n_items, np.int64)
+        rank[o] = np.arange(n_items)
+        slots = slots[np.argsort(rank[items.instance_item[slots]], kind="stable")]
+        counts = np.bincount(items.instance_item[slots], minlength=n_items)[o]
         cmds = np.zeros((n_items, 5), np.uint32)
-        cmds[:, 0] = reg.item_index_count
+        cmds[:, 0] = reg.item_index_count[o]
         cmds[:, 1] = counts
-        cmds[:, 2] = reg.item_first_index
-        cmds[:, 3] = reg.item_base_vertex
+        cmds[:, 2] = reg.item_first_index[o]
+        cmds[:, 3] = reg.item_base_vertex[o]
         cmds[:, 4] = np.concatenate([[0], np.cumsum(counts)[:-1]])
         reg.upload_slots(slots)
         reg.upload_commands(cmds)
-        rec = reg.program(ShaderKey("mesh.vert.glsl", "depth_only.frag.glsl"))
-        reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
-                                          count=n_items, first=0)
+        n_plain = plan.groups[0][0]
+        if n_plain and counts[:n_plain].any():
+            rec = reg.program(DEPTH_KEY)
+            self.programs_used.add(DEPTH_KEY)
+            reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
+                                              count=n_plain, first=0)
+        if any(counts[start:start + count].any() for start, count, _k, _t in plan.groups):
+            reg.material_buffer.bind_to_storage_buffer(1)
+        for start, count, pkey, textures in plan.groups:
+            if not counts[start:start + count].any():
+                continue
+            rec = reg.program(pkey)
+            self.programs_used.add(pkey)
+            self._bind_textures(textures)
+            reg.mesh_vao(rec).render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES,
+                                              count=count, first=start)
+            reg.counters["shadow_masked_draws"] += 1
+
+    @staticmethod
+    def _bind_textures(textures: tuple) -> None:
+        from OpenGL import GL
+
+        for i, (tex, smp) in enumerate(textures):
+            tex.use(location=TEXTURE_UNIT0 + i)
+            GL.glBindSampler(TEXTURE_UNIT0 + i, smp)
 
 
 def _blit_depth(ctx, src, dst, rect) -> None:
