@@ -34,6 +34,7 @@ from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
 from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, pack_lights
 from hdfx.passes.shadow_maps import LIGHT_RECORDS, MAX_CASCADES, plan_shadows
+from hdfx.passes.dome_prefilter import DomePrefilterPass
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.post_aa_pass import MODES as POST_AA_MODES
@@ -70,6 +71,9 @@ class RenderSettings:
     # rougher mip; both key the $HDFX_CACHE_DIR/environments cache.
     dome_resolution: int = 512
     dome_prefilter_samples: int = 64
+    # Where the GGX levels are computed: "gl" (passes/dome_prefilter.py, a full-screen pass
+    # per level) or "numpy" (materials/environment.py prefilter_levels, the oracle).
+    dome_prefilter: str = "gl"
     # Shadow maps: the side of every map (omni: of each face); None = chosen per light from
     # the screen area it affects over the frame range (passes/shadow_maps.py).
     shadow_resolution: int | None = None
@@ -137,6 +141,7 @@ class Engine:
                               ("shadow_filter", ("pcss", "pcf")),
                               ("dome_occlusion", ("none", "ssao", "shadowmaps")),
                               ("dfg", ("table", "analytic")),
+                              ("dome_prefilter", ("gl", "numpy")),
                               ("area_lights", ("area", "point")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
@@ -170,6 +175,7 @@ class Engine:
         self.post_aa_pass = PostAAPass(self.registry)
         self.color_pass = ColorPass(self.registry)
         self.shadow_pass = ShadowPass(self.registry)
+        self.dome_prefilter_pass = DomePrefilterPass(self.registry)
         self.ao_pass = DomeOcclusionPass(self.registry)
         self._ao_config: tuple | None = None       # (planned config, with occlusion on)
         # (planned config, with DFG_ANALYTIC / AREA_LIGHTS_AS_POINTS as the settings ask)
@@ -670,13 +676,17 @@ class Engine:
         env = rec["env"].oriented(dome_to_world(light.state.transform, light.type_name,
                                                 p.get("poleAxis"), str(self.delegate.up_axis)))
         if prefilter and rec["pre"] is None:
-            pre = rec["pre"] = env.prefiltered(self.settings.dome_resolution,
-                                               self.settings.dome_prefilter_samples)
+            gl = self.settings.dome_prefilter == "gl"
+            pre = rec["pre"] = env.prefiltered(
+                self.settings.dome_resolution, self.settings.dome_prefilter_samples,
+                levels_fn=self.dome_prefilter_pass.levels if gl else None,
+                method=self.settings.dome_prefilter)
             self._dome_ms += pre.ms
             self.dome_prefilter[light.path] = {
                 "ms": round(pre.ms, 3), "cached": pre.cached,
                 "resolution": int(pre.levels[0].shape[1]), "levels": len(pre.levels),
-                "samples": int(self.settings.dome_prefilter_samples)}
+                "samples": int(self.settings.dome_prefilter_samples),
+                "method": self.settings.dome_prefilter}
         return DomeTexture(light.path, env, rec["pre"] if prefilter else None,
                            rec["mean"]), note
 

@@ -510,23 +510,26 @@ class Environment:
         return np.maximum(sh_basis(self.to_map(normals)) @ self.irradiance_sh(), 0.0)
 
     # -------------------------------------------------------------- specular
-    def content_key(self, resolution: int, samples: int) -> str:
+    def content_key(self, resolution: int, samples: int, method: str = "numpy") -> str:
         """The cache key: the pixels, the format and every parameter that changes the result
         (not the rotation: the cached data lives in the map frame)."""
         h = hashlib.blake2b(digest_size=16)
         h.update(np.ascontiguousarray(self.pixels).tobytes())
         h.update(repr((self.pixels.shape, self.format, int(resolution), int(samples),
-                       _CODE_VERSION)).encode())
+                       _CODE_VERSION, method)).encode())
         return h.hexdigest()
 
     def prefiltered(self, resolution: int = 256, samples: int = 64,
-                    cache: bool = True) -> PrefilteredEnvironment:
+                    cache: bool = True, levels_fn=None,
+                    method: str = "numpy") -> PrefilteredEnvironment:
         """The GGX-prefiltered lat-long mip chain (level 0 ``resolution`` wide, capped at the
         next power of two of the source's lat-long width) and the SH, from the cache under
-        ``$HDFX_CACHE_DIR/environments`` when there (``cached``), else computed and stored."""
+        ``$HDFX_CACHE_DIR/environments`` when there (``cached``), else computed and stored.
+        ``levels_fn(level0, samples)`` computes the chain instead of :func:`prefilter_levels`
+        (the GL prefilter, hdfx.passes.dome_prefilter); ``method`` names it in the key."""
         t0 = time.perf_counter()
         width = self.level0_width(resolution)
-        key = self.content_key(width, samples)
+        key = self.content_key(width, samples, method)
         path = _cache_root() / f"{key}.npz"
         if cache and path.is_file():
             try:
@@ -540,7 +543,7 @@ class Environment:
                                                   (time.perf_counter() - t0) * 1e3, True)
             except (OSError, ValueError, KeyError):
                 pass
-        levels = prefilter_levels(self.level0(width), samples)
+        levels = (levels_fn or prefilter_levels)(self.level0(width), samples)
         sh = self.irradiance_sh()
         if cache:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -626,11 +629,21 @@ def split_bright(level0: np.ndarray, max_texels: int = BRIGHT_TEXELS,
     return clamped, idx, excess
 
 
-def prefilter_levels(level0: np.ndarray, samples: int) -> list[np.ndarray]:
-    """The GGX mip chain of a lat-long level 0 (see the module docstring): filtered
-    importance sampling of the clamped map plus the exact lobe-weighted sum over the excess
-    of the brightest texels (each as 4 x 4 sub-directions), so a sun of 1e5 costs a few
-    hundred texel terms instead of fireflies."""
+@dataclass
+class PrefilterInputs:
+    """What every prefiltered level is computed from (numpy and GL alike): level 0, the box
+    pyramid of its clamped map (down to one row), the bright excess as sub-directions and
+    their radiance x solid angle, and per output level k >= 1 its (width, height, alpha)."""
+
+    level0: np.ndarray
+    chain: list[np.ndarray]
+    bright: tuple[np.ndarray, np.ndarray]
+    levels: list[tuple[int, int, float]]
+    u1: np.ndarray
+    u2: np.ndarray
+
+
+def prefilter_inputs(level0: np.ndarray, samples: int) -> PrefilterInputs:
     level0 = np.asarray(level0, np.float32)
     h0, w0 = level0.shape[:2]
     n = level_count(w0)
@@ -638,16 +651,25 @@ def prefilter_levels(level0: np.ndarray, samples: int) -> list[np.ndarray]:
     chain = [clamped]
     while chain[-1].shape[1] > 1 and chain[-1].shape[0] > 1:
         chain.append(_halve(chain[-1]))
-    pyramid = _Pyramid(chain)
     bright = _bright_points(w0, h0, bright_idx, excess)
-    out = [level0]
-    s = max(int(samples), 1)
-    u1, u2 = hammersley(s)
-    for k in range(1, n):
-        w, h = max(w0 >> k, 2), max(h0 >> k, 1)
-        rough = k / (n - 1)
-        alpha = max(rough, ROUGHNESS_FLOOR) ** 2
-        out.append(_prefilter_level(pyramid, w, h, alpha, u1, u2, bright).astype(np.float32))
+    u1, u2 = hammersley(max(int(samples), 1))
+    levels = [(max(w0 >> k, 2), max(h0 >> k, 1), max(k / (n - 1), ROUGHNESS_FLOOR) ** 2)
+              for k in range(1, n)]
+    return PrefilterInputs(level0, chain, bright, levels, u1, u2)
+
+
+def prefilter_levels(level0: np.ndarray, samples: int) -> list[np.ndarray]:
+    """The GGX mip chain of a lat-long level 0 (see the module docstring): filtered
+    importance sampling of the clamped map plus the exact lobe-weighted sum over the excess
+    of the brightest texels (each as 4 x 4 sub-directions), so a sun of 1e5 costs a few
+    hundred texel terms instead of fireflies. The numpy oracle of the GL prefilter
+    (hdfx.passes.dome_prefilter)."""
+    inp = prefilter_inputs(level0, samples)
+    pyramid = _Pyramid(inp.chain)
+    out = [inp.level0]
+    for w, h, alpha in inp.levels:
+        out.append(_prefilter_level(pyramid, w, h, alpha, inp.u1, inp.u2,
+                                    inp.bright).astype(np.float32))
     return out
 
 
@@ -683,13 +705,12 @@ def _lobe_norm(alpha: float, steps: int = 65536) -> float:
                  * (1.0 - math.sqrt(0.5)) / steps)
 
 
-def _prefilter_level(pyramid: _Pyramid, w: int, h: int, alpha: float,
-                     u1: np.ndarray, u2: np.ndarray,
-                     bright: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    """One output level: per texel direction n (= v), sum_i L(l_i) (n.l_i) / sum_i (n.l_i)
-    over GGX-sampled half vectors, each read at its pdf's source level; plus the bright
-    excess, weighted by the density the samples follow (D / 4) times n.l and its solid
-    angle, over the same normalisation."""
+def lobe_samples(alpha: float, u1: np.ndarray, u2: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The GGX lobe's sample directions of one level (tangent space, n = v = +z): (lx, ly,
+    lz) of the reflected directions kept (lz > 1e-6), each sample's solid angle omega_s
+    (1 / (S pdf), S counting every sample) and the lobe's normalisation E[n.l]; the numpy
+    prefilter and the GL one (passes/dome_prefilter.py) use the same set."""
     a2 = alpha * alpha
     # Tangent-space half vectors (GGX D(h) (n.h) sampling) and reflected directions.
     cos_h = np.sqrt((1.0 - u1) / (1.0 + (a2 - 1.0) * u1))
@@ -704,6 +725,18 @@ def _prefilter_level(pyramid: _Pyramid, w: int, h: int, alpha: float,
     # pdf of l with n = v: D(h) / 4; the sample's solid angle against a level-0 texel's.
     d = a2 / (math.pi * ((a2 - 1.0) * ch * ch + 1.0) ** 2)
     omega_s = 1.0 / (s_all * d / 4.0)
+    return lx, ly, lz, omega_s, norm
+
+
+def _prefilter_level(pyramid: _Pyramid, w: int, h: int, alpha: float,
+                     u1: np.ndarray, u2: np.ndarray,
+                     bright: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """One output level: per texel direction n (= v), sum_i L(l_i) (n.l_i) / sum_i (n.l_i)
+    over GGX-sampled half vectors, each read at its pdf's source level; plus the bright
+    excess, weighted by the density the samples follow (D / 4) times n.l and its solid
+    angle, over the same normalisation."""
+    a2 = alpha * alpha
+    lx, ly, lz, omega_s, norm = lobe_samples(alpha, u1, u2)
     h0, w0 = int(pyramid.h[0]), int(pyramid.w[0])
     texel0 = 2.0 * math.pi * math.pi / (w0 * h0)        # times sin(colatitude) at the sample
 

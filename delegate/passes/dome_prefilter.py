@@ -1,0 +1,135 @@
+"""The dome prefilter on the GPU: the GGX-prefiltered lat-long mip chain of a textured dome
+(materials/environment.py, whose numpy ``prefilter_levels`` stays the oracle), one full-screen
+pass per level into an RGBA32F target, read back for the content cache
+(``$HDFX_CACHE_DIR/environments``, as the numpy result) and the registry's dome texture.
+
+Everything the levels are computed from is the numpy twin's own (``prefilter_inputs``): the
+box pyramid of the clamped level 0 (uploaded with explicit mips, repeat in u, clamp in v),
+its per-level pole means (the levels stacked in one texture and filtered by hand from
+texel fetches at mip 0: llvmpipe selects one mip per 2 x 2 quad, so per-lane levels read
+through a mip chain came out wrong where neighbours' levels differ), the Hammersley GGX sample set of each level (``lobe_samples``: the
+tangent-space directions, log2 of each sample's solid angle) and the bright excess as 4 x 4
+sub-directions per texel (``split_bright`` / ``_bright_points``), both in storage buffers.
+``shaders/dome_prefilter.frag.glsl`` then evaluates, per output texel, exactly the sum of
+``_prefilter_level`` (filtered importance sampling with the same polar blend, plus the
+lobe-weighted bright sum) in float32. The SH9 irradiance stays in numpy (a 512 x 256 map
+projects in ~40 ms).
+
+GL objects are transient (created and released in :meth:`DomePrefilterPass.levels`),
+counted under the registry's ``render_targets`` / ``textures``.
+"""
+from __future__ import annotations
+
+import math
+
+import moderngl
+import numpy as np
+from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
+from hdfx.materials.environment import lobe_samples, pole_means, prefilter_inputs
+
+MAX_CHAIN = 16
+PROGRAM = ShaderKey("fullscreen.vert.glsl", "dome_prefilter.frag.glsl",
+                    (("MAX_CHAIN", MAX_CHAIN),))
+
+
+class DomePrefilterPass:
+    def __init__(self, registry: ResourceRegistry) -> None:
+        self.registry = registry
+        self.last_ms: dict[str, float] = {}
+
+    def levels(self, level0: np.ndarray, samples: int) -> list[np.ndarray]:
+        """The prefiltered lat-long levels of ``level0`` (H, W, 3), rows bottom to top, as
+        ``materials.environment.prefilter_levels`` returns them."""
+        import time
+
+        from OpenGL import GL
+
+        t0 = time.perf_counter()
+        reg = self.registry
+        ctx = reg.ctx
+        inp = prefilter_inputs(level0, samples)
+        chain = inp.chain
+        if len(chain) > MAX_CHAIN:
+            raise ValueError(f"dome prefilter: {len(chain)} pyramid levels (at most "
+                             f"{MAX_CHAIN})")
+        h0, w0 = chain[0].shape[:2]
+        # The levels stacked bottom to top in one float texture, read texel by texel at mip 0.
+        rows = np.concatenate([[0], np.cumsum([lv.shape[0] for lv in chain])])
+        atlas = np.zeros((int(rows[-1]), w0, 3), np.float32)
+        table = np.zeros((MAX_CHAIN, 4), np.int32)
+        for k, lv in enumerate(chain):
+            atlas[rows[k]:rows[k + 1], :lv.shape[1]] = lv
+            table[k, :3] = (lv.shape[1], lv.shape[0], rows[k])
+        src = ctx.texture((w0, atlas.shape[0]), 4, _rgba(atlas), dtype="f4")
+        src.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        reg.counters["textures"] += 1
+        poles = np.zeros((2 * MAX_CHAIN, 4), np.float32)
+        poles[:2 * len(chain), :3] = pole_means(chain).reshape(-1, 3)
+        dirs, energy = inp.bright
+        bright = np.zeros((max(2 * len(dirs), 2), 4), np.float32)
+        bright[0:2 * len(dirs):2, :3] = dirs
+        bright[1:2 * len(dirs):2, :3] = energy
+        bright_buf = ctx.buffer(bright.tobytes())
+        rec = reg.program(PROGRAM)
+        prog = rec.program
+        prog["u_poles"].write(poles.tobytes())
+        prog["u_levels"].write(table.tobytes())
+        prog["u_chain"].value = len(chain)
+        prog["u_bright_n"].value = len(dirs)
+        prog["u_texel0"].value = 2.0 * math.pi * math.pi / (w0 * h0)
+        prog["u_min_sin"].value = math.pi / h0
+        vao = reg.fullscreen_vao(rec)
+        out = [inp.level0]
+        sample_buf = None
+        t_setup = time.perf_counter()
+        try:
+            src.use(location=0)
+            GL.glBindSampler(0, 0)
+            bright_buf.bind_to_storage_buffer(1)
+            ctx.disable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.BLEND)
+            ctx.disable(moderngl.CULL_FACE)
+            ctx.scissor = None
+            for w, h, alpha in inp.levels:
+                lx, ly, lz, omega_s, norm = lobe_samples(alpha, inp.u1, inp.u2)
+                table = np.stack([lx, ly, lz, np.log2(omega_s)], axis=-1).astype(np.float32)
+                if sample_buf is None or sample_buf.size != max(table.nbytes, 16):
+                    if sample_buf is not None:
+                        sample_buf.release()
+                    sample_buf = ctx.buffer(reserve=max(table.nbytes, 16))
+                if table.nbytes:
+                    sample_buf.write(table.tobytes())
+                sample_buf.bind_to_storage_buffer(0)
+                prog["u_size"].value = (float(w), float(h))
+                prog["u_samples_n"].value = len(lz)
+                prog["u_a2"].value = float(alpha * alpha)
+                prog["u_inv_lz"].value = float(1.0 / lz.sum()) if len(lz) else 0.0
+                prog["u_inv_norm"].value = float(1.0 / norm)
+                tex = ctx.texture((w, h), 4, dtype="f4")
+                fbo = ctx.framebuffer(color_attachments=[tex])
+                reg.counters["render_targets"] += 1
+                try:
+                    fbo.use()
+                    fbo.viewport = (0, 0, w, h)
+                    vao.render(mode=moderngl.TRIANGLES, vertices=3)
+                    data = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32)
+                    out.append(np.ascontiguousarray(data.reshape(h, w, 4)[..., :3]))
+                finally:
+                    reg._bind_default_framebuffer()
+                    fbo.release()
+                    tex.release()
+        finally:
+            if sample_buf is not None:
+                sample_buf.release()
+            bright_buf.release()
+            src.release()
+        self.last_ms = {"setup": (t_setup - t0) * 1e3,
+                        "levels": (time.perf_counter() - t_setup) * 1e3}
+        return out
+
+
+def _rgba(rgb) -> bytes:
+    rgb = np.asarray(rgb, np.float32)
+    out = np.ones(rgb.shape[:2] + (4,), np.float32)
+    out[..., :3] = rgb[..., :3]
+    return out.tobytes()
