@@ -12,10 +12,20 @@
 
 layout(binding = 0) uniform sampler2D u_src;   // the clamped pyramid, levels stacked in rows
 uniform ivec4 u_levels[MAX_CHAIN];     // per level: width, height, its first row in u_src
+uniform vec2 u_atlas_inv;              // 1 / the atlas's size
+#ifndef MAX_SAMPLES
+#define MAX_SAMPLES 1024
+#endif
+#ifndef MAX_BRIGHT
+#define MAX_BRIGHT 4096
+#endif
+// Uniform blocks, not storage buffers: llvmpipe reads a block element once for all lanes
+// (a storage-buffer read in the loop measured ~2x the whole loop's cost).
 // (lx, ly, lz, log2 omega_s) per kept sample, tangent space around n.
-layout(std430, binding = 0) readonly buffer Samples { vec4 samples[]; };
-// Per bright sub-direction: (direction, 0), (radiance x solid angle, 0).
-layout(std430, binding = 1) readonly buffer Bright { vec4 bright[]; };
+layout(std140, binding = 0) uniform Samples { vec4 samples[MAX_SAMPLES]; };
+// Per bright sub-direction: its direction and its radiance x solid angle.
+layout(std140, binding = 1) uniform BrightDirs { vec4 bright_dir[MAX_BRIGHT]; };
+layout(std140, binding = 2) uniform BrightEnergy { vec4 bright_energy[MAX_BRIGHT]; };
 
 uniform vec4 u_poles[2 * MAX_CHAIN];   // rgb: per pyramid level, the mean of its -Y / +Y rows
 uniform vec2 u_size;                   // the output level's width, height
@@ -30,23 +40,16 @@ uniform float u_min_sin;               // pi / h0
 
 out vec4 o_color;
 
-// Bilinear at pyramid level k, u wrapping and v clamped (_Pyramid._level), from texel
-// fetches of the level's rows in the atlas: every fetch at mip 0, as llvmpipe picks one mip
-// per 2 x 2 quad for a per-lane level (neighbours reading other levels read the wrong one).
+// Bilinear at pyramid level k, u wrapping and v clamped (_Pyramid._level): one hardware
+// bilinear lookup at mip 0 of the atlas, where each level's rows carry a wrapped column on
+// either side and v is clamped to the outer rows' centres (= clamp-to-edge). Mip 0 only:
+// llvmpipe picks one mip per 2 x 2 quad for a per-lane level, so per-lane levels read
+// through a mip chain come out wrong where neighbours' levels differ.
 vec3 level(int k, vec2 uv) {
     ivec4 L = u_levels[k];                 // width, height, first atlas row
-    vec2 f = uv * vec2(L.xy) - 0.5;
-    vec2 i0 = floor(f);
-    vec2 w = f - i0;
-    int x0 = int(i0.x) - L.x * int(floor(i0.x / float(L.x)));
-    x0 = clamp(x0, 0, L.x - 1);
-    int x1 = x0 + 1 == L.x ? 0 : x0 + 1;
-    int y0 = clamp(int(i0.y), 0, L.y - 1) + L.z;
-    int y1 = clamp(int(i0.y) + 1, 0, L.y - 1) + L.z;
-    vec3 c = mix(mix(texelFetch(u_src, ivec2(x0, y0), 0).rgb,
-                     texelFetch(u_src, ivec2(x1, y0), 0).rgb, w.x),
-                 mix(texelFetch(u_src, ivec2(x0, y1), 0).rgb,
-                     texelFetch(u_src, ivec2(x1, y1), 0).rgb, w.x), w.y);
+    float x = uv.x * float(L.x) + 1.0;
+    float y = clamp(uv.y * float(L.y), 0.5, float(L.y) - 0.5) + float(L.z);
+    vec3 c = textureLod(u_src, vec2(x, y) * u_atlas_inv, 0.0).rgb;
     float edge = 0.5 / float(L.y);
     float over = clamp(max(uv.y - (1.0 - edge), edge - uv.y) / edge, 0.0, 1.0);
     vec3 pole = u_poles[2 * k + (uv.y > 0.5 ? 1 : 0)].rgb;
@@ -89,10 +92,10 @@ void main() {
     vec3 hot = vec3(0.0);
     for (int j = 0; j < u_bright_n; ++j) {
         // n = v: h = (n + l) / |n + l|, so (n.h)^2 = (1 + n.l) / 2 (the twin's hv formula).
-        float nl = dot(n, bright[2 * j].xyz);
+        float nl = dot(n, bright_dir[j].xyz);
         float q = (u_a2 - 1.0) * (0.5 + 0.5 * nl) + 1.0;
         float w = u_a2 / (PI * q * q) * 0.25 * max(nl, 0.0);
-        hot += w * bright[2 * j + 1].rgb;
+        hot += w * bright_energy[j].rgb;
     }
     o_color = vec4(acc + hot * u_inv_norm, 1.0);
 }

@@ -5,11 +5,12 @@ pass per level into an RGBA32F target, read back for the content cache
 
 Everything the levels are computed from is the numpy twin's own (``prefilter_inputs``): the
 box pyramid of the clamped level 0 (uploaded with explicit mips, repeat in u, clamp in v),
-its per-level pole means (the levels stacked in one texture and filtered by hand from
-texel fetches at mip 0: llvmpipe selects one mip per 2 x 2 quad, so per-lane levels read
-through a mip chain came out wrong where neighbours' levels differ), the Hammersley GGX sample set of each level (``lobe_samples``: the
+its per-level pole means (the levels stacked in one texture with a wrapped column either
+side, read by bilinear lookups at mip 0: llvmpipe selects one mip per 2 x 2 quad, so per-lane
+levels read through a mip chain came out wrong where neighbours' levels differ), the Hammersley GGX sample set of each level (``lobe_samples``: the
 tangent-space directions, log2 of each sample's solid angle) and the bright excess as 4 x 4
-sub-directions per texel (``split_bright`` / ``_bright_points``), both in storage buffers.
+sub-directions per texel (``split_bright`` / ``_bright_points``, at most 256 x 16), both in
+uniform blocks.
 ``shaders/dome_prefilter.frag.glsl`` then evaluates, per output texel, exactly the sum of
 ``_prefilter_level`` (filtered importance sampling with the same polar blend, plus the
 lobe-weighted bright sum) in float32. The SH9 irradiance stays in numpy (a 512 x 256 map
@@ -28,8 +29,11 @@ from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
 from hdfx.materials.environment import lobe_samples, pole_means, prefilter_inputs
 
 MAX_CHAIN = 16
+MAX_SAMPLES = 1024           # GGX samples per texel (RenderSettings.dome_prefilter_samples)
+MAX_BRIGHT = 4096            # bright sub-directions: environment.BRIGHT_TEXELS x 4 x 4
 PROGRAM = ShaderKey("fullscreen.vert.glsl", "dome_prefilter.frag.glsl",
-                    (("MAX_CHAIN", MAX_CHAIN),))
+                    (("MAX_BRIGHT", MAX_BRIGHT), ("MAX_CHAIN", MAX_CHAIN),
+                     ("MAX_SAMPLES", MAX_SAMPLES)))
 
 
 class DomePrefilterPass:
@@ -49,43 +53,52 @@ class DomePrefilterPass:
         ctx = reg.ctx
         inp = prefilter_inputs(level0, samples)
         chain = inp.chain
-        if len(chain) > MAX_CHAIN:
-            raise ValueError(f"dome prefilter: {len(chain)} pyramid levels (at most "
-                             f"{MAX_CHAIN})")
+        if len(chain) > MAX_CHAIN or len(inp.u1) > MAX_SAMPLES or \
+                len(inp.bright[0]) > MAX_BRIGHT:
+            raise ValueError(f"dome prefilter on GL: {len(chain)} pyramid levels, "
+                             f"{len(inp.u1)} samples, {len(inp.bright[0])} bright directions "
+                             f"(at most {MAX_CHAIN}, {MAX_SAMPLES}, {MAX_BRIGHT})")
         h0, w0 = chain[0].shape[:2]
-        # The levels stacked bottom to top in one float texture, read texel by texel at mip 0.
+        # The levels stacked bottom to top in one float texture (bilinear at mip 0), each
+        # with its last column copied left of it and its first right of it (the u wrap).
         rows = np.concatenate([[0], np.cumsum([lv.shape[0] for lv in chain])])
-        atlas = np.zeros((int(rows[-1]), w0, 3), np.float32)
+        atlas = np.zeros((int(rows[-1]), w0 + 2, 3), np.float32)
         table = np.zeros((MAX_CHAIN, 4), np.int32)
         for k, lv in enumerate(chain):
-            atlas[rows[k]:rows[k + 1], :lv.shape[1]] = lv
-            table[k, :3] = (lv.shape[1], lv.shape[0], rows[k])
-        src = ctx.texture((w0, atlas.shape[0]), 4, _rgba(atlas), dtype="f4")
-        src.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            w = lv.shape[1]
+            atlas[rows[k]:rows[k + 1], 1:w + 1] = lv
+            atlas[rows[k]:rows[k + 1], 0] = lv[:, -1]
+            atlas[rows[k]:rows[k + 1], w + 1] = lv[:, 0]
+            table[k, :3] = (w, lv.shape[0], rows[k])
+        src = ctx.texture((w0 + 2, atlas.shape[0]), 4, _rgba(atlas), dtype="f4")
+        src.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        src.repeat_x = src.repeat_y = False
         reg.counters["textures"] += 1
         poles = np.zeros((2 * MAX_CHAIN, 4), np.float32)
         poles[:2 * len(chain), :3] = pole_means(chain).reshape(-1, 3)
         dirs, energy = inp.bright
-        bright = np.zeros((max(2 * len(dirs), 2), 4), np.float32)
-        bright[0:2 * len(dirs):2, :3] = dirs
-        bright[1:2 * len(dirs):2, :3] = energy
-        bright_buf = ctx.buffer(bright.tobytes())
+        block = np.zeros((2, MAX_BRIGHT, 4), np.float32)
+        block[0, :len(dirs), :3] = dirs
+        block[1, :len(dirs), :3] = energy
+        bright_bufs = [ctx.buffer(block[0].tobytes()), ctx.buffer(block[1].tobytes())]
         rec = reg.program(PROGRAM)
         prog = rec.program
         prog["u_poles"].write(poles.tobytes())
         prog["u_levels"].write(table.tobytes())
+        prog["u_atlas_inv"].value = (1.0 / (w0 + 2), 1.0 / atlas.shape[0])
         prog["u_chain"].value = len(chain)
         prog["u_bright_n"].value = len(dirs)
         prog["u_texel0"].value = 2.0 * math.pi * math.pi / (w0 * h0)
         prog["u_min_sin"].value = math.pi / h0
         vao = reg.fullscreen_vao(rec)
         out = [inp.level0]
-        sample_buf = None
+        sample_buf = ctx.buffer(reserve=MAX_SAMPLES * 16)
         t_setup = time.perf_counter()
         try:
             src.use(location=0)
             GL.glBindSampler(0, 0)
-            bright_buf.bind_to_storage_buffer(1)
+            bright_bufs[0].bind_to_uniform_block(1)
+            bright_bufs[1].bind_to_uniform_block(2)
             ctx.disable(moderngl.DEPTH_TEST)
             ctx.disable(moderngl.BLEND)
             ctx.disable(moderngl.CULL_FACE)
@@ -93,13 +106,9 @@ class DomePrefilterPass:
             for w, h, alpha in inp.levels:
                 lx, ly, lz, omega_s, norm = lobe_samples(alpha, inp.u1, inp.u2)
                 table = np.stack([lx, ly, lz, np.log2(omega_s)], axis=-1).astype(np.float32)
-                if sample_buf is None or sample_buf.size != max(table.nbytes, 16):
-                    if sample_buf is not None:
-                        sample_buf.release()
-                    sample_buf = ctx.buffer(reserve=max(table.nbytes, 16))
                 if table.nbytes:
                     sample_buf.write(table.tobytes())
-                sample_buf.bind_to_storage_buffer(0)
+                sample_buf.bind_to_uniform_block(0)
                 prog["u_size"].value = (float(w), float(h))
                 prog["u_samples_n"].value = len(lz)
                 prog["u_a2"].value = float(alpha * alpha)
@@ -119,9 +128,9 @@ class DomePrefilterPass:
                     fbo.release()
                     tex.release()
         finally:
-            if sample_buf is not None:
-                sample_buf.release()
-            bright_buf.release()
+            sample_buf.release()
+            for buf in bright_bufs:
+                buf.release()
             src.release()
         self.last_ms = {"setup": (t_setup - t0) * 1e3,
                         "levels": (time.perf_counter() - t_setup) * 1e3}
