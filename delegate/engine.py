@@ -45,6 +45,8 @@ from hdfx.usd.stage import open_stage
 
 AOVS = ("color", "depth", "normal", "primId")
 REBUILT_KEYS = ("programs", "textures", "buffers", "shadow_maps")
+# Textured domes whose prefiltered level 0 is wider than this prefilter on GL ("auto").
+GL_PREFILTER_MIN_WIDTH = 128
 
 
 @dataclass
@@ -72,8 +74,10 @@ class RenderSettings:
     dome_resolution: int = 512
     dome_prefilter_samples: int = 64
     # Where the GGX levels are computed: "gl" (passes/dome_prefilter.py, a full-screen pass
-    # per level) or "numpy" (materials/environment.py prefilter_levels, the oracle).
-    dome_prefilter: str = "gl"
+    # per level), "numpy" (materials/environment.py prefilter_levels, the oracle) or "auto":
+    # numpy up to a 128-wide level 0 (the GL program's cold compile, ~0.4 s on llvmpipe,
+    # costs more than numpy there), GL above.
+    dome_prefilter: str = "auto"
     # Shadow maps: the side of every map (omni: of each face); None = chosen per light from
     # the screen area it affects over the frame range (passes/shadow_maps.py).
     shadow_resolution: int | None = None
@@ -141,7 +145,7 @@ class Engine:
                               ("shadow_filter", ("pcss", "pcf")),
                               ("dome_occlusion", ("none", "ssao", "shadowmaps")),
                               ("dfg", ("table", "analytic")),
-                              ("dome_prefilter", ("gl", "numpy")),
+                              ("dome_prefilter", ("auto", "gl", "numpy")),
                               ("area_lights", ("area", "point")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
@@ -676,17 +680,20 @@ class Engine:
         env = rec["env"].oriented(dome_to_world(light.state.transform, light.type_name,
                                                 p.get("poleAxis"), str(self.delegate.up_axis)))
         if prefilter and rec["pre"] is None:
-            gl = self.settings.dome_prefilter == "gl"
+            method = self.settings.dome_prefilter
+            if method == "auto":
+                wide = env.level0_width(self.settings.dome_resolution) > GL_PREFILTER_MIN_WIDTH
+                method = "gl" if wide else "numpy"
             pre = rec["pre"] = env.prefiltered(
                 self.settings.dome_resolution, self.settings.dome_prefilter_samples,
-                levels_fn=self.dome_prefilter_pass.levels if gl else None,
-                method=self.settings.dome_prefilter)
+                levels_fn=self.dome_prefilter_pass.levels if method == "gl" else None,
+                method=method)
             self._dome_ms += pre.ms
             self.dome_prefilter[light.path] = {
                 "ms": round(pre.ms, 3), "cached": pre.cached,
                 "resolution": int(pre.levels[0].shape[1]), "levels": len(pre.levels),
                 "samples": int(self.settings.dome_prefilter_samples),
-                "method": self.settings.dome_prefilter}
+                "method": method}
         return DomeTexture(light.path, env, rec["pre"] if prefilter else None,
                            rec["mean"]), note
 

@@ -59,14 +59,18 @@ vec3 level(int k, vec2 uv) {
 vec3 lookup(vec3 m, float lod) {
     float horiz = m.x * m.x + m.z * m.z;
     float lon = horiz > 1e-24 ? atan(m.x, m.z) : 0.0;
-    // Latitude as atan2(y, |xz|): the same as asin(y) of a unit vector, and exact to the
-    // rounding (llvmpipe's asin strays by degrees in places).
+    // Latitude as atan2(y, |xz|): asin(y) of a unit vector.
     vec2 uv = vec2(0.5 - lon / (2.0 * PI), 0.5 + atan(m.y, sqrt(horiz)) / PI);
-    float top = float(u_chain - 1);
-    lod = clamp(lod, 0.0, top);
+    lod = clamp(lod, 0.0, float(u_chain - 1));
     int k0 = min(int(floor(lod)), u_chain - 1);
-    int k1 = min(k0 + 1, u_chain - 1);
-    return mix(level(k0, uv), level(k1, uv), lod - float(k0));
+    float f = lod - float(k0);
+    // The two levels as a loop: one copy of the lookup's code (less to compile cold), and
+    // one trip where the fraction is 0 (at the top level, or below level 0): a loop ends
+    // once every lane of a vector is done, where an if would run both sides.
+    vec3 c = level(k0, uv) * (1.0 - f);
+    for (int k = k0 + 1; k < (f > 0.0 ? k0 + 2 : k0 + 1); ++k)
+        c += level(k, uv) * f;
+    return c;
 }
 
 void main() {

@@ -15,7 +15,7 @@ from hdfx.materials import environment as E
 
 def hdr_dome(w=256, h=128) -> np.ndarray:
     """A sky gradient with structure at the seam (u = 0 / 1) and both poles, a 1e5 sun and
-    a patch of ~300 texels 40x the mean (more than the 256 the excess split keeps exact)."""
+    a patch of 300 texels 40x the mean (more than the 256 the excess split keeps exact)."""
     d = ll_dirs(w, h)
     img = 0.1 + 0.8 * np.clip(d[..., 1:2], 0, 1) * np.array([0.4, 0.6, 1.0])
     img = img + 0.5 * (d[..., 0:1] < 0) * (d[..., 2:3] < -0.5)        # a step on the seam
@@ -93,6 +93,16 @@ def test_engine_prefilters_on_gl_caches_it_and_lights_like_numpy(make_engine, tm
     assert keys["gl"] != keys["numpy"]                # cached apart
     files = list((tmp_path / "cache" / "environments").glob("*.npz"))
     assert len(files) == 2
+    # "auto" (the default): GL for this 256-wide map, numpy for a 64-wide one (where the GL
+    # program's cold compile costs more than the numpy prefilter).
+    small = write_exr(tmp_path / "small.exr", hdr_dome(64, 32))
+    small_path = dome_stage(tmp_path, "s.usda", small, {"roughness": ("Float", 0.3)})
+    auto = {}
+    for p in (path, small_path):
+        eng = make_engine(p)
+        eng.render(None, camera="/cam", width=8, height=8)
+        auto[p] = eng.dome_prefilter["/Dome"]["method"]
+    assert auto == {path: "gl", small_path: "numpy"}
     a, b = imgs["gl"][..., :3], imgs["numpy"][..., :3]
     lit = b.mean(axis=-1) > 1e-3
     assert lit.sum() > 0.3 * lit.size
