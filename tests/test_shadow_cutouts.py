@@ -258,3 +258,61 @@ def test_dome_shadowmaps_see_the_cutouts(tmp_path):
     ref_frac = lost(ref, "masked") / lost(ref, "opaque")
     assert lost(gl, "opaque") > 0.02 * gl["bare"][ring].mean()
     assert 0.25 < gl_frac < 0.75 and abs(gl_frac - ref_frac) < 0.15, (gl_frac, ref_frac)
+
+
+def test_cutout_shadow_through_distant_cascades(make_engine, tmp_path):
+    """The cascades of a distant light (tests/test_shadow_cascades.py's field: a 45-degree
+    sun over a long ground seen from a low camera) carry the cut-out too: the checker card
+    standing in the plane x = -2 (z in [-10, -6], up to y = 3) shadows exactly the ground
+    points whose ray towards the sun passes through an opaque cell (traced here from the
+    texture's layout), except within 4 px (Manhattan) of a predicted edge
+    (test_shadow_cascades.py allows 3 for its 0.3-thick opaque boards)."""
+    from test_shadow_cascades import (TRAVEL, _camera, _ground, _sun, ground_points,
+                                      near_edges, render)
+
+    stage(tmp_path, "distant", card=False, name="unused.usda")     # writes checker.png
+    tex = tmp_path / "checker.png"
+
+    def field(name, shadow):
+        path = tmp_path / name
+        st = Usd.Stage.CreateNew(str(path))
+        UsdGeom.SetStageUpAxis(st, UsdGeom.Tokens.y)
+        _ground(st)
+        m = UsdGeom.Mesh.Define(st, "/Card")
+        m.CreatePointsAttr([(-2, 0, -10), (-2, 0, -6), (-2, 3, -6), (-2, 3, -10)])
+        m.CreateFaceVertexCountsAttr([4])
+        m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+        m.CreateSubdivisionSchemeAttr("none")
+        m.CreateDoubleSidedAttr(True)
+        UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                             UsdGeom.Tokens.vertex).Set(
+            [(0, 0), (1, 0), (1, 1), (0, 1)])
+        UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(
+            _material(st, "/Looks/Card", tex, 0.5))
+        _sun(st, 0.0, shadow)
+        _camera(st)
+        st.GetRootLayer().Save()
+        return str(path)
+
+    _, off = render(make_engine, field("off.usda", False))
+    engine, f = render(make_engine, field("on.usda", True), aovs=("color", "primId"))
+    (entry,) = f.shadows
+    assert entry["cascades"] >= 2
+    ids = {p: i for i, p in engine.prim_id_map().items()}
+    ground = f.aovs["primId"][..., 0] == ids["/Ground"]
+    ratio = f.aovs["color"][..., :3].mean(-1) / np.maximum(
+        off.aovs["color"][..., :3].mean(-1), 1e-9)
+    # The ray from ground point p towards the sun (-TRAVEL = (-1, 1, 0)/sqrt 2) meets the
+    # card's plane at height y = p.x + 2, z = p.z; its (s, t) = ((z + 10) / 4, y / 3), scaled
+    # by 2 (the UsdTransform2d) into the checker of CELLS x CELLS cells (image rows top down).
+    assert np.allclose(-TRAVEL, np.array([-1.0, 1.0, 0.0]) / np.sqrt(2.0))
+    p = ground_points(f.camera)
+    y, z = p[..., 0] + 2.0, p[..., 2]
+    inside = (y >= 0) & (y <= 3) & (z >= -10) & (z <= -6)
+    s, t = np.mod(2.0 * (z + 10.0) / 4.0, 1.0), np.mod(2.0 * y / 3.0, 1.0)
+    opaque = (np.floor(s * CELLS) + np.floor((1.0 - t) * CELLS)) % 2 == 1
+    pred = inside & opaque & ground
+    got = (ratio < 0.5) & ground
+    assert pred.sum() > 500 and (inside & ground & ~opaque).sum() > 500
+    wrong = (pred != got) & ground & ~near_edges(pred, 4)
+    assert wrong.sum() == 0, int(wrong.sum())

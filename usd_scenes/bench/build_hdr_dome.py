@@ -3,7 +3,11 @@ sky (gradient, a 5e4 sun of 2 x 2 texels, a bright cloud band, a dark ground) an
 hdr_dome.usda, a rough metal ball and a floor under a DomeLight with that map.
 
 Run: python usd_scenes/bench/build_hdr_dome.py [--out DIR]
-Bench (cold: an empty $HDFX_CACHE_DIR each run): see README "Dome prefiltering".
+Bench: python usd_scenes/bench/build_hdr_dome.py --bench 5 [--stage STAGE]: per repetition,
+for each of RenderSettings.dome_prefilter = numpy, gl (interleaved), a fresh process opens the
+stage and renders one 320x240 frame, cold: an empty $HDFX_CACHE_DIR (so an empty driver
+shader cache too) and MESA_SHADER_CACHE_DISABLE=true; prints the frame's
+ms["dome_prefilter"] and the process's wall time to the first frame, medians last.
 """
 from __future__ import annotations
 
@@ -71,7 +75,52 @@ def build(out: Path) -> Path:
     return path
 
 
+_CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from hdfx.engine import Engine, RenderSettings
+e = Engine(settings=RenderSettings(dome_prefilter=sys.argv[2], samples=1))
+e.open(sys.argv[1])
+f = e.render(None, width=320, height=240)
+print(json.dumps({"prefilter_ms": f.ms["dome_prefilter"],
+                  "first_frame_ms": (time.perf_counter() - t0) * 1e3,
+                  "method": e.dome_prefilter.get("/Dome", {}).get("method")}))
+"""
+
+
+def bench(stage: Path, reps: int, methods=("numpy", "gl")) -> dict:
+    import json
+    import os
+    import statistics
+    import subprocess
+    import sys
+    import tempfile
+
+    out: dict = {m: [] for m in methods}
+    for _ in range(reps):
+        for m in methods:
+            with tempfile.TemporaryDirectory(prefix="hdfx-dome-bench-") as cache:
+                env = dict(os.environ, HDFX_CACHE_DIR=cache, MESA_SHADER_CACHE_DISABLE="true")
+                run = subprocess.run([sys.executable, "-c", _CHILD, str(stage), m], env=env,
+                                     capture_output=True, text=True, check=True)
+            rec = json.loads(run.stdout.strip().splitlines()[-1])
+            out[m].append(rec)
+            print(m, {k: round(v) if isinstance(v, float) else v for k, v in rec.items()},
+                  flush=True)
+    for m, recs in out.items():
+        print(f"{m}: median prefilter {statistics.median(r['prefilter_ms'] for r in recs):.0f} "
+              f"ms, first frame {statistics.median(r['first_frame_ms'] for r in recs):.0f} ms")
+    return out
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE / "hdr_dome")
-    print(build(ap.parse_args().out))
+    ap.add_argument("--bench", type=int, default=0, metavar="REPS")
+    ap.add_argument("--stage", type=Path, default=None,
+                    help="bench this stage instead of the built one")
+    a = ap.parse_args()
+    built = build(a.out) if a.stage is None else a.stage
+    print(built)
+    if a.bench:
+        bench(built, a.bench)
