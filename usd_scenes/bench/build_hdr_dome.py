@@ -8,6 +8,7 @@ for each of RenderSettings.dome_prefilter = numpy, gl (interleaved), a fresh pro
 stage and renders one 320x240 frame, cold: an empty $HDFX_CACHE_DIR (so an empty driver
 shader cache too) and MESA_SHADER_CACHE_DISABLE=true; prints the frame's
 ms["dome_prefilter"] and the process's wall time to the first frame, medians last.
+``--warm-shaders``: the driver shader cache (and DFG table) warm, only the prefilter cold.
 """
 from __future__ import annotations
 
@@ -88,28 +89,47 @@ print(json.dumps({"prefilter_ms": f.ms["dome_prefilter"],
 """
 
 
-def bench(stage: Path, reps: int, methods=("numpy", "gl")) -> dict:
+def bench(stage: Path, reps: int, methods=("numpy", "gl"), warm_shaders: bool = False) -> dict:
+    """``warm_shaders``: one $HDFX_CACHE_DIR for all runs (a warm driver shader cache and
+    DFG table, after one untimed run per method) with only its ``environments/`` emptied
+    before each run: the prefilter cold, the shader compiles not."""
     import json
     import os
+    import shutil
     import statistics
     import subprocess
     import sys
     import tempfile
 
     out: dict = {m: [] for m in methods}
+    shared = tempfile.mkdtemp(prefix="hdfx-dome-bench-") if warm_shaders else None
+
+    def one(m: str) -> dict:
+        with tempfile.TemporaryDirectory(prefix="hdfx-dome-bench-") as cache:
+            if shared:
+                shutil.rmtree(Path(shared) / "environments", ignore_errors=True)
+                env = dict(os.environ, HDFX_CACHE_DIR=shared)
+                env.pop("MESA_SHADER_CACHE_DISABLE", None)
+            else:
+                env = dict(os.environ, HDFX_CACHE_DIR=cache, MESA_SHADER_CACHE_DISABLE="true")
+            run = subprocess.run([sys.executable, "-c", _CHILD, str(stage), m], env=env,
+                                 capture_output=True, text=True, check=True)
+        return json.loads(run.stdout.strip().splitlines()[-1])
+
+    if shared:
+        for m in methods:
+            one(m)
     for _ in range(reps):
         for m in methods:
-            with tempfile.TemporaryDirectory(prefix="hdfx-dome-bench-") as cache:
-                env = dict(os.environ, HDFX_CACHE_DIR=cache, MESA_SHADER_CACHE_DISABLE="true")
-                run = subprocess.run([sys.executable, "-c", _CHILD, str(stage), m], env=env,
-                                     capture_output=True, text=True, check=True)
-            rec = json.loads(run.stdout.strip().splitlines()[-1])
+            rec = one(m)
             out[m].append(rec)
             print(m, {k: round(v) if isinstance(v, float) else v for k, v in rec.items()},
                   flush=True)
     for m, recs in out.items():
         print(f"{m}: median prefilter {statistics.median(r['prefilter_ms'] for r in recs):.0f} "
               f"ms, first frame {statistics.median(r['first_frame_ms'] for r in recs):.0f} ms")
+    if shared:
+        shutil.rmtree(shared, ignore_errors=True)
     return out
 
 
@@ -117,10 +137,12 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE / "hdr_dome")
     ap.add_argument("--bench", type=int, default=0, metavar="REPS")
+    ap.add_argument("--warm-shaders", action="store_true",
+                    help="keep the driver shader cache warm (the prefilter stays cold)")
     ap.add_argument("--stage", type=Path, default=None,
                     help="bench this stage instead of the built one")
     a = ap.parse_args()
     built = build(a.out) if a.stage is None else a.stage
     print(built)
     if a.bench:
-        bench(built, a.bench)
+        bench(built, a.bench, warm_shaders=a.warm_shaders)
