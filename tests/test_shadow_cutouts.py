@@ -37,12 +37,19 @@ def _quad(st, path, half, y, material):
     UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(material)
 
 
-def _material(st, path, tex=None, threshold=0.0):
+def _material(st, path, tex=None, threshold=0.0, primvar=None):
     mat = UsdShade.Material.Define(st, path)
     sh = UsdShade.Shader.Define(st, path + "/S")
     sh.CreateIdAttr("UsdPreviewSurface")
     sh.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set((0.8, 0.8, 0.8))
     sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(1.0)
+    if primvar is not None:
+        reader = UsdShade.Shader.Define(st, path + "/op")
+        reader.CreateIdAttr("UsdPrimvarReader_float")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set(primvar)
+        out = reader.CreateOutput("result", Sdf.ValueTypeNames.Float)
+        sh.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(out)
+        sh.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(threshold)
     if tex is not None:
         reader = UsdShade.Shader.Define(st, path + "/st")
         reader.CreateIdAttr("UsdPrimvarReader_float2")
@@ -103,7 +110,7 @@ def _light(st, kind):
     return li
 
 
-def stage(tmp_path, kind, masked=True, card=True, name=None):
+def stage(tmp_path, kind, masked=True, card=True, name=None, primvar=None):
     tex = tmp_path / "checker.png"
     if not tex.exists():
         n = 64
@@ -121,7 +128,15 @@ def stage(tmp_path, kind, masked=True, card=True, name=None):
     cam.AddRotateXOp().Set(-90.0)
     floor = _material(st, "/Looks/Floor")
     _quad(st, "/Floor", 2.5, 0.0, floor)
-    if card:
+    if card and primvar:
+        # Opacity from a primvar reader of ``primvar``: a ramp 0 -> 1 across x, so the half
+        # x > 0 casts.
+        cut = _material(st, "/Looks/Card", None, 0.5, primvar=primvar)
+        _quad(st, "/Card", 0.5, CARD_Y, cut)
+        UsdGeom.PrimvarsAPI(st.GetPrimAtPath("/Card")).CreatePrimvar(
+            primvar, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex).Set(
+            [0.0, 1.0, 1.0, 0.0])
+    elif card:
         cut = _material(st, "/Looks/Card", tex if masked else None, 0.5)
         _quad(st, "/Card", 0.5, CARD_Y, cut)
     light = _light(st, kind)
@@ -217,6 +232,32 @@ def test_cutout_shadow_matches_the_reference(tmp_path_factory, kind):
     masked_keys = [k for k in used if ("OPACITY_MASKED", True) in k.defines]
     assert DEPTH_KEY in used and len(masked_keys) == 1 and draws >= 1
     assert ("OPACITY_SRC", 1) in masked_keys[0].defines      # read from the texture
+
+
+def test_primvar_reader_opacity_cuts_the_shadow(tmp_path):
+    """Opacity from a UsdPrimvarReader_float (a vertex ramp across the card, threshold 0.5):
+    only its half at x > 0 casts - displayOpacity as in the reference (within a pixel of its
+    edges), a generic primvar stream exactly as displayOpacity. Such meshes are drawn as
+    translucent ones, which cast nothing; a masked material casts its cut-out."""
+    pytest.importorskip("embreex")
+    bare = stage(tmp_path, "distant", card=False)
+    lit = _gl(bare)[0]
+    full = _shadow_mask(_gl(stage(tmp_path, "distant", masked=False))[0], lit)
+    masks, srcs = {}, {}
+    for pv in ("displayOpacity", "cutout"):
+        img, used, _programs, draws = _gl(stage(tmp_path, "distant", primvar=pv,
+                                                name=f"{pv}.usda"))
+        masks[pv] = _shadow_mask(img, lit)
+        keys = [k for k in used if ("OPACITY_MASKED", True) in k.defines]
+        assert len(keys) == 1 and draws >= 1
+        srcs[pv] = dict(keys[0].defines)["OPACITY_SRC"]
+    assert set(srcs.values()) == {4}                      # SRC_PRIMVAR: a primvar stream
+    ref_mask = _shadow_mask(_reference(str(tmp_path / "displayOpacity.usda")),
+                            _reference(bare))
+    assert 0.4 < ref_mask.sum() / full.sum() < 0.6        # half the card's shadow
+    diff = masks["displayOpacity"] != ref_mask
+    assert not (diff & ~_near_edge(ref_mask, 1)).any(), int(diff.sum())
+    assert np.array_equal(masks["cutout"], masks["displayOpacity"])
 
 
 @pytest.mark.parametrize("kind", ["distant", "sphere"])

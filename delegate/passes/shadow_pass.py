@@ -61,6 +61,7 @@ class _CasterPlan:
     key: tuple                          # layout and materials versions it was built for
     order: np.ndarray                   # item indices in command order
     groups: list                        # (start, count, ShaderKey, textures), masked only
+    casts: np.ndarray                   # per item: whether it casts at all
 
 
 @dataclass
@@ -181,6 +182,9 @@ class ShadowPass:
         n = len(items)
         groups: dict = {}
         plain = []
+        # Meshes drawn translucent (display opacity below 1, or opacity from a primvar) do
+        # not cast - unless their material is masked: then its cut-out casts.
+        casts = np.array([not m.translucent for m in items.meshes], bool)
         for i in range(n):
             layout = items.meshes[i].primvar_needs.streams
             mat, disp = items.item_material[i], items.meshes[i].translucent
@@ -188,6 +192,7 @@ class ShadowPass:
             if pkey is None:
                 plain.append(i)
                 continue
+            casts[i] = True
             tex = reg.textures_of(mat, disp, layout)
             k = (pkey, tuple((id(t), sm) for t, sm in tex))
             groups.setdefault(k, (pkey, tex, []))[2].append(i)
@@ -196,7 +201,7 @@ class ShadowPass:
         for pkey, tex, members in groups.values():
             out.append((len(order), len(members), pkey, tex))
             order += members
-        self._casters = _CasterPlan(key, np.asarray(order, np.int64), out)
+        self._casters = _CasterPlan(key, np.asarray(order, np.int64), out, casts)
 
     def _update_dynamic(self, items: DrawItems, sv: ShadowView, fbo, cast,
                         state: _MapState, movers: np.ndarray) -> bool:
@@ -279,7 +284,7 @@ class ShadowPass:
         visible = items.frustum_visible(_gl_view_proj(sv))
         if select is not None:
             visible &= select
-        opaque = np.array([not m.translucent for m in items.meshes], bool)
+        opaque = self._casters.casts.copy()
         if cast is not None:
             opaque &= cast
         visible &= opaque[items.instance_item]
