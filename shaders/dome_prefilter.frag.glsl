@@ -5,13 +5,9 @@
 // angle matches the sample's (filtered importance sampling, Krivanek & Colbert 2008), with the
 // same polar blend as _Pyramid._polar; plus the exact lobe-weighted sum over the excess of the
 // brightest texels (split_bright / _bright_points), over the lobe's normalisation.
-#ifndef MAX_CHAIN
-#define MAX_CHAIN 16
-#endif
 #define PI 3.14159265358979
 
 layout(binding = 0) uniform sampler2D u_src;   // the clamped pyramid, levels stacked in rows
-uniform ivec4 u_levels[MAX_CHAIN];     // per level: width, height, its first row in u_src
 uniform vec2 u_atlas_inv;              // 1 / the atlas's size
 #ifndef MAX_SAMPLES
 #define MAX_SAMPLES 1024
@@ -27,7 +23,7 @@ layout(std140, binding = 0) uniform Samples { vec4 samples[MAX_SAMPLES]; };
 layout(std140, binding = 1) uniform BrightDirs { vec4 bright_dir[MAX_BRIGHT]; };
 layout(std140, binding = 2) uniform BrightEnergy { vec4 bright_energy[MAX_BRIGHT]; };
 
-uniform vec4 u_poles[2 * MAX_CHAIN];   // rgb: per pyramid level, the mean of its -Y / +Y rows
+uniform int u_h0;                      // level 0's height (its width is 2 h0)
 uniform vec2 u_size;                   // the output level's width, height
 uniform int u_chain;                   // pyramid levels
 uniform int u_samples_n;
@@ -40,20 +36,22 @@ uniform float u_min_sin;               // pi / h0
 
 out vec4 o_color;
 
-// Bilinear at pyramid level k, u wrapping and v clamped (_Pyramid._level): one hardware
-// bilinear lookup at mip 0 of the atlas, where each level's rows carry a wrapped column on
-// either side and v is clamped to the outer rows' centres (= clamp-to-edge). Mip 0 only:
-// llvmpipe picks one mip per 2 x 2 quad for a per-lane level, so per-lane levels read
-// through a mip chain come out wrong where neighbours' levels differ.
+// One level of _Pyramid._polar: bilinear at pyramid level k, u wrapping, v clamped, blended
+// into the level's pole means beyond its outer rows' centres - all in one hardware bilinear
+// lookup at mip 0 of the atlas. Level k's block (from row 2 h0 - 2 (h0 >> k) + 2 k) is its
+// rows between a row of its -Y pole mean and one of its +Y pole mean, each row with a
+// wrapped column on either side; beyond an outer row's centre v is stretched 2x, so the
+// bilinear weight of the pole row is the twin's blend factor and reaches 1 at the pole.
+// Mip 0 only: llvmpipe picks one mip per 2 x 2 quad for a per-lane level, so per-lane
+// levels read through a mip chain come out wrong where neighbours' levels differ.
 vec3 level(int k, vec2 uv) {
-    ivec4 L = u_levels[k];                 // width, height, first atlas row
-    float x = uv.x * float(L.x) + 1.0;
-    float y = clamp(uv.y * float(L.y), 0.5, float(L.y) - 0.5) + float(L.z);
-    vec3 c = textureLod(u_src, vec2(x, y) * u_atlas_inv, 0.0).rgb;
-    float edge = 0.5 / float(L.y);
-    float over = clamp(max(uv.y - (1.0 - edge), edge - uv.y) / edge, 0.0, 1.0);
-    vec3 pole = u_poles[2 * k + (uv.y > 0.5 ? 1 : 0)].rgb;
-    return mix(c, pole, over);
+    int h = u_h0 >> k;
+    float fh = float(h);
+    float x = uv.x * float(2 * h) + 1.0;
+    float y = uv.y * fh;
+    y += max(y - (fh - 0.5), 0.0) - max(0.5 - y, 0.0);
+    y += float(2 * u_h0 - 2 * h + 2 * k + 1);
+    return textureLod(u_src, vec2(x, y) * u_atlas_inv, 0.0).rgb;
 }
 
 vec3 lookup(vec3 m, float lod) {

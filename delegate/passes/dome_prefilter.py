@@ -4,13 +4,15 @@ pass per level into an RGBA32F target, read back for the content cache
 (``$HDFX_CACHE_DIR/environments``, as the numpy result) and the registry's dome texture.
 
 Everything the levels are computed from is the numpy twin's own (``prefilter_inputs``): the
-box pyramid of the clamped level 0 (uploaded with explicit mips, repeat in u, clamp in v),
-its per-level pole means (the levels stacked in one texture with a wrapped column either
-side, read by bilinear lookups at mip 0: llvmpipe selects one mip per 2 x 2 quad, so per-lane
-levels read through a mip chain came out wrong where neighbours' levels differ), the Hammersley GGX sample set of each level (``lobe_samples``: the
-tangent-space directions, log2 of each sample's solid angle) and the bright excess as 4 x 4
-sub-directions per texel (``split_bright`` / ``_bright_points``, at most 256 x 16), both in
-uniform blocks.
+box pyramid of the clamped level 0 and its per-level pole means - stacked in one float
+texture read by bilinear lookups at mip 0, each level between a row of each pole's mean and
+each row with a wrapped column either side, so one lookup is ``_Pyramid._polar`` (llvmpipe
+selects one mip per 2 x 2 quad, so per-lane levels read through a mip chain came out wrong
+where neighbours' levels differ; the pole rows replaced a uniform-array gather and the blend
+arithmetic, 35% of the pass) - the Hammersley GGX sample set of each level
+(``lobe_samples``: the tangent-space directions, log2 of each sample's solid angle) and the
+bright excess as 4 x 4 sub-directions per texel (``split_bright`` / ``_bright_points``, at
+most 256 x 16), both in uniform blocks (storage-buffer reads in the loops cost ~2x the loop).
 ``shaders/dome_prefilter.frag.glsl`` then evaluates, per output texel, exactly the sum of
 ``_prefilter_level`` (filtered importance sampling with the same polar blend, plus the
 lobe-weighted bright sum) in float32. The SH9 irradiance stays in numpy (a 512 x 256 map
@@ -32,8 +34,7 @@ MAX_CHAIN = 16
 MAX_SAMPLES = 1024           # GGX samples per texel (RenderSettings.dome_prefilter_samples)
 MAX_BRIGHT = 4096            # bright sub-directions: environment.BRIGHT_TEXELS x 4 x 4
 PROGRAM = ShaderKey("fullscreen.vert.glsl", "dome_prefilter.frag.glsl",
-                    (("MAX_BRIGHT", MAX_BRIGHT), ("MAX_CHAIN", MAX_CHAIN),
-                     ("MAX_SAMPLES", MAX_SAMPLES)))
+                    (("MAX_BRIGHT", MAX_BRIGHT), ("MAX_SAMPLES", MAX_SAMPLES)))
 
 
 class DomePrefilterPass:
@@ -60,22 +61,28 @@ class DomePrefilterPass:
                              f"(at most {MAX_CHAIN}, {MAX_SAMPLES}, {MAX_BRIGHT})")
         h0, w0 = chain[0].shape[:2]
         # The levels stacked bottom to top in one float texture (bilinear at mip 0), each
-        # with its last column copied left of it and its first right of it (the u wrap).
-        rows = np.concatenate([[0], np.cumsum([lv.shape[0] for lv in chain])])
-        atlas = np.zeros((int(rows[-1]), w0 + 2, 3), np.float32)
-        table = np.zeros((MAX_CHAIN, 4), np.int32)
+        # between a row of its -Y and one of its +Y pole mean, each row with its last column
+        # copied left of it and its first right of it (the u wrap).
+        poles = pole_means(chain)
+        rows = [0]
         for k, lv in enumerate(chain):
-            w = lv.shape[1]
-            atlas[rows[k]:rows[k + 1], 1:w + 1] = lv
-            atlas[rows[k]:rows[k + 1], 0] = lv[:, -1]
-            atlas[rows[k]:rows[k + 1], w + 1] = lv[:, 0]
-            table[k, :3] = (w, lv.shape[0], rows[k])
+            if lv.shape[:2] != (h0 >> k, w0 >> k) or w0 != 2 * h0:
+                raise ValueError(f"dome prefilter: pyramid level {k} is {lv.shape[1]}x"
+                                 f"{lv.shape[0]}, not {w0 >> k}x{h0 >> k}")
+            rows.append(rows[-1] + lv.shape[0] + 2)
+        atlas = np.zeros((rows[-1], w0 + 2, 3), np.float32)
+        for k, lv in enumerate(chain):
+            h, w = lv.shape[:2]
+            block = atlas[rows[k]:rows[k + 1]]
+            block[1:h + 1, 1:w + 1] = lv
+            block[0, :w + 2] = poles[k, 0]
+            block[h + 1, :w + 2] = poles[k, 1]
+            block[1:h + 1, 0] = lv[:, -1]
+            block[1:h + 1, w + 1] = lv[:, 0]
         src = ctx.texture((w0 + 2, atlas.shape[0]), 4, _rgba(atlas), dtype="f4")
         src.filter = (moderngl.LINEAR, moderngl.LINEAR)
         src.repeat_x = src.repeat_y = False
         reg.counters["textures"] += 1
-        poles = np.zeros((2 * MAX_CHAIN, 4), np.float32)
-        poles[:2 * len(chain), :3] = pole_means(chain).reshape(-1, 3)
         dirs, energy = inp.bright
         block = np.zeros((2, MAX_BRIGHT, 4), np.float32)
         block[0, :len(dirs), :3] = dirs
@@ -83,8 +90,7 @@ class DomePrefilterPass:
         bright_bufs = [ctx.buffer(block[0].tobytes()), ctx.buffer(block[1].tobytes())]
         rec = reg.program(PROGRAM)
         prog = rec.program
-        prog["u_poles"].write(poles.tobytes())
-        prog["u_levels"].write(table.tobytes())
+        prog["u_h0"].value = h0
         prog["u_atlas_inv"].value = (1.0 / (w0 + 2), 1.0 / atlas.shape[0])
         prog["u_chain"].value = len(chain)
         prog["u_bright_n"].value = len(dirs)
