@@ -85,7 +85,7 @@ e.open(sys.argv[1])
 f = e.render(None, width=320, height=240)
 print(json.dumps({"prefilter_ms": f.ms["dome_prefilter"],
                   "first_frame_ms": (time.perf_counter() - t0) * 1e3,
-                  "method": e.dome_prefilter.get("/Dome", {}).get("method")}))
+                  "method": next(iter(e.dome_prefilter.values()), {}).get("method")}))
 """
 
 
