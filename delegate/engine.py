@@ -682,8 +682,11 @@ class Engine:
         if prefilter and rec["pre"] is None:
             method = self.settings.dome_prefilter
             if method == "auto":
+                from hdfx.passes.dome_prefilter import MAX_SAMPLES
+
                 wide = env.level0_width(self.settings.dome_resolution) > GL_PREFILTER_MIN_WIDTH
-                method = "gl" if wide else "numpy"
+                fits = self.settings.dome_prefilter_samples <= MAX_SAMPLES
+                method = "gl" if wide and fits else "numpy"
             pre = rec["pre"] = env.prefiltered(
                 self.settings.dome_resolution, self.settings.dome_prefilter_samples,
                 levels_fn=self.dome_prefilter_pass.levels if method == "gl" else None,

@@ -108,3 +108,22 @@ def test_engine_prefilters_on_gl_caches_it_and_lights_like_numpy(make_engine, tm
     assert lit.sum() > 0.3 * lit.size
     assert np.abs(a - b)[lit].max() < 0.01 * b[lit].max()
     assert abs(a[lit].mean() / b[lit].mean() - 1.0) < 1e-3
+
+
+def test_sample_counts_beyond_the_gl_blocks_fall_back_or_say_so(make_engine, tmp_path,
+                                                                  monkeypatch):
+    from hdfx.errors import HdfxError
+    from hdfx.passes.dome_prefilter import MAX_SAMPLES
+
+    monkeypatch.setenv("HDFX_CACHE_DIR", str(tmp_path / "cache"))
+    tex = write_exr(tmp_path / "hdr.exr", hdr_dome(256, 128))
+    path = dome_stage(tmp_path, "d.usda", tex, {"roughness": ("Float", 0.5)})
+    many = MAX_SAMPLES + 1
+    eng = make_engine(path, samples=1, dome_resolution=32, dome_prefilter_samples=many)
+    eng.render(None, camera="/cam", width=8, height=8)
+    assert eng.dome_prefilter["/Dome"]["method"] == "numpy"        # auto falls back
+    eng = make_engine(path, samples=1, dome_resolution=32, dome_prefilter_samples=many,
+                      dome_prefilter="gl")
+    msg = r"1025 samples.*at most 16, 1024, .*dome_prefilter = 'numpy'"
+    with pytest.raises(HdfxError, match=msg):
+        eng.render(None, camera="/cam", width=8, height=8)

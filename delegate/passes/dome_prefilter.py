@@ -27,6 +27,7 @@ import math
 
 import moderngl
 import numpy as np
+from hdfx.errors import HdfxError
 from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
 from hdfx.materials.environment import lobe_samples, pole_means, prefilter_inputs
 
@@ -56,9 +57,10 @@ class DomePrefilterPass:
         chain = inp.chain
         if len(chain) > MAX_CHAIN or len(inp.u1) > MAX_SAMPLES or \
                 len(inp.bright[0]) > MAX_BRIGHT:
-            raise ValueError(f"dome prefilter on GL: {len(chain)} pyramid levels, "
-                             f"{len(inp.u1)} samples, {len(inp.bright[0])} bright directions "
-                             f"(at most {MAX_CHAIN}, {MAX_SAMPLES}, {MAX_BRIGHT})")
+            raise HdfxError(f"dome prefilter on GL: {len(chain)} pyramid levels, "
+                            f"{len(inp.u1)} samples, {len(inp.bright[0])} bright directions "
+                            f"(at most {MAX_CHAIN}, {MAX_SAMPLES}, {MAX_BRIGHT}); use "
+                            f"RenderSettings.dome_prefilter = 'numpy'")
         h0, w0 = chain[0].shape[:2]
         # The levels stacked bottom to top in one float texture (bilinear at mip 0), each
         # between a row of its -Y and one of its +Y pole mean, each row with its last column
@@ -67,8 +69,8 @@ class DomePrefilterPass:
         rows = [0]
         for k, lv in enumerate(chain):
             if lv.shape[:2] != (h0 >> k, w0 >> k) or w0 != 2 * h0:
-                raise ValueError(f"dome prefilter: pyramid level {k} is {lv.shape[1]}x"
-                                 f"{lv.shape[0]}, not {w0 >> k}x{h0 >> k}")
+                raise HdfxError(f"dome prefilter: pyramid level {k} is {lv.shape[1]}x"
+                                f"{lv.shape[0]}, not {w0 >> k}x{h0 >> k}")
             rows.append(rows[-1] + lv.shape[0] + 2)
         atlas = np.zeros((rows[-1], w0 + 2, 3), np.float32)
         for k, lv in enumerate(chain):
