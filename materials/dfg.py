@@ -3,8 +3,12 @@ the numpy BRDF itself (so the GL dome lighting and the CPU reference share one d
 
 E_spec(n.v, roughness) = F0 * A + F90 * B, where A and B integrate the GGX lobe (D V cos)
 weighted by 1 - (1 - v.h)^5 and (1 - v.h)^5: two furnace evaluations of
-``brdf.albedo_estimate`` (specular workflow, no diffuse) separate them. The table is cached
-under ``$HDFX_CACHE_DIR/luts`` keyed by a hash of brdf.py and the table size.
+``brdf.albedo_estimate`` (specular workflow, no diffuse) separate them. The package ships the
+default-size table (``dfg_table.npz``, with the hash of the brdf.py it was integrated from), so
+a fresh node pays nothing for it; any other size, or a brdf.py that no longer matches the shipped
+hash, is integrated once and cached under ``$HDFX_CACHE_DIR/luts`` keyed by that hash and the
+size. ``python -m hdfx.materials.dfg`` rewrites the shipped table (tests/test_dfg_table.py fails
+until it is rerun after a brdf.py change).
 
 ``analytic`` is the alternative to the table that ``RenderSettings.dfg = "analytic"`` puts in
 the effect (the accuracy bench's "table lookup vs analytic" knob): Karis's closed-form fit of
@@ -26,11 +30,32 @@ from hdfx.materials import brdf
 SIZE = 32
 
 
+SHIPPED = Path(__file__).with_name("dfg_table.npz")
+
+
+def brdf_digest() -> str:
+    """The hash of the numpy BRDF the table integrates (it defines the table)."""
+    return hashlib.sha1(Path(brdf.__file__).read_bytes()).hexdigest()[:12]
+
+
 def _cache_path(size: int) -> Path:
     root = os.environ.get("HDFX_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
                                                             "hdfx")
-    digest = hashlib.sha1(Path(brdf.__file__).read_bytes()).hexdigest()[:12]
-    return Path(root) / "luts" / f"dfg_{size}_{digest}.npy"
+    return Path(root) / "luts" / f"dfg_{size}_{brdf_digest()}.npy"
+
+
+def shipped(size: int = SIZE) -> np.ndarray | None:
+    """The table shipped with the package, if it was integrated from this brdf.py at ``size``."""
+    try:
+        with np.load(SHIPPED) as z:
+            if str(z["digest"]) != brdf_digest():
+                return None
+            t = z["table"]
+    except (OSError, KeyError, ValueError):
+        return None
+    if t.shape == (size, size, 2) and t.dtype == np.float32 and np.isfinite(t).all():
+        return t
+    return None
 
 
 def compute(size: int = SIZE, samples: int = 16) -> np.ndarray:
@@ -56,6 +81,9 @@ def compute(size: int = SIZE, samples: int = 16) -> np.ndarray:
 
 
 def table(size: int = SIZE) -> np.ndarray:
+    t = shipped(size)
+    if t is not None:
+        return t
     path = _cache_path(size)
     if path.is_file():
         try:
@@ -85,3 +113,13 @@ def analytic(n_dot_v, roughness) -> np.ndarray:
     r = rough[..., None] * _C0 + _C1
     a004 = np.minimum(r[..., 0] * r[..., 0], np.exp2(-9.28 * mu)) * r[..., 0] + r[..., 1]
     return np.stack([-1.04 * a004 + r[..., 2], 1.04 * a004 + r[..., 3]], axis=-1)
+
+
+def write_shipped() -> Path:
+    """Integrate the default-size table and store it beside this module with brdf.py's hash."""
+    np.savez(SHIPPED, table=compute(SIZE), digest=np.array(brdf_digest()))
+    return SHIPPED
+
+
+if __name__ == "__main__":
+    print(f"wrote {write_shipped()} (brdf.py {brdf_digest()})")

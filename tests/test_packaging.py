@@ -36,7 +36,7 @@ def _source_files() -> set[str]:
     for pkg, folder in SOURCE_ROOTS.items():
         prefix = pkg.replace(".", "/")
         for f in folder.rglob("*"):
-            if not f.is_file() or "__pycache__" in f.parts or f.suffix not in (".py", ".glsl"):
+            if not f.is_file() or "__pycache__" in f.parts or f.suffix not in (".py", ".glsl", ".npz"):
                 continue
             rel = f.relative_to(folder)
             # hdfx's own tree must not claim the files of the two remapped packages.
