@@ -196,6 +196,7 @@ class Engine:
         bound_heap()
         self._owns_gl = gl is None
         self.gl = gl or create_context()
+        self.gl.make_current()
         self.settings = settings or RenderSettings()
         self._closed = False
         self._fresh_state()
@@ -256,6 +257,7 @@ class Engine:
         the change listener), so an engine can open any number of stages in turn."""
         if self._closed:
             raise HdfxError("the engine is closed")
+        self.gl.make_current()
         opened: list[str] = []
         if isinstance(stage, str):
             stage = open_stage(stage, mask, warnings=opened)
@@ -290,6 +292,8 @@ class Engine:
         size the range is rendered with. Returns the ``specialisation`` stats entries, one
         per animated material."""
         from hdfx.index.prims import Material
+
+        self.gl.make_current()
 
         self._shadow_range = (list(times), camera, width, height)
         entries = []
@@ -438,6 +442,7 @@ class Engine:
             raise HdfxError("the engine is closed")
         if self.delegate is None:
             raise HdfxError("no stage is open")
+        self.gl.make_current()
         unknown = [a for a in aovs if a not in AOVS]
         if unknown:
             raise HdfxError(f"unknown AOV {unknown[0]!r}; one of {', '.join(AOVS)}")
@@ -825,6 +830,7 @@ class Engine:
         if self._closed:
             return
         self._closed = True
+        self.gl.make_current()
         self._release_state()
         if self._owns_gl:
             self.gl.release()

@@ -45,6 +45,13 @@ class GLContext:
     clip_control: bool
     shader_cache_dir: str = ""
 
+    def make_current(self) -> None:
+        """Make this context current on the calling thread. Engines call it on every entry
+        (construction, open, prepare_range, render, close), so several contexts on one thread
+        (a pytest plugin session beside a test's own, the viewer's, a user's) never draw into
+        each other's - GL calls go to whatever context is current, and EGL keeps one per thread."""
+        self.ctx.mglo.__enter__()
+
     def release(self) -> None:
         self.ctx.release()
 
