@@ -49,11 +49,6 @@ KNOWN: dict[tuple[str, str], str] = {
         "shadow matrices offset by the camera position in float64 before the fp32 upload) "
         "across passes/main_pass.py, passes/lighting.py and passes/shadow_pass.py "
         "(branches lights, domecut) and an origin-shifted flatten in reference/scene.py"),
-    ("nan_attributes", "*"): (
-        "an Inf xformOp:translate (/World/InfBall) and a NaN light intensity "
-        "(/World/NanLight) are dropped silently: no warning names them (NaN points and NaN "
-        "material inputs are warned); belongs to bad-prim skipping in usd/scene_delegate.py "
-        "(branch reliab)"),
 }
 
 # Every hard case of shared/NUMERICS.md and of issue 17's list -> the corpus cases holding it.

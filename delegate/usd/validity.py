@@ -61,8 +61,12 @@ def nonfinite_xform_attr(prim: Usd.Prim, time: float) -> str | None:
 
 def light_problem(state) -> str | None:
     """The first attribute of a synced light (LightParams) that is not finite: one of its
-    ``inputs:``, or ``transform`` when its world transform is not."""
+    ``inputs:``, or ``transform`` when its world transform is not. ShapingAPI inputs are
+    left out: the light models ignore a non-finite cone or focus (said once, naming the prim)
+    and the light still shines, unshaped - a softer fallback than losing the whole light."""
     for name, value in state.params.items():
+        if name.startswith(("shaping:", "inputs:shaping:")):
+            continue
         if nonfinite_value(value):
             return name
     if not np.isfinite(state.transform).all():
