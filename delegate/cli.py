@@ -32,28 +32,69 @@ AGE_AT_IMPORT = _process_age_s()
 
 def _render_parser(sub) -> None:
     p = sub.add_parser("render", help="render a USD stage's frames to image files",
-                       description="Render frames of a USD stage offscreen (EGL) to images.")
+                       description="Render frames of a USD stage offscreen (EGL) to images. "
+                       "usdrecord's flags (short forms too) mean what they mean there; "
+                       "README 'usdrecord flags' lists what hdfx does with each.")
+    add_render_arguments(p)
+    f = p.add_argument_group("farm (README 'Rendering on a farm')")
+    f.add_argument("--scheduler", metavar="local|tcp://HOST:PORT",
+                   help="render the range in chunks on Dask: 'local' starts a LocalCluster on "
+                   "this machine, tcp://HOST:PORT uses a running cluster's scheduler")
+    f.add_argument("--workers", type=int, metavar="N",
+                   help="--scheduler local: worker processes (default: the CPU count)")
+    f.add_argument("--chunk", type=int, metavar="N",
+                   help="frames per task (default: the range over four tasks per worker)")
+    f.add_argument("--retries", type=int, default=2, metavar="N",
+                   help="re-runs of a chunk that raised (a lost worker's chunk is always "
+                   "rescheduled; default 2)")
+
+
+def add_render_arguments(p) -> None:
+    """The flags of one render job (``hdfx render`` and ``hdfx farm plan``)."""
     p.add_argument("stage", help="USD file (usda/usdc/usdz/usd)")
     p.add_argument("output", help="output image path; a run of # is the frame number "
                    "(out/shot.####.exr, ###.## for fractional frames)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--frames", metavar="SPEC",
+    g.add_argument("--frames", "-f", metavar="SPEC",
                    help="USD FrameSpec: 101:109x2,120; default: the stage's startTimeCode")
-    g.add_argument("--defaultTime", action="store_true",
+    g.add_argument("--defaultTime", "-d", action="store_true",
                    help="render the Default time code (unanimated values)")
-    p.add_argument("--camera", metavar="C", help="camera prim path or name (default main_cam, "
+    p.add_argument("--planFrames", metavar="SPEC",
+                   help="make the range-wide choices (shadow map and texture sizes, animated "
+                   "materials' programs) over these frames instead of --frames: a chunk of a "
+                   "shot given the whole shot renders the same bits as the whole range")
+    p.add_argument("--camera", "-cam", metavar="C", help="camera prim path or name (default main_cam, "
                    "else the first camera, else a camera framing the stage)")
-    p.add_argument("--imageWidth", type=int, metavar="W")
+    p.add_argument("--imageWidth", "-w", type=int, metavar="W",
+                   help="image width (default: the settings prim's resolution, else 960 scaled "
+                   "to the camera's aperture)")
     p.add_argument("--imageHeight", type=int, metavar="H")
-    p.add_argument("--renderSettingsPrimPath", metavar="P",
-                   help="UsdRender settings prim: camera, resolution, conform policy")
+    p.add_argument("--renderSettingsPrimPath", "-rs", metavar="P",
+                   help="UsdRender settings prim: camera, resolution, conform policy, and its "
+                   "RenderProducts' files and AOVs (default: the stage's "
+                   "renderSettingsPrimPath metadata)")
+    p.add_argument("--renderPassPrimPath", "-rp", metavar="P",
+                   help="UsdRender pass prim: its renderSource is the settings prim")
+    p.add_argument("--sessionLayer", metavar="LAYER",
+                   help="open the stage with this layer as its session layer (strongest)")
+    p.add_argument("--variant", action="append", metavar="PRIM:SET=SEL",
+                   help="select a variant in the session layer (repeatable), e.g. "
+                   "/World/Vase:shape=round")
+    p.add_argument("--override", action="append", metavar="FILE.usda",
+                   help="a layer of overrides sublayered into the session layer (repeatable, "
+                   "the last strongest; --variant is stronger still)")
+    p.add_argument("--complexity", "-c", default="low",
+                   choices=("low", "medium", "high", "veryhigh"),
+                   help="subdivision refinement, as usdrecord (default low); accepted and "
+                   "passed to the engine, used once subdivision surfaces are refined")
     p.add_argument("--aa", type=int, default=4, metavar="N",
                    help="MSAA samples (1 = none); the driver may round up (default 4)")
     p.add_argument("--purposes", default="proxy",
                    help="comma-separated purposes drawn besides 'default': render, proxy, guide "
                    "(default proxy, like usdrecord)")
-    p.add_argument("--mask", metavar="P[,P]", help="population mask: prim paths to compose")
-    p.add_argument("--colorCorrectionMode", default="sRGB",
+    p.add_argument("--mask", metavar="P[,P]", help="population mask: prim paths to compose "
+                   "(commas and/or spaces)")
+    p.add_argument("--colorCorrectionMode", "-color", default="sRGB",
                    choices=("disabled", "sRGB", "openColorIO"),
                    help="display transform for PNG/JPEG/TIFF (EXR stays scene-linear)")
     p.add_argument("--ocioConfig", metavar="C", help="OCIO config file or ocio:// URI "
@@ -87,6 +128,11 @@ def _render_parser(sub) -> None:
                    help="show the dome light in the background (alpha 1), like usdrecord")
     p.add_argument("--no-headlight", action="store_true",
                    help="no camera headlight for stages without lights")
+    p.add_argument("--disableCameraLight", action="store_true",
+                   help="usdrecord's name for --no-headlight")
+    p.add_argument("--disableGpu", action="store_true",
+                   help="accepted for usdrecord scripts, no effect: hdfx always renders with "
+                   "OpenGL on EGL (llvmpipe, on the CPU, where there is no GPU)")
     p.add_argument("--shadowResolution", type=int, metavar="N",
                    help="side of every shadow map (omni: of each face) in texels; default: "
                         "chosen per light from the screen area it affects over the frames")
@@ -113,7 +159,8 @@ def _render_parser(sub) -> None:
                    help="a GL quality preset from the accuracy benchmark (README 'Accuracy "
                         "and cost'); explicit flags still win")
     r = p.add_argument_group("reference renderer (--renderer reference)")
-    r.add_argument("--renderer", default="gl", choices=("gl", "reference"),
+    r.add_argument("--renderer", "-r", default="gl", choices=("gl", "reference"),
+                   type=str.lower,
                    help="gl: the single-pass GL effects (default); reference: the CPU Monte "
                         "Carlo renderer on Embree that the GL path is measured against")
     r.add_argument("--spp", type=int, default=64, metavar="N",
@@ -128,7 +175,26 @@ def _render_parser(sub) -> None:
                    help="reference: render only this window (fractions of the image, y down)")
     r.add_argument("--threads", type=int, default=os.cpu_count() or 2, metavar="N",
                    help="reference: worker threads (default: all cores)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    o = p.add_argument_group("logs, movies, contact sheets")
+    o.add_argument("--quiet", "-q", action="store_true",
+                   help="warnings and errors only (--log-level warning)")
+    o.add_argument("--verbose", "-v", action="store_true", help="debug messages too")
+    o.add_argument("--log-level", choices=("error", "warning", "info", "debug"),
+                   help="the least severe message shown (default info; wins over -q/-v)")
+    o.add_argument("--log-format", default="text", choices=("text", "json"),
+                   help="text (a progress bar on a terminal, else a line per frame) or one "
+                   "JSON object per line")
+    o.add_argument("--movie", metavar="OUT.mp4|OUT.mov",
+                   help="encode the range's display-referred frames, in frame order, once "
+                   "they are all written (H.264 in .mp4, ProRes 422 HQ in .mov)")
+    o.add_argument("--movieCodec", choices=("h264", "prores"),
+                   help="movie codec (default: h264 for .mp4, prores for .mov)")
+    o.add_argument("--fps", type=float, metavar="F",
+                   help="movie frame rate (default: the stage's framesPerSecond)")
+    o.add_argument("--contactSheet", metavar="OUT.png",
+                   help="tile thumbnails of the range's frames with their numbers")
+    o.add_argument("--thumbWidth", type=int, default=192, metavar="PX",
+                   help="contact sheet thumbnail width (default 192)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -211,28 +277,6 @@ class FrameWriter:
             raise err
 
 
-class Progress:
-    """A one-line progress bar on a terminal; silent otherwise."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done = total, 0
-        self.enabled = enabled and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-
-    def step(self, label: str) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
-        elapsed = time.perf_counter() - self.t0
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-                         f"{label} {elapsed:6.1f}s")
-        sys.stderr.flush()
-        if self.done == self.total:
-            sys.stderr.write("\n")
-
-
 def _median(values: list[float]) -> float:
     v = sorted(values)
     if not v:
@@ -242,233 +286,104 @@ def _median(values: list[float]) -> float:
 
 
 def run_render(args) -> int:
-    from hdfx.errors import HdfxError
-    from hdfx.output.color import ColorCorrection
-    from hdfx.output.frames import parse_frame_spec
-    from hdfx.output.paths import OutputPattern, aov_path
+    from hdfx.farm.session import RenderPlan, RenderSession, engine_stats, render_range
+    from hdfx.output.progress import FrameProgress, log_from_args
     from hdfx.output.writers import check_output_writable, write_image
 
-    pattern = OutputPattern(args.output)
-    frames_given = parse_frame_spec(args.frames) if args.frames else None
-    for flag in ("imageWidth", "imageHeight"):
-        v = getattr(args, flag)
-        if v is not None and not (1 <= v <= 16384):
-            raise HdfxError(f"--{flag} must be between 1 and 16384, got {v}")
-    if args.aa < 1:
-        raise HdfxError(f"--aa must be >= 1, got {args.aa}")
-    if args.shadowResolution is not None and not (16 <= args.shadowResolution <= 4096):
-        raise HdfxError(f"--shadowResolution must be between 16 and 4096, got "
-                        f"{args.shadowResolution}")
-    if args.shadowCascades is not None and not (1 <= args.shadowCascades <= 4):
-        raise HdfxError(f"--shadowCascades must be between 1 and 4, got {args.shadowCascades}")
-    crop = _reference_args(args)
-    purposes = tuple(p.strip() for p in args.purposes.split(",") if p.strip())
-    bad = [p for p in purposes if p not in ("default", "render", "proxy", "guide")]
-    if bad:
-        raise HdfxError(f"--purposes: unknown purpose {bad[0]!r} (render, proxy, guide)")
-    color = ColorCorrection(args.colorCorrectionMode, ocio_config=args.ocioConfig,
-                            display=args.ocioDisplay, view=args.ocioView) \
-        if args.colorCorrectionMode == "openColorIO" else ColorCorrection(
-            args.colorCorrectionMode)
+    log = log_from_args(args)
+    if args.disableGpu:
+        log.debug("--disableGpu has no effect: hdfx renders with OpenGL on EGL (llvmpipe "
+                  "where there is no GPU)")
+    if args.movie or args.contactSheet:
+        from hdfx.output.movie import check_movie_args
 
-    from hdfx.engine import Engine, RenderSettings
+        check_movie_args(args)
+    plan = RenderPlan.from_args(args)
+    for note in plan.notes:
+        log.debug(note)
+    folders = list(dict.fromkeys(os.path.dirname(os.path.abspath(f.path))
+                                 for f in plan.files[0]))
+    for f in plan.files[0]:
+        check_output_writable(f.path)
+    for folder in folders:
+        _remove_stale_temporaries(folder)
 
-    settings = RenderSettings(samples=args.aa, purposes=purposes,
-                              headlight=not args.no_headlight, shading=args.shading,
-                              anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
-                              specialisation=args.specialisation,
-                              dome_visible=args.enableDomeLightVisibility,
-                              transparency=args.transparency, texture_size=args.textureSize,
-                              shadow_resolution=args.shadowResolution,
-                              shadow_filter=args.shadowFilter,
-                              shadow_cascades=args.shadowCascades,
-                              dome_occlusion=args.domeOcclusion, dfg=args.dfg,
-                              area_lights=args.areaLights, post_aa=args.postAA)
-    if args.quality:
-        from hdfx.quality import apply_preset
+    progress = FrameProgress(log, len(plan.times))
+    farm = None
+    if args.scheduler:
+        from hdfx.farm.dask_farm import run_farm
 
-        given = {"samples": "--aa", "shadow_filter": "--shadowFilter",
-                 "shadow_resolution": "--shadowResolution", "texture_size": "--textureSize",
-                 "texture_max_size": "--textureMaxSize", "dome_occlusion": "--domeOcclusion",
-                 "post_aa": "--postAA"}
-        keep = frozenset(f for f, flag in given.items() if _flag_given(args, flag))
-        settings = apply_preset(settings, args.quality, keep)
-    mask = [m.strip() for m in args.mask.split(",")] if args.mask else None
-    engine = Engine(settings=settings)
-    delegate = engine.open(args.stage, mask)
-    if not any(True for _ in engine.index.rprims.values()):
-        raise HdfxError(f"stage {args.stage} has nothing to render (no meshes or gprims"
-                        f"{' under the mask' if mask else ''})")
-
-    camera, width, height = args.camera, args.imageWidth, args.imageHeight
-    if args.renderSettingsPrimPath:
-        rs = delegate.render_settings(args.renderSettingsPrimPath)
-        if rs is None:
-            raise HdfxError(f"--renderSettingsPrimPath: {args.renderSettingsPrimPath} is not a "
-                            f"UsdRender Settings prim")
-        camera = camera or rs["camera"]
-        if rs["resolution"] and width is None and height is None:
-            width, height = rs["resolution"]
-        if rs["aspectRatioConformPolicy"]:
-            settings.conform_policy = str(rs["aspectRatioConformPolicy"])
-    engine.resolve_camera(camera)     # unknown camera -> error before any work
-    reference = None
-    if args.renderer == "reference":
-        from hdfx.reference.integrator import ReferenceRenderer
-
-        reference = ReferenceRenderer(engine, bounces=args.bounces, threads=args.threads)
-
-    if args.defaultTime:
-        if pattern.has_placeholder:
-            raise HdfxError("--defaultTime renders one image: the output path must not hold #")
-        times, names = [None], [args.output]
+        farm = run_farm(args, plan, log, progress)
+        records, skipped, info = farm["records"], farm["skipped"], farm["engine"]
+        for folder in folders:          # a lost worker's temporaries
+            _remove_stale_temporaries(folder)
     else:
-        frames = frames_given if frames_given is not None else [delegate.frame_range()[0]]
-        pattern.validate(frames)
-        times, names = frames, pattern.paths(frames)
-    specialisation = engine.prepare_range(times, camera=camera, width=width, height=height)
-    aovs = tuple(dict.fromkeys(["color"] + list(args.aov)))
-    check_output_writable(names[0])
-    _remove_stale_temporaries(os.path.dirname(os.path.abspath(names[0])))
-
-    # 8-bit display-referred files in sRGB/disabled mode: the GPU colour pass encodes them.
-    is_exr = names[0].lower().endswith(".exr")
-    gpu_display = args.colorCorrectionMode if (not is_exr and reference is None and
-                                               args.colorCorrectionMode in ("sRGB",
-                                                                            "disabled")) else None
-    progress = Progress(len(times), not args.quiet)
-    records, skipped = [], 0
-    writer = FrameWriter(write_image, _write_json_atomic)
-    try:
-        for t, path in zip(times, names):
-            files = {a: (path if a == "color" else aov_path(path, a)) for a in aovs}
-            if args.skip_existing and all(os.path.exists(f) for f in files.values()):
-                skipped += 1
-                progress.step(f"skip {os.path.basename(path)}")
-                continue
-            if reference is not None:
-                frame = reference.render(t, camera=camera, width=width, height=height,
-                                         aovs=aovs, spp=args.spp, seed=args.seed,
-                                         time_budget=args.timeBudget, crop=crop)
-                label = (f"hdfx reference (Embree, {frame.counters['reference_spp']} spp, "
-                         f"{args.bounces} bounce{'s' if args.bounces > 1 else ''}, "
-                         f"seed {args.seed})")
-            else:
-                frame = engine.render(t, camera=camera, width=width, height=height, aovs=aovs,
-                                      display=gpu_display)
-                label = f"hdfx (GL: {engine.gl.renderer})"
-            tw = time.perf_counter()
-            meta = {"worldToCamera": frame.camera.view.T, "worldToNDC": frame.world_to_ndc.T,
-                    "frame": float("nan") if t is None else float(t), "camera": frame.camera.path,
-                    "renderer": label}
-            record = {"frame": None if t is None else t, "ms": {k: round(v, 3) for k, v in
-                      frame.ms.items()}, "rebuilt": frame.rebuilt,
-                      "counters": frame.counters, "draw_calls": frame.draw_calls,
-                      "instances_drawn": frame.instances_drawn, "shadows": frame.shadows}
-            jobs = []
-            for aov in reversed(aovs):      # colour last: its presence marks the frame complete
-                pixels = frame.aovs[aov]
-                if aov == "color":
-                    if frame.display is not None:
-                        jobs.append((files[aov], frame.display, "color", None))
-                    else:
-                        jobs.append((files[aov], pixels, "color", None if is_exr else color))
-                else:
-                    jobs.append((files[aov], pixels.astype("float32"), "data", None))
-            sidecar = None
-            if "primId" in aovs:
-                sidecar = (files["primId"] + ".json",
-                           {str(k): v for k, v in engine.prim_id_map().items()})
-            writer.submit(jobs, meta, sidecar, record)
-            record["ms"]["total"] = round((time.perf_counter() - tw) * 1e3 + frame.ms["total"], 3)
-            records.append(record)
-            progress.step(os.path.basename(path))
-    finally:
-        writer.close()      # frames already rendered still reach the disk
-    first_on_disk = writer.first_on_disk
-    for w in engine.warnings:
-        print(f"hdfx: warning: {w}", file=sys.stderr)
+        session = RenderSession(plan)
+        writer = FrameWriter(write_image, _write_json_atomic)
+        try:
+            records, skipped = render_range(
+                session, range(len(plan.times)), writer, skip_existing=args.skip_existing,
+                on_frame=lambda i, path, ms, sk: progress.frame(plan.times[i], path, ms, sk))
+        finally:
+            writer.close()      # frames already rendered still reach the disk
+        info = engine_stats(session)
+        info["startup_ms"] = round(writer.first_on_disk * 1e3, 1) \
+            if writer.first_on_disk is not None else None
+    for w in info["warnings"]:
+        log.warning(w)
     totals = [r["ms"]["total"] for r in records]
-    samples = engine.registry.actual_samples
     stats = {
-        "gl_renderer": engine.gl.renderer,
-        "gl_version": engine.gl.version,
-        "aa_samples": int(samples or (1 if args.aa == 1 else args.aa)),
+        "gl_renderer": info["gl_renderer"],
+        "gl_version": info["gl_version"],
+        "aa_samples": int(info["aa_samples"] or (1 if args.aa == 1 else args.aa)),
         "aa_requested": args.aa,
-        "reversed_z": engine.gl.clip_control,
-        "startup_ms": round(first_on_disk * 1e3, 1) if first_on_disk is not None else None,
+        "reversed_z": info["reversed_z"],
+        "startup_ms": info["startup_ms"],
         "process_age_at_import_ms": round(AGE_AT_IMPORT * 1e3, 1),
         "stage": args.stage,
         "renderer": args.renderer,
-        "up_axis": str(delegate.up_axis),
-        "meters_per_unit": delegate.meters_per_unit,
-        "camera": records and frame.camera.path,
-        "resolution": [width, height] if records else None,
-        "color": color.describe(),
-        "prims": engine.populate_report.prims,
-        "time_varying_prims": engine.populate_report.time_varying,
+        "render_settings": plan.settings_prim.path if plan.settings_prim else None,
+        "complexity": args.complexity,
+        "up_axis": info["up_axis"],
+        "meters_per_unit": info["meters_per_unit"],
+        "camera": info["camera"] if records else None,
+        "resolution": info["resolution"] if records else None,
+        "color": plan.color.describe(),
+        "prims": info["prims"],
+        "time_varying_prims": info["time_varying_prims"],
         "frames_rendered": len(records),
         "frames_skipped": skipped,
         "median_ms_per_frame": round(_median(totals), 3),
-        "dome_prefilter_ms": engine.dome_prefilter,
-        "warnings": engine.warnings,
-        "specialisation": specialisation,
-        "programs": [{"key": rec.key.describe(), "link_ms": round(rec.link_ms, 2),
-                      "first_draw_ms": None if rec.first_draw_ms is None
-                      else round(rec.first_draw_ms, 2)}
-                     for rec in engine.registry.programs.values()],
-        "shader_cache_dir": engine.gl.shader_cache_dir,
+        "dome_prefilter_ms": info["dome_prefilter_ms"],
+        "warnings": info["warnings"],
+        "specialisation": info["specialisation"],
+        "programs": info["programs"],
+        "shader_cache_dir": info["shader_cache_dir"],
         "frames": records,
     }
-    if records:
-        stats["resolution"] = [frame.width, frame.height]
+    if farm is not None:
+        stats["farm"] = farm["summary"]
+    if args.movie or args.contactSheet:
+        from hdfx.output.movie import write_outputs
+
+        stats.update(write_outputs(args, plan, log))
     if args.stats:
         _write_json_atomic(args.stats, stats)
-    if not args.quiet:
-        rebuilt = {k: sum(r["rebuilt"][k] for r in records) for k in
-                   ("programs", "textures", "buffers", "shadow_maps")}
-        print(f"hdfx: {len(records)} frame(s) rendered, {skipped} skipped; "
-              f"{stats['resolution'][0]}x{stats['resolution'][1]} " if records else
-              f"hdfx: 0 frames rendered, {skipped} skipped; ", end="", file=sys.stderr)
-        if records:
-            print(f"median {stats['median_ms_per_frame']:.1f} ms/frame, startup "
-                  f"{stats['startup_ms']:.0f} ms, {stats['aa_samples']}x AA on "
-                  f"{engine.gl.renderer}; rebuilt {rebuilt}", file=sys.stderr)
-        else:
-            print("nothing to do", file=sys.stderr)
-    engine.close()
+    rebuilt = {k: sum(r["rebuilt"][k] for r in records) for k in
+               ("programs", "textures", "buffers", "shadow_maps")}
+    if records:
+        log.info(f"{len(records)} frame(s) rendered, {skipped} skipped; "
+                 f"{stats['resolution'][0]}x{stats['resolution'][1]} median "
+                 f"{stats['median_ms_per_frame']:.1f} ms/frame, startup "
+                 f"{stats['startup_ms'] or 0:.0f} ms, {stats['aa_samples']}x AA on "
+                 f"{stats['gl_renderer']}; rebuilt {rebuilt}", event="summary",
+                 frames_rendered=len(records), frames_skipped=skipped)
+    else:
+        log.info(f"0 frames rendered, {skipped} skipped; nothing to do", event="summary",
+                 frames_rendered=0, frames_skipped=skipped)
+    if farm is None:
+        session.close()
     return 0
-
-
-def _flag_given(args, flag: str) -> bool:
-    """Whether ``flag`` was on the command line (argparse defaults cannot tell)."""
-    return any(a == flag or a.startswith(flag + "=") for a in getattr(args, "argv", ()))
-
-
-def _reference_args(args) -> tuple | None:
-    """Check the reference renderer's flags; the crop window as four fractions or None."""
-    from hdfx.errors import HdfxError
-
-    if args.spp < 1:
-        raise HdfxError(f"--spp must be >= 1, got {args.spp}")
-    if args.bounces < 1:
-        raise HdfxError(f"--bounces must be >= 1, got {args.bounces}")
-    if args.threads < 1:
-        raise HdfxError(f"--threads must be >= 1, got {args.threads}")
-    if args.timeBudget is not None and not args.timeBudget > 0:
-        raise HdfxError(f"--timeBudget must be a positive number of seconds, got "
-                        f"{args.timeBudget}")
-    if args.crop is None:
-        return None
-    try:
-        crop = tuple(float(c) for c in args.crop.split(","))
-    except ValueError:
-        crop = ()
-    if len(crop) != 4 or not (0.0 <= crop[0] < crop[2] <= 1.0 and
-                              0.0 <= crop[1] < crop[3] <= 1.0):
-        raise HdfxError(f"--crop {args.crop!r}: expected X0,Y0,X1,Y1 fractions of the image in "
-                        f"[0,1] with X0 < X1 and Y0 < Y1")
-    return crop
 
 
 def _remove_stale_temporaries(folder: str) -> int:

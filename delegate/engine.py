@@ -101,6 +101,9 @@ class RenderSettings:
     # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
     # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
     post_aa: str = "none"
+    # usdrecord's --complexity (low | medium | high | veryhigh): the refinement level for
+    # subdivision surfaces. Accepted and passed through; geometry/subdivision.py reads it.
+    complexity: str = "low"
 
 
 @dataclass

@@ -51,9 +51,11 @@ def _captured_stderr(lines: list[str]):
 
 
 def open_stage(path: str, mask: list[str] | None = None,
-               warnings: list[str] | None = None) -> Usd.Stage:
-    """Open ``path`` (any format usd-core reads) with payloads loaded. Composition problems
-    (missing references, payloads, sublayers) are appended to ``warnings``."""
+               warnings: list[str] | None = None,
+               session_layer: Sdf.Layer | None = None) -> Usd.Stage:
+    """Open ``path`` (any format usd-core reads) with payloads loaded, over ``session_layer``
+    when one is given (usd/render_settings.py). Composition problems (missing references,
+    payloads, sublayers) are appended to ``warnings``."""
     if not os.path.exists(path):
         raise HdfxError(f"stage not found: {path}")
     if os.path.isdir(path):
@@ -68,7 +70,7 @@ def open_stage(path: str, mask: list[str] | None = None,
     printed: list[str] = []
     try:
         with _captured_stderr(printed):
-            stage = _open(path, mask)
+            stage = _open(path, mask, session_layer)
     finally:
         for line in printed:
             m = USD_WARNING_RE.match(line.strip())
@@ -80,7 +82,8 @@ def open_stage(path: str, mask: list[str] | None = None,
     return stage
 
 
-def _open(path: str, mask: list[str] | None) -> Usd.Stage:
+def _open(path: str, mask: list[str] | None,
+          session_layer: Sdf.Layer | None = None) -> Usd.Stage:
     try:
         if mask:
             pm = Usd.StagePopulationMask()
@@ -88,7 +91,11 @@ def _open(path: str, mask: list[str] | None) -> Usd.Stage:
                 if not Sdf.Path.IsValidPathString(p) or not p.startswith("/"):
                     raise HdfxError(f"--mask: {p!r} is not an absolute prim path")
                 pm.Add(Sdf.Path(p))
-            stage = Usd.Stage.OpenMasked(path, pm, Usd.Stage.LoadAll)
+            stage = Usd.Stage.OpenMasked(path, session_layer, pm, Usd.Stage.LoadAll) \
+                if session_layer is not None else Usd.Stage.OpenMasked(path, pm,
+                                                                        Usd.Stage.LoadAll)
+        elif session_layer is not None:
+            stage = Usd.Stage.Open(path, session_layer, Usd.Stage.LoadAll)
         else:
             stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
