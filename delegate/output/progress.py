@@ -128,6 +128,7 @@ class FrameProgress:
             self.log.draw_bar(f"[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
                               f"{elapsed:6.1f}s ETA {eta_text} {name}", done >= self.total)
             return
-        what = "skipped (exists)" if skipped else f"written {ms:.0f} ms"
+        what = "skipped (exists)" if skipped else "written" + (
+            "" if ms is None else f" {ms:.0f} ms")
         self.log.write_line(f"frame {done}/{self.total} {what}: {name}"
                             + (f" [{worker}]" if worker else ""))

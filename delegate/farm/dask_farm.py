@@ -1,0 +1,331 @@
+"""``hdfx render ... --scheduler local|tcp://HOST:PORT``: a range in chunks on Dask.
+
+The client plans the job (farm/session.py, no GL), drops the frames ``--skip-existing``
+finds complete, cuts the rest into chunks of ``--chunk`` frames and submits one task per
+chunk. A worker keeps one open ``RenderSession`` per job (keyed by the job's flags) on a
+thread of its own - GL contexts belong to the thread that made them - so the engine's
+startup (context, programs, textures, shadow-map plan) is paid once per worker, not per
+chunk. Every session plans over the whole range (``plan_times``), so a frame's bits do not
+depend on which chunk or worker rendered it. Frames are written atomically (a temporary
+file renamed into place), so a worker killed mid-chunk leaves only whole frames; the
+scheduler reschedules a lost worker's chunk on another worker (Dask's
+``distributed.scheduler.allowed-failures`` times), ``--retries`` re-runs a chunk that
+raised. Workers report each frame on the ``hdfx-progress`` event topic; the client feeds
+them into the same progress output as a single-process run.
+"""
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import os
+import queue
+import threading
+import time
+from typing import Any
+
+from hdfx.errors import HdfxError
+
+TOPIC = "hdfx-progress"
+_FILE_FLAGS = ("stage", "output", "sessionLayer")
+
+
+# --------------------------------------------------------------------------- worker side
+class _SessionThread:
+    """A RenderSession living on its own thread; ``call(fn)`` runs ``fn(session, writer)``
+    there."""
+
+    def __init__(self, ns) -> None:
+        self._jobs: queue.Queue = queue.Queue()
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self.open_ms = 0.0
+        self._thread = threading.Thread(target=self._run, args=(ns,), daemon=True,
+                                        name="hdfx-farm-session")
+        self._thread.start()
+        self._ready.wait()
+        if self._error is not None:
+            raise self._error
+
+    def _run(self, ns) -> None:
+        from hdfx.cli import FrameWriter, _write_json_atomic
+        from hdfx.farm.session import RenderPlan, RenderSession
+        from hdfx.output.writers import write_image
+
+        t0 = time.perf_counter()
+        try:
+            session = RenderSession(RenderPlan.from_args(ns))
+            writer = FrameWriter(write_image, _write_json_atomic, threaded=False)
+        except BaseException as exc:    # reported to the task, raised there
+            self._error = exc
+            self._ready.set()
+            return
+        self.open_ms = (time.perf_counter() - t0) * 1e3
+        self._ready.set()
+        while True:
+            fn, done = self._jobs.get()
+            if fn is None:
+                session.close()
+                done.put((None, None))
+                return
+            try:
+                done.put((fn(session, writer), None))
+            except BaseException as exc:
+                done.put((None, exc))
+
+    def call(self, fn):
+        done: queue.Queue = queue.Queue()
+        self._jobs.put((fn, done))
+        result, exc = done.get()
+        if exc is not None:
+            raise exc
+        return result
+
+    def close(self) -> None:
+        done: queue.Queue = queue.Queue()
+        self._jobs.put((None, done))
+        done.get()
+        self._thread.join()
+
+
+_SESSIONS: dict[str, _SessionThread] = {}     # per worker process: job key -> session
+_SESSIONS_LOCK = threading.Lock()
+MAX_SESSIONS = 2                              # open jobs a worker keeps (oldest closed)
+
+
+def job_key(ns) -> str:
+    """What makes two tasks the same job (their session can be shared)."""
+    return repr(sorted((k, v) for k, v in vars(ns).items() if k != "argv"))
+
+
+def _session_for(ns) -> tuple[_SessionThread, bool]:
+    key = job_key(ns)
+    with _SESSIONS_LOCK:
+        st = _SESSIONS.get(key)
+        if st is not None:
+            return st, False
+        while len(_SESSIONS) >= MAX_SESSIONS:
+            _SESSIONS.pop(next(iter(_SESSIONS))).close()
+        if not _SESSIONS:
+            _quiet_exit()
+        st = _SESSIONS[key] = _SessionThread(ns)
+        return st, True
+
+
+def _quiet_exit() -> None:
+    """At a worker's exit, silence what extension modules print while Python tears them
+    down (nanobind's leak report for OpenImageIO) - the client's log is the job's log."""
+    import atexit
+
+    def silence() -> None:
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+        except OSError:
+            pass
+
+    atexit.register(silence)
+
+
+def render_chunk(ns, indices: list[int], chunk: int) -> dict:
+    """A Dask task: render the plan's times at ``indices`` on this worker's session."""
+    from distributed import get_worker
+
+    from hdfx.farm.session import engine_stats, render_range
+
+    worker = get_worker()
+    name, pid = str(worker.name), os.getpid()
+    worker.log_event(TOPIC, {"event": "start", "chunk": chunk, "worker": name, "pid": pid,
+                             "indices": list(indices)})
+    st, opened = _session_for(ns)
+
+    def on_frame(i, path, ms, skipped):
+        worker.log_event(TOPIC, {"event": "frame", "chunk": chunk, "index": i, "path": path,
+                                 "ms": ms, "worker": name, "pid": pid})
+
+    records, _ = st.call(lambda s, w: render_range(s, indices, w, on_frame=on_frame))
+    info = st.call(lambda s, w: engine_stats(s))
+    return {"chunk": chunk, "records": records, "engine": info, "worker": name, "pid": pid,
+            "open_ms": round(st.open_ms, 1) if opened else None}
+
+
+# --------------------------------------------------------------------------- client side
+def worker_namespace(args, plan) -> Any:
+    """The job as a worker plans it: absolute paths, the whole range as plan, no farm or
+    client-only flags."""
+    ns = copy.copy(args)
+    for flag in _FILE_FLAGS:
+        if getattr(ns, flag, None):
+            setattr(ns, flag, os.path.abspath(getattr(ns, flag)))
+    if ns.override:
+        ns.override = [os.path.abspath(p) for p in ns.override]
+    if ns.ocioConfig and os.path.exists(ns.ocioConfig):
+        ns.ocioConfig = os.path.abspath(ns.ocioConfig)
+    if ns.frames and not ns.planFrames:
+        ns.planFrames = ns.frames
+    for flag in ("scheduler", "workers", "chunk", "movie", "contactSheet", "stats"):
+        setattr(ns, flag, None)
+    ns.skip_existing = False
+    ns.argv = [a for a in getattr(args, "argv", ()) if a.startswith("-")]
+    return ns
+
+
+def default_chunk(frames: int, workers: int) -> int:
+    """Four tasks per worker: late chunks balance the load, a retry repeats few frames."""
+    return max(1, math.ceil(frames / max(1, 4 * workers)))
+
+
+def _connect(args, log):
+    from distributed import Client, LocalCluster
+
+    spec = args.scheduler
+    if spec == "local":
+        n = args.workers or os.cpu_count() or 2
+        if n < 1:
+            raise HdfxError(f"--workers must be >= 1, got {n}")
+        log.debug(f"starting a LocalCluster of {n} worker process(es)")
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        return Client(cluster), cluster
+    if not spec.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise HdfxError(f"--scheduler {spec!r}: expected 'local' or a scheduler address "
+                        f"such as tcp://HOST:8786")
+    if args.workers:
+        raise HdfxError("--workers is for --scheduler local; a running cluster has its own")
+    try:
+        return Client(spec, timeout=20), None
+    except (OSError, TimeoutError) as exc:
+        raise HdfxError(f"--scheduler {spec}: cannot reach the scheduler ({exc})") from None
+
+
+def run_farm(args, plan, log, progress) -> dict:
+    """Render ``plan`` on Dask; the records, skips, engine stats and a farm summary."""
+    if args.chunk is not None and args.chunk < 1:
+        raise HdfxError(f"--chunk must be >= 1, got {args.chunk}")
+    if args.retries < 0:
+        raise HdfxError(f"--retries must be >= 0, got {args.retries}")
+    if args.renderer == "reference":
+        log.warning("--scheduler with --renderer reference: each worker also runs "
+                    f"--threads {args.threads} threads")
+    n = len(plan.times)
+    todo, skipped = [], 0
+    for i in range(n):
+        if args.skip_existing and plan.complete(i):
+            skipped += 1
+            progress.frame(plan.times[i], plan.color_file(i), None, skipped=True)
+        else:
+            todo.append(i)
+    summary: dict[str, Any] = {"scheduler": args.scheduler, "chunks": 0, "chunk_size": None,
+                               "workers": 0, "chunks_restarted": 0, "worker_open_ms": {}}
+    if not todo:
+        return {"records": [], "skipped": skipped, "engine": _no_engine(), "summary": summary}
+    for name in ("distributed", "distributed.nanny", "distributed.scheduler",
+                 "distributed.worker", "distributed.core"):
+        logging.getLogger(name).setLevel(logging.CRITICAL if not log.enabled("debug")
+                                         else logging.WARNING)
+    client, cluster = _connect(args, log)
+    events: queue.Queue = queue.Queue()
+    try:
+        workers = len(client.scheduler_info().get("workers", {}))
+        if workers == 0:
+            client.wait_for_workers(1, timeout=60)
+            workers = len(client.scheduler_info().get("workers", {}))
+        size = args.chunk or default_chunk(len(todo), workers)
+        chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
+        summary.update(chunks=len(chunks), chunk_size=size, workers=workers)
+        log.debug(f"{len(todo)} frame(s) in {len(chunks)} chunk(s) of {size} on {workers} "
+                  f"worker(s) at {client.scheduler.address}")
+        client.subscribe_topic(TOPIC, lambda event: events.put(event[1]))
+        ns = worker_namespace(args, plan)
+        token = f"{os.getpid()}-{time.time_ns()}"
+        futures = [client.submit(render_chunk, ns, c, k, key=f"hdfx-chunk-{k}-{token}",
+                                 retries=args.retries, pure=False)
+                   for k, c in enumerate(chunks)]
+        results = _follow(client, futures, events, plan, progress, log, summary, chunks)
+    finally:
+        try:
+            client.unsubscribe_topic(TOPIC)
+        except Exception:   # noqa: BLE001 - closing anyway
+            pass
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    records = [r for res in sorted(results, key=lambda r: r["chunk"]) for r in res["records"]]
+    engine = dict(results[0]["engine"])
+    engine["warnings"] = list(dict.fromkeys(w for res in results
+                                            for w in res["engine"]["warnings"]))
+    opens = [res["open_ms"] for res in results if res["open_ms"] is not None]
+    engine["startup_ms"] = round(sorted(opens)[len(opens) // 2], 1) if opens else None
+    summary["worker_open_ms"] = {res["worker"]: res["open_ms"] for res in results
+                                 if res["open_ms"] is not None}
+    return {"records": records, "skipped": skipped, "engine": engine, "summary": summary}
+
+
+def _follow(client, futures, events, plan, progress, log, summary, chunks) -> list[dict]:
+    """Wait for the chunks, reporting frames as workers write them."""
+    from distributed import wait
+    from distributed.scheduler import KilledWorker
+
+    started: dict[int, int] = {}
+    reported: set[int] = set()
+
+    def drain() -> None:
+        while True:
+            try:
+                msg = events.get_nowait()
+            except queue.Empty:
+                return
+            if msg.get("event") == "start":
+                k = msg["chunk"]
+                started[k] = started.get(k, 0) + 1
+                if started[k] > 1:
+                    summary["chunks_restarted"] += 1
+                    c = chunks[k]
+                    log.warning(f"chunk {k} (frames {_span(plan, c)}) restarted on worker "
+                                f"{msg['worker']} (attempt {started[k]})", event="restart",
+                                chunk=k, worker=msg["worker"])
+                else:
+                    log.debug(f"chunk {k} (frames {_span(plan, chunks[k])}) on worker "
+                              f"{msg['worker']} (pid {msg['pid']})")
+            elif msg.get("event") == "frame" and msg["index"] not in reported:
+                reported.add(msg["index"])
+                progress.frame(plan.times[msg["index"]], msg["path"], msg["ms"],
+                               worker=str(msg["worker"]))
+
+    pending = set(futures)
+    try:
+        while pending:
+            try:
+                _, pending = wait(pending, timeout=0.2, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                pass
+            drain()
+            for f in futures:
+                if f.status == "error":
+                    f.result()              # raises the task's exception here
+        results = [f.result() for f in futures]
+    except KilledWorker as exc:
+        raise HdfxError(f"a chunk lost its worker too many times ({exc}); see the "
+                        f"workers' logs") from None
+    time.sleep(0.3)                         # the last frame events may trail the results
+    drain()
+    for res in results:                     # frames whose events never arrived
+        for i in chunks[res["chunk"]]:
+            if i not in reported:
+                reported.add(i)
+                progress.frame(plan.times[i], plan.color_file(i), None)
+    return results
+
+
+def _span(plan, indices: list[int]) -> str:
+    a, b = plan.times[indices[0]], plan.times[indices[-1]]
+    fmt = (lambda t: "default" if t is None else f"{t:g}")
+    return fmt(a) if len(indices) == 1 else f"{fmt(a)}-{fmt(b)}"
+
+
+def _no_engine() -> dict:
+    return {"gl_renderer": None, "gl_version": None, "aa_samples": None, "reversed_z": None,
+            "startup_ms": None, "up_axis": None, "meters_per_unit": None, "camera": None,
+            "resolution": None, "prims": None, "time_varying_prims": None,
+            "dome_prefilter_ms": {}, "warnings": [], "specialisation": [], "programs": [],
+            "shader_cache_dir": None}
