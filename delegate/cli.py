@@ -203,8 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _render_parser(sub)
     from hdfx.bench import add_parser
+    from hdfx.farm.plan import add_parser as add_farm_parser
 
     add_parser(sub)
+    add_farm_parser(sub)
     return parser
 
 
@@ -462,6 +464,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "render":
             return run_render(args)
+        if args.command == "farm":
+            from hdfx.farm.plan import run_plan
+
+            return run_plan(args)
         if args.command == "bench":
             from hdfx.bench import run_bench
 
