@@ -365,6 +365,22 @@ class Engine:
         report = self.index.sync(self.delegate, t)
         return report, t
 
+    def replay(self, times: list[float | None], camera: Any = None, width: int | None = None,
+               height: int | None = None) -> None:
+        """Forget the state frames carry to the next (distant shadow fits, cascade counts
+        and automatic shadow resolutions, kept while they still hold) and rebuild it as
+        rendering ``times`` in order would, without drawing: sync, commit and the shadow
+        plan per time. A farm worker whose chunk does not follow the frame it rendered last
+        replays the range's earlier frames, so its frames are a single run's bits."""
+        self._shadow_fits.clear()
+        self._shadow_res.clear()
+        self._plan_key = None
+        for t in times:
+            report, _ = self.sync(t)
+            self.registry.commit(self.index, report.changed)
+            cam, w, h = self._camera(camera, width, height)
+            self._shadow_plan(self._lights(cam), cam, w, h)
+
     def render(self, time: float | None = None, camera: Any = None, width: int | None = None,
                height: int | None = None, aovs: tuple[str, ...] = ("color",),
                display: str | None = None) -> Frame:

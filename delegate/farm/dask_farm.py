@@ -256,6 +256,7 @@ def run_farm(args, plan, log, progress) -> dict:
                                             for w in res["engine"]["warnings"]))
     opens = [res["open_ms"] for res in results if res["open_ms"] is not None]
     engine["startup_ms"] = round(sorted(opens)[len(opens) // 2], 1) if opens else None
+    summary["frames_replayed"] = sum(r.get("replayed", 0) for r in records)
     summary["worker_open_ms"] = {res["worker"]: res["open_ms"] for res in results
                                  if res["open_ms"] is not None}
     return {"records": records, "skipped": skipped, "engine": engine, "summary": summary}

@@ -6,9 +6,13 @@ no GL. ``RenderSession(plan)`` opens the engine on that stage, resolves the came
 makes the range-wide decisions (``Engine.prepare_range`` over ``plan.plan_times``: shadow
 map sizes, texture sizes, material specialisation); ``render(t)`` renders one time and
 hands its files to the writer. The CLI renders a range through one session; a farm worker
-keeps a session per job and renders its chunks through it (farm/dask_farm.py), and since
-both decide over the same ``plan_times`` (the whole shot, ``--planFrames``) the frames are
-the same bits.
+keeps a session per job and renders its chunks through it (farm/dask_farm.py). Both decide
+over the same ``plan_times`` (the whole shot, ``--planFrames``), and a session about to
+render a frame that does not follow the one it rendered last first replays the frames
+before it (``Engine.replay``: sync, commit and shadow plan, no drawing) - the distant
+shadow fits and automatic shadow resolutions carried from frame to frame are then those
+of a single run - so the frames are the same bits whichever chunk, worker or resumed run
+renders them.
 """
 from __future__ import annotations
 
@@ -292,12 +296,31 @@ class RenderSession:
             not is_exr and self.reference is None and color_names and
             args.colorCorrectionMode in ("sRGB", "disabled")) else None
         self.last_frame = None
+        self._next = 0      # the position in plan_times whose frame the engine state is at
+        self.replayed = 0   # frames replayed (engine.replay) to reach a chunk's first frame
+
+    def _seek(self, t) -> None:
+        """Bring the engine's frame-to-frame state (shadow fits, automatic resolutions) to
+        where a single run over ``plan_times`` has it before ``t``: frames do not depend on
+        which chunk, worker or resumed run renders them."""
+        plan = self.plan
+        try:
+            pos = plan.plan_times.index(t)
+        except ValueError:
+            return
+        if pos != self._next:
+            self.engine.replay(plan.plan_times[:pos], camera=plan.camera, width=plan.width,
+                               height=plan.height)
+            self.replayed += pos
+        self._next = pos + 1
 
     def render(self, i: int) -> tuple[list, dict, tuple | None, dict]:
         """Render the i-th time of the plan; (write jobs, metadata, sidecar, stats record)
         for ``FrameWriter.submit``."""
         plan, args, engine = self.plan, self.plan.args, self.engine
         t = plan.times[i]
+        before = self.replayed
+        self._seek(t)
         if self.reference is not None:
             frame = self.reference.render(t, camera=plan.camera, width=plan.width,
                                           height=plan.height, aovs=plan.aovs, spp=args.spp,
@@ -317,6 +340,7 @@ class RenderSession:
         record = {"frame": None if t is None else t, "ms": {k: round(v, 3) for k, v in
                   frame.ms.items()}, "rebuilt": frame.rebuilt,
                   "counters": frame.counters, "draw_calls": frame.draw_calls,
+                  "replayed": self.replayed - before,
                   "instances_drawn": frame.instances_drawn, "shadows": frame.shadows}
         jobs = []
         for f in plan.files[i]:             # colour last: its presence marks the frame complete

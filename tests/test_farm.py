@@ -1,0 +1,195 @@
+"""Farm rendering: a 2-worker Dask cluster (worker processes, one killed mid-chunk), a
+resumed LocalCluster run with a movie, and `hdfx farm plan`'s chunk commands and Open Job
+Description template - each compared bit for bit with one single-process render."""
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from conftest import run_cli
+
+pytest.importorskip("distributed")
+
+CUBE = """#usda 1.0
+(
+    startTimeCode = 1
+    endTimeCode = 12
+    framesPerSecond = 12
+)
+def Mesh "cube" {
+    int[] faceVertexCounts = [4,4,4,4,4,4]
+    int[] faceVertexIndices = [0,1,3,2, 2,3,5,4, 4,5,7,6, 6,7,1,0, 1,7,5,3, 6,0,2,4]
+    point3f[] points = [(-1,-1,1),(1,-1,1),(-1,1,1),(1,1,1),(-1,1,-1),(1,1,-1),(-1,-1,-1),(1,-1,-1)]
+    uniform token subdivisionScheme = "none"
+    color3f[] primvars:displayColor = [(0.9,0.3,0.1)]
+    double3 xformOp:rotateXYZ.timeSamples = {1: (0,0,0), 12: (30,120,0)}
+    uniform token[] xformOpOrder = ["xformOp:rotateXYZ"]
+}
+def DistantLight "sun" {
+    float inputs:intensity = 2
+    float inputs:angle = 2
+    float3 xformOp:rotateXYZ = (-40, 30, 0)
+    uniform token[] xformOpOrder = ["xformOp:rotateXYZ"]
+}
+def Camera "main_cam" {
+    float focalLength = 35
+    float horizontalAperture = 36
+    float verticalAperture = 27
+    double3 xformOp:translate = (0,0,8)
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}
+"""
+FRAMES = list(range(1, 13))
+WIDTH = "96"
+
+
+def pixels(path) -> np.ndarray:
+    buf = oiio.ImageBuf(str(path))
+    assert not buf.has_error, buf.geterror()
+    return buf.get_pixels(oiio.UINT8)
+
+
+@pytest.fixture(scope="module")
+def single_run(tmp_path_factory):
+    """The reference: one process renders 1:12 (and its movie)."""
+    root = tmp_path_factory.mktemp("farm")
+    stage = root / "cube.usda"
+    stage.write_text(CUBE)
+    out = root / "single"
+    proc = run_cli("render", str(stage), str(out / "f.####.png"), "--frames", "1:12", "-w",
+                   WIDTH, "--movie", str(out / "m.mp4"), "-q")
+    assert proc.returncode == 0, proc.stderr
+    return stage, out
+
+
+def assert_same_frames(a, b):
+    for f in FRAMES:
+        pa, pb = pixels(a / f"f.{f:04d}.png"), pixels(b / f"f.{f:04d}.png")
+        assert pa.shape == (72, 96, 4)
+        assert np.array_equal(pa, pb), f"frame {f} differs"
+    # the frames are not all one picture: the cube turns
+    assert not np.array_equal(pixels(a / "f.0001.png"), pixels(a / "f.0012.png"))
+
+
+def test_cluster_with_a_worker_killed_mid_chunk_matches_a_single_run(single_run, tmp_path):
+    from distributed import Client, LocalCluster
+
+    stage, ref = single_run
+    out = tmp_path / "farm"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        killed: list[dict] = []
+        lock = threading.Lock()
+
+        def on_event(event):
+            msg = event[1]
+            with lock:
+                # the first frame written of a chunk with frames still to go: kill its worker
+                if not killed and msg.get("event") == "frame":
+                    killed.append(msg)
+                    os.kill(msg["pid"], signal.SIGKILL)
+
+        client.subscribe_topic("hdfx-progress", on_event)
+        proc = subprocess.run(
+            [sys.executable, "-m", "hdfx.cli", "render", str(stage), str(out / "f.####.png"),
+             "--frames", "1:12", "-w", WIDTH, "--scheduler", cluster.scheduler_address,
+             "--chunk", "4", "--stats", str(tmp_path / "s.json")],
+            capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert killed, "no frame event reached the test's client"
+    stats = json.loads((tmp_path / "s.json").read_text())
+    assert stats["farm"]["chunks"] == 3 and stats["farm"]["workers"] == 2
+    assert stats["farm"]["chunks_restarted"] >= 1, proc.stderr
+    assert "restarted on worker" in proc.stderr
+    # every frame reported once, in the same per-frame line format as a single run
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("frame ")]
+    assert len(lines) == 12 and lines[-1].startswith("frame 12/12 written")
+    assert stats["frames_rendered"] >= 12
+    assert_same_frames(ref, out)
+    assert [p.name for p in out.iterdir() if ".tmp-" in p.name] == []
+
+
+def test_resumed_local_cluster_run_gives_the_single_runs_frames_and_movie(single_run,
+                                                                          tmp_path):
+    from hdfx.output.movie import decode_movie
+
+    stage, ref = single_run
+    out = tmp_path / "resumed"
+    out.mkdir()
+    for f in FRAMES[::3]:           # frames 1, 4, 7, 10 "survived" an earlier run
+        (out / f"f.{f:04d}.png").write_bytes((ref / f"f.{f:04d}.png").read_bytes())
+    proc = run_cli("render", str(stage), str(out / "f.####.png"), "--frames", "1:12", "-w",
+                   WIDTH, "--scheduler", "local", "--workers", "2", "--skip-existing",
+                   "--movie", str(out / "m.mp4"), "--stats", str(tmp_path / "s.json"),
+                   "--log-format", "json")
+    assert proc.returncode == 0, proc.stderr
+    stats = json.loads((tmp_path / "s.json").read_text())
+    assert stats["frames_skipped"] == 4 and stats["frames_rendered"] == 8
+    events = [json.loads(ln) for ln in proc.stderr.splitlines() if ln.startswith("{")]
+    frames = [e for e in events if e.get("event") == "frame"]
+    assert len(frames) == 12 and sum(e["skipped"] for e in frames) == 4
+    assert all(e["worker"] for e in frames if not e["skipped"])
+    assert_same_frames(ref, out)
+    a, b = decode_movie(str(ref / "m.mp4")), decode_movie(str(out / "m.mp4"))
+    assert len(a) == len(b) == 12
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert (ref / "m.mp4").read_bytes() == (out / "m.mp4").read_bytes()
+    # the movie shows the frames: close to the PNGs (lossy, but not another picture)
+    png = pixels(ref / "f.0006.png")[..., :3].astype(float)
+    mse = ((a[5].astype(float) - png) ** 2).mean()
+    assert 10 * np.log10(255 ** 2 / mse) > 30
+    assert stats["movie"]["fps"] == 12.0       # the stage's framesPerSecond
+
+
+def test_farm_plan_prints_chunk_commands_and_a_valid_openjd_template(single_run, tmp_path):
+    from openjd.model import create_job, decode_job_template
+
+    stage, ref = single_run
+    out = tmp_path / "plan"
+    template = tmp_path / "job.json"
+    hdfx = f"{sys.executable} -m hdfx.cli"
+    proc = run_cli("farm", "plan", str(stage), str(out / "f.####.png"), "--frames", "1:12",
+                   "--chunk", "5", "-w", WIDTH, "--template", str(template), "--hdfx", hdfx)
+    assert proc.returncode == 0, proc.stderr
+    commands = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    assert len(commands) == 3
+    specs = [shlex.split(c)[shlex.split(c).index("--frames") + 1] for c in commands]
+    assert specs == ["1:5", "6:10", "11:12"]
+    assert not list(out.glob("*.png")) if out.exists() else True     # nothing rendered
+    doc = json.loads(template.read_text())
+    job = create_job(job_template=decode_job_template(template=doc), job_parameter_values={})
+    step = job.steps[0]
+    task_params = step.parameterSpace.taskParameterDefinitions
+    assert list(task_params["Frames"].range) == specs
+    # the middle chunk alone renders the single run's bits for its frames
+    cmd = shlex.split(commands[1])
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    rendered = sorted(p.name for p in out.glob("f.*.png"))
+    assert rendered == [f"f.{f:04d}.png" for f in range(6, 11)]
+    for f in range(6, 11):
+        assert np.array_equal(pixels(ref / f"f.{f:04d}.png"), pixels(out / f"f.{f:04d}.png"))
+
+
+def test_default_chunk_and_worker_namespace(tmp_path):
+    from hdfx.cli import build_parser
+    from hdfx.farm.dask_farm import default_chunk, job_key, worker_namespace
+
+    assert default_chunk(22, 2) == 3 and default_chunk(3, 4) == 1 and default_chunk(100, 1) == 25
+    args = build_parser().parse_args(["render", "s.usda", "out/f.#.png", "-f", "1:9",
+                                      "--scheduler", "local", "--chunk", "2", "--movie",
+                                      "m.mp4", "--override", "o.usda"])
+    ns = worker_namespace(args, None)
+    assert os.path.isabs(ns.stage) and os.path.isabs(ns.output) and os.path.isabs(
+        ns.override[0])
+    assert ns.planFrames == "1:9" and ns.scheduler is None and ns.movie is None
+    assert args.scheduler == "local"            # the client's flags are left alone
+    assert job_key(ns) == job_key(worker_namespace(args, None))
