@@ -91,11 +91,13 @@ def _open(path: str, mask: list[str] | None,
                 if not Sdf.Path.IsValidPathString(p) or not p.startswith("/"):
                     raise HdfxError(f"--mask: {p!r} is not an absolute prim path")
                 pm.Add(Sdf.Path(p))
-            stage = Usd.Stage.OpenMasked(path, session_layer, pm, Usd.Stage.LoadAll) \
+            stage = Usd.Stage.OpenMasked(Sdf.Layer.FindOrOpen(path), session_layer, pm,
+                                         Usd.Stage.LoadAll) \
                 if session_layer is not None else Usd.Stage.OpenMasked(path, pm,
                                                                         Usd.Stage.LoadAll)
         elif session_layer is not None:
-            stage = Usd.Stage.Open(path, session_layer, Usd.Stage.LoadAll)
+            stage = Usd.Stage.Open(Sdf.Layer.FindOrOpen(path), session_layer,
+                                   Usd.Stage.LoadAll)
         else:
             stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
