@@ -9,7 +9,6 @@ import json
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-
 from hdfx.cli import main
 
 STAGE = """#usda 1.0

@@ -130,7 +130,6 @@ def _quiet_exit() -> None:
 def render_chunk(ns, indices: list[int], chunk: int) -> dict:
     """A Dask task: render the plan's times at ``indices`` on this worker's session."""
     from distributed import get_worker
-
     from hdfx.farm.session import engine_stats, render_range
 
     worker = get_worker()

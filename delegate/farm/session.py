@@ -50,7 +50,7 @@ class RenderPlan:
 
     # ------------------------------------------------------------------ from flags
     @classmethod
-    def from_args(cls, args) -> "RenderPlan":
+    def from_args(cls, args) -> RenderPlan:
         from hdfx.output.color import ColorCorrection
         from hdfx.output.frames import parse_frame_spec
         from hdfx.output.paths import OutputPattern

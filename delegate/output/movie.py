@@ -20,7 +20,6 @@ import time
 from fractions import Fraction
 
 import numpy as np
-
 from hdfx.errors import HdfxError, OutputError
 
 CODECS = {"h264": ("libx264", "yuv420p"), "prores": ("prores_ks", "yuv422p10le")}
@@ -154,9 +153,8 @@ def decode_movie(path: str) -> list[np.ndarray]:
 def contact_sheet(paths: list[str], labels: list[str], out: str, thumb_width: int = 192,
                   color=None) -> dict:
     """Thumbnails of ``paths`` in rows, each labelled below with its frame number."""
-    from PIL import Image, ImageDraw, ImageFont
-
     from hdfx.output.writers import write_image
+    from PIL import Image, ImageDraw, ImageFont
 
     thumbs = []
     for path in paths:

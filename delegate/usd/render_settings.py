@@ -17,9 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pxr import Sdf, Usd, UsdRender
-
 from hdfx.errors import HdfxError
+from pxr import Sdf, Usd, UsdRender
 
 #: RenderVar sourceName -> hdfx AOV (Hydra's AOV tokens and common renderer names).
 SOURCE_NAMES = {
