@@ -36,6 +36,7 @@ def Mesh "cube" {
 def DistantLight "sun" {
     float inputs:intensity = 2
     float inputs:angle = 2
+    bool inputs:normalize = 1
     float3 xformOp:rotateXYZ = (-40, 30, 0)
     uniform token[] xformOpOrder = ["xformOp:rotateXYZ"]
 }
@@ -75,7 +76,8 @@ def assert_same_frames(a, b):
         pa, pb = pixels(a / f"f.{f:04d}.png"), pixels(b / f"f.{f:04d}.png")
         assert pa.shape == (72, 96, 4)
         assert np.array_equal(pa, pb), f"frame {f} differs"
-    # the frames are not all one picture: the cube turns
+    # a lit cube (not a black frame), and not one picture: the cube turns
+    assert pixels(a / "f.0001.png")[..., :3].max() > 100
     assert not np.array_equal(pixels(a / "f.0001.png"), pixels(a / "f.0012.png"))
 
 
