@@ -195,3 +195,16 @@ def test_default_chunk_and_worker_namespace(tmp_path):
     assert ns.planFrames == "1:9" and ns.scheduler is None and ns.movie is None
     assert args.scheduler == "local"            # the client's flags are left alone
     assert job_key(ns) == job_key(worker_namespace(args, None))
+
+
+def test_farm_flag_errors(single_run, tmp_path, capsys):
+    from hdfx.cli import main
+
+    stage, _ = single_run
+    for flags, words in ((["--scheduler", "foo"], "expected 'local' or a scheduler address"),
+                         (["--scheduler", "local", "--chunk", "0"], "--chunk must be >= 1"),
+                         (["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"],
+                          "--workers is for --scheduler local")):
+        rc = main(["render", str(stage), str(tmp_path / "f.####.png"), "-f", "1:3", *flags])
+        err = capsys.readouterr().err
+        assert rc == 2 and words in err, err

@@ -136,14 +136,17 @@ def render_chunk(ns, indices: list[int], chunk: int) -> dict:
     name, pid = str(worker.name), os.getpid()
     worker.log_event(TOPIC, {"event": "start", "chunk": chunk, "worker": name, "pid": pid,
                              "indices": list(indices)})
-    st, opened = _session_for(ns)
 
     def on_frame(i, path, ms, skipped):
         worker.log_event(TOPIC, {"event": "frame", "chunk": chunk, "index": i, "path": path,
                                  "ms": ms, "worker": name, "pid": pid})
 
-    records, _ = st.call(lambda s, w: render_range(s, indices, w, on_frame=on_frame))
-    info = st.call(lambda s, w: engine_stats(s))
+    try:
+        st, opened = _session_for(ns)
+        records, _ = st.call(lambda s, w: render_range(s, indices, w, on_frame=on_frame))
+        info = st.call(lambda s, w: engine_stats(s))
+    except HdfxError as exc:    # a user error (camera, files): the same on every worker,
+        return {"chunk": chunk, "error": str(exc), "worker": name, "pid": pid}  # no retry
     return {"chunk": chunk, "records": records, "engine": info, "worker": name, "pid": pid,
             "open_ms": round(st.open_ms, 1) if opened else None}
 
@@ -183,8 +186,12 @@ def _connect(args, log):
         if n < 1:
             raise HdfxError(f"--workers must be >= 1, got {n}")
         log.debug(f"starting a LocalCluster of {n} worker process(es)")
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        import warnings
+
+        with warnings.catch_warnings():     # "port 8787 in use" and the like: not ours
+            warnings.simplefilter("ignore")
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
         return Client(cluster), cluster
     if not spec.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         raise HdfxError(f"--scheduler {spec!r}: expected 'local' or a scheduler address "
@@ -303,6 +310,9 @@ def _follow(client, futures, events, plan, progress, log, summary, chunks) -> li
             for f in futures:
                 if f.status == "error":
                     f.result()              # raises the task's exception here
+                if f.status == "finished" and "error" in f.result():
+                    client.cancel(list(pending))
+                    raise HdfxError(f.result()["error"])
         results = [f.result() for f in futures]
     except KilledWorker as exc:
         raise HdfxError(f"a chunk lost its worker too many times ({exc}); see the "
