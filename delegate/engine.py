@@ -366,14 +366,17 @@ class Engine:
         return report, t
 
     def replay(self, times: list[float | None], camera: Any = None, width: int | None = None,
-               height: int | None = None) -> None:
-        """Forget the state frames carry to the next (distant shadow fits, cascade counts
-        and automatic shadow resolutions, kept while they still hold) and rebuild it as
-        rendering ``times`` in order would, without drawing: sync, commit and the shadow
-        plan per time. A farm worker whose chunk does not follow the frame it rendered last
-        replays the range's earlier frames, so its frames are a single run's bits."""
-        self._shadow_fits.clear()
-        self._shadow_res.clear()
+               height: int | None = None, reset: bool = True) -> None:
+        """Bring the state frames carry to the next (distant shadow fits, cascade counts
+        and automatic shadow resolutions, kept while they still hold) to where rendering
+        ``times`` in order would leave it, without drawing: sync, commit and the shadow plan
+        per time; ``reset`` first forgets that state (a fresh engine's), else ``times``
+        continue from the frame rendered last. A farm worker whose chunk does not follow
+        the frame it rendered last replays the range's frames in between, so its frames are
+        a single run's bits."""
+        if reset:
+            self._shadow_fits.clear()
+            self._shadow_res.clear()
         self._plan_key = None
         for t in times:
             report, _ = self.sync(t)

@@ -309,9 +309,11 @@ class RenderSession:
         except ValueError:
             return
         if pos != self._next:
-            self.engine.replay(plan.plan_times[:pos], camera=plan.camera, width=plan.width,
-                               height=plan.height)
-            self.replayed += pos
+            # forward: continue from the frame after the last one; backward: from the start
+            start = self._next if pos > self._next else 0
+            self.engine.replay(plan.plan_times[start:pos], camera=plan.camera,
+                               width=plan.width, height=plan.height, reset=start == 0)
+            self.replayed += pos - start
         self._next = pos + 1
 
     def render(self, i: int) -> tuple[list, dict, tuple | None, dict]:
