@@ -27,6 +27,16 @@ from typing import Any
 from hdfx.errors import HdfxError
 
 TOPIC = "hdfx-progress"
+# LocalCluster workers as plain render processes: no MALLOC_TRIM_THRESHOLD_/thread-count
+# environment (glibc then returns every large frame buffer to the kernel and faults it back)
+# and no memory monitor pausing or restarting a worker that holds a GL context.
+LOCAL_CONFIG = {
+    "distributed.nanny.pre-spawn-environ": {},
+    "distributed.worker.memory.target": False,
+    "distributed.worker.memory.spill": False,
+    "distributed.worker.memory.pause": False,
+    "distributed.worker.memory.terminate": False,
+}
 _FILE_FLAGS = ("stage", "output", "sessionLayer")
 
 
@@ -188,8 +198,10 @@ def _connect(args, log):
         log.debug(f"starting a LocalCluster of {n} worker process(es)")
         import warnings
 
-        with warnings.catch_warnings():     # "port 8787 in use" and the like: not ours
-            warnings.simplefilter("ignore")
+        import dask
+
+        with warnings.catch_warnings(), dask.config.set(LOCAL_CONFIG):
+            warnings.simplefilter("ignore")     # "port 8787 in use" and the like: not ours
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.ERROR)
         return Client(cluster), cluster
