@@ -1,9 +1,10 @@
 """Farm throughput: ``python -m hdfx.farm.bench [--reps N] [--frames 1:22] OUT_DIR``.
 
-Renders the sample shot's range (``--renderSettingsPrimPath /Render/Settings``) three ways,
+Renders the sample shot's range (``--renderSettingsPrimPath /Render/Settings``) four ways,
 interleaved rep by rep so that the machine's load drifts over all of them alike: one
-process; ``--scheduler local --workers 2``; and ``hdfx farm plan --chunk N`` piped into
-``xargs -P2``. Prints each arrangement's wall-clock seconds per rep, the medians, frames per
+process; ``--scheduler local --workers 2``; ``hdfx farm plan --chunk N`` piped into
+``xargs -P2``; and ``--scheduler tcp://...`` on a 2-worker cluster started before the
+timing (a new output folder, so a new job, each rep). Prints each arrangement's wall-clock seconds per rep, the medians, frames per
 second and the ratio to the best, whether every arrangement wrote the same bytes as the
 single process, and the movie encoding cost per frame (H.264 and ProRes) of the frames.
 """
@@ -46,11 +47,31 @@ def main(argv=None) -> int:
                                            str(a.chunk), "--hdfx", shlex.join(hdfx)] +
                                    common) + " | xargs -P2 -d '\\n' -n1 sh -c"],
     }
-    folders = {"one process": "single", "LocalCluster 2 workers": "cluster"}
+    # A cluster that is already running (started here, outside the timing, as a farm's would
+    # be): each rep a new output folder, so a new job whose engines the workers open anew.
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+
+    from hdfx.farm.dask_farm import LOCAL_CONFIG
+
+    with dask.config.set(LOCAL_CONFIG):
+        running = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    rep_box = [0]
+    arrangements["running cluster tcp:// 2 workers"] = lambda: [
+        hdfx + ["render", SHOT, out(f"tcp{rep_box[0]}")] + common +
+        ["--scheduler", running.scheduler_address]]
+    folders = {"one process": "single", "LocalCluster 2 workers": "cluster",
+               "running cluster tcp:// 2 workers": "tcp"}
     times: dict[str, list[float]] = {k: [] for k in arrangements}
     for rep in range(a.reps):
+        rep_box[0] = rep
         for name, cmd in arrangements.items():
             folder = os.path.join(a.out, folders.get(name, "xargs"))
+            if name.startswith("running"):
+                folder += str(rep)
             shutil.rmtree(folder, ignore_errors=True)
             argv_ = cmd()
             t0 = time.perf_counter()
@@ -66,8 +87,10 @@ def main(argv=None) -> int:
             print(f"rep {rep + 1} {name}: {dt:.2f} s", flush=True)
     single = os.path.join(a.out, "single")
     names = sorted(os.listdir(single))
+    running.close()
     same = {f: all(filecmp.cmp(os.path.join(single, n), os.path.join(a.out, f, n),
-                               shallow=False) for n in names) for f in ("cluster", "xargs")}
+                               shallow=False) for n in names)
+            for f in ["cluster", "xargs"] + [f"tcp{r}" for r in range(a.reps)]}
     med = {k: statistics.median(v) for k, v in times.items()}
     best = min(med.values())
     n = len(names)
