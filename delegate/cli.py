@@ -300,7 +300,9 @@ def run_render(args) -> int:
     from hdfx.farm.session import RenderPlan, RenderSession, engine_stats, render_range
     from hdfx.output.frames import FrameFailures, parse_frame_spec
     from hdfx.output.progress import FrameProgress, log_from_args
-    from hdfx.output.writers import check_output_writable, check_run_outputs, write_image
+    from hdfx.errors import OutputError
+    from hdfx.output.writers import (DATA_AOVS, check_output_writable, check_run_outputs,
+                                     image_format, write_image)
 
     if args.frameTimeout is not None:         # a supervisor of worker processes
         from hdfx.output.watchdog import supervise
@@ -328,7 +330,15 @@ def run_render(args) -> int:
         check_output_writable(f.path)
     # Every output path (all frames' folders, data AOVs not into 8-bit files, --stats),
     # before any frame.
-    check_run_outputs([plan.color_file(i) for i in range(len(plan.times))], plan.aovs,
+    for f in plan.files[0]:
+        if f.aov in DATA_AOVS and not image_format(f.path).scene_referred:
+            what = f"--aov {f.aov}" if plan.settings_prim is None or \
+                not plan.settings_prim.products else f"{f.path} ({f.aov})"
+            raise OutputError(
+                f"{what}: {os.path.splitext(f.path)[1] or 'this'} files hold 8-bit display "
+                f"values, and {f.aov} is data (it would be clipped to 0..1 and quantised); "
+                f"write the frames as .exr")
+    check_run_outputs([plan.color_file(i) for i in range(len(plan.times))], ("color",),
                       args.stats)
     for folder in folders:
         _remove_stale_temporaries(folder)
