@@ -3,6 +3,11 @@
 ``hdfx bench frames STAGE``  renders a frame range several times in one process and prints the
                              median ms per frame of each run, the per-phase medians, and the
                              first (cold) frame.
+``hdfx bench startup STAGE`` process start to the first frame on disk of ``hdfx render``, cold
+                             (an empty $HDFX_CACHE_DIR, MESA_SHADER_CACHE_DISABLE=true) and
+                             warm (the caches a previous run filled), with the compile / link /
+                             first-draw split per program; ``--compare PYTHON`` runs another
+                             checkout's interpreter interleaved (the baseline of a change).
 ``hdfx bench idle STAGE``    renders one frame, then syncs and commits many further time codes
                              and prints the median sync + commit ms per time code: on a static
                              stage, a frame in which nothing changed (the "1,000 static prims
@@ -15,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 
@@ -61,6 +67,19 @@ def add_parser(sub) -> None:
     a.add_argument("--reuse-reference", action="store_true",
                    help="reuse OUT/reference_seeds.npz from an earlier run of the same frame")
     a.add_argument("--json", metavar="FILE")
+    u = bsub.add_parser("startup", help="process start to the first frame on disk, cold and "
+                        "warm, with the compile / link / first-draw split per program")
+    u.add_argument("stage")
+    u.add_argument("--frame", default=None, help="the frame to render (default: the start)")
+    u.add_argument("--imageWidth", type=int, default=640)
+    u.add_argument("--aa", type=int, default=4)
+    u.add_argument("--runs", type=int, default=1, help="cold + warm pairs per interpreter")
+    u.add_argument("--compare", metavar="PYTHON", default=None,
+                   help="also time this interpreter's hdfx (another checkout's venv), "
+                        "alternating with this one")
+    u.add_argument("--modes", nargs="+", default=["cold", "warm"], choices=["cold", "warm"])
+    u.add_argument("--timeout", type=float, default=1800.0, help="seconds per render")
+    u.add_argument("--json", metavar="FILE")
     i = bsub.add_parser("idle", help="sync + commit of frames in which nothing changed")
     i.add_argument("stage")
     i.add_argument("--repeats", type=int, default=200)
@@ -194,9 +213,113 @@ def bench_accuracy(args) -> dict:
     return report.as_dict()
 
 
+def _startup_once(python: str, args, cache: str, cold: bool, out_dir: str) -> dict:
+    """One ``hdfx render`` process of ``python``: wall time to exit, its stats' startup_ms
+    (process start to the first frame on disk) and per program compile / link / first draw."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, HDFX_CACHE_DIR=cache, HDFX_TIME_COMPILE="1")
+    env.pop("MESA_SHADER_CACHE_DIR", None)
+    if cold:
+        env["MESA_SHADER_CACHE_DISABLE"] = "true"
+    else:
+        env.pop("MESA_SHADER_CACHE_DISABLE", None)
+    stats = os.path.join(out_dir, "stats.json")
+    cmd = [python, "-c", "import sys; from hdfx.cli import main; sys.exit(main())", "render",
+           args.stage, os.path.join(out_dir, "frame.png"), "--imageWidth",
+           str(args.imageWidth), "--aa", str(args.aa), "--stats", stats, "--quiet"]
+    cmd += ["--frames", str(args.frame)]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.timeout)
+    wall = (time.perf_counter() - t0) * 1e3
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stderr[-2000:])
+        raise RuntimeError(f"{python}: hdfx render exited {proc.returncode}")
+    with open(stats) as f:
+        st = json.load(f)
+    programs = []
+    for p in st.get("programs", []):
+        c = p.get("compile_ms")
+        programs.append({"key": p["key"], "compile_ms": c,
+                         # a driver-cache hit at link can make the separate compile the
+                         # slower one: then the split says link 0
+                         "link_ms": max(p["link_ms"] - c, 0.0) if c is not None else None,
+                         "compile_link_ms": p["link_ms"], "first_draw_ms": p["first_draw_ms"]})
+    # The extra timed compiles are not part of a normal start: taken off the startup.
+    extra = sum(p["compile_ms"] or 0.0 for p in programs)
+    return {"wall_ms": wall, "startup_ms": st.get("startup_ms") - extra,
+            "startup_with_timing_ms": st.get("startup_ms"), "programs": programs,
+            "frame_ms": st["frames"][0]["ms"] if st.get("frames") else None}
+
+
+def _program_label(key: str) -> str:
+    frag = key.split("+", 1)[-1].split("[", 1)[0]
+    return frag.replace(".frag.glsl", "")
+
+
+def bench_startup(args) -> dict:
+    """Cold and warm start of ``hdfx render STAGE`` in fresh processes. Cold: an empty cache
+    folder and Mesa's shader cache off; warm: a second process on the caches of an untimed
+    run with the driver cache on. With ``--compare``, the other interpreter runs between
+    each of ours, so machine noise hits both alike."""
+    import shutil
+    import statistics as stats_
+    import sys
+    import tempfile
+
+    pythons = [("this", sys.executable)] + ([("compare", args.compare)] if args.compare else [])
+    results: dict[str, dict[str, list]] = {label: {m: [] for m in args.modes}
+                                           for label, _ in pythons}
+    if args.frame is None:
+        from pxr import Usd
+
+        stage = Usd.Stage.Open(args.stage)
+        args.frame = str(int(stage.GetStartTimeCode()))
+    for r in range(args.runs):
+        for label, python in pythons:
+            root = tempfile.mkdtemp(prefix="hdfx-startup-")
+            try:
+                cache = os.path.join(root, "cache")
+                for mode in args.modes:
+                    if mode == "warm":
+                        # a cold run keeps the driver cache off: fill the caches, untimed
+                        _startup_once(python, args, cache, False, root)
+                    res = _startup_once(python, args, cache, mode == "cold", root)
+                    results[label][mode].append(res)
+                    print(f"run {r + 1} {label} {mode}: startup {res['startup_ms']:.0f} ms "
+                          f"(process wall {res['wall_ms']:.0f} ms)")
+                    for p in res["programs"]:
+                        c = "-" if p["compile_ms"] is None else f"{p['compile_ms']:.0f}"
+                        lk = "-" if p["link_ms"] is None else f"{p['link_ms']:.0f}"
+                        fd = "-" if p["first_draw_ms"] is None else f"{p['first_draw_ms']:.0f}"
+                        print(f"    {_program_label(p['key']):<24} compile {c:>6} link {lk:>6} "
+                              f"(compile+link {p['compile_link_ms']:.0f}) first draw {fd:>6} ms")
+            finally:
+                shutil.rmtree(root, ignore_errors=True)
+    summary = {}
+    for label, modes in results.items():
+        for mode, runs in modes.items():
+            if not runs:
+                continue
+            worst = [max([(p["compile_link_ms"] or 0.0) + (p["first_draw_ms"] or 0.0)
+                          for p in run["programs"]] or [0.0]) for run in runs]
+            summary[f"{label}_{mode}"] = {
+                "startup_ms": stats_.median(x["startup_ms"] for x in runs),
+                "worst_program_ms": stats_.median(worst),
+                "programs": len(runs[-1]["programs"])}
+            s = summary[f"{label}_{mode}"]
+            print(f"{label} {mode}: median startup {s['startup_ms']:.0f} ms, {s['programs']} "
+                  f"programs, the slowest program's compile+link+first draw "
+                  f"{s['worst_program_ms']:.0f} ms")
+    return {"stage": args.stage, "frame": args.frame, "width": args.imageWidth,
+            "aa": args.aa, "runs": results, "summary": summary}
+
+
 def run_bench(args: argparse.Namespace) -> int:
     out = {"frames": bench_frames, "idle": bench_idle, "tracking": bench_tracking,
-           "accuracy": bench_accuracy}[args.bench](args)
+           "accuracy": bench_accuracy, "startup": bench_startup}[args.bench](args)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)

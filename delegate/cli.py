@@ -414,6 +414,8 @@ def run_render(args) -> int:
         "warnings": engine.warnings,
         "specialisation": specialisation,
         "programs": [{"key": rec.key.describe(), "link_ms": round(rec.link_ms, 2),
+                      "compile_ms": None if rec.compile_ms is None
+                      else round(rec.compile_ms, 2),
                       "first_draw_ms": None if rec.first_draw_ms is None
                       else round(rec.first_draw_ms, 2)}
                      for rec in engine.registry.programs.values()],

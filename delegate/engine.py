@@ -32,8 +32,8 @@ from hdfx.index.render_index import RenderIndex
 from hdfx.passes.ao_pass import DomeOcclusionPass, default_radius
 from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
-from hdfx.passes.lighting import MAX_DISTANT, MAX_SPHERE, apply_light_textures, pack_lights
-from hdfx.passes.shadow_maps import LIGHT_RECORDS, MAX_CASCADES, plan_shadows
+from hdfx.passes.lighting import apply_light_textures, light_groups, pack_lights
+from hdfx.passes.shadow_maps import MAX_CASCADES, plan_shadows
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.post_aa_pass import MODES as POST_AA_MODES
@@ -557,27 +557,13 @@ class Engine:
                             self.settings.shadow_cascades)
         for u in plan.unshadowed:
             self.delegate.warn(u)
-        masks = [0, 0, 0]
-        for r in plan.records:
-            if r >= LIGHT_RECORDS:
-                continue                     # the dome's maps: HAS_DOME_SHADOWMAPS below
-            kind = 0 if r < MAX_DISTANT else 1 if r < MAX_DISTANT + MAX_SPHERE else 2
-            masks[kind] |= 1 << (r - (0, MAX_DISTANT, MAX_DISTANT + MAX_SPHERE)[kind])
-        choice = {"omni": 0, "ortho": 0, "pcss": 0, "limited": 0}
-        for r, mode in plan.modes.items():
-            if r >= LIGHT_RECORDS:
-                continue                     # the dome's maps: HAS_DOME_SHADOWMAPS below
-            for name in choice:
-                choice[name] |= (1 << r) if getattr(mode, name) else 0
-        config = replace(packed.config, distant_mask=masks[0], shadow_mask=masks[1],
-                         rect_shadow_mask=masks[2], shadow_omni=choice["omni"],
-                         shadow_ortho=choice["ortho"], shadow_pcss=choice["pcss"],
-                         shadow_limited=choice["limited"],
-                         shadow_cascades=sum((n - 1) << (2 * r)
-                                             for r, n in plan.cascades.items()),
+        groups, table = light_groups(packed.slots, plan.records, plan.modes, plan.cascades)
+        config = replace(packed.config, groups=groups, shadow_cascades=bool(plan.cascades),
                          dome_shadowmaps=len(dome_reqs) if all(
                              q.record in plan.records for q in dome_reqs) else 0)
-        planned = replace(packed, config=config, shadows=plan.views, shadow_block=plan.block)
+        block = packed.block[:len(packed.block) - len(table)] + table
+        planned = replace(packed, config=config, shadows=plan.views, shadow_block=plan.block,
+                          block=block)
         if config == self._planned_config:
             planned = replace(planned, config=self._planned_config)
         self._plan, self._plan_key, self._planned = plan, key, planned

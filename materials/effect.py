@@ -63,15 +63,14 @@ MATERIAL_FLOATS = 24 + MAX_TEXTURES * TEXTURE_SLOT_FLOATS   # std430 Material bl
 
 @dataclass(frozen=True)
 class LightConfig:
-    """The part of the scene that shapes every surface program."""
+    """The part of the scene that shapes every surface program: which light types and
+    features it uses, never how many lights (the counts and the lights' order live in the
+    light block's group table, delegate/passes/lighting.py light_groups)."""
 
-    distant: int = 0
+    distant: int = 0              # counts: data, not in the key
     sphere: int = 0
     dome: bool = False
-    shadow_mask: int = 0          # bit i: sphere light i samples its shadow map
-    distant_mask: int = 0         # bit i: distant light i samples its shadow map
     rect: int = 0
-    rect_shadow_mask: int = 0     # bit i: rect/disk/cylinder light i samples its shadow map
     dome_texture: bool = False    # the dome lights with its prefiltered map (unit 1) + SH9
     # RenderSettings.dfg "analytic": the dome's split-sum (A, B) from Karis's fit
     # (materials/dfg.py analytic) instead of the table at unit 3.
@@ -81,16 +80,12 @@ class LightConfig:
     ies: bool = False             # some sphere or area light has an IES profile (u_ies, 0)
     rect_texture: bool = False    # some rect light has texture:file (u_rect_tex, unit 2)
     area_shaping: bool = False    # some rect/disk/cylinder light has a ShapingAPI cone/focus
-    # Per shadow record (bit b: record b, the light's link bit): the map is an omni 3x2
-    # block / orthographic (distant); the light takes PCSS (else hard PCF); ShadowAPI
-    # distance/falloff applies. In the key so each light's lookup compiles only its path.
-    shadow_omni: int = 0
-    shadow_ortho: int = 0
-    shadow_pcss: int = 0
-    shadow_limited: int = 0
-    # Bits 2b..2b+1: the cascade count - 1 of distant light b (passes/shadow_maps.py
-    # "Cascades"); 0: every distant light has one map.
-    shadow_cascades: int = 0
+    # The light groups present, in shading order: one loop each (lighting.py light_groups:
+    # light type, shadow map kind, filter, distance limit), e.g. "sphere.spot.pcss".
+    groups: tuple[str, ...] = ()
+    # Some distant light has cascades (passes/shadow_maps.py "Cascades"): the shadow block
+    # grows to 72 records; the counts are per light in the group table.
+    shadow_cascades: bool = False
     # The dome's own occlusion from the screen-space pass (RenderSettings.dome_occlusion
     # "ssao", passes/ao_pass.py): its visibility texture at unit 14 darkens the dome.
     dome_occlusion: bool = False
@@ -99,15 +94,11 @@ class LightConfig:
     dome_shadowmaps: int = 0
 
     def defines(self) -> tuple[tuple[str, object], ...]:
-        d = [("NUM_DISTANT_LIGHTS", self.distant), ("NUM_SPHERE_LIGHTS", self.sphere)]
-        if self.rect:
-            d.append(("NUM_RECT_LIGHTS", self.rect))
-        if self.shadow_mask:
-            d.append(("SPHERE_SHADOW_MASK", self.shadow_mask))
-        if self.distant_mask:
-            d.append(("DISTANT_SHADOW_MASK", self.distant_mask))
-        if self.rect_shadow_mask:
-            d.append(("RECT_SHADOW_MASK", self.rect_shadow_mask))
+        from hdfx.passes.lighting import group_loops
+
+        d = []
+        if self.groups:
+            d.append(("LIGHT_LOOPS", group_loops(self.groups)))
         if self.dome:
             d.append(("HAS_DOME_LIGHT", True))
             if self.dome_texture:
@@ -119,7 +110,7 @@ class LightConfig:
                 d.append(("DOME_SHADOW_DIRECTIONS", self.dome_shadowmaps))
             if self.dfg_analytic:
                 d.append(("DFG_ANALYTIC", True))
-        if self.area_as_point and self.sphere:
+        if self.area_as_point and any(g.startswith("sphere") for g in self.groups):
             d.append(("AREA_LIGHTS_AS_POINTS", True))
         if self.ies:
             d.append(("HAS_IES", True))
@@ -127,14 +118,8 @@ class LightConfig:
             d.append(("HAS_RECT_TEXTURE", True))
         if self.area_shaping:
             d.append(("HAS_AREA_SHAPING", True))
-        for name, mask in (("SHADOW_OMNI_MASK", self.shadow_omni),
-                           ("SHADOW_ORTHO_MASK", self.shadow_ortho),
-                           ("SHADOW_PCSS_MASK", self.shadow_pcss),
-                           ("SHADOW_LIMITED_MASK", self.shadow_limited)):
-            if mask:
-                d.append((name, f"{mask}u"))
         if self.shadow_cascades:
-            d.append(("SHADOW_CASCADES", f"{self.shadow_cascades}u"))
+            d.append(("SHADOW_CASCADES", True))
         return tuple(d)
 
 

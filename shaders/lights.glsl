@@ -1,6 +1,7 @@
 // Light constants and the light models of the single-pass effect. The CPU packs the lights
-// (hdfx.passes.lighting); per-type counts are compile-time (NUM_DISTANT_LIGHTS,
-// NUM_SPHERE_LIGHTS) and the loop is unrolled with constant indices (see surface_lighting.glsl).
+// (hdfx.passes.lighting) into fixed slots; which slots each light loop walks is data, the
+// group table at the end of LightConstants (see surface_lighting.glsl), so light counts
+// never reach the shader key.
 // Units follow the UsdLux clarification proposal (as hdEmbree): radiance in nits, a
 // normalized distant light's intensity is lux. numpy twins: materials/lights.py.
 #ifndef MAX_DISTANT_LIGHTS
@@ -12,6 +13,10 @@
 #ifndef MAX_SPHERE_LIGHTS
 #define MAX_SPHERE_LIGHTS 16
 #endif
+#ifndef MAX_RECT_LIGHTS
+#define MAX_RECT_LIGHTS 8
+#endif
+#define MAX_LIGHT_SLOTS (MAX_DISTANT_LIGHTS + MAX_SPHERE_LIGHTS + MAX_RECT_LIGHTS)
 
 struct DistantLight {
     vec4 direction;     // xyz: unit vector towards the light (world); w: angular radius (rad)
@@ -120,10 +125,6 @@ vec3 sphere_shaping(SphereLight light, vec3 from_light) {
                                from_light);
 }
 
-#ifndef MAX_RECT_LIGHTS
-#define MAX_RECT_LIGHTS 8
-#endif
-
 struct RectLight {
     vec4 centre;        // xyz: centre (world)
     vec4 half_u;        // xyz: half the width along the light's X (world, scaled)
@@ -194,6 +195,11 @@ layout(std140, binding = 1) uniform LightConstants {
     vec4 u_dome_sh[9];      // rgb: cosine-convolved SH9 of the map (map frame), E = sum c Y
     vec4 u_dome_poles[2 * MAX_DOME_LEVELS];   // rgb: per mip, the mean of its -Y and +Y rows
     RectLight u_rect[MAX_RECT_LIGHTS];
+    // The group table (lighting.py light_groups): group g walks u_light_order[x, y) of
+    // u_light_group[g]; an order entry is (x: the light's slot = link bit = shadow record,
+    // y: its cascade count).
+    ivec4 u_light_group[MAX_LIGHT_SLOTS];
+    ivec4 u_light_order[MAX_LIGHT_SLOTS];
 };
 
 

@@ -248,36 +248,20 @@ float shadow_amount(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, boo
     return shadow_lookup(idx, p, ng, l, omni, ortho, pcss, limited, PCSS_MAX_UV);
 }
 
-// Per-record choices of the shader key (bit b: record b), see LightConfig.
-#ifndef SHADOW_OMNI_MASK
-#define SHADOW_OMNI_MASK 0
-#endif
-#ifndef SHADOW_ORTHO_MASK
-#define SHADOW_ORTHO_MASK 0
-#endif
-#ifndef SHADOW_PCSS_MASK
-#define SHADOW_PCSS_MASK 0
-#endif
-#ifndef SHADOW_LIMITED_MASK
-#define SHADOW_LIMITED_MASK 0
-#endif
-#define SHADOW_BIT(mask, b) ((((mask) >> (b)) & 1) != 0)
+// The multiplier of a light's contribution at p: shadow:color where shadowed. The map kind
+// and the filter are the light group's compile-time choices (surface_lighting.glsl), the
+// record b (the light's slot) is data.
+#define shadow_tint_of(b, p, ng, l, omni, ortho, pcss, limited) \
+    mix(vec3(1.0), u_shadow_rec[b].color.rgb, \
+        shadow_amount(b, p, ng, l, omni, ortho, pcss, limited))
 
-#ifndef SHADOW_CASCADES
-// The multiplier of a light's contribution at p: shadow:color where shadowed. ``b`` must
-// be a constant expression (the unrolled light blocks pass one).
-#define shadow_tint(b, p, ng, l) mix(vec3(1.0), u_shadow_rec[b].color.rgb, \
-    shadow_amount(b, p, ng, l, SHADOW_BIT(SHADOW_OMNI_MASK, b), \
-                  SHADOW_BIT(SHADOW_ORTHO_MASK, b), SHADOW_BIT(SHADOW_PCSS_MASK, b), \
-                  SHADOW_BIT(SHADOW_LIMITED_MASK, b)))
-#else
-// Cascaded distant lights (delegate/passes/shadow_maps.py "Cascades"). SHADOW_CASCADES:
-// bits 2b..2b+1 = cascade count - 1 of distant light b. Cascade k > 0 of light b lives in
-// record 48 + 3 b + k - 1 (shadow_maps.py cascade_record); a cascade record's origin holds
+#ifdef SHADOW_CASCADES
+// Cascaded distant lights (delegate/passes/shadow_maps.py "Cascades", SHADOW_CASCADES).
+// Cascade k > 0 of light b lives in record 48 + 3 b + k - 1 (shadow_maps.py cascade_record);
+// a cascade record's origin holds
 // (x: view depth where its slice ends, y: the blend band before that end, z: its PCSS
 // radius cap in map uv: the same world size in every cascade, so penumbrae stay continuous).
-#define SHADOW_CASCADE_COUNT(b) ((b) < 8 ? \
-    int((SHADOW_CASCADES >> (2u * uint((b) & 7))) & 3u) + 1 : 1)
+// The light's cascade count n is data (the group table's u_light_order[j].y).
 
 int shadow_cascade_record(int b, int k) {
     return k == 0 ? b : 48 + 3 * b + k - 1;
@@ -305,13 +289,12 @@ float shadow_cascaded(int b, int n, vec3 p, vec3 ng, vec3 l, bool pcss, bool lim
     return s;
 }
 
-#define shadow_tint(b, p, ng, l) mix(vec3(1.0), u_shadow_rec[b].color.rgb, \
-    SHADOW_CASCADE_COUNT(b) > 1 \
-    ? shadow_cascaded(b, SHADOW_CASCADE_COUNT(b), p, ng, l, SHADOW_BIT(SHADOW_PCSS_MASK, b), \
-                      SHADOW_BIT(SHADOW_LIMITED_MASK, b)) \
-    : shadow_amount(b, p, ng, l, SHADOW_BIT(SHADOW_OMNI_MASK, b), \
-                    SHADOW_BIT(SHADOW_ORTHO_MASK, b), SHADOW_BIT(SHADOW_PCSS_MASK, b), \
-                    SHADOW_BIT(SHADOW_LIMITED_MASK, b)))
+// (A cascaded group holds only lights with two or more cascades.)
+#define shadow_tint_cascaded(b, n, p, ng, l, pcss, limited) \
+    mix(vec3(1.0), u_shadow_rec[b].color.rgb, shadow_cascaded(b, n, p, ng, l, pcss, limited))
+#else
+#define shadow_tint_cascaded(b, n, p, ng, l, pcss, limited) \
+    shadow_tint_of(b, p, ng, l, false, true, pcss, limited)
 #endif
 
 #ifdef HAS_DOME_SHADOWMAPS

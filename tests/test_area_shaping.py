@@ -277,10 +277,12 @@ def test_unshaped_scenes_keep_their_programs(make_engine, tmp_path):
     """No ShapingAPI, or ShapingAPI with its fallbacks (a 90 degree hard cone, focus 0: it
     cuts nothing of a one-sided rect), compiles the same programs as before the area-light
     shaping existed: no HAS_AREA_SHAPING; the images are identical."""
-    assert LightConfig(rect=1).defines() == (("NUM_DISTANT_LIGHTS", 0),
-                                             ("NUM_SPHERE_LIGHTS", 0),
-                                             ("NUM_RECT_LIGHTS", 1))
-    assert ("HAS_AREA_SHAPING", True) in LightConfig(rect=1, area_shaping=True).defines()
+    from hdfx.passes.lighting import group_loops
+
+    assert LightConfig(rect=1, groups=("rect",)).defines() == (
+        ("LIGHT_LOOPS", group_loops(("rect",))),)
+    assert ("HAS_AREA_SHAPING", True) in LightConfig(rect=1, groups=("rect",),
+                                                     area_shaping=True).defines()
     plain, e0 = render(make_engine, area_stage(tmp_path, "p.usda", "rect"))
     api, e1 = render(make_engine, area_stage(tmp_path, "a.usda", "rect", apply_shaping=True))
     wide, e2 = render(make_engine, area_stage(tmp_path, "w.usda", "disk", cone=120.0))

@@ -26,8 +26,8 @@ def test_mixed_stage_uses_both_kinds_of_program(make_engine):
     preview = [k for k in keys if k.fragment == "preview_surface.frag.glsl"]
     assert len(external) == 1 and len(preview) == 2
     # The effect sees all of the scene's lights in its single pass.
-    assert ("NUM_DISTANT_LIGHTS", 1) in external[0].defines
-    assert ("NUM_SPHERE_LIGHTS", 1) in external[0].defines
+    loops = dict(external[0].defines)["LIGHT_LOOPS"]
+    assert loops.count("SHADE_DISTANTS(") == 1 and loops.count("SHADE_SPHERES(") == 1
     gooch = prim_pixels(engine, f, "/World/Gooch")
     red = prim_pixels(engine, f, "/World/Plastic")
     assert np.isfinite(gooch).all() and gooch.max() > 0.05

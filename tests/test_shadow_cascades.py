@@ -169,8 +169,14 @@ def test_shadows_land_where_geometry_predicts_and_cascades_sharpen_the_near_edge
     (entry,) = f.shadows
     assert entry["cascades"] >= 2 and len(engine._plan.views) == entry["cascades"]
     assert "cascades" not in f1.shadows[0] and len(engine1._plan.views) == 1
+    from hdfx.passes.lighting import read_group_table
+
     defines = dict(engine._planned.config.defines())
-    assert defines["SHADOW_CASCADES"] == f"{entry['cascades'] - 1}u"
+    assert defines["SHADOW_CASCADES"] is True
+    cfg = engine._planned.config
+    table = read_group_table(engine._planned.block, cfg.groups)
+    assert [n for code, m in table.items() if ".cascaded" in code for _, n in m] == \
+        [entry["cascades"]]
     assert "SHADOW_CASCADES" not in dict(engine1._planned.config.defines())
 
     points = ground_points(f.camera)
@@ -388,7 +394,12 @@ def test_small_depth_range_keeps_one_map_and_its_exact_records(make_engine, tmp_
     three_e, three = render(make_engine, path, shadow_cascades=3)
     assert three_e._plan.records == {0, 8, 48, 49} and three_e._plan.cascades == {0: 3}
     assert len(three_e._plan.block) == 72 * 160
-    assert dict(three_e._planned.config.defines())["SHADOW_CASCADES"] == "2u"
+    from hdfx.passes.lighting import read_group_table
+
+    assert dict(three_e._planned.config.defines())["SHADOW_CASCADES"] is True
+    cfg3 = three_e._planned.config
+    table3 = read_group_table(three_e._planned.block, cfg3.groups)
+    assert [m for c, m in table3.items() if c.startswith("distant.cascaded")] == [[(0, 3)]]
     a = one.aovs["color"][..., :3].mean(-1)
     b = three.aovs["color"][..., :3].mean(-1)
     shadowed_a, shadowed_b = a < 0.5 * np.median(a[a > 0]), b < 0.5 * np.median(a[a > 0])

@@ -8,6 +8,7 @@ here, so the per-frame ``rebuilt`` statistics cannot miss anything.
 """
 from __future__ import annotations
 
+import os
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -74,9 +75,29 @@ class ShaderKey:
 class ProgramRecord:
     program: object
     key: ShaderKey
-    link_ms: float
+    link_ms: float                      # the driver's compile + link (ctx.program)
     first_draw_ms: float | None = None
+    # $HDFX_TIME_COMPILE=1 (`hdfx bench startup`): both stages compiled once more on their
+    # own beforehand, timed, so the bench can split link_ms into compile and link.
+    compile_ms: float | None = None
     refcount: int = 0
+
+
+def _time_compile(sources: dict) -> float | None:
+    """Milliseconds the driver takes to compile the program's two stages alone (glCompileShader,
+    no link), for `hdfx bench startup`'s compile / link split; None when GL is unavailable."""
+    try:
+        from OpenGL import GL
+    except ImportError:
+        return None
+    t0 = time.perf_counter()
+    for kind, stage in ((GL.GL_VERTEX_SHADER, "vertex"), (GL.GL_FRAGMENT_SHADER, "fragment")):
+        sh = GL.glCreateShader(kind)
+        GL.glShaderSource(sh, sources[stage].text)
+        GL.glCompileShader(sh)
+        GL.glGetShaderiv(sh, GL.GL_COMPILE_STATUS)
+        GL.glDeleteShader(sh)
+    return (time.perf_counter() - t0) * 1e3
 
 
 class RangeAllocator:
@@ -343,6 +364,7 @@ class ResourceRegistry:
             "vertex": assemble(key.vertex, defines, externals=ext),
             "fragment": assemble(key.fragment, defines, externals=ext),
         }
+        compile_ms = _time_compile(sources) if os.environ.get("HDFX_TIME_COMPILE") else None
         t0 = time.perf_counter()
         try:
             prog = self.ctx.program(vertex_shader=sources["vertex"].text,
@@ -351,7 +373,7 @@ class ResourceRegistry:
             raise ShaderError(f"program {key.describe()} failed:\n"
                               f"{format_compile_error(str(exc), sources)}") from None
         link_ms = (time.perf_counter() - t0) * 1e3
-        rec = ProgramRecord(program=prog, key=key, link_ms=link_ms)
+        rec = ProgramRecord(program=prog, key=key, link_ms=link_ms, compile_ms=compile_ms)
         self.programs[key] = rec
         self.counters["programs"] += 1
         return rec

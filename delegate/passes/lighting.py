@@ -41,6 +41,14 @@ RECT_TEXTURE_SIZE = 256  # texels per side of a rect light's layer in the textur
 MAX_DOME_LEVELS = 16    # shaders/lights.glsl: u_dome_poles, two per prefiltered mip
 DOME_FLOATS = 60 + 8 * MAX_DOME_LEVELS
 DISTANT_FLOATS = 12     # 3 vec4
+# The group table at the end of LightConstants (shaders/lights.glsl u_light_group,
+# u_light_order): which slots each light loop walks. One ivec4 per group (x: first order
+# entry, y: one past the last) and one per slot (x: the light's slot = its link bit and
+# shadow record, y: its cascade count).
+LIGHT_SLOTS = MAX_DISTANT + MAX_SPHERE + MAX_RECT
+MAX_GROUPS = LIGHT_SLOTS
+GROUP_TABLE_INTS = 4 * (MAX_GROUPS + LIGHT_SLOTS)
+AREA_SHAPES = ("rect", "disk", "cylinder")      # RectLight.emit.w 0, 1, 2
 # Shadows live in their own block (shadow_maps.py, shaders/shadows.glsl): ShadowConstants.
 
 
@@ -81,6 +89,84 @@ class PackedLights:
     # apply_light_textures: the IES table (unit 0) and the rect-light texture array (unit 2).
     ies_table: np.ndarray | None = None
     rect_textures: np.ndarray | None = None
+    # (slot, kind) per packed light in slot order: kind "distant", "sphere", "rect", "disk"
+    # or "cylinder"; light_groups turns them (and the shadow plan) into the group table.
+    slots: list[tuple[int, str]] = field(default_factory=list)
+
+
+GROUP_ORDER = ("distant", "sphere", "rect", "disk", "cylinder")
+
+
+def light_groups(slots: list[tuple[int, str]], records: set[int] | frozenset = frozenset(),
+                 modes: dict | None = None, cascades: dict[int, int] | None = None
+                 ) -> tuple[tuple[str, ...], bytes]:
+    """The light loops of a scene and their table (the tail of LightConstants).
+
+    Each light falls into one group by what its evaluation compiles: its type (rect, disk
+    and cylinder lights apart: each group runs one model), whether it samples a shadow map
+    (``records``: the plan's mapped records) and how (``modes``: omni / perspective /
+    orthographic, PCSS, ShadowAPI distance; distant lights with ``cascades`` apart). The
+    groups (codes like ``sphere.spot.pcss``) are the key (LightConfig.groups): the same set
+    of types and features gives the same program for any number of lights. Groups run in
+    GROUP_ORDER, then by their first slot; inside a group lights run in slot order, so
+    a scene with one group per type sums its lights in the same order as before."""
+    modes = modes or {}
+    cascades = cascades or {}
+    members: dict[str, list[tuple[int, int]]] = {}
+    for slot, kind in slots:
+        code = kind
+        if slot in records:
+            mode = modes.get(slot)
+            if kind == "distant":
+                code += ".cascaded" if cascades.get(slot, 1) > 1 else ".ortho"
+            else:
+                code += ".omni" if mode is not None and mode.omni else ".spot"
+            if mode is not None and mode.pcss:
+                code += ".pcss"
+            if mode is not None and mode.limited:
+                code += ".limited"
+        members.setdefault(code, []).append((slot, int(cascades.get(slot, 1))))
+    codes = sorted(members, key=lambda c: (GROUP_ORDER.index(c.split(".")[0]),
+                                           members[c][0][0]))
+    table = np.zeros((MAX_GROUPS + LIGHT_SLOTS, 4), np.int32)
+    at = 0
+    for g, code in enumerate(codes):
+        table[g, 0], table[g, 1] = at, at + len(members[code])
+        for slot, n in members[code]:
+            table[MAX_GROUPS + at, 0], table[MAX_GROUPS + at, 1] = slot, n
+            at += 1
+    return tuple(codes), table.tobytes()
+
+
+def read_group_table(block: bytes, codes: tuple[str, ...]) -> dict[str, list[tuple[int, int]]]:
+    """The group table at the end of a light block, back as {group code: [(slot, cascade
+    count), ...]} (for tests and the stats)."""
+    t = np.frombuffer(block[len(block) - 4 * GROUP_TABLE_INTS:], np.int32).reshape(-1, 4)
+    return {code: [(int(t[MAX_GROUPS + j, 0]), int(t[MAX_GROUPS + j, 1]))
+                   for j in range(t[g, 0], t[g, 1])] for g, code in enumerate(codes)}
+
+
+def group_loops(codes: tuple[str, ...]) -> str:
+    """The LIGHT_LOOPS define: one loop macro of shaders/surface_lighting.glsl per group, its
+    index into u_light_group and its compile-time choices (shadowed, map kind, filter)."""
+    def b(x: bool) -> str:
+        return "true" if x else "false"
+
+    calls = []
+    for g, code in enumerate(codes):
+        kind, *flags = code.split(".")
+        shadowed = bool(flags)
+        pcss, limited = "pcss" in flags, "limited" in flags
+        if kind == "distant":
+            calls.append(f"SHADE_DISTANTS({g},{b(shadowed)},{b('cascaded' in flags)},"
+                         f"{b(pcss)},{b(limited)})")
+        elif kind == "sphere":
+            calls.append(f"SHADE_SPHERES({g},{b(shadowed)},{b('omni' in flags)},"
+                         f"{b(pcss)},{b(limited)})")
+        else:
+            calls.append(f"SHADE_AREAS({g},eval_{kind},{b(shadowed)},{b('omni' in flags)},"
+                         f"{b(pcss)},{b(limited)})")
+    return " ".join(calls)
 
 
 def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
@@ -197,6 +283,11 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS)
     rect = rect[:MAX_RECT]
     block = np.zeros(dome_offset + DOME_FLOATS + MAX_RECT * RECT_FLOATS, np.float32)
+    slots = ([(i, "distant") for i in range(len(distant))]
+             + [(MAX_DISTANT + i, "sphere") for i in range(len(sphere))]
+             + [(MAX_DISTANT + MAX_SPHERE + i, AREA_SHAPES[int(r[6])])
+                for i, r in enumerate(rect)])
+    groups, table = light_groups(slots)
     area_shaping = False
     for i, (centre, hu, hv, emit, L, p, disk) in enumerate(rect):
         o = dome_offset + DOME_FLOATS + i * RECT_FLOATS
@@ -261,8 +352,8 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
                                            rect=len(rect), area_shaping=area_shaping,
                                            dome=dome is not None,
-                                           dome_texture=dome_textured),
-                        block=block.tobytes(), headlight=used_headlight,
+                                           dome_texture=dome_textured, groups=groups),
+                        block=block.tobytes() + table, headlight=used_headlight, slots=slots,
                         unsupported=unsupported, unshadowed=unshadowed,
                         shadow_requests=requests,
                         notes=notes, dome_radiance=None if dome is None else dome.uniform,
