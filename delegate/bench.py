@@ -38,6 +38,8 @@ def add_parser(sub) -> None:
     f.add_argument("--aa", type=int, default=4)
     f.add_argument("--aov", nargs="+", default=["color"])
     f.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    f.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
+                   help="RenderSettings fields, e.g. shadow_filter=pcf (what a cost is made of)")
     k = bsub.add_parser("tracking", help="median ms per frame with change tracking and "
                         "with everything rebuilt each frame (the 2004 paper), and the ratio")
     k.add_argument("stage")
@@ -87,10 +89,43 @@ def add_parser(sub) -> None:
     i.add_argument("--json", metavar="FILE")
 
 
+def _settings_overrides(pairs: list[str]) -> dict:
+    """``FIELD=VALUE`` pairs as RenderSettings keywords, each VALUE parsed as the field's
+    default's type (None defaults: int, then float, then the string)."""
+    import dataclasses
+
+    from hdfx.engine import RenderSettings
+    from hdfx.errors import HdfxError
+
+    fields = {f.name: f for f in dataclasses.fields(RenderSettings)}
+    out = {}
+    for pair in pairs:
+        name, _, raw = pair.partition("=")
+        if name not in fields or not _:
+            raise HdfxError(f"--set {pair}: expected FIELD=VALUE with a RenderSettings field "
+                            f"({', '.join(sorted(fields))})")
+        default = fields[name].default
+        if isinstance(default, bool):
+            out[name] = raw.lower() in ("1", "true", "yes", "on")
+        elif isinstance(default, (int, float)) and not isinstance(default, bool):
+            out[name] = type(default)(raw)
+        elif raw.lower() == "none":
+            out[name] = None
+        else:
+            for cast in (int, float, str):
+                try:
+                    out[name] = cast(raw)
+                    break
+                except ValueError:
+                    continue
+    return out
+
+
 def _engine(args):
     from hdfx.engine import Engine, RenderSettings
 
-    engine = Engine(settings=RenderSettings(samples=getattr(args, "aa", 4)))
+    engine = Engine(settings=RenderSettings(samples=getattr(args, "aa", 4),
+                                            **_settings_overrides(getattr(args, "set", []))))
     engine.open(args.stage)
     return engine
 

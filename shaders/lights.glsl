@@ -4,47 +4,9 @@
 // never reach the shader key.
 // Units follow the UsdLux clarification proposal (as hdEmbree): radiance in nits, a
 // normalized distant light's intensity is lux. numpy twins: materials/lights.py.
-#ifndef MAX_DISTANT_LIGHTS
-#define MAX_DISTANT_LIGHTS 8
-#endif
-#ifndef MAX_DOME_LEVELS
-#define MAX_DOME_LEVELS 16
-#endif
-#ifndef MAX_SPHERE_LIGHTS
-#define MAX_SPHERE_LIGHTS 16
-#endif
-#ifndef MAX_RECT_LIGHTS
-#define MAX_RECT_LIGHTS 8
-#endif
-#define MAX_LIGHT_SLOTS (MAX_DISTANT_LIGHTS + MAX_SPHERE_LIGHTS + MAX_RECT_LIGHTS)
+// The light records and LightConstants (declared once in delegate/lights/layout.py).
+#include "light_records.glsl"
 
-struct DistantLight {
-    vec4 direction;     // xyz: unit vector towards the light (world); w: angular radius (rad)
-    vec4 irradiance;    // rgb: irradiance on a surface facing the light
-    vec4 params;        // x: diffuse multiplier, y: specular multiplier
-};
-
-struct SphereLight {
-    vec4 position;      // xyz: centre (world); w: radius (0: a point)
-    vec4 radiance;      // rgb: radiance L of the surface (nits, normalize already applied);
-                        // for a point: its radiant intensity
-    vec4 params;        // x: diffuse multiplier, y: specular multiplier
-    vec4 axis;          // xyz: emission axis (the light's -Z, world); w: 1 if shaped
-    vec4 cone;          // x: cos(coneAngle), y: cos(coneAngle * (1 - softness)), z: focus
-    vec4 focus_tint;    // rgb: focusTint; w: IES profile: 0 none, else +-(band + 1), band
-                        // its rows of u_ies (the light's slot), negative: a mirrored frame
-    vec4 ies;           // xyz: the light's +X axis (world, unit; phi = 0), w: angleScale
-};
-
-#ifndef SPHERE_SHADOW_MASK
-#define SPHERE_SHADOW_MASK 0
-#endif
-#ifndef DISTANT_SHADOW_MASK
-#define DISTANT_SHADOW_MASK 0
-#endif
-#ifndef RECT_SHADOW_MASK
-#define RECT_SHADOW_MASK 0
-#endif
 // Shadow maps (one shared atlas, PCF / PCSS, ShadowAPI distance and falloff).
 #include "shadows.glsl"
 
@@ -125,23 +87,6 @@ vec3 sphere_shaping(SphereLight light, vec3 from_light) {
                                from_light);
 }
 
-struct RectLight {
-    vec4 centre;        // xyz: centre (world)
-    vec4 half_u;        // xyz: half the width along the light's X (world, scaled)
-    vec4 half_v;        // xyz: half the height along the light's Y
-    vec4 emit;          // xyz: the light's -Z (world, unit): the emission direction of a rect
-                        // or disk, the shaping axis of all three; w: 1 disk, 2 cylinder
-    vec4 radiance;      // rgb: radiance L (normalize applied)
-    vec4 params;        // x: diffuse multiplier, y: specular multiplier
-    vec4 texture;       // RectLight texture:file: rgb its mean, w: array layer + 1 (0: none)
-    vec4 ies_axis;      // IES profile: xyz the light's -Z (world, unit; theta = 0), w: 0 none,
-                        // else +-(band + 1), band its rows of u_ies, negative: mirrored frame
-    vec4 ies;           // xyz: the light's +X axis (world, unit; phi = 0), w: angleScale
-    vec4 cone;          // ShapingAPI: x cos(coneAngle), y cos(coneAngle (1 - softness)),
-                        // z focus, w 1 if shaped
-    vec4 focus_tint;    // rgb: focusTint
-};
-
 #ifdef HAS_AREA_SHAPING
 // ShapingAPI on a rect, disk or cylinder light: cone_focus towards p from the light's origin
 // (its centre), not integrated over the emitter - as the IES profile below, and as the
@@ -183,24 +128,6 @@ vec3 area_profile(RectLight light, vec3 p) {
 layout(binding = 2) uniform sampler2DArray u_rect_tex;
 #endif
 
-layout(std140, binding = 1) uniform LightConstants {
-    DistantLight u_distant[MAX_DISTANT_LIGHTS];
-    SphereLight u_sphere[MAX_SPHERE_LIGHTS];
-    // The dome (delegate/passes/lighting.py DomePacking.floats, 15 + 2 MAX_DOME_LEVELS vec4).
-    vec4 u_dome_radiance;   // rgb: uniform radiance (textureless domes, means of extra maps)
-    vec4 u_dome_params;     // x: diffuse multiplier, y: specular multiplier,
-                            // z: the prefiltered map's last mip, w: 1 with a map
-    vec4 u_dome_scale;      // rgb: the textured dome's intensity x exposure x colour
-    vec4 u_dome_to_map[3];  // rows: world -> the map frame (OpenEXR lat-long, +Y pole)
-    vec4 u_dome_sh[9];      // rgb: cosine-convolved SH9 of the map (map frame), E = sum c Y
-    vec4 u_dome_poles[2 * MAX_DOME_LEVELS];   // rgb: per mip, the mean of its -Y and +Y rows
-    RectLight u_rect[MAX_RECT_LIGHTS];
-    // The group table (lighting.py light_groups): group g walks u_light_order[x, y) of
-    // u_light_group[g]; an order entry is (x: the light's slot = link bit = shadow record,
-    // y: its cascade count).
-    ivec4 u_light_group[MAX_LIGHT_SLOTS];
-    ivec4 u_light_order[MAX_LIGHT_SLOTS];
-};
 
 
 

@@ -19,35 +19,8 @@
 // falloff weight the shadow by the mean blocker distance (materials/lights.py
 // shadow_distance_weight is the numpy twin).
 
-struct ShadowRecord {
-    vec4 color;     // rgb: shadow:color; w: kind (0 none, 1 perspective, 2 omni 3x2, 3 ortho)
-    vec4 rect;      // xy: atlas uv of the map's (omni: face 0's) lower-left corner; zw: uv size
-                    // of one map (face)
-    vec4 depth;     // x, y: stored z -> linear depth d (perspective and omni:
-                    // d = y / (z + x); orthographic: d = y - z x); z: world size of the map's
-                    // uv unit per unit depth (orthographic: the constant world size); w: texels
-                    // across one map (face)
-    vec4 soft;      // xy: penumbra half-sizes (world half-extents of the emitter along the
-                    // light's x and y; distant: tan of the angular radius); z: 1 rectangle
-                    // kernel; w: 1 PCSS, 0 hard PCF
-    vec4 falloff;   // x: shadow:distance (0: no limit); y: shadow:falloff; z: falloffGamma;
-                    // w: 1 if the limit is the distance to the light (distance unset)
-    vec4 origin;    // xyz: the light's centre (world; unused for distant lights)
-    mat4 matrix;    // world -> the map's reversed-Z clip space (unused for omni)
-};
-
-// Records 32..47: the dome's own occlusion maps (HAS_DOME_SHADOWMAPS, see below); 48..71:
-// the extra cascades of distant lights (SHADOW_CASCADES, see shadow_cascaded).
-#ifndef MAX_SHADOW_RECORDS
-#ifdef SHADOW_CASCADES
-#define MAX_SHADOW_RECORDS 72
-#else
-#define MAX_SHADOW_RECORDS 48
-#endif
-#endif
-layout(std140, binding = 2) uniform ShadowConstants {
-    ShadowRecord u_shadow_rec[MAX_SHADOW_RECORDS];
-};
+// ShadowRecord, MAX_SHADOW_RECORDS and ShadowConstants: light_records.glsl (declared once in
+// delegate/lights/layout.py), included by lights.glsl before this file.
 layout(binding = 12) uniform sampler2DShadow u_shadow_atlas;
 layout(binding = 13) uniform sampler2D u_shadow_depth;
 

@@ -25,27 +25,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hdfx.index.prims import CameraState, Light
+from hdfx.lights import layout
 from hdfx.materials.effect import LightConfig
-from hdfx.materials.lights import sphere_world_area
+from hdfx.materials.lights import sphere_world_area  # noqa: F401 - re-exported
 from hdfx.passes.shadow_maps import (AREA_MAX_CONE, CUBE_FORWARD, ShadowRequest,  # noqa: F401
                                      ShadowView, cube_face_basis)
 
-MAX_DISTANT = 8
-MAX_SPHERE = 16
-LIGHT_FLOATS = 12       # three vec4 per light
-SHAPING_FLOATS = 16     # four extra vec4 per sphere light: axis, cone/focus, focus tint, ies
-MAX_RECT = 8
-RECT_FLOATS = 44        # eleven vec4 per rect light (texture, the IES frame, then shaping)
+MAX_DISTANT = layout.MAX_DISTANT
+MAX_SPHERE = layout.MAX_SPHERE
+MAX_RECT = layout.MAX_RECT
 RECT_TEXTURE_SIZE = 256  # texels per side of a rect light's layer in the texture array
-# The dome (15 vec4): uniform radiance, params, textured scale, world -> map rows, SH9.
-MAX_DOME_LEVELS = 16    # shaders/lights.glsl: u_dome_poles, two per prefiltered mip
-DOME_FLOATS = 60 + 8 * MAX_DOME_LEVELS
-DISTANT_FLOATS = 12     # 3 vec4
+MAX_DOME_LEVELS = layout.MAX_DOME_LEVELS   # u_dome_poles: two per prefiltered mip
+# The dome's rows of LightConstants: u_dome_radiance .. u_dome_poles.
+DOME_FLOATS = layout.LIGHT_CONSTANTS.at("u_rect") - layout.LIGHT_CONSTANTS.at("u_dome_radiance")
 # The group table at the end of LightConstants (shaders/lights.glsl u_light_group,
 # u_light_order): which slots each light loop walks. One ivec4 per group (x: first order
 # entry, y: one past the last) and one per slot (x: the light's slot = its link bit and
 # shadow record, y: its cascade count).
-LIGHT_SLOTS = MAX_DISTANT + MAX_SPHERE + MAX_RECT
+LIGHT_SLOTS = layout.LIGHT_SLOTS
 MAX_GROUPS = LIGHT_SLOTS
 GROUP_TABLE_INTS = 4 * (MAX_GROUPS + LIGHT_SLOTS)
 AREA_SHAPES = ("rect", "disk", "cylinder")      # RectLight.emit.w 0, 1, 2
@@ -58,16 +55,10 @@ def _f(params: dict, name: str, default):
 
 
 def light_radiance(params: dict) -> np.ndarray:
-    from pxr import UsdLux
+    """L = intensity x 2^exposure x color (x blackbody) in nits (delegate/lights/common.py)."""
+    from hdfx.lights.common import light_radiance as radiance
 
-    intensity = float(_f(params, "inputs:intensity", 1.0))
-    exposure = float(_f(params, "inputs:exposure", 0.0))
-    color = np.array(_f(params, "inputs:color", (1.0, 1.0, 1.0)), np.float64)
-    if bool(_f(params, "inputs:enableColorTemperature", False)):
-        t = float(_f(params, "inputs:colorTemperature", 6500.0))
-        color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(t), np.float64)
-    rad = intensity * (2.0 ** exposure) * color
-    return np.where(np.isfinite(rad), np.maximum(rad, 0.0), 0.0)
+    return radiance(params)
 
 
 @dataclass
@@ -171,224 +162,92 @@ def group_loops(codes: tuple[str, ...]) -> str:
 
 def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
                 scene_bounds: np.ndarray | None = None, dome_environment=None) -> PackedLights:
-    """``dome_environment(light, prefilter)`` -> (DomeTexture or None, note or None): a
-    textured dome's environment (prefiltered when ``prefilter``), see :func:`_collect_domes`."""
+    """The LightConstants block of the visible lights: each light's typed model (its kind's
+    module under delegate/lights/, found through the registry, built once per light state)
+    in the slot of its family's array, the domes summed, the group table, the shadow
+    requests. ``dome_environment(light, prefilter)`` -> (DomeTexture or None, note or None):
+    a textured dome's environment (prefiltered when ``prefilter``), see
+    :func:`_collect_domes`."""
+    from hdfx.lights import distant as distant_kind
+    from hdfx.lights.registry import kind_of, model_of
+
     dome_lights: list[Light] = []
-    distant, sphere, unsupported = [], [], []
+    unsupported: list[str] = []
     notes: list[str] = []
-    rect: list = []
-    unshadowed: list[str] = []
-    rect_casters: list = []      # per rect entry: (path, transform, kind, soft, shape) or None
-    bits_of: list[tuple[str, int, str]] = []
+    family: dict[str, list] = {"distant": [], "sphere": [], "rect": []}
     for light in lights:
         st = light.state
         if st is None or not st.visible:
             continue
-        p = st.params
-        m = st.transform
-        if light.type_name == "DistantLight":
-            toward = m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)   # the light shines along -Z
-            angle = math.radians(float(_f(p, "inputs:angle", 0.53)))
-            L = light_radiance(p)
-            half = 0.5 * min(max(angle, 0.0), 2.0 * math.pi)
-            s2 = math.sin(half) ** 2
-            if bool(_f(p, "inputs:normalize", False)) or half == 0.0:
-                e = L        # lux; an angle-0 light is a delta of normal irradiance L
-            else:
-                # The disc's solid-angle factor; beyond a hemisphere its complement.
-                e = L * math.pi * (s2 if half <= 0.5 * math.pi else 2.0 - s2)
-            distant.append((toward, 0.5 * angle, e, p, light.path))
-            bits_of.append(("distant", len(distant) - 1, light.path))
-        elif light.type_name == "SphereLight":
-            # A scaled sphere is an ellipsoid: shaded as the sphere of the same world area
-            # (the numpy twin's rule, so power is exact under any scale).
-            area = sphere_world_area(abs(float(_f(p, "inputs:radius", 0.5))), m)
-            r = math.sqrt(area / (4.0 * math.pi))
-            L = light_radiance(p)
-            normalize = bool(_f(p, "inputs:normalize", False))
-            point = bool(_f(p, "treatAsPoint", False)) or r <= 0.0
-            if point:
-                # Same power as the sphere: radiant intensity I = L * A / 4.
-                intensity = L / 4.0 if normalize else L * math.pi * r * r
-                sphere.append((m[:3, 3], 0.0, intensity, p, m, light.path))
-            else:
-                sphere.append((m[:3, 3], r, L / area if normalize else L, p, m, light.path))
-            bits_of.append(("sphere", len(sphere) - 1, light.path))
-        elif light.type_name == "RectLight":
-            w = abs(float(_f(p, "inputs:width", 1.0)))
-            h = abs(float(_f(p, "inputs:height", 1.0)))
-            half_u, half_v = m[:3, 0] * 0.5 * w, m[:3, 1] * 0.5 * h
-            area = 4.0 * float(np.linalg.norm(np.cross(half_u, half_v)))
-            L = light_radiance(p)
-            if bool(_f(p, "inputs:normalize", False)):
-                L = L / area if area > 0 else L * 0.0
-            emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
-            rect.append((m[:3, 3], half_u, half_v, emit, L, p, 0.0))
-            bits_of.append(("rect", len(rect) - 1, light.path))
-            rect_casters.append((light.path, m, "spot", (float(np.linalg.norm(half_u)),
-                                 float(np.linalg.norm(half_v))), 1))
-        elif light.type_name == "DiskLight":
-            r = abs(float(_f(p, "inputs:radius", 0.5)))
-            ru, rv = m[:3, 0] * r, m[:3, 1] * r
-            area = math.pi * float(np.linalg.norm(np.cross(ru, rv)))
-            L = light_radiance(p)
-            if bool(_f(p, "inputs:normalize", False)):
-                L = L / area if area > 0 else L * 0.0
-            emit = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
-            rect.append((m[:3, 3], ru, rv, emit, L, p, 1.0))
-            bits_of.append(("rect", len(rect) - 1, light.path))
-            rect_casters.append((light.path, m, "spot", (float(np.linalg.norm(ru)),
-                                 float(np.linalg.norm(rv))), 0))
-        elif light.type_name == "CylinderLight":
-            length = abs(float(_f(p, "inputs:length", 1.0)))
-            r0 = abs(float(_f(p, "inputs:radius", 0.5)))
-            half_axis = m[:3, 0] * 0.5 * length
-            # The radius scales with the mean of the cross-axis scales.
-            r = r0 * 0.5 * float(np.linalg.norm(m[:3, 1]) + np.linalg.norm(m[:3, 2]))
-            area = 2.0 * math.pi * r * 2.0 * float(np.linalg.norm(half_axis))
-            L = light_radiance(p)
-            if bool(_f(p, "inputs:normalize", False)):
-                L = L / area if area > 0 else L * 0.0
-            if bool(_f(p, "treatAsLine", False)):
-                notes.append(f"{light.path}: treatAsLine is shaded with the light's radius")
-            axis = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)    # the shaping axis
-            rect.append((m[:3, 3], half_axis, np.array([r, 0.0, 0.0]), axis, L, p, 2.0))
-            bits_of.append(("rect", len(rect) - 1, light.path))
-            # Penumbrae of the disc with the silhouette's area (length x diameter).
-            rho = math.sqrt(max(2.0 * r * 2.0 * float(np.linalg.norm(half_axis)), 0.0) / math.pi)
-            rect_casters.append((light.path, m, "omni", (rho, rho), 0))
-        elif light.type_name in ("DomeLight", "DomeLight_1"):
+        kind = kind_of(light.type_name)
+        if kind is None:
+            unsupported.append(f"{light.path} ({light.type_name})")
+        elif kind.FAMILY == "dome":
             dome_lights.append(light)
         else:
-            unsupported.append(f"{light.path} ({light.type_name})")
+            family[kind.FAMILY].append(model_of(light, notes))
     dome = _collect_domes(dome_lights, dome_environment, notes)
     dome_textured = dome is not None and dome.textured
+    real = [m for lst in family.values() for m in lst]
     used_headlight = False
-    if not distant and not sphere and not rect and dome is None and headlight:
+    if not real and dome is None and headlight:
         cam_to_world = np.linalg.inv(camera.view)
         toward = cam_to_world[:3, 2] / np.linalg.norm(cam_to_world[:3, 2])
-        distant.append((toward, 0.0, np.array([math.pi] * 3), {"inputs:shadow:enable": False},
-                        "<headlight>"))
+        family["distant"].append(distant_kind.record(
+            "<headlight>", toward, 0.0, np.array([math.pi] * 3),
+            {"inputs:shadow:enable": False}))
         used_headlight = True
-    for kind, lst, cap in (("distant", distant, MAX_DISTANT), ("sphere", sphere, MAX_SPHERE),
-                           ("rect/disk/cylinder", rect, MAX_RECT)):
+    caps = {"distant": MAX_DISTANT, "sphere": MAX_SPHERE, "rect": MAX_RECT}
+    for name, lst in family.items():
+        cap = caps[name]
         if len(lst) > cap:
-            # Distant and sphere entries end with their light's path; area entries do not.
-            dropped = (", ".join(str(x[-1]) for x in lst[cap:])
-                       if kind != "rect/disk/cylinder" else f"{len(lst) - cap} lights")
+            kind = "rect/disk/cylinder" if name == "rect" else name
+            dropped = (", ".join(m.path for m in lst[cap:]) if name != "rect"
+                       else f"{len(lst) - cap} lights")
             notes.append(f"more than {cap} {kind} lights: the single-pass effect evaluates the "
                          f"first {cap}; ignored: {dropped}")
-    distant = distant[:MAX_DISTANT]
-    sphere = sphere[:MAX_SPHERE]
-    dome_offset = MAX_DISTANT * DISTANT_FLOATS + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS)
-    rect = rect[:MAX_RECT]
-    block = np.zeros(dome_offset + DOME_FLOATS + MAX_RECT * RECT_FLOATS, np.float32)
-    slots = ([(i, "distant") for i in range(len(distant))]
-             + [(MAX_DISTANT + i, "sphere") for i in range(len(sphere))]
-             + [(MAX_DISTANT + MAX_SPHERE + i, AREA_SHAPES[int(r[6])])
-                for i, r in enumerate(rect)])
-    groups, table = light_groups(slots)
-    area_shaping = False
-    for i, (centre, hu, hv, emit, L, p, disk) in enumerate(rect):
-        o = dome_offset + DOME_FLOATS + i * RECT_FLOATS
-        block[o:o + 3], block[o + 4:o + 7], block[o + 8:o + 11] = centre, hu, hv
-        block[o + 12:o + 15], block[o + 15], block[o + 16:o + 19] = emit, disk, L
-        block[o + 20] = float(_f(p, "inputs:diffuse", 1.0))
-        block[o + 21] = float(_f(p, "inputs:specular", 1.0))
-        cos_out, cos_in, focus, tint, cone, softness = _cone_focus(p, rect_casters[i][0],
-                                                                   notes)
-        # A one-sided rect or disk emits only where the direction from its centre is within
-        # 90 degrees of -Z: a hard cone (or a soft one's inner edge) at 90 or wider cuts
-        # nothing, so it stays unshaped and its program unchanged (the schema's fallback cone
-        # of 90 whenever ShapingAPI is applied, e.g. for an IES profile only).
-        if focus > 0.0 or (cone * (1.0 - softness) < 90.0 if disk < 1.5 else cone < 180.0):
-            area_shaping = True
-            block[o + 36:o + 40] = cos_out, cos_in, focus, 1.0
-            block[o + 40:o + 43] = tint
+        del lst[cap:]
+    B = layout.LIGHT_CONSTANTS
+    base = {"distant": B.at("u_distant"), "sphere": B.at("u_sphere"), "rect": B.at("u_rect")}
+    first = {"distant": 0, "sphere": MAX_DISTANT, "rect": MAX_DISTANT + MAX_SPHERE}
+    block = np.zeros(B.at("u_light_group"), np.float32)
+    slots: list[tuple[int, str]] = []
+    slot_of: dict[int, int] = {}
+    for name in ("distant", "sphere", "rect"):
+        for i, m in enumerate(family[name]):
+            o = base[name] + i * m.record.size
+            block[o:o + m.record.size] = m.record
+            slots.append((first[name] + i, m.kind))
+            slot_of[id(m)] = first[name] + i
     if dome is not None:
-        block[dome_offset:dome_offset + DOME_FLOATS] = dome.floats()
-    requests: list[ShadowRequest] = []
-    for i, caster in enumerate(rect_casters[:MAX_RECT]):
-        path, m, kind, soft, shape = caster
-        p = rect[i][5]
-        if bool(_f(p, "inputs:shadow:enable", True)):
-            cone = min(float(_f(p, "inputs:shaping:cone:angle", 180.0)), AREA_MAX_CONE)
-            requests.append(_shadow_request(path, MAX_DISTANT + MAX_SPHERE + i, kind, m, p,
-                                            cone, soft, shape))
-    for i, (toward, half_angle, e, p, path) in enumerate(distant):
-        o = i * DISTANT_FLOATS
-        block[o:o + 3], block[o + 3] = toward, half_angle
-        block[o + 4:o + 7] = e
-        block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
-        block[o + 9] = float(_f(p, "inputs:specular", 1.0))
-        if bool(_f(p, "inputs:shadow:enable", True)):
-            m = np.eye(4)
-            x = np.cross(np.array([0.0, 1.0, 0.0]) if abs(toward[1]) < 0.9
-                         else np.array([1.0, 0.0, 0.0]), toward)
-            m[:3, 0] = x / np.linalg.norm(x)
-            m[:3, 1] = np.cross(toward, m[:3, 0])
-            m[:3, 2] = toward
-            t = math.tan(min(half_angle, math.radians(89.0)))
-            requests.append(_shadow_request(path, i, "distant", m, p, 0.0, (t, t), 0))
-    base = MAX_DISTANT * DISTANT_FLOATS
-    stride = LIGHT_FLOATS + SHAPING_FLOATS
-    for i, (pos, r, L, p, m, path) in enumerate(sphere):
-        o = base + i * stride
-        block[o:o + 3], block[o + 3] = pos, r
-        block[o + 4:o + 7] = L
-        block[o + 8] = float(_f(p, "inputs:diffuse", 1.0))
-        block[o + 9] = float(_f(p, "inputs:specular", 1.0))
-        axis = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)       # emission axis -Z
-        cos_out, cos_in, focus, tint, cone, _ = _cone_focus(p, path, notes)
-        shaped = cone < 180.0 or focus > 0.0
-        block[o + 12:o + 15] = axis
-        block[o + 15] = 1.0 if shaped else 0.0
-        block[o + 16], block[o + 17], block[o + 18] = cos_out, cos_in, focus
-        block[o + 20:o + 23] = tint
-        # Shadows: on by default (the ShadowAPI fallback), also without the API applied.
-        if bool(_f(p, "inputs:shadow:enable", True)):
-            requests.append(_shadow_request(path, MAX_DISTANT + i, "omni" if cone > 89.0
-                                            else "spot", m, p, cone, (r, r), 0))
-    return PackedLights(config=LightConfig(distant=len(distant), sphere=len(sphere),
-                                           rect=len(rect), area_shaping=area_shaping,
+        o = B.at("u_dome_radiance")
+        block[o:o + DOME_FLOATS] = dome.floats()
+    requests = [_shadow_request(m.path, slot_of[id(m)], m.shadow.kind, m.shadow.frame,
+                                m.params, m.shadow.cone, m.shadow.soft, m.shadow.shape)
+                for name in ("rect", "distant", "sphere") for m in family[name]
+                if m.shadow is not None]
+    groups, table = light_groups(slots)
+    packed_models = {id(m) for lst in family.values() for m in lst}
+    light_bits = [(slot_of[id(m)], m.path) for m in real if id(m) in packed_models]
+    return PackedLights(config=LightConfig(distant=len(family["distant"]),
+                                           sphere=len(family["sphere"]),
+                                           rect=len(family["rect"]),
+                                           area_shaping=any(m.area_shaping
+                                                            for m in family["rect"]),
                                            dome=dome is not None,
                                            dome_texture=dome_textured, groups=groups),
                         block=block.tobytes() + table, headlight=used_headlight, slots=slots,
-                        unsupported=unsupported, unshadowed=unshadowed,
+                        unsupported=unsupported, unshadowed=[],
                         shadow_requests=requests,
                         notes=notes, dome_radiance=None if dome is None else dome.uniform,
-                        dome_textured=dome_textured, dome=dome,
-                        light_bits=[({"distant": 0, "sphere": MAX_DISTANT,
-                                      "rect": MAX_DISTANT + MAX_SPHERE}[kind] + i, path)
-                                    for kind, i, path in bits_of
-                                    if i < {"distant": MAX_DISTANT, "sphere": MAX_SPHERE,
-                                            "rect": MAX_RECT}[kind]])
+                        dome_textured=dome_textured, dome=dome, light_bits=light_bits)
 
 
-def _cone_focus(p: dict, path: str = "", notes: list[str] | None = None
-                ) -> tuple[float, float, float, np.ndarray, float, float]:
-    """ShapingAPI cone and focus as shaders/lights.glsl ``cone_focus`` takes them: (cos of
-    coneAngle, cos of its inner edge coneAngle (1 - softness), focus, focusTint, coneAngle in
-    degrees, softness), clamped to the schema's ranges. Without ShapingAPI there is no cone
-    (180); with it the schema's fallback (90) arrives among the light's inputs. A non-finite
-    value takes the unshaped default, said in ``notes`` with the light's path."""
-    raw = {"cone:angle": float(_f(p, "inputs:shaping:cone:angle", 180.0)),
-           "cone:softness": float(_f(p, "inputs:shaping:cone:softness", 0.0)),
-           "focus": float(_f(p, "inputs:shaping:focus", 0.0))}
-    tint = np.array(_f(p, "inputs:shaping:focusTint", (0.0, 0.0, 0.0)), np.float64)
-    bad = [k for k, v in raw.items() if not math.isfinite(v)]
-    if not np.all(np.isfinite(tint)):
-        bad.append("focusTint")
-        tint = np.nan_to_num(tint, nan=0.0, posinf=0.0, neginf=0.0)
-    if bad and notes is not None:
-        notes.append(f"{path}: non-finite shaping:{', shaping:'.join(bad)} ignored")
-    cone = raw["cone:angle"] if math.isfinite(raw["cone:angle"]) else 180.0
-    softness = raw["cone:softness"] if math.isfinite(raw["cone:softness"]) else 0.0
-    focus = raw["focus"] if math.isfinite(raw["focus"]) else 0.0
-    cone, softness = min(max(cone, 0.0), 180.0), min(max(softness, 0.0), 1.0)
-    focus = max(focus, 0.0)
-    return (math.cos(math.radians(cone)), math.cos(math.radians(cone * (1.0 - softness))),
-            focus, tint, cone, softness)
+def _cone_focus(p: dict, path: str = "", notes: list[str] | None = None):
+    """ShapingAPI cone and focus (delegate/lights/common.py cone_focus)."""
+    from hdfx.lights.common import cone_focus
+
+    return cone_focus(p, path, notes)
 
 
 def _shadow_request(path: str, record: int, kind: str, m: np.ndarray, p: dict, cone: float,
@@ -537,8 +396,8 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
     notes = list(packed.notes)
     bands: dict[int, np.ndarray] = {}
     layers: dict[int, np.ndarray] = {}
-    sphere_base = MAX_DISTANT * DISTANT_FLOATS
-    rect_base = sphere_base + MAX_SPHERE * (LIGHT_FLOATS + SHAPING_FLOATS) + DOME_FLOATS
+    B, S, R = layout.LIGHT_CONSTANTS, layout.SPHERE, layout.RECT
+    sphere_base, rect_base = B.at("u_sphere"), B.at("u_rect")
     for bit, path in packed.light_bits:
         light = by_path.get(path)
         if light is None or light.state is None:
@@ -559,12 +418,14 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
             if block is None:
                 block = np.frombuffer(packed.block, np.float32).copy()
             if light.type_name == "SphereLight":
-                o = sphere_base + (bit - MAX_DISTANT) * (LIGHT_FLOATS + SHAPING_FLOATS)
-                code_at, x_at = o + 23, o + 24       # focus_tint.w, ies (axis: the cone's)
+                o = sphere_base + (bit - MAX_DISTANT) * S.floats
+                # focus_tint.w, ies (the axis: the cone's)
+                code_at, x_at = o + S.at("focus_tint") + 3, o + S.at("ies")
             else:
-                o = rect_base + (bit - MAX_DISTANT - MAX_SPHERE) * RECT_FLOATS
-                code_at, x_at = o + 31, o + 32       # ies_axis.w, ies
-                block[o + 28:o + 31] = -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
+                o = rect_base + (bit - MAX_DISTANT - MAX_SPHERE) * R.floats
+                code_at, x_at = o + R.at("ies_axis") + 3, o + R.at("ies")
+                block[o + R.at("ies_axis"):o + R.at("ies_axis") + 3] = \
+                    -m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
             mirrored = np.linalg.det(m[:3, :3]) < 0
             block[code_at] = -(band + 1.0) if mirrored else (band + 1.0)
             block[x_at:x_at + 3] = m[:3, 0] / max(np.linalg.norm(m[:3, 0]), 1e-30)
@@ -585,9 +446,9 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
             rgb = np.maximum(np.nan_to_num(rgb, nan=0.0, posinf=0.0), 0.0)
             if block is None:
                 block = np.frombuffer(packed.block, np.float32).copy()
-            o = rect_base + i * RECT_FLOATS
-            block[o + 24:o + 27] = rgb.mean(axis=(0, 1))
-            block[o + 27] = i + 1.0
+            o = rect_base + i * R.floats + R.at("texture")
+            block[o:o + 3] = rgb.mean(axis=(0, 1))
+            block[o + 3] = i + 1.0
             layers[i] = _resample(rgb, RECT_TEXTURE_SIZE)
     if block is None:
         return replace(packed, notes=notes) if notes != packed.notes else packed

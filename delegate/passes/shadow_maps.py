@@ -93,7 +93,7 @@ MAX_SHADOWED_LIGHTS = 16
 # own occlusion maps (passes/dome_shadows.py, RenderSettings.dome_occlusion "shadowmaps").
 MAX_SHADOW_RECORDS = 48
 LIGHT_RECORDS = 32
-RECORD_FLOATS = 40               # six vec4 + a mat4 (shaders/shadows.glsl ShadowRecord)
+RECORD_FLOATS = 40               # six vec4 + a mat4 (delegate/lights/layout.py SHADOW_RECORD)
 ATLAS_MIN, ATLAS_MAX = 1024, 4096
 RES_MIN, RES_MAX = 256, 2048
 OMNI_RES_MIN, OMNI_RES_MAX = 128, 1024

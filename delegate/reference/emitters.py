@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hdfx.materials.brdf import orthonormal_basis, safe_normalize
-from hdfx.materials.lights import sphere_world_area
 from hdfx.materials.sampling import cosine_hemisphere
 
 FAR = 1e30
@@ -307,10 +306,12 @@ def _ies(p: dict, m: np.ndarray, path: str, warn) -> tuple | None:
 
 def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
                    environment_of=None, warn=None, texture_of=None) -> list[Emitter]:
-    """Emitters of the visible Light prims (the GL path's conventions); the camera headlight
+    """Emitters of the visible Light prims (the GL path's conventions), each made by its
+    kind's module (delegate/lights/, through the registry); the camera headlight
     (a distant light of irradiance pi from the camera) when none is supported.
     ``texture_of(light)`` gives a rect light's texture:file pixels (or None)."""
-    from hdfx.passes.lighting import light_radiance
+    from hdfx.lights.common import light_radiance
+    from hdfx.lights.registry import kind_of
 
     out: list[Emitter] = []
     for light in lights:
@@ -329,60 +330,14 @@ def build_emitters(lights, camera_view: np.ndarray | None, headlight: bool,
             shadow_falloff=float(_f(p, "inputs:shadow:falloff", -1.0)),
             shadow_gamma=float(_f(p, "inputs:shadow:falloffGamma", 1.0)),
             centre=np.array(m[:3, 3], float), axis=-_unit(m[:3, 2]))
-        t = light.type_name
-        if t == "DistantLight":
-            half = 0.5 * math.radians(min(max(float(_f(p, "inputs:angle", 0.53)), 0.0), 360.0))
-            if half == 0.0:
-                out.append(Emitter(kind="distant", radiance=L, delta=True, **common))
-                continue
-            s2 = math.sin(half) ** 2
-            size = math.pi * (s2 if half <= 0.5 * math.pi else 2.0 - s2)
-            out.append(Emitter(kind="distant", radiance=L / size if norm else L,
-                               cos_max=math.cos(half), **common))
-        elif t == "SphereLight":
-            area = sphere_world_area(abs(float(_f(p, "inputs:radius", 0.5))), m)
-            r = math.sqrt(area / (4.0 * math.pi))
-            shaping = _shaping(p, common["axis"])
-            ies = _ies(p, m, light.path, warn)
-            if bool(_f(p, "treatAsPoint", False)) or r <= 0.0:
-                i_pt = L / 4.0 if norm else L * math.pi * r * r
-                out.append(Emitter(kind="point", radiance=i_pt, delta=True, radius=r,
-                                   shaping=shaping, ies=ies, **common))
-            else:
-                out.append(Emitter(kind="sphere", radiance=L / area if norm else L, radius=r,
-                                   area=area, shaping=shaping, ies=ies, **common))
-        elif t in ("RectLight", "DiskLight"):
-            if t == "RectLight":
-                hu = m[:3, 0] * 0.5 * abs(float(_f(p, "inputs:width", 1.0)))
-                hv = m[:3, 1] * 0.5 * abs(float(_f(p, "inputs:height", 1.0)))
-                area = 4.0 * float(np.linalg.norm(np.cross(hu, hv)))
-            else:
-                r0 = abs(float(_f(p, "inputs:radius", 0.5)))
-                hu, hv = m[:3, 0] * r0, m[:3, 1] * r0
-                area = math.pi * float(np.linalg.norm(np.cross(hu, hv)))
-            if area <= 0.0:
-                continue
-            tex = texture_of(light) if (texture_of is not None and t == "RectLight") else None
-            out.append(Emitter(kind="rect" if t == "RectLight" else "disk",
-                               radiance=L / area if norm else L, u=hu, v=hv, area=area,
-                               shaping=_shaping(p, common["axis"]), texture=tex,
-                               ies=_ies(p, m, light.path, warn), **common))
-        elif t == "CylinderLight":
-            length = abs(float(_f(p, "inputs:length", 1.0)))
-            r = abs(float(_f(p, "inputs:radius", 0.5))) * 0.5 * float(
-                np.linalg.norm(m[:3, 1]) + np.linalg.norm(m[:3, 2]))
-            half_axis = m[:3, 0] * 0.5 * length
-            area = 2.0 * math.pi * r * 2.0 * float(np.linalg.norm(half_axis))
-            if area <= 0.0:
-                continue
-            out.append(Emitter(kind="cylinder", radiance=L / area if norm else L, u=half_axis,
-                               radius=r, area=area, ies=_ies(p, m, light.path, warn),
-                               shaping=_shaping(p, common["axis"]), **common))
-        elif t in ("DomeLight", "DomeLight_1"):
-            env = environment_of(light) if environment_of is not None else None
-            out.append(Emitter(kind="dome", radiance=L, environment=env, **common))
-        elif warn is not None:
-            warn(f"{light.path} ({t}): the reference renderer does not emit this light type")
+        kind = kind_of(light.type_name)
+        if kind is None:
+            if warn is not None:
+                warn(f"{light.path} ({light.type_name}): the reference renderer does not emit "
+                     f"this light type")
+            continue
+        out.extend(kind.emitter(light, L, norm, common, warn=warn, texture_of=texture_of,
+                                environment_of=environment_of))
     if not out and headlight and camera_view is not None:
         cam_to_world = np.linalg.inv(camera_view)
         toward = _unit(cam_to_world[:3, 2])

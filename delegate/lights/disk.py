@@ -1,0 +1,43 @@
+"""DiskLight: the equal-area 16-gon's clipped form factor (within about 0.3% of the disc),
+a representative-point specular, ``normalize`` by its world area. GPU record: layout.RECT
+with emit.w 1 and half_u, half_v its radius vectors (shaders/lights.glsl eval_disk); shadow:
+a spot map from its centre, disc kernel; numpy twin materials/lights.py
+disk_light_irradiance; reference emitter: :func:`emitter`."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hdfx.lights.area import area_model, normalized
+from hdfx.lights.common import LightModel, f_, light_radiance, unit
+
+TYPE_NAMES = ("DiskLight",)
+FAMILY = "rect"
+
+
+def axes(light) -> tuple[np.ndarray, np.ndarray, float]:
+    p, m = light.state.params, light.state.transform
+    r = abs(float(f_(p, "inputs:radius", 0.5)))
+    ru, rv = m[:3, 0] * r, m[:3, 1] * r
+    return ru, rv, math.pi * float(np.linalg.norm(np.cross(ru, rv)))
+
+
+def model(light, notes: list[str]) -> LightModel:
+    p, m = light.state.params, light.state.transform
+    ru, rv, area = axes(light)
+    L = normalized(light_radiance(p), area, p)
+    return area_model(light, "disk", ru, rv, unit(-m[:3, 2]), L, "spot",
+                      (float(np.linalg.norm(ru)), float(np.linalg.norm(rv))), 0, notes)
+
+
+def emitter(light, L, norm: bool, common: dict, warn=None, **_):
+    from hdfx.reference.emitters import Emitter, _ies, _shaping
+
+    p, m = light.state.params, light.state.transform
+    hu, hv, area = axes(light)
+    if area <= 0.0:
+        return []
+    return [Emitter(kind="disk", radiance=L / area if norm else L, u=hu, v=hv, area=area,
+                    shaping=_shaping(p, common["axis"]), texture=None,
+                    ies=_ies(p, m, light.path, warn), **common)]
