@@ -33,7 +33,7 @@ from hdfx.passes.ao_pass import DomeOcclusionPass, default_radius
 from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
 from hdfx.passes.lighting import apply_light_textures, light_groups, pack_lights
-from hdfx.passes.shadow_maps import MAX_CASCADES, plan_shadows
+from hdfx.passes.shadow_maps import EXTRA_LIGHT_RECORDS, MAX_CASCADES, plan_shadows
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
 from hdfx.passes.post_aa_pass import MODES as POST_AA_MODES
@@ -559,6 +559,8 @@ class Engine:
             self.delegate.warn(u)
         groups, table = light_groups(packed.slots, plan.records, plan.modes, plan.cascades)
         config = replace(packed.config, groups=groups, shadow_cascades=bool(plan.cascades),
+                         shadow_many_records=any(r >= EXTRA_LIGHT_RECORDS
+                                                 for r in plan.records),
                          dome_shadowmaps=len(dome_reqs) if all(
                              q.record in plan.records for q in dome_reqs) else 0)
         block = packed.block[:len(packed.block) - len(table)] + table
@@ -610,6 +612,13 @@ class Engine:
                 masks[~lit] &= np.uint32(~np.uint32(1 << bit))
             if cast is not None:
                 casters[path] = cast
+        with_bits = {path for _, path in packed.light_bits}
+        for slot, kind, bit, _, path in packed.slots:
+            if bit < 0 and path not in with_bits and path in lights and any(
+                    x is not None for x in lights[path].linked(paths)):
+                self.delegate.warn(f"{path}: light and shadow linking cover the first 16 sphere "
+                                   f"lights; its collections are ignored (it lights and "
+                                   f"shadows everything)")
         if self.registry.set_light_masks(masks):
             self.registry.commit_instances(items)       # this frame already sees them
         self._links_key, self._casters = key, casters

@@ -86,6 +86,9 @@ class LightConfig:
     # Some distant light has cascades (passes/shadow_maps.py "Cascades"): the shadow block
     # grows to 72 records; the counts are per light in the group table.
     shadow_cascades: bool = False
+    # Some sphere light past the 16 with link bits has a map: records 72.. (the shadow block
+    # grows to 120 records only then).
+    shadow_many_records: bool = False
     # The dome's own occlusion from the screen-space pass (RenderSettings.dome_occlusion
     # "ssao", passes/ao_pass.py): its visibility texture at unit 14 darkens the dome.
     dome_occlusion: bool = False
@@ -120,6 +123,8 @@ class LightConfig:
             d.append(("HAS_AREA_SHAPING", True))
         if self.shadow_cascades:
             d.append(("SHADOW_CASCADES", True))
+        if self.shadow_many_records:
+            d.append(("SHADOW_MANY_RECORDS", True))
         return tuple(d)
 
 

@@ -7,7 +7,7 @@
 #define MAX_DISTANT_LIGHTS 8
 #endif
 #ifndef MAX_SPHERE_LIGHTS
-#define MAX_SPHERE_LIGHTS 16
+#define MAX_SPHERE_LIGHTS 64
 #endif
 #ifndef MAX_RECT_LIGHTS
 #define MAX_RECT_LIGHTS 8
@@ -17,9 +17,12 @@
 #endif
 #define MAX_LIGHT_SLOTS (MAX_DISTANT_LIGHTS + MAX_SPHERE_LIGHTS + MAX_RECT_LIGHTS)
 // Records 32..47: the dome's own occlusion maps (HAS_DOME_SHADOWMAPS); 48..71:
-// the extra cascades of distant lights (SHADOW_CASCADES).
+// the extra cascades of distant lights (SHADOW_CASCADES); 72..: sphere lights
+// 16 and up (SHADOW_MANY_RECORDS).
 #ifndef MAX_SHADOW_RECORDS
-#ifdef SHADOW_CASCADES
+#if defined(SHADOW_MANY_RECORDS)
+#define MAX_SHADOW_RECORDS 120
+#elif defined(SHADOW_CASCADES)
 #define MAX_SHADOW_RECORDS 72
 #else
 #define MAX_SHADOW_RECORDS 48
@@ -105,8 +108,9 @@ layout(std140, binding = 1) uniform LightConstants {
     RectLight u_rect[MAX_RECT_LIGHTS];
     ivec4 u_light_group[MAX_LIGHT_SLOTS]; // The group table (lighting.py light_groups): group g walks
                                           // u_light_order[x, y) of u_light_group[g]
-    ivec4 u_light_order[MAX_LIGHT_SLOTS]; // x: the light's slot (= link bit = shadow record), y: its
-                                          // cascade count
+    ivec4 u_light_order[MAX_LIGHT_SLOTS]; // x: the light's slot (its index in u_distant, u_sphere, u_rect
+                                          // counted on), y: its cascade count, z: its light-link bit
+                                          // (-1: none, always linked), w: its shadow record
 };
 
 layout(std140, binding = 2) uniform ShadowConstants {

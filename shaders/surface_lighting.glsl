@@ -5,35 +5,37 @@
 // does), so a program depends on which light types, shadow map kinds and filters the scene
 // uses, never on how many lights it has. The group's choices are compile-time constants
 // (true/false arguments), so each loop body holds only its own light model and lookup.
-// Light linking: bit b of the instance's mask says whether light b (its slot) lights it.
+// Light linking: bit k of the instance's mask says whether the light with link bit k lights
+// it (an order entry's z; -1: a light without a bit, always linked).
 flat in uint v_light_mask;
-#define LINKED(b) float((v_light_mask >> uint(b)) & 1u)
+#define LINKED(bit) ((bit) < 0 ? 1.0 : float((v_light_mask >> uint(max(bit, 0))) & 1u))
 
-// Distant lights: slots 0-7 (u_distant[slot]); cascaded: the count in u_light_order[j].y.
+// An order entry e: x the light's slot, y its cascade count, z its link bit, w its shadow
+// record. Distant lights: slots 0-7 (u_distant[slot]).
 #define SHADE_DISTANTS(g, SHADOWED, CASCADED, PCSS, LIMITED) \
     for (int j = u_light_group[g].x; j < u_light_group[g].y; ++j) { \
-        int b = u_light_order[j].x; \
+        ivec4 e = u_light_order[j]; int b = e.x; \
         DistantLight dl = u_distant[b]; \
-        dl.irradiance.rgb *= LINKED(b); \
+        dl.irradiance.rgb *= LINKED(e.z); \
         vec3 l = dl.direction.xyz; \
         float nl = max(dot(n, l), 0.0); \
         if (SHADOWED && nl > 0.0) \
             dl.irradiance.rgb *= CASCADED \
-                ? shadow_tint_cascaded(b, u_light_order[j].y, p, n_geom, l, PCSS, LIMITED) \
-                : shadow_tint_of(b, p, n_geom, l, false, true, PCSS, LIMITED); \
+                ? shadow_tint_cascaded(e.w, e.y, p, n_geom, l, PCSS, LIMITED) \
+                : shadow_tint_of(e.w, p, n_geom, l, false, true, PCSS, LIMITED); \
         vec3 fd, fs; brdf(surf, n, v, l, fd, fs); \
         direct_d += fd * dl.params.x * dl.irradiance.rgb * nl; \
         direct_s += fs * dl.params.y * dl.irradiance.rgb * nl; }
 
-// Sphere lights: slots 8-23 (u_sphere[slot - 8]).
+// Sphere lights: slots 8-71 (u_sphere[slot - 8]).
 #define SHADE_SPHERES(g, SHADOWED, OMNI, PCSS, LIMITED) \
     for (int j = u_light_group[g].x; j < u_light_group[g].y; ++j) { \
-        int b = u_light_order[j].x; \
+        ivec4 e = u_light_order[j]; int b = e.x; \
         SphereLight sl = u_sphere[b - MAX_DISTANT_LIGHTS]; \
-        sl.radiance.rgb *= LINKED(b); \
+        sl.radiance.rgb *= LINKED(e.z); \
         LightHit hit = eval_sphere(sl, p, n, v, surf.alpha); \
         if (SHADOWED && any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-            vec3 tint = shadow_tint_of(b, p, n_geom, hit.l_diffuse, OMNI, false, PCSS, \
+            vec3 tint = shadow_tint_of(e.w, p, n_geom, hit.l_diffuse, OMNI, false, PCSS, \
                                        LIMITED); \
             hit.e_diffuse *= tint; hit.e_specular *= tint; } \
         if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
@@ -41,16 +43,16 @@ flat in uint v_light_mask;
             direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * sl.params.x; \
             direct_s += fs * hit.e_specular * sl.params.y; } }
 
-// Rect, disk and cylinder lights: slots 24-31 (u_rect[slot - 24]); EVAL is the group's model
+// Rect, disk and cylinder lights: slots 72-79 (u_rect[slot - 72]); EVAL is the group's model
 // (eval_rect, eval_disk or eval_cylinder), so no light pays for the other two.
 #define SHADE_AREAS(g, EVAL, SHADOWED, OMNI, PCSS, LIMITED) \
     for (int j = u_light_group[g].x; j < u_light_group[g].y; ++j) { \
-        int b = u_light_order[j].x; \
+        ivec4 e = u_light_order[j]; int b = e.x; \
         RectLight rl = u_rect[b - MAX_DISTANT_LIGHTS - MAX_SPHERE_LIGHTS]; \
-        rl.radiance.rgb *= LINKED(b); \
+        rl.radiance.rgb *= LINKED(e.z); \
         LightHit hit = EVAL(rl, p, n, v, surf.alpha); \
         if (SHADOWED && any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-            vec3 tint = shadow_tint_of(b, p, n_geom, hit.l_diffuse, OMNI, false, PCSS, \
+            vec3 tint = shadow_tint_of(e.w, p, n_geom, hit.l_diffuse, OMNI, false, PCSS, \
                                        LIMITED); \
             hit.e_diffuse *= tint; hit.e_specular *= tint; } \
         if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \

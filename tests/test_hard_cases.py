@@ -149,12 +149,13 @@ def test_lights_near_surfaces_are_bounded(make_engine, tmp_path, height, radius,
 def test_too_many_lights_are_reported_not_silently_dropped(make_engine, tmp_path):
     def extra(stage):
         stage.RemovePrim("/World/Sun")
-        for i in range(18):
+        for i in range(66):
             light = UsdLux.SphereLight.Define(stage, f"/World/L{i}")
             light.CreateIntensityAttr(0.1)
-            light.AddTranslateOp().Set(Gf.Vec3d(0.1 * i - 0.9, 0, 2))
+            light.AddTranslateOp().Set(Gf.Vec3d(0.03 * i - 0.9, 0, 2))
     engine = make_engine(plate_stage(tmp_path / "many.usda", {}, 0, 0, extra=extra), samples=1)
     c = engine.render(None, camera="/cam", width=16, height=16).aovs["color"]
     assert np.isfinite(c).all() and c[..., :3].max() > 0
-    notes = [w for w in engine.warnings if "more than 16 sphere lights" in w]
-    assert len(notes) == 1 and "/World/L16" in notes[0] and "/World/L17" in notes[0]
+    notes = [w for w in engine.warnings if "more than 64 sphere lights" in w]
+    assert len(notes) == 1 and "/World/L64" in notes[0] and "/World/L65" in notes[0]
+    assert "/World/L63," not in notes[0]

@@ -113,7 +113,10 @@ def test_pack_lights_writes_where_the_layout_says():
     table = np.frombuffer(packed.block, np.int32)[B.at("u_light_group"):].reshape(-1, 4)
     assert packed.config.groups == ("distant", "sphere", "rect", "disk")
     assert table[:4, :2].tolist() == [[0, 1], [1, 2], [2, 3], [3, 4]]
-    assert table[layout.LIGHT_SLOTS:layout.LIGHT_SLOTS + 4, 0].tolist() == [0, 8, 24, 25]
+    # (slot, cascades, link bit, shadow record): rect slots follow the 64 sphere slots, their
+    # link bits and records stay 24..
+    assert table[layout.LIGHT_SLOTS:layout.LIGHT_SLOTS + 4].tolist() == [
+        [0, 1, 0, 0], [8, 1, 8, 8], [72, 1, 24, 24], [73, 1, 25, 25]]
 
 
 def test_shadow_records_pack_where_the_layout_says():

@@ -103,19 +103,23 @@ def test_one_and_five_lights_of_a_type_share_one_program(make_engine, tmp_path):
 
 def test_keys_hold_light_types_and_features_not_counts():
     """The group codes: a type and its shadow choices; counts only in the table."""
-    one, t1 = light_groups([(8, "sphere")], {8}, {8: _Mode(False, False, True, False)})
-    five, t5 = light_groups([(8 + i, "sphere") for i in range(5)], set(range(8, 13)),
+    def s(slot, kind):           # (slot, kind, link bit, shadow record) as pack_lights makes
+        bit = slot if slot < 24 else slot - 48
+        return (slot, kind, bit, bit)
+
+    one, t1 = light_groups([s(8, "sphere")], {8}, {8: _Mode(False, False, True, False)})
+    five, t5 = light_groups([s(8 + i, "sphere") for i in range(5)], set(range(8, 13)),
                             {8 + i: _Mode(False, False, True, False) for i in range(5)})
     assert one == five == ("sphere.spot.pcss",) and t1 != t5
     assert group_loops(one) == group_loops(five)
-    mixed, table = light_groups([(0, "distant"), (8, "sphere"), (9, "sphere"), (24, "rect"),
-                                 (25, "disk"), (26, "rect")], {0, 9},
+    mixed, table = light_groups([s(0, "distant"), s(8, "sphere"), s(9, "sphere"),
+                                 s(72, "rect"), s(73, "disk"), s(74, "rect")], {0, 9},
                                 {0: _Mode(False, True, False, True),
                                  9: _Mode(True, False, False, False)}, {0: 3})
     assert mixed == ("distant.cascaded.limited", "sphere", "sphere.omni", "rect", "disk")
     got = read_group_table(b"\0" * 64 + table, mixed)
     assert got == {"distant.cascaded.limited": [(0, 3)], "sphere": [(8, 1)],
-                   "sphere.omni": [(9, 1)], "rect": [(24, 1), (26, 1)], "disk": [(25, 1)]}
+                   "sphere.omni": [(9, 1)], "rect": [(72, 1), (74, 1)], "disk": [(73, 1)]}
 
 
 class _Mode:
@@ -157,3 +161,31 @@ def test_n_lights_equal_the_sum_of_single_light_renders(make_engine, tmp_path, a
     total = np.sum(parts, axis=0)
     got = full.aovs["color"][..., :3].astype(np.float64)
     assert np.abs(got - total).max() <= 2e-5 * max(total.max(), 1.0) + 1e-6
+
+
+def test_lights_past_the_link_bits_shade_and_shadow(make_engine, tmp_path):
+    """20 shadowed spots: sphere lights 16-19 have no link bit and shadow records 72-75 (the
+    shadow block grows to 120 records); the 20-light image is the 19-light image plus the
+    image of light 19 alone, and light 19's shadow is in it (its own map)."""
+    spots = [("sphere", {"translate": (-3.0 + 0.3 * k, 4.0, -1.0 + 0.1 * k), "cone": 45.0,
+                         "radius": 0.1, "intensity": 20.0}) for k in range(20)]
+    size = dict(width=W, aovs=("color",))
+    e20 = make_engine(_scene(tmp_path / "s20.usda", spots), samples=1, shadow_resolution=256)
+    f20 = e20.render(None, **size)
+    plan = e20._plan
+    assert {72, 73, 74, 75} <= plan.records and len(plan.block) == 120 * 160
+    assert ("SHADOW_MANY_RECORDS", True) in e20._planned.config.defines()
+    f19 = make_engine(_scene(tmp_path / "s19.usda", spots[:19]), samples=1,
+                      shadow_resolution=256).render(None, **size)
+    only = [dict(spots[19][1])]
+    e1 = make_engine(_scene(tmp_path / "s1.usda", [("sphere", only[0])]), samples=1,
+                     shadow_resolution=256)
+    f1 = e1.render(None, **size)
+    a = f20.aovs["color"][..., :3].astype(np.float64)
+    b = f19.aovs["color"][..., :3].astype(np.float64) + f1.aovs["color"][..., :3]
+    assert np.abs(a - b).max() <= 2e-5 * max(b.max(), 1.0) + 1e-6
+    unshadowed = make_engine(_scene(tmp_path / "u.usda", [("sphere", dict(only[0],
+                                                                          shadow=False))]),
+                             samples=1).render(None, **size).aovs["color"][..., :3]
+    u, s = unshadowed.sum(-1), f1.aovs["color"][..., :3].sum(-1)
+    assert ((u - s > 0.3 * u) & (u > 1e-3)).sum() > 20      # the box's and ball's shadows

@@ -371,16 +371,19 @@ def _request(path, record, kind="spot", pos=(0.0, 3.0, 0.0)):
 
 
 def test_atlas_rectangles_never_overlap_and_the_cap_names_the_rest():
-    """20 shadow casters (some omni): 16 get maps whose rectangles lie inside the atlas and
+    """68 shadow casters (some omni): 64 get maps whose rectangles lie inside the atlas and
     are pairwise disjoint; one warning names the 4 that light without shadows."""
     from hdfx.passes.shadow_maps import MAX_SHADOWED_LIGHTS, plan_shadows
 
     bounds = np.array([[-5.0, 0.0, -5.0], [5.0, 4.0, 5.0]])
-    reqs = [_request(f"/L{i}", 8 + i if i < 16 else 24 + i - 16,
-                     "omni" if i % 5 == 0 else "spot", (i - 10.0, 3.0, 0.0))
-            for i in range(20)]
+    from hdfx.passes.lighting import shadow_record
+
+    records = [shadow_record("sphere", i) for i in range(60)] + \
+        [shadow_record("rect", i) for i in range(8)]
+    reqs = [_request(f"/L{i}", records[i], "omni" if i % 5 == 0 else "spot",
+                     (0.15 * i - 5.0, 3.0, 0.0)) for i in range(68)]
     plan = plan_shadows(reqs, bounds, [], 640, 480, resolution=1024)
-    assert len(plan.views) == MAX_SHADOWED_LIGHTS == 16
+    assert len(plan.views) == MAX_SHADOWED_LIGHTS == 64
     assert len(plan.unshadowed) == 1
     named = {p for p in (r.path for r in reqs) if p + "," in plan.unshadowed[0] + ","}
     assert len(named) == 4 and not named & {v.light for v in plan.views}

@@ -18,14 +18,19 @@ ROW_FLOATS = 4
 TYPE_ROWS = {"vec4": 1, "ivec4": 1, "uvec4": 1, "mat4": 4}
 
 MAX_DISTANT = 8
-MAX_SPHERE = 16
+MAX_SPHERE = 64
 MAX_RECT = 8
 MAX_DOME_LEVELS = 16
 LIGHT_SLOTS = MAX_DISTANT + MAX_SPHERE + MAX_RECT
-# Shadow records: 0-31 the lights' slots, 32-47 the dome's occlusion maps, 48-71 the extra
-# cascades of distant lights (only when some light cascades).
+# Shadow records: 0-31 the lights with link bits (distant 0-7, the first 16 sphere lights
+# 8-23, rect/disk/cylinder 24-31), 32-47 the dome's occlusion maps, 48-71 the extra
+# cascades of distant lights (only when some light cascades), 72-119 sphere lights 16-63
+# (only when one of those has a map).
+LINKED_SPHERES = 16
 MAX_SHADOW_RECORDS = 48
 MAX_SHADOW_RECORDS_CASCADED = 72
+EXTRA_LIGHT_RECORDS = 72
+MAX_SHADOW_RECORDS_MANY = EXTRA_LIGHT_RECORDS + MAX_SPHERE - LINKED_SPHERES
 
 
 @dataclass(frozen=True)
@@ -200,8 +205,9 @@ LIGHT_CONSTANTS = Block("LightConstants", 1, (
           doc="The group table (lighting.py light_groups): group g walks\n"
               "u_light_order[x, y) of u_light_group[g]"),
     Field("u_light_order", "ivec4", "MAX_LIGHT_SLOTS",
-          doc="x: the light's slot (= link bit = shadow record), y: its\n"
-              "cascade count"),
+          doc="x: the light's slot (its index in u_distant, u_sphere, u_rect\n"
+              "counted on), y: its cascade count, z: its light-link bit\n"
+              "(-1: none, always linked), w: its shadow record"),
 ))
 
 SHADOW_CONSTANTS = Block("ShadowConstants", 2, (
@@ -223,8 +229,11 @@ def emit_glsl() -> str:
     out.append("#define MAX_LIGHT_SLOTS (MAX_DISTANT_LIGHTS + MAX_SPHERE_LIGHTS + "
                "MAX_RECT_LIGHTS)")
     out += ["// Records 32..47: the dome's own occlusion maps (HAS_DOME_SHADOWMAPS); 48..71:",
-            "// the extra cascades of distant lights (SHADOW_CASCADES).",
-            "#ifndef MAX_SHADOW_RECORDS", "#ifdef SHADOW_CASCADES",
+            "// the extra cascades of distant lights (SHADOW_CASCADES); 72..: sphere lights",
+            f"// {LINKED_SPHERES} and up (SHADOW_MANY_RECORDS).",
+            "#ifndef MAX_SHADOW_RECORDS", "#if defined(SHADOW_MANY_RECORDS)",
+            f"#define MAX_SHADOW_RECORDS {MAX_SHADOW_RECORDS_MANY}",
+            "#elif defined(SHADOW_CASCADES)",
             f"#define MAX_SHADOW_RECORDS {MAX_SHADOW_RECORDS_CASCADED}", "#else",
             f"#define MAX_SHADOW_RECORDS {MAX_SHADOW_RECORDS}", "#endif", "#endif", ""]
     for s in (DISTANT, SPHERE, RECT, SHADOW_RECORD):

@@ -40,8 +40,8 @@ MAX_DOME_LEVELS = layout.MAX_DOME_LEVELS   # u_dome_poles: two per prefiltered m
 DOME_FLOATS = layout.LIGHT_CONSTANTS.at("u_rect") - layout.LIGHT_CONSTANTS.at("u_dome_radiance")
 # The group table at the end of LightConstants (shaders/lights.glsl u_light_group,
 # u_light_order): which slots each light loop walks. One ivec4 per group (x: first order
-# entry, y: one past the last) and one per slot (x: the light's slot = its link bit and
-# shadow record, y: its cascade count).
+# entry, y: one past the last) and one per slot (x: the light's slot, y: its cascade count,
+# z: its light-link bit or -1, w: its shadow record).
 LIGHT_SLOTS = layout.LIGHT_SLOTS
 MAX_GROUPS = LIGHT_SLOTS
 GROUP_TABLE_INTS = 4 * (MAX_GROUPS + LIGHT_SLOTS)
@@ -80,22 +80,41 @@ class PackedLights:
     # apply_light_textures: the IES table (unit 0) and the rect-light texture array (unit 2).
     ies_table: np.ndarray | None = None
     rect_textures: np.ndarray | None = None
-    # (slot, kind) per packed light in slot order: kind "distant", "sphere", "rect", "disk"
-    # or "cylinder"; light_groups turns them (and the shadow plan) into the group table.
-    slots: list[tuple[int, str]] = field(default_factory=list)
+    # (slot, kind, link bit or -1, shadow record, path) per packed light in slot order: kind
+    # "distant", "sphere", "rect", "disk" or "cylinder"; light_groups turns them (and the
+    # shadow plan) into the group table. Slots: distant 0-7, sphere 8-71, rect/disk/cylinder
+    # 72-79; link bits: distant 0-7, the first 16 sphere lights 8-23, rect 24-31.
+    slots: list[tuple] = field(default_factory=list)
 
 
 GROUP_ORDER = ("distant", "sphere", "rect", "disk", "cylinder")
 
 
-def light_groups(slots: list[tuple[int, str]], records: set[int] | frozenset = frozenset(),
+def link_bit(family: str, i: int) -> int:
+    """The light-link bit of entry i of a family (the per-instance mask has 32): distant
+    0-7, the first 16 sphere lights 8-23, rect/disk/cylinder 24-31; -1: always linked."""
+    if family == "distant":
+        return i
+    if family == "sphere":
+        return 8 + i if i < layout.LINKED_SPHERES else -1
+    return 24 + i
+
+
+def shadow_record(family: str, i: int) -> int:
+    """The ShadowConstants record of entry i of a family: its link bit, or for sphere
+    lights past the linked ones 72 + (i - 16) (layout.py EXTRA_LIGHT_RECORDS)."""
+    bit = link_bit(family, i)
+    return bit if bit >= 0 else layout.EXTRA_LIGHT_RECORDS + i - layout.LINKED_SPHERES
+
+
+def light_groups(slots: list[tuple], records: set[int] | frozenset = frozenset(),
                  modes: dict | None = None, cascades: dict[int, int] | None = None
                  ) -> tuple[tuple[str, ...], bytes]:
     """The light loops of a scene and their table (the tail of LightConstants).
 
     Each light falls into one group by what its evaluation compiles: its type (rect, disk
     and cylinder lights apart: each group runs one model), whether it samples a shadow map
-    (``records``: the plan's mapped records) and how (``modes``: omni / perspective /
+    (``records``: the plan's mapped shadow records) and how (``modes``: omni / perspective /
     orthographic, PCSS, ShadowAPI distance; distant lights with ``cascades`` apart). The
     groups (codes like ``sphere.spot.pcss``) are the key (LightConfig.groups): the same set
     of types and features gives the same program for any number of lights. Groups run in
@@ -103,38 +122,44 @@ def light_groups(slots: list[tuple[int, str]], records: set[int] | frozenset = f
     a scene with one group per type sums its lights in the same order as before."""
     modes = modes or {}
     cascades = cascades or {}
-    members: dict[str, list[tuple[int, int]]] = {}
-    for slot, kind in slots:
+    members: dict[str, list[tuple[int, int, int, int]]] = {}
+    for slot, kind, bit, record, *_ in slots:
         code = kind
-        if slot in records:
-            mode = modes.get(slot)
+        if record in records:
+            mode = modes.get(record)
             if kind == "distant":
-                code += ".cascaded" if cascades.get(slot, 1) > 1 else ".ortho"
+                code += ".cascaded" if cascades.get(record, 1) > 1 else ".ortho"
             else:
                 code += ".omni" if mode is not None and mode.omni else ".spot"
             if mode is not None and mode.pcss:
                 code += ".pcss"
             if mode is not None and mode.limited:
                 code += ".limited"
-        members.setdefault(code, []).append((slot, int(cascades.get(slot, 1))))
+        members.setdefault(code, []).append((slot, int(cascades.get(record, 1)), bit, record))
     codes = sorted(members, key=lambda c: (GROUP_ORDER.index(c.split(".")[0]),
                                            members[c][0][0]))
     table = np.zeros((MAX_GROUPS + LIGHT_SLOTS, 4), np.int32)
     at = 0
     for g, code in enumerate(codes):
         table[g, 0], table[g, 1] = at, at + len(members[code])
-        for slot, n in members[code]:
-            table[MAX_GROUPS + at, 0], table[MAX_GROUPS + at, 1] = slot, n
+        for entry in members[code]:
+            table[MAX_GROUPS + at] = entry
             at += 1
     return tuple(codes), table.tobytes()
 
 
 def read_group_table(block: bytes, codes: tuple[str, ...]) -> dict[str, list[tuple[int, int]]]:
     """The group table at the end of a light block, back as {group code: [(slot, cascade
-    count), ...]} (for tests and the stats)."""
+    count), ...]} (for tests and the stats); :func:`read_group_entries` adds link bits and
+    shadow records."""
+    return {c: [e[:2] for e in v] for c, v in read_group_entries(block, codes).items()}
+
+
+def read_group_entries(block: bytes, codes: tuple[str, ...]) -> dict[str, list[tuple]]:
+    """{group code: [(slot, cascade count, link bit, shadow record), ...]}."""
     t = np.frombuffer(block[len(block) - 4 * GROUP_TABLE_INTS:], np.int32).reshape(-1, 4)
-    return {code: [(int(t[MAX_GROUPS + j, 0]), int(t[MAX_GROUPS + j, 1]))
-                   for j in range(t[g, 0], t[g, 1])] for g, code in enumerate(codes)}
+    return {code: [tuple(int(x) for x in t[MAX_GROUPS + j]) for j in range(t[g, 0], t[g, 1])]
+            for g, code in enumerate(codes)}
 
 
 def group_loops(codes: tuple[str, ...]) -> str:
@@ -211,24 +236,26 @@ def pack_lights(lights: list[Light], camera: CameraState, headlight: bool,
     base = {"distant": B.at("u_distant"), "sphere": B.at("u_sphere"), "rect": B.at("u_rect")}
     first = {"distant": 0, "sphere": MAX_DISTANT, "rect": MAX_DISTANT + MAX_SPHERE}
     block = np.zeros(B.at("u_light_group"), np.float32)
-    slots: list[tuple[int, str]] = []
-    slot_of: dict[int, int] = {}
+    slots: list[tuple] = []
+    slot_of: dict[int, tuple[int, int, int]] = {}          # model -> (slot, bit, record)
     for name in ("distant", "sphere", "rect"):
         for i, m in enumerate(family[name]):
             o = base[name] + i * m.record.size
             block[o:o + m.record.size] = m.record
-            slots.append((first[name] + i, m.kind))
-            slot_of[id(m)] = first[name] + i
+            bit, record = link_bit(name, i), shadow_record(name, i)
+            slots.append((first[name] + i, m.kind, bit, record, m.path))
+            slot_of[id(m)] = (first[name] + i, bit, record)
     if dome is not None:
         o = B.at("u_dome_radiance")
         block[o:o + DOME_FLOATS] = dome.floats()
-    requests = [_shadow_request(m.path, slot_of[id(m)], m.shadow.kind, m.shadow.frame,
+    requests = [_shadow_request(m.path, slot_of[id(m)][2], m.shadow.kind, m.shadow.frame,
                                 m.params, m.shadow.cone, m.shadow.soft, m.shadow.shape)
                 for name in ("rect", "distant", "sphere") for m in family[name]
                 if m.shadow is not None]
     groups, table = light_groups(slots)
     packed_models = {id(m) for lst in family.values() for m in lst}
-    light_bits = [(slot_of[id(m)], m.path) for m in real if id(m) in packed_models]
+    light_bits = [(slot_of[id(m)][1], m.path) for m in real
+                  if id(m) in packed_models and slot_of[id(m)][1] >= 0]
     return PackedLights(config=LightConfig(distant=len(family["distant"]),
                                            sphere=len(family["sphere"]),
                                            rect=len(family["rect"]),
@@ -398,7 +425,8 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
     layers: dict[int, np.ndarray] = {}
     B, S, R = layout.LIGHT_CONSTANTS, layout.SPHERE, layout.RECT
     sphere_base, rect_base = B.at("u_sphere"), B.at("u_rect")
-    for bit, path in packed.light_bits:
+    for slot, _kind, _bit, _record, path in packed.slots:
+        bit = slot            # the slot numbers the IES bands and rect layers
         light = by_path.get(path)
         if light is None or light.state is None:
             continue

@@ -88,7 +88,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from hdfx.index.prims import CameraState
 
-MAX_SHADOWED_LIGHTS = 16
+MAX_SHADOWED_LIGHTS = 64
 # Records 0-31 = the light-link bits (distant 0-7, sphere 8-23, rect 24-31); 32-47: the dome's
 # own occlusion maps (passes/dome_shadows.py, RenderSettings.dome_occlusion "shadowmaps").
 MAX_SHADOW_RECORDS = 48
@@ -106,6 +106,9 @@ PCSS_MAX_UV = 0.08               # widest PCSS search / kernel radius in map uv 
 MAX_CASCADES = 4
 CASCADE_RECORDS = 48             # cascade k >= 1 of distant record b: 48 + 3 b + (k - 1)
 MAX_SHADOW_RECORDS_CASCADED = CASCADE_RECORDS + (MAX_CASCADES - 1) * 8     # 72
+# Sphere lights past the 16 with link bits: records 72.. (delegate/lights/layout.py).
+EXTRA_LIGHT_RECORDS = MAX_SHADOW_RECORDS_CASCADED
+MAX_SHADOW_RECORDS_MANY = EXTRA_LIGHT_RECORDS + 48
 CASCADE_LAMBDA = 0.75            # practical split scheme: the logarithmic split's weight
 CASCADE_TEXELS_PER_PIXEL = 0.5   # wanted map texels per screen pixel at the receivers' near end
 CASCADE_MIN_RATIO = 4.0          # receivers' far / near below this: one map
@@ -699,7 +702,7 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
     fits = {} if fits is None else fits
     previous = {} if previous is None else previous
     pcss = shadow_filter == "pcss"
-    block = np.zeros((MAX_SHADOW_RECORDS_CASCADED, RECORD_FLOATS), np.float32)
+    block = np.zeros((MAX_SHADOW_RECORDS_MANY, RECORD_FLOATS), np.float32)
     region = receiver_region(cameras, bounds)
     refits = 0
     entries = []          # (priority, order, request, wanted res, CascadeSet or None)
@@ -743,8 +746,8 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
                 refits += n_fits
         entries.append((px, order, req, want, casc))
     # The dome's maps (records past the light bits) do not count against the lights' cap.
-    dome = [e for e in entries if e[2].record >= LIGHT_RECORDS]
-    entries = [e for e in entries if e[2].record < LIGHT_RECORDS]
+    dome = [e for e in entries if LIGHT_RECORDS <= e[2].record < CASCADE_RECORDS]
+    entries = [e for e in entries if not LIGHT_RECORDS <= e[2].record < CASCADE_RECORDS]
     entries.sort(key=lambda e: (-e[0], e[1]))
     unshadowed = []
     if len(entries) > MAX_SHADOWED_LIGHTS:
@@ -821,7 +824,8 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
                 entry["cascades"] = casc.count
                 entry["splits"] = [round(float(s), 6) for s in casc.splits]
             info.append(entry)
-    n_records = MAX_SHADOW_RECORDS_CASCADED if cascaded else MAX_SHADOW_RECORDS
+    n_records = (MAX_SHADOW_RECORDS_MANY if any(r >= EXTRA_LIGHT_RECORDS for r in records)
+                 else MAX_SHADOW_RECORDS_CASCADED if cascaded else MAX_SHADOW_RECORDS)
     return ShadowPlan(views, block[:n_records].tobytes(), side, records, unshadowed, refits,
                       info, modes, cascaded)
 
