@@ -1,0 +1,91 @@
+"""Interleaved A/B draw timing of bench stages on two checkouts (issue 11's light sweep).
+
+Each round runs one worker process per interpreter (``--python``, e.g. this checkout's
+venv and a baseline commit's); a worker opens every stage in its own Engine, renders each
+once (compiles, shadow maps), then renders the stages in turn, ``--frames`` times each, so
+load on a shared machine hits every stage alike. Prints per interpreter and stage the
+minimum and median ``ms.draw`` / ``ms.total`` over all rounds (the minimum is the figure
+least disturbed by other processes), and the per-light slope between the first and the
+last stage when ``--lights`` gives their light counts.
+
+Run: python usd_scenes/bench/ab_draw.py --python A/.venv/bin/python B/.venv/bin/python
+         --stages usd_scenes/bench/lights_1.usda usd_scenes/bench/lights_16.usda
+         --lights 1 16 [--rounds 2] [--frames 3] [--imageWidth 640] [--aa 4]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import tempfile
+
+WORKER = r"""
+import json, sys
+from hdfx.engine import Engine, RenderSettings
+stages, width, aa, frames = json.loads(sys.argv[1])
+engines = []
+for s in stages:
+    e = Engine(settings=RenderSettings(samples=aa))
+    e.open(s)
+    e.render(None, width=width)
+    engines.append(e)
+out = {s: [] for s in stages}
+for _ in range(frames):
+    for s, e in zip(stages, engines):
+        f = e.render(None, width=width)
+        out[s].append((f.ms["draw"], f.ms["total"]))
+print(json.dumps(out))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--python", nargs="+", required=True)
+    ap.add_argument("--stages", nargs="+", required=True)
+    ap.add_argument("--lights", nargs="+", type=int)
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--frames", type=int, default=3)
+    ap.add_argument("--imageWidth", type=int, default=640)
+    ap.add_argument("--aa", type=int, default=4)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    stages = [os.path.abspath(s) for s in args.stages]
+    got = {py: {s: [] for s in stages} for py in args.python}
+    caches = {py: tempfile.mkdtemp(prefix="hdfx-ab-") for py in args.python}
+    for r in range(args.rounds):
+        for py in args.python:
+            env = dict(os.environ, HDFX_CACHE_DIR=caches[py])
+            res = subprocess.run([py, "-c", WORKER, json.dumps([stages, args.imageWidth,
+                                                               args.aa, args.frames])],
+                                 capture_output=True, text=True, env=env, check=True)
+            for s, v in json.loads(res.stdout.strip().splitlines()[-1]).items():
+                got[py][s].extend(v)
+            print(f"round {r + 1} {py} done", flush=True)
+    report = {}
+    for py in args.python:
+        report[py] = {}
+        for s in stages:
+            draws = [d for d, _ in got[py][s]]
+            totals = [t for _, t in got[py][s]]
+            report[py][s] = {"draw_min": min(draws), "draw_median": statistics.median(draws),
+                             "total_min": min(totals),
+                             "total_median": statistics.median(totals)}
+            x = report[py][s]
+            print(f"{py}  {os.path.basename(s)}: draw min {x['draw_min']:.0f} median "
+                  f"{x['draw_median']:.0f} ms, total min {x['total_min']:.0f} median "
+                  f"{x['total_median']:.0f} ms")
+        if args.lights and len(args.lights) == len(stages) and len(stages) > 1:
+            a, b = report[py][stages[0]], report[py][stages[-1]]
+            n = args.lights[-1] - args.lights[0]
+            for k in ("draw_min", "draw_median"):
+                print(f"{py}  per extra light ({k}): {(b[k] - a[k]) / n:.1f} ms")
+            report[py]["per_light_draw_min_ms"] = (b["draw_min"] - a["draw_min"]) / n
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(report, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
