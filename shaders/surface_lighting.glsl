@@ -5,6 +5,10 @@
 // does), so a program depends on which light types, shadow map kinds and filters the scene
 // uses, never on how many lights it has. The group's choices are compile-time constants
 // (true/false arguments), so each loop body holds only its own light model and lookup.
+// The loops are do-while: a group always has a light, and llvmpipe runs a loop's body until
+// every lane has left it, so a `for` whose test comes first pays one more (masked) body
+// than it has lights - one light's whole cost per group (measured: a one-light scene drew
+// 1.3-1.8x slower that way than unrolled).
 // Light linking: bit k of the instance's mask says whether the light with link bit k lights
 // it (an order entry's z; -1: a light without a bit, always linked).
 flat in uint v_light_mask;
@@ -13,7 +17,7 @@ flat in uint v_light_mask;
 // An order entry e: x the light's slot, y its cascade count, z its link bit, w its shadow
 // record. Distant lights: slots 0-7 (u_distant[slot]).
 #define SHADE_DISTANTS(g, SHADOWED, CASCADED, PCSS, LIMITED) \
-    for (int j = u_light_group[g].x; j < u_light_group[g].y; ++j) { \
+    { int j = u_light_group[g].x, j_end = u_light_group[g].y; do { \
         ivec4 e = u_light_order[j]; int b = e.x; \
         DistantLight dl = u_distant[b]; \
         dl.irradiance.rgb *= LINKED(e.z); \
@@ -25,11 +29,11 @@ flat in uint v_light_mask;
                 : shadow_tint_of(e.w, p, n_geom, l, false, true, PCSS, LIMITED); \
         vec3 fd, fs; brdf(surf, n, v, l, fd, fs); \
         direct_d += fd * dl.params.x * dl.irradiance.rgb * nl; \
-        direct_s += fs * dl.params.y * dl.irradiance.rgb * nl; }
+        direct_s += fs * dl.params.y * dl.irradiance.rgb * nl; ++j; } while (j < j_end); }
 
 // Sphere lights: slots 8-71 (u_sphere[slot - 8]).
 #define SHADE_SPHERES(g, SHADOWED, OMNI, PCSS, LIMITED) \
-    for (int j = u_light_group[g].x; j < u_light_group[g].y; ++j) { \
+    { int j = u_light_group[g].x, j_end = u_light_group[g].y; do { \
         ivec4 e = u_light_order[j]; int b = e.x; \
         SphereLight sl = u_sphere[b - MAX_DISTANT_LIGHTS]; \
         sl.radiance.rgb *= LINKED(e.z); \
@@ -41,12 +45,12 @@ flat in uint v_light_mask;
         if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
             vec3 fs = brdf_specular_area(surf, n, v, hit.l_specular, hit.widen); \
             direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * sl.params.x; \
-            direct_s += fs * hit.e_specular * sl.params.y; } }
+            direct_s += fs * hit.e_specular * sl.params.y; } ++j; } while (j < j_end); }
 
 // Rect, disk and cylinder lights: slots 72-79 (u_rect[slot - 72]); EVAL is the group's model
 // (eval_rect, eval_disk or eval_cylinder), so no light pays for the other two.
 #define SHADE_AREAS(g, EVAL, SHADOWED, OMNI, PCSS, LIMITED) \
-    for (int j = u_light_group[g].x; j < u_light_group[g].y; ++j) { \
+    { int j = u_light_group[g].x, j_end = u_light_group[g].y; do { \
         ivec4 e = u_light_order[j]; int b = e.x; \
         RectLight rl = u_rect[b - MAX_DISTANT_LIGHTS - MAX_SPHERE_LIGHTS]; \
         rl.radiance.rgb *= LINKED(e.z); \
@@ -58,7 +62,7 @@ flat in uint v_light_mask;
         if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
             vec3 fs = brdf_specular_area(surf, n, v, hit.l_specular, hit.widen); \
             direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * rl.params.x; \
-            direct_s += fs * hit.e_specular * rl.params.y; } }
+            direct_s += fs * hit.e_specular * rl.params.y; } ++j; } while (j < j_end); }
 
 #ifndef LIGHT_LOOPS
 #define LIGHT_LOOPS

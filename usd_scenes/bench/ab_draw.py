@@ -1,7 +1,8 @@
 """Interleaved A/B draw timing of bench stages on two checkouts (issue 11's light sweep).
 
 Each round runs one worker process per interpreter (``--python``, e.g. this checkout's
-venv and a baseline commit's); a worker opens every stage in its own Engine, renders each
+venv and a baseline commit's); a worker opens every stage in its own Engine (all on one GL
+context), renders each
 once (compiles, shadow maps), then renders the stages in turn, ``--frames`` times each, so
 load on a shared machine hits every stage alike. Prints per interpreter and stage the
 minimum and median ``ms.draw`` / ``ms.total`` over all rounds (the minimum is the figure
@@ -24,10 +25,12 @@ import tempfile
 WORKER = r"""
 import json, sys
 from hdfx.engine import Engine, RenderSettings
+from hdfx.gl.context import create_context
 stages, width, aa, frames = json.loads(sys.argv[1])
+gl = create_context()           # one context for every engine (as the tests share one)
 engines = []
 for s in stages:
-    e = Engine(settings=RenderSettings(samples=aa))
+    e = Engine(gl=gl, settings=RenderSettings(samples=aa))
     e.open(s)
     e.render(None, width=width)
     engines.append(e)
