@@ -214,7 +214,12 @@ SHADOW_CONSTANTS = Block("ShadowConstants", 2, (
     Field("u_shadow_rec", "ShadowRecord", "MAX_SHADOW_RECORDS"),
 ))
 
-GENERATED = Path(__file__).resolve().parents[2] / "shaders" / "light_records.glsl"
+def generated_path() -> Path:
+    """shaders/light_records.glsl of the hdfx.shaders package (the source tree's in an
+    editable install)."""
+    import hdfx.shaders
+
+    return Path(hdfx.shaders.__file__).resolve().parent / "light_records.glsl"
 
 
 def emit_glsl() -> str:
@@ -246,12 +251,13 @@ def emit_glsl() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     text = emit_glsl()
+    target = generated_path()
     if argv and "--check" in argv:
-        same = GENERATED.exists() and GENERATED.read_text() == text
-        print(f"{GENERATED.name}: {'up to date' if same else 'stale'}")
+        same = target.exists() and target.read_text() == text
+        print(f"{target.name}: {'up to date' if same else 'stale'}")
         return 0 if same else 1
-    GENERATED.write_text(text)
-    print(f"wrote {GENERATED}")
+    target.write_text(text)
+    print(f"wrote {target}")
     return 0
 
 
