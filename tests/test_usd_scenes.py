@@ -50,6 +50,12 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "effects/mixed_effects.usda": {"/main_cam"},
     "bench/one_mover.usda": {"/cam"},
     "bench/clearcoat_anim.usda": {"/World/main_cam"},
+    "bench/lights_1.usda": {"/World/main_cam"},
+    "bench/lights_4.usda": {"/World/main_cam"},
+    "bench/lights_16.usda": {"/World/main_cam"},
+    "bench/lights_64.usda": {"/World/main_cam"},
+    "bench/overdraw_1.usda": {"/World/main_cam"},
+    "bench/overdraw_10.usda": {"/World/main_cam"},
 }
 
 

@@ -128,6 +128,9 @@ def _floor(stage, path: str, half: float, mat) -> None:
     floor.CreateFaceVertexIndicesAttr([0, 3, 2, 1])
     floor.CreateNormalsAttr([(0, 1, 0)] * 4)
     floor.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    UsdGeom.PrimvarsAPI(floor).CreatePrimvar(
+        "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant).Set(
+        [(0.6, 0.6, 0.6)])
     UsdShade.MaterialBindingAPI.Apply(floor.GetPrim()).Bind(mat)
 
 
