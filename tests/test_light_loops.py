@@ -92,8 +92,7 @@ def test_one_and_five_lights_of_a_type_share_one_program(make_engine, tmp_path):
         UsdLux.ShadowAPI.Apply(light.GetPrim()).CreateShadowEnableAttr(True)
     f5 = engine.render(None, width=W, aovs=("color",))
     assert f5.rebuilt["programs"] == 0
-    assert _surface_keys(engine) == keys1 and len(engine.registry.programs) == len(
-        [k for k in engine.registry.programs])
+    assert _surface_keys(engine) == keys1
     cfg = engine._planned.config
     assert cfg.sphere == 5 and len(cfg.groups) == 1
     assert [s for s, _ in read_group_table(engine._planned.block, cfg.groups)[cfg.groups[0]]] \
