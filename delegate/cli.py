@@ -7,7 +7,6 @@ on. Internal failures print one line too, and the traceback only with ``HDFX_DEB
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time

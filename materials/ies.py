@@ -29,7 +29,6 @@ Errors (a missing file, a malformed one, another photometric type or tilt) raise
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from functools import lru_cache
 

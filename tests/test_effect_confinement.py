@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
 import OpenImageIO as oiio
 import pytest
 from conftest import run_cli

@@ -55,6 +55,12 @@ EXPECTED_CAMERAS: dict[str, set[str]] = {
     "assets/curves_points.usda": {"/main_cam"},
     "assets/materialx_look.usda": {"/main_cam"},
     "pytest_example/shot.usda": {"/World/main_cam"},
+    "bench/lights_1.usda": {"/World/main_cam"},
+    "bench/lights_4.usda": {"/World/main_cam"},
+    "bench/lights_16.usda": {"/World/main_cam"},
+    "bench/lights_64.usda": {"/World/main_cam"},
+    "bench/overdraw_1.usda": {"/World/main_cam"},
+    "bench/overdraw_10.usda": {"/World/main_cam"},
 }
 
 

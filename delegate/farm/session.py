@@ -433,6 +433,8 @@ def engine_stats(session: RenderSession) -> dict:
         "warnings": list(engine.warnings),
         "specialisation": session.specialisation,
         "programs": [{"key": rec.key.describe(), "link_ms": round(rec.link_ms, 2),
+                      "compile_ms": None if getattr(rec, "compile_ms", None) is None
+                      else round(rec.compile_ms, 2),
                       "first_draw_ms": None if rec.first_draw_ms is None
                       else round(rec.first_draw_ms, 2)}
                      for rec in engine.registry.programs.values()],

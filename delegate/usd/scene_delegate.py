@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade, UsdSkel
+from pxr import Usd, UsdGeom, UsdLux, UsdShade, UsdSkel
 
 from hdfx.geometry import curves, implicit, subdivision, topology
 from hdfx.geometry.tangents import vertex_tangents
