@@ -84,8 +84,8 @@ def add_render_arguments(p) -> None:
                    "the last strongest; --variant is stronger still)")
     p.add_argument("--complexity", "-c", default="low",
                    choices=("low", "medium", "high", "veryhigh"),
-                   help="subdivision refinement, as usdrecord (default low); accepted and "
-                   "passed to the engine, used once subdivision surfaces are refined")
+                   help="subdivision refinement, as usdrecord (default low = the control "
+                   "cage; medium/high/veryhigh = 1/2/3 uniform levels)")
     p.add_argument("--aa", type=int, default=4, metavar="N",
                    help="MSAA samples (1 = none); the driver may round up (default 4)")
     p.add_argument("--purposes", default="proxy",

@@ -292,3 +292,22 @@ def test_progress_bar_with_eta_on_a_terminal():
     text = stream.getvalue()
     assert text.count("\r") == 4 and "ETA" in text and "4/4" in text
     assert "\nhdfx: warning: something\n" in text and text.endswith("\n")
+
+
+def test_complexity_flag_refines_subdivision_surfaces(tmp_path, capsys):
+    """--complexity reaches the subdivision of geometry/subdivision.py: the creased cubes of
+    usd_scenes/assets lose their cage silhouette at `high`, and `low` draws the cage."""
+    from pathlib import Path
+
+    stage = Path(__file__).resolve().parents[1] / "usd_scenes" / "assets" / "subdiv_creases.usda"
+    out = {}
+    for level in ("low", "high"):
+        rc, err = hdfx(capsys, "render", stage, tmp_path / f"{level}.png", "-w", "96",
+                       "-c", level, "--colorCorrectionMode", "disabled", "--aa", "1")
+        assert rc == 0, err
+        out[level] = px(tmp_path / f"{level}.png")
+    cov_low, cov_high = (out[k][..., 3] > 0.5 for k in ("low", "high"))
+    # Rounded corners cover fewer pixels than the cage's; the images differ well beyond noise.
+    changed = np.abs(out["low"][..., :3] - out["high"][..., :3]).max(axis=-1) > 0.05
+    assert changed.mean() > 0.01, changed.mean()
+    assert cov_high.sum() != cov_low.sum()
