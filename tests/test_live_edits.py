@@ -78,3 +78,40 @@ def test_layer_reloaded_from_disk_updates_the_next_render(make_engine, tmp_path)
     assert after.rebuilt["programs"] == 0
     fresh = make_engine(path, samples=1).render(None, camera="/cam", width=48, height=48)
     assert np.array_equal(after.aovs["color"], fresh.aovs["color"])
+
+
+def test_first_session_layer_opinion_is_a_value_change(make_engine, tmp_path):
+    """A first opinion on an existing attribute in another layer (the session layer, as a
+    viewer writes edits) creates its spec, which USD reports as a resync of the *property*
+    path. That is a value change of that prim: on a natively instanced stage it must not
+    repopulate the index."""
+    p = tmp_path / "inst.usda"
+    stage = Usd.Stage.CreateNew(str(p))
+    proto = UsdGeom.Xform.Define(stage, "/Proto")
+    UsdGeom.Cube.Define(stage, "/Proto/Box").GetSizeAttr().Set(0.5)
+    for i in range(3):
+        inst = UsdGeom.Xform.Define(stage, f"/W/I{i}")
+        inst.AddTranslateOp().Set(Gf.Vec3d(-2.0 + 2.0 * i, 1.5, 0))
+        inst.GetPrim().GetReferences().AddInternalReference(proto.GetPath())
+        inst.GetPrim().SetInstanceable(True)
+    plain = UsdGeom.Cube.Define(stage, "/W/Plain")
+    plain.GetSizeAttr().Set(1.0)
+    plain.AddTranslateOp().Set(Gf.Vec3d(0, -1, 0))
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 10))
+    stage.GetRootLayer().Save()
+
+    engine = make_engine(p, samples=1)
+    stage = engine.stage
+    before = engine.render(None, camera="/cam", width=48, height=48).aovs["color"]
+    stage.SetEditTarget(Usd.EditTarget(stage.GetSessionLayer()))
+    UsdGeom.Cube(stage.GetPrimAtPath("/W/Plain")).GetSizeAttr().Set(1.8)
+    report, _ = engine.sync(None)
+    # The edited mesh alone (instancers re-check their copies on any such edit); a resync
+    # would repopulate every mesh and the camera.
+    assert report.prims.get("mesh") == 1 and "camera" not in report.prims, report.prims
+    engine.registry.commit(engine.index, report.changed)
+    after = engine.render(None, camera="/cam", width=48, height=48)
+    assert after.rebuilt["programs"] == 0
+    # The bigger cube covers more of the frame.
+    assert (after.aovs["color"][..., 3] > 0.5).sum() > (before[..., 3] > 0.5).sum()

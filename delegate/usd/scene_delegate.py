@@ -201,8 +201,14 @@ class SceneDelegate:
                                             self.stage)
 
     def _on_objects_changed(self, notice, sender) -> None:
+        # A resynced *property* path (a property spec added or removed in some layer: the
+        # first opinion on an attribute in the session layer, say) changes that property's
+        # value, not the prim's composition: it goes the info-only way, so an edit on a
+        # natively instanced stage does not repopulate the index.
+        resynced = notice.GetResyncedPaths()
         with self._edit_lock:
-            self._pending_resync += [p.pathString for p in notice.GetResyncedPaths()]
+            self._pending_resync += [p.pathString for p in resynced if not p.IsPropertyPath()]
+            self._pending_info += [p.pathString for p in resynced if p.IsPropertyPath()]
             self._pending_info += [p.pathString for p in notice.GetChangedInfoOnlyPaths()]
 
     def _under(self, path: str) -> list[str]:

@@ -303,23 +303,10 @@ class _Worker:
         return []
 
     def apply(self, edit: Edit) -> None:
-        """``edit`` on this thread's stage. The first opinion on an attribute in the session
-        layer creates its spec, which USD reports as a resync of the *property* path; the
-        scene delegate would take that for a prim resync (with native instancing on the
-        stage: everything repopulated). A property that already exists in the composed
-        stage only changed its value, so those paths are handed on as info-only changes."""
+        """``edit`` on this thread's stage; the engines' scene delegates turn the notice into
+        dirty bits (a first session-layer opinion on an attribute is a value change there,
+        never a resync of the prim)."""
         apply_edit(self.stage, edit)
-        for engine in (self.fine, self.fast):
-            d = getattr(engine, "delegate", None)
-            lock = getattr(d, "_edit_lock", None)
-            if lock is None:
-                continue
-            with lock:
-                props = [p for p in d._pending_resync if "." in p.rsplit("/", 1)[-1]
-                         and self.stage.GetPropertyAtPath(p)]
-                if props:
-                    d._pending_resync = [p for p in d._pending_resync if p not in props]
-                    d._pending_info += props
 
     def ensure_fast(self) -> None:
         """Make the interactive engine (on the same stage) if there is none yet."""
