@@ -214,6 +214,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_parser(sub)
     add_farm_parser(sub)
+    from hdfx.viewer.cli import add_parser as add_view_parser    # `hdfx view` (viewer/)
+
+    add_view_parser(sub)
     return parser
 
 
@@ -470,6 +473,10 @@ def main(argv: list[str] | None = None) -> int:
             from hdfx.bench import run_bench
 
             return run_bench(args)
+        if args.command == "view":
+            from hdfx.viewer.cli import run_view
+
+            return run_view(args)
         parser.error(f"unknown command {args.command}")
     except HdfxError as exc:
         print(f"hdfx: error: {exc}", file=sys.stderr)
