@@ -488,7 +488,7 @@ class Engine:
         casters = self._apply_links(packed)
         shadow_stats: list[dict] = []
         if self.settings.shading != "unlit":
-            versions = {p.path: id(p.state) for p in self._light_prims or []}
+            versions = {p.path: p.state_serial for p in self._light_prims or []}
             self.shadow_pass.execute(self.index.draw_items, self._plan, versions, casters)
             self.gl.ctx.finish()
             done = self.shadow_pass.last_ms
@@ -583,7 +583,7 @@ class Engine:
         if lights is None or self.index.version != self._light_index_version:
             lights = self._light_prims = list(self.index.prims_of(Light))
             self._light_index_version = self.index.version
-        key = (tuple(id(p.state) for p in lights), self.settings.headlight,
+        key = (tuple(p.state_serial for p in lights), self.settings.headlight,
                self.index.draw_items.layout_version)
         if self._packed is not None and key == self._packed_key and not (
                 self._packed.headlight and not np.array_equal(self._packed_view, cam.view)):

@@ -179,3 +179,21 @@ def test_animated_camera_nan_fails_only_that_frame(tmp_path):
         assert px[..., 3].max() > 0.99                      # the ball is there
     s = json.loads(stats.read_text())
     assert [f["frame"] for f in s["frames"]] == [1.0, 3.0]
+
+
+def test_skipped_light_never_reuses_a_stale_light_block(make_engine, tmp_path):
+    """A bad light's replacement state is a new object made right after its valid state of
+    the previous frame was freed - it can get that object's address. The engine's light and
+    shadow caches are keyed by a sync serial, not id(): across many frame changes the bad
+    frame always renders without the light."""
+    with_bad = tmp_path / "bad.usda"
+    with_bad.write_text(stage_text(BAD_PRIMS["light_nan_intensity"]))
+    without = tmp_path / "ref.usda"
+    without.write_text(stage_text())
+    ref = make_engine(without).render(2, width=32).aovs["color"]
+    engine = make_engine(with_bad)
+    for _ in range(12):
+        for t in (1, 2, 3):
+            f = engine.render(t, width=32).aovs["color"]
+            if t == 2:
+                np.testing.assert_allclose(f, ref, atol=2e-3)

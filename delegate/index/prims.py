@@ -8,6 +8,7 @@ decide what to (re)upload. Prims never create GL objects.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
@@ -233,6 +234,9 @@ class LightParams:
     params: dict = field(default_factory=dict)
 
 
+_LIGHT_SERIALS = itertools.count(1)
+
+
 class Light(Prim):
     """A UsdLux light. Its full model arrives with the lights issue; today it records what
     the stage authored so the engine can decide on the headlight fallback."""
@@ -243,6 +247,10 @@ class Light(Prim):
         super().__init__(path)
         self.type_name = type_name
         self.state: LightParams | None = None
+        # Bumped by every sync: what the engine's light and shadow caches are keyed by. Never
+        # id(state): a state object freed by a sync can hand its address to the next one (a
+        # bad prim's replacement state did), and a cache would take it for the old state.
+        self.state_serial = 0
         self.links: tuple = (None, None)
 
     def initial_dirty_bits(self) -> DirtyBits:
@@ -252,6 +260,7 @@ class Light(Prim):
         from hdfx.usd.validity import light_problem
 
         self.state = delegate.get_light(self.path, time)
+        self.state_serial = next(_LIGHT_SERIALS)
         self.links = delegate.get_light_links(self.path)   # (light link, shadow link) or None
         bad = light_problem(self.state)
         if bad is not None:         # skipped for this frame: it emits nothing
