@@ -132,6 +132,15 @@ def junit_properties(path: Path) -> dict[str, dict[str, str]]:
     return out
 
 
+@pytest.fixture(autouse=True)
+def _not_in_ci(monkeypatch):
+    """The inner sessions print the same wherever the suite runs: pytest does not shorten its
+    short test summary when $CI or $BUILD_NUMBER is set, which doubles every message counted
+    in the output (CI runs .ci/run with CI=true)."""
+    monkeypatch.delenv("CI", raising=False)
+    monkeypatch.delenv("BUILD_NUMBER", raising=False)
+
+
 @pytest.fixture
 def project(pytester):
     pytester.makefile(".usda", cube=stage_text())
