@@ -637,3 +637,51 @@ def test_real_time_playback_follows_the_clock(qapp, qtbot, shot_window):
         assert abs(moved - clock % span) <= 1.01 or abs(moved - clock % span) >= span - 1.01
         steps.append(moved)
     assert max(steps) > 1                     # frames were skipped to keep up with the clock
+
+
+def test_complexity_menu_refines_subdivision_as_hdfx_render(qapp, qtbot, tmp_path):
+    """Display > Complexity (usdview's Ctrl+= / Ctrl+-) refines the subdivision surfaces:
+    the image is the one `hdfx render --complexity` writes, and it differs from the cage."""
+    stage = ROOT / "usd_scenes" / "assets" / "subdiv_creases.usda"
+    win = open_window(qtbot, stage, camera="/main_cam")
+    low = wait(qapp, win).image.copy()
+    assert np.array_equal(low, render_png(tmp_path, stage, "--camera", "/main_cam",
+                                          name="low.png"))
+    win.step_complexity(1)
+    assert win.opts.complexity == "medium"
+    medium = wait(qapp, win).image
+    assert np.array_equal(medium, render_png(tmp_path, stage, "--camera", "/main_cam",
+                                             "--complexity", "medium", name="medium.png"))
+    changed = np.abs(medium.astype(int) - low.astype(int)).max(axis=-1) > 8
+    assert changed.sum() > 0.01 * changed.size         # the rounded cages cover other pixels
+    win.step_complexity(-1)
+    win.step_complexity(-1)                              # clamped at low
+    assert win.opts.complexity == "low"
+    assert np.array_equal(wait(qapp, win).image, low)
+
+
+def test_render_dialog_renders_the_free_camera_view(qapp, qtbot, tmp_path):
+    """A range rendered from the free camera shows the view the user framed (the camera goes
+    to `hdfx render` in a session layer), not the stage's own camera."""
+    from hdfx.viewer.render_dialog import RenderDialog
+
+    stage = build_small(tmp_path)
+    win = open_window(qtbot, stage, camera="/cam")
+    at_cam = wait(qapp, win).image.copy()
+    win.set_camera(None)                                 # the free camera, where /cam is
+    win.camera_input("tumble", 60.0, -25.0)
+    view = wait(qapp, win).image.copy()
+    assert np.abs(view.astype(int) - at_cam.astype(int)).max() > 40
+    dlg = RenderDialog(win)
+    qtbot.addWidget(dlg)
+    dlg.folder.setText(str(tmp_path / "range"))
+    dlg.start.setValue(1)
+    dlg.end.setValue(1)
+    dlg.width_box.setValue(W)
+    dlg.start_render()
+    qtbot.waitUntil(lambda: dlg.proc is None, timeout=180000)
+    assert dlg.exit_code == 0
+    frame = read_png(tmp_path / "range" / "frame.0001.png")
+    assert frame.shape == view.shape
+    diff = np.abs(frame.astype(int) - view.astype(int))
+    assert diff.max() <= 2 and diff.mean() < 0.1

@@ -14,6 +14,7 @@ from collections import deque
 from dataclasses import replace
 
 import numpy as np
+from hdfx.geometry.subdivision import COMPLEXITY_LEVELS
 from hdfx.viewer.camera import FreeCamera
 from hdfx.viewer.session import (
     AOV_CHOICES,
@@ -28,6 +29,8 @@ from hdfx.viewer.session import (
 )
 from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt
+
+COMPLEXITIES = tuple(COMPLEXITY_LEVELS)          # low, medium, high, veryhigh
 
 SETTLE_MS = 350             # input quiet this long -> the refined frame
 FAST_TARGET_MS = 80.0       # interactive frame budget (>= 10 fps with the window's share)
@@ -320,7 +323,7 @@ class ViewerWindow(QtWidgets.QMainWindow):
     def __init__(self, stage_path: str, camera: str | None = None, frame: float | None = None,
                  quality: str | None = None, render_settings_path: str | None = None,
                  size: tuple[int, int] | None = None, mask: list[str] | None = None,
-                 fixed: bool = False) -> None:
+                 fixed: bool = False, complexity: str = "low") -> None:
         """``size``: a fixed viewport size; else the render settings' resolution, fixed
         when ``fixed`` (snapshots), the initial size otherwise."""
         super().__init__()
@@ -348,7 +351,10 @@ class ViewerWindow(QtWidgets.QMainWindow):
                 width, height = rs["resolution"]
             policy = str(rs["aspectRatioConformPolicy"]) if rs["aspectRatioConformPolicy"] \
                 else None
-        self.opts = ViewOptions(quality=quality, conform_policy=policy)
+        if complexity not in COMPLEXITIES:
+            raise HdfxError(f"--complexity: {complexity!r} is not one of "
+                            f"{', '.join(COMPLEXITIES)}")
+        self.opts = ViewOptions(quality=quality, conform_policy=policy, complexity=complexity)
         self.service = RenderService(stage_path, self.opts, self._deliver, mask)
         info = self.service.info
         self.info = info
@@ -524,6 +530,21 @@ class ViewerWindow(QtWidgets.QMainWindow):
             a.setCheckable(True)
             a.setChecked(self.opts.aa == n)
             g.addAction(a)
+        cx = d.addMenu("Complexity")
+        g = QtGui.QActionGroup(self)
+        self.complexity_actions = {}
+        for name in COMPLEXITIES:
+            a = cx.addAction(name, lambda n=name: self.set_complexity(n))
+            a.setCheckable(True)
+            a.setChecked(self.opts.complexity == name)
+            g.addAction(a)
+            self.complexity_actions[name] = a
+        cx.addSeparator()
+        # usdview's keys: Ctrl++ / Ctrl+- step the refinement up and down.
+        cx.addAction("Increase", lambda: self.step_complexity(1),
+                     QtGui.QKeySequence("Ctrl+="))
+        cx.addAction("Decrease", lambda: self.step_complexity(-1),
+                     QtGui.QKeySequence("Ctrl+-"))
         a = d.addAction("Headlight", lambda on: self.set_options(headlight=on))
         a.setCheckable(True)
         a.setChecked(self.opts.headlight)
@@ -693,6 +714,10 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self._fill_camera_menu()
         self.request(refine_later=False)
 
+    def current_free_camera(self) -> FreeCamera:
+        """The free camera in use, or the one that starts where the current view is."""
+        return self.camera if isinstance(self.camera, FreeCamera) else self._free_from_current()
+
     def _free_from_current(self) -> FreeCamera:
         from pxr import UsdGeom
 
@@ -767,6 +792,19 @@ class ViewerWindow(QtWidgets.QMainWindow):
         self.opts = replace(self.opts, **changes)
         self.service.set_options(self.opts)
         self.request(refine_later=False)
+
+    def set_complexity(self, name: str) -> None:
+        """Display > Complexity: subdivision surfaces refined to usdrecord's levels."""
+        if name not in COMPLEXITIES:
+            raise ValueError(f"unknown complexity {name!r}; one of {', '.join(COMPLEXITIES)}")
+        self.complexity_actions[name].setChecked(True)
+        if name != self.opts.complexity:
+            self.set_options(complexity=name)
+            self.status.showMessage(f"complexity: {name}")
+
+    def step_complexity(self, step: int) -> None:
+        i = COMPLEXITIES.index(self.opts.complexity) + step
+        self.set_complexity(COMPLEXITIES[max(0, min(len(COMPLEXITIES) - 1, i))])
 
     def _set_hud(self, on: bool) -> None:
         self.viewport.hud = on

@@ -21,6 +21,10 @@ def add_parser(sub) -> None:
                    help="quality preset of the refined image (as hdfx render --quality)")
     p.add_argument("--renderSettingsPrimPath", metavar="P",
                    help="UsdRender settings prim: camera, resolution, conform policy")
+    p.add_argument("--complexity", "-c", default="low",
+                   choices=("low", "medium", "high", "veryhigh"),
+                   help="subdivision refinement (usdview's; Display > Complexity, Ctrl+= / "
+                        "Ctrl+- in the window)")
     p.add_argument("--mask", metavar="P[,P]", help="population mask: prim paths to compose")
     p.add_argument("--snapshot", metavar="OUT.png",
                    help="open the window, wait for the refined image, save a screenshot of "
@@ -74,7 +78,8 @@ def open_window(args):
     return ViewerWindow(args.stage, camera=args.camera, frame=args.frame,
                         quality=args.quality, render_settings_path=args.renderSettingsPrimPath,
                         size=parse_size(args.size), mask=mask,
-                        fixed=bool(getattr(args, "snapshot", None)))
+                        fixed=bool(getattr(args, "snapshot", None)),
+                        complexity=getattr(args, "complexity", "low"))
 
 
 def wait_refined(app, win, timeout: float) -> bool:

@@ -12,17 +12,42 @@ from PySide6 import QtCore, QtGui, QtWidgets
 THUMB = 96
 
 
+#: The prim the viewer's free camera becomes in the session layer of a range render.
+FREE_CAMERA_PATH = "/HdfxViewCamera"
+
+
 def render_command(stage: str, out_dir: str, start: float, end: float, camera: str | None,
-                   quality: str | None, width: int | None) -> list[str]:
+                   quality: str | None, width: int | None, complexity: str = "low",
+                   session_layer: str | None = None) -> list[str]:
     cmd = [sys.executable, "-m", "hdfx.cli", "render", stage,
            os.path.join(out_dir, "frame.####.png"), "--frames", f"{start:g}:{end:g}", "--quiet"]
+    if session_layer:
+        cmd += ["--sessionLayer", session_layer]
     if camera:
         cmd += ["--camera", camera]
     if quality:
         cmd += ["--quality", quality]
     if width:
         cmd += ["--imageWidth", str(width)]
+    if complexity != "low":
+        cmd += ["--complexity", complexity]
     return cmd
+
+
+def write_free_camera_layer(path: str, gf_camera) -> str:
+    """A session layer holding the viewer's free camera as a Camera prim at
+    ``FREE_CAMERA_PATH`` (transform, lens, apertures, clipping), so ``hdfx render`` sees the
+    view the user framed rather than the stage's default camera."""
+    from pxr import Sdf, Usd, UsdGeom
+
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    stage = Usd.Stage.Open(layer)
+    UsdGeom.Camera.Define(stage, FREE_CAMERA_PATH).SetFromCamera(gf_camera,
+                                                                  Usd.TimeCode.Default())
+    tmp = path + ".tmp"
+    layer.Export(tmp)
+    os.replace(tmp, path)
+    return path
 
 
 class RenderDialog(QtWidgets.QDialog):
@@ -72,9 +97,19 @@ class RenderDialog(QtWidgets.QDialog):
             return
         out = self.folder.text()
         os.makedirs(out, exist_ok=True)
-        cam = self.win.camera if isinstance(self.win.camera, str) else None
+        session = None
+        if isinstance(self.win.camera, str):
+            cam = self.win.camera
+        else:
+            # The free camera: written into a session layer so the frames show this view,
+            # at the viewport's aspect ratio.
+            free = self.win.current_free_camera()
+            gf = free.gf_camera(self.win._aspect(), self.win.bounds)
+            session = write_free_camera_layer(os.path.join(out, "hdfx_view_camera.usda"), gf)
+            cam = FREE_CAMERA_PATH
         cmd = render_command(self.win.stage_path, out, self.start.value(), self.end.value(),
-                             cam, self.win.opts.quality, self.width_box.value())
+                             cam, self.win.opts.quality, self.width_box.value(),
+                             self.win.opts.complexity, session)
         self.total = self.end.value() - self.start.value() + 1
         self.progress.setRange(0, self.total)
         self.progress.setValue(0)

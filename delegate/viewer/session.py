@@ -42,6 +42,7 @@ class ViewOptions:
     dome_visible: bool = False
     purposes: tuple[str, ...] = ("proxy",)
     conform_policy: str | None = None     # from --renderSettingsPrimPath
+    complexity: str = "low"               # usdview's Display > Complexity (--complexity)
 
 
 def render_settings(opts: ViewOptions, fast: bool = False):
@@ -52,7 +53,7 @@ def render_settings(opts: ViewOptions, fast: bool = False):
 
     purposes = tuple(p for p in opts.purposes)
     s = RenderSettings(samples=opts.aa, purposes=purposes, headlight=opts.headlight,
-                       dome_visible=opts.dome_visible)
+                       dome_visible=opts.dome_visible, complexity=opts.complexity)
     if opts.quality:
         keep = frozenset() if opts.aa == 4 else frozenset({"samples"})
         s = apply_preset(s, opts.quality, keep)
