@@ -42,12 +42,15 @@ from hdfx.materials.network import (
     fallback_network,
 )
 
-MAX_TEXTURES = 8
+from hdfx.materials import layout as _layout
+from hdfx.materials.layout import (MATERIAL_FLOATS, MAX_TEXTURES, SRC_COLOR,  # noqa: F401
+                                   SRC_CONST, SRC_OPACITY, SRC_PRIMVAR, SRC_TEX, TEX_2D,
+                                   TEX_UDIM, TEXTURE_SLOT_FLOATS)
+
 MAX_PRIMVAR_STREAMS = 4       # generic primvar vertex streams (vec4 attributes a_pv0..a_pv3)
-SRC_CONST, SRC_TEX, SRC_COLOR, SRC_OPACITY, SRC_PRIMVAR = 0, 1, 2, 3, 4
 CHANNELS = {"r": 0, "g": 1, "b": 2, "a": 3, "rgb": 4, "": 4}
 WRAP = {"black": 0, "clamp": 1, "repeat": 2, "mirror": 3}
-TEX_2D, TEX_UDIM = 1, 2       # TEX<k>_KIND: the sampler type of texture slot k
+# TEX_2D, TEX_UDIM (materials/layout.py): TEX<k>_KIND, the sampler type of texture slot k.
 # Texture-capable inputs and the define prefix the GLSL uses for each.
 TEXTURABLE = {
     "diffuseColor": "DIFFUSE", "opacity": "OPACITY", "roughness": "ROUGHNESS",
@@ -57,8 +60,15 @@ TEXTURABLE = {
 }
 # Inputs hdfx evaluates as constants only (a connection uses the constant or fallback).
 CONSTANT_ONLY = ("opacityThreshold", "useSpecularWorkflow", "displacement")
-TEXTURE_SLOT_FLOATS = 28                      # TextureSlot in material.glsl
-MATERIAL_FLOATS = 24 + MAX_TEXTURES * TEXTURE_SLOT_FLOATS   # std430 Material block
+# MATERIAL_FLOATS, TEXTURE_SLOT_FLOATS: the std430 Material block and one TextureSlot in
+# 32-bit words (materials/layout.py, emitted to shaders/material_block.glsl).
+_M, _T = _layout.MATERIAL, _layout.TEXTURE_SLOT
+_M_DIFFUSE, _M_EMISSIVE, _M_SPECULAR = (_M.at("diffuse_opacity"), _M.at("emissive_occlusion"),
+                                        _M.at("specular_workflow"))
+_M_PARAMS0, _M_PARAMS1, _M_NORMAL = _M.at("params0"), _M.at("params1"), _M.at("normal")
+_M_TEX, _M_TEX_STRIDE = _M.at("tex"), _M.stride("tex")
+_T_SCALE, _T_BIAS, _T_FALLBACK = _T.at("scale"), _T.at("bias"), _T.at("fallback")
+_T_XF0, _T_XF1, _T_MODE, _T_UDIM = _T.at("xf0"), _T.at("xf1"), _T.at("mode"), _T.at("udim")
 
 
 @dataclass(frozen=True)
@@ -673,7 +683,8 @@ def udim_mask(tiles) -> tuple[int, int, int, int]:
 
 def material_block(network: MaterialNetwork, features: SurfaceFeatures,
                    loaded: dict[TextureNode, tuple] | None = None) -> np.ndarray:
-    """The std430 ``Material`` block (material.glsl) as float32 words.
+    """The std430 ``Material`` block (materials/layout.py, shaders/material_block.glsl) as
+    float32 words, each value at the offset the layout gives it.
 
     ``loaded[node] = (ok, (wrapS, wrapT) from the file's metadata or None[, udim tiles])``; a
     texture that failed to load uses its fallback, as does st outside a UDIM texture's
@@ -682,26 +693,30 @@ def material_block(network: MaterialNetwork, features: SurfaceFeatures,
         network = fallback_network(network.path)
     b = np.zeros(MATERIAL_FLOATS, np.float32)
     get = lambda n: _const(network.input(n), n)  # noqa: E731
-    b[0:3], b[3] = get("diffuseColor"), get("opacity")[0]
-    b[4:7], b[7] = get("emissiveColor"), get("occlusion")[0]
-    b[8:11], b[11] = get("specularColor"), get("useSpecularWorkflow")[0]
-    b[12:16] = (get("metallic")[0], get("roughness")[0], get("clearcoat")[0],
-                get("clearcoatRoughness")[0])
-    b[16:19] = (get("ior")[0], get("opacityThreshold")[0],
-                1.0 if network.opacity_mode == "presence" else 0.0)
-    b[20:23] = get("normal")
+    d, e, sp = _M_DIFFUSE, _M_EMISSIVE, _M_SPECULAR
+    b[d:d + 3], b[d + 3] = get("diffuseColor"), get("opacity")[0]
+    b[e:e + 3], b[e + 3] = get("emissiveColor"), get("occlusion")[0]
+    b[sp:sp + 3], b[sp + 3] = get("specularColor"), get("useSpecularWorkflow")[0]
+    b[_M_PARAMS0:_M_PARAMS0 + 4] = (get("metallic")[0], get("roughness")[0],
+                                    get("clearcoat")[0], get("clearcoatRoughness")[0])
+    b[_M_PARAMS1:_M_PARAMS1 + 3] = (get("ior")[0], get("opacityThreshold")[0],
+                                    1.0 if network.opacity_mode == "presence" else 0.0)
+    b[_M_NORMAL:_M_NORMAL + 3] = get("normal")
     words = b.view(np.int32)
     uwords = b.view(np.uint32)
     for slot, tex in enumerate(features.textures):
-        o = 24 + slot * TEXTURE_SLOT_FLOATS
-        b[o:o + 4], b[o + 4:o + 8], b[o + 8:o + 12] = tex.scale, tex.bias, tex.fallback
+        o = _M_TEX + slot * _M_TEX_STRIDE
+        b[o + _T_SCALE:o + _T_SCALE + 4] = tex.scale
+        b[o + _T_BIAS:o + _T_BIAS + 4] = tex.bias
+        b[o + _T_FALLBACK:o + _T_FALLBACK + 4] = tex.fallback
         r0, r1 = _xf(tex)
-        b[o + 12:o + 15], b[o + 16:o + 19] = r0, r1
+        b[o + _T_XF0:o + _T_XF0 + 3], b[o + _T_XF1:o + _T_XF1 + 3] = r0, r1
         entry = (loaded or {}).get(tex, (False, None))
         ok, meta = entry[0], entry[1]
-        words[o + 20] = _wrap_mode(tex.wrap_s, meta[0] if meta else None)
-        words[o + 21] = _wrap_mode(tex.wrap_t, meta[1] if meta else None)
-        words[o + 22] = 0 if ok else 1
+        m = o + _T_MODE
+        words[m] = _wrap_mode(tex.wrap_s, meta[0] if meta else None)
+        words[m + 1] = _wrap_mode(tex.wrap_t, meta[1] if meta else None)
+        words[m + 2] = 0 if ok else 1
         if tex.is_udim and len(entry) > 2:
-            uwords[o + 24:o + 28] = udim_mask(entry[2] or ())
+            uwords[o + _T_UDIM:o + _T_UDIM + 4] = udim_mask(entry[2] or ())
     return b

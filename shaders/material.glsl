@@ -1,16 +1,9 @@
 // Material constants (std430, binding 1): one block per material, indexed by the instance's
 // material slot, so materials that share a program differ only in data (a value change never
 // recompiles). Texture parameters live here too, so a texture swap never recompiles either.
-#ifndef MAX_TEXTURES
-#define MAX_TEXTURES 8
-#endif
-#define SRC_CONST 0
-#define SRC_TEX 1
-#define SRC_COLOR 2      // the displayColor primvar (vertex attribute a_color.rgb)
-#define SRC_OPACITY 3    // the displayOpacity primvar (a_color.a)
-#define SRC_PRIMVAR 4    // a generic primvar stream (v_pv<k>, the shader key's X_PV define)
-#define TEX_2D 1
-#define TEX_UDIM 2
+// TextureSlot, Material, the Materials buffer, MAX_TEXTURES and the SRC_* / TEX_* codes:
+// material_block.glsl (declared once in materials/layout.py and emitted from there).
+#include "material_block.glsl"
 
 #define HDFX_CAT_(a, b) a##b
 #define HDFX_CAT(a, b) HDFX_CAT_(a, b)
@@ -18,30 +11,6 @@
 // a nested HDFX_CAT would not be expanded again.
 #define HDFX_PV_(K) v_pv##K
 #define HDFX_PV(K) HDFX_PV_(K)
-
-struct TextureSlot {
-    vec4 scale;
-    vec4 bias;
-    vec4 fallback;
-    vec4 xf0;            // st' = (xf0.x * s + xf0.y * t + xf0.z, xf1.x * s + xf1.y * t + xf1.z)
-    vec4 xf1;
-    ivec4 mode;          // z: 1 = the file failed, use the fallback (x, y: wrap, for reference)
-    uvec4 udim;          // UDIM: bit (tile - 1001) set per present tile; layers in tile order
-};
-
-struct Material {
-    vec4 diffuse_opacity;        // diffuseColor, opacity
-    vec4 emissive_occlusion;     // emissiveColor, occlusion
-    vec4 specular_workflow;      // specularColor, useSpecularWorkflow
-    vec4 params0;                // metallic, roughness, clearcoat, clearcoatRoughness
-    vec4 params1;                // ior, opacityThreshold, opacityMode presence (1) or not
-    vec4 normal;                 // the constant tangent-space normal
-    TextureSlot tex[MAX_TEXTURES];
-};
-
-layout(std430, binding = 1) readonly buffer Materials {
-    Material materials[];
-};
 
 // One sampler per texture slot the shader key uses (TEX<k>_KIND: 2D or a UDIM array), on
 // units 4..11, and the coordinate set each slot reads (TEX<k>_ST: a primvar stream; else
