@@ -28,13 +28,13 @@ from hdfx.camera import camera_state, framing_camera, image_size
 from hdfx.errors import HdfxError, InvalidPrimError
 from hdfx.gl.context import GLContext, create_context
 from hdfx.gl.resource_registry import ResourceRegistry
-from hdfx.index.prims import Camera, CameraState, Light
+from hdfx.index.prims import Camera, CameraState
 from hdfx.index.render_index import RenderIndex
-from hdfx.passes.ao_pass import DomeOcclusionPass, default_radius
+from hdfx.passes.ao_pass import DomeOcclusionPass
 from hdfx.passes.color_pass import ColorPass
 from hdfx.passes.dome_pass import DomeBackgroundPass
-from hdfx.passes.lighting import apply_light_textures, light_groups, pack_lights
-from hdfx.passes.shadow_maps import EXTRA_LIGHT_RECORDS, MAX_CASCADES, plan_shadows
+from hdfx.passes.lighting import LightLinks, LightPacking
+from hdfx.passes.shadow_maps import MAX_CASCADES, ShadowPlanner
 from hdfx.passes.dome_prefilter import DomePrefilterPass
 from hdfx.passes.shadow_pass import ShadowPass
 from hdfx.passes.main_pass import MainPass
@@ -47,8 +47,9 @@ from hdfx.usd.validity import camera_problem, format_time
 
 AOVS = ("color", "depth", "normal", "primId")
 REBUILT_KEYS = ("programs", "textures", "buffers", "shadow_maps")
-# Textured domes whose prefiltered level 0 is wider than this prefilter on GL ("auto").
-GL_PREFILTER_MIN_WIDTH = 128
+# Textured domes whose prefiltered level 0 is wider than this prefilter on GL ("auto";
+# textures/light_files.py, where the registry's commit prefilters).
+from hdfx.textures.light_files import GL_PREFILTER_MIN_WIDTH  # noqa: E402,F401
 
 
 @dataclass
@@ -220,35 +221,24 @@ class Engine:
         self.color_pass = ColorPass(self.registry)
         self.shadow_pass = ShadowPass(self.registry)
         self.dome_prefilter_pass = DomePrefilterPass(self.registry)
+        files = self.registry.light_files        # loaded in commit (textures/light_files.py)
+        files.dome_resolution = self.settings.dome_resolution
+        files.dome_samples = self.settings.dome_prefilter_samples
+        files.dome_method = self.settings.dome_prefilter
+        files.gl_levels = self.dome_prefilter_pass.levels
         self.ao_pass = DomeOcclusionPass(self.registry)
-        self._ao_config: tuple | None = None       # (planned config, with occlusion on)
-        # (planned config, with DFG_ANALYTIC / AREA_LIGHTS_AS_POINTS as the settings ask)
-        self._variant_config: tuple | None = None
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
         self.populate_report = None
-        self._light_prims = None
-        self._light_index_version = -1
-        self._packed = None
-        self._packed_key = None
-        self._packed_view = None
-        self._dome_envs: dict = {}                 # (light, file, format) -> environment
-        self._dome_ms = 0.0                        # prefilter ms not yet reported in a frame
-        # Per textured dome: {"ms", "cached", "resolution", "samples"} of its prefiltering.
-        self.dome_prefilter: dict[str, dict] = {}
+        # What frames carry, each in the part it belongs to: the packed lights and their
+        # shader-config variants (passes/lighting.py), the light-link masks, the shadow plan
+        # with its fits, resolutions, range cameras and the dome's directions
+        # (passes/shadow_maps.py, passes/dome_shadows.py); light files: the registry.
+        self.lighting = LightPacking(self.registry)
+        self.links = LightLinks(self.registry)
+        self.shadow_planner = ShadowPlanner()
         self.dome_pass = DomeBackgroundPass(self.registry)
-        self._links_key = None
-        self._casters: dict = {}
-        self._shadow_range: tuple | None = None    # (times, camera, width, height)
-        self._shadow_cams: tuple | None = None     # (key, [CameraState] of the range)
-        self._shadow_fits: dict = {}               # distant light -> DistantFit, CascadeSet
-        self._shadow_res: dict = {}                # light -> its last automatic resolution
-        self._dome_dirs: tuple | None = None       # (key, [ShadowRequest]) of the dome's maps
-        self._plan = None
-        self._plan_key = None
-        self._planned = None
-        self._planned_config = None
 
     # ------------------------------------------------------------------ stage
     def open(self, stage: str | Usd.Stage, mask: list[str] | None = None) -> SceneDelegate:
@@ -268,6 +258,7 @@ class Engine:
         self.index = RenderIndex()
         self.delegate = SceneDelegate(stage, self.index, purposes=self.settings.purposes)
         self.delegate.refine_level = complexity_level(self.settings.complexity)
+        self.registry.light_files.up_axis = str(self.delegate.up_axis)
         for w in opened:
             self.delegate.warn(w)
         self.populate_report = self.delegate.populate()
@@ -295,7 +286,7 @@ class Engine:
 
         self.gl.make_current()
 
-        self._shadow_range = (list(times), camera, width, height)
+        self.shadow_planner.range = (list(times), camera, width, height)
         entries = []
         animated = [p for p in self.index.prims_of(Material)
                     if self.delegate.time_index.get(p.path)]
@@ -441,10 +432,7 @@ class Engine:
         continue from the frame rendered last. A farm worker whose chunk does not follow
         the frame it rendered last replays the range's frames in between, so its frames are
         a single run's bits."""
-        if reset:
-            self._shadow_fits.clear()
-            self._shadow_res.clear()
-        self._plan_key = None
+        self.shadow_planner.reset(carried=reset)
         for t in times:
             report, _ = self.sync(t)
             self.registry.commit(self.index, report.changed)
@@ -551,197 +539,55 @@ class Engine:
                                f"of the same lights are often darker: README, Exposure)")
 
     def _dome_occlusion(self, config):
-        """The light configuration with the analytic split-sum when ``dfg`` is "analytic"
-        and point sphere lights when ``area_lights`` is "point",
-        and with the dome's screen-space occlusion switched on when
-        the scene has a dome, ``dome_occlusion`` is "ssao" and shading is full (the same
-        object while ``config`` is, so the main pass keeps its plan), and the pass's world
-        radius for this frame."""
-        from dataclasses import replace
-
-        analytic = config.dome and self.settings.dfg == "analytic"
-        point = config.sphere > 0 and self.settings.area_lights == "point"
-        if analytic or point:
-            if self._variant_config is None or self._variant_config[0] is not config:
-                self._variant_config = (config, replace(config, dfg_analytic=analytic,
-                                                    area_as_point=point))
-            config = self._variant_config[1]
-        if not (config.dome and self.settings.dome_occlusion == "ssao"
-                and self.settings.shading != "unlit"):
-            return config
-        r = self.settings.dome_occlusion_radius
-        self.ao_pass.radius = float(r) if r is not None else default_radius(
-            self.index.draw_items.scene_bounds())
-        if self._ao_config is None or self._ao_config[0] is not config:
-            self._ao_config = (config, replace(config, dome_occlusion=True))
-        return self._ao_config[1]
+        """The light configuration of the main pass (passes/lighting.py
+        ``LightPacking.shader_config``: the dfg / area-light variants and the dome's
+        screen-space occlusion)."""
+        return self.lighting.shader_config(config, self.settings, self.ao_pass,
+                                           self.index.draw_items.scene_bounds)
 
     def _lights(self, cam: CameraState):
-        """The packed light block, rebuilt only when a light changed (or, for the camera
-        headlight, the camera moved)."""
-        lights = self._light_prims
-        if lights is None or self.index.version != self._light_index_version:
-            lights = self._light_prims = list(self.index.prims_of(Light))
-            self._light_index_version = self.index.version
-        key = (tuple(p.state_serial for p in lights), self.settings.headlight,
-               self.index.draw_items.layout_version)
-        if self._packed is not None and key == self._packed_key and not (
-                self._packed.headlight and not np.array_equal(self._packed_view, cam.view)):
-            return self._packed
-        packed = pack_lights(lights, cam, self.settings.headlight,
-                             self.index.draw_items.scene_bounds(), self._dome_environment)
-        packed = apply_light_textures(packed, lights, self._rect_light_image)
-        if packed.dome is not None and packed.dome.textured:
-            pre = packed.dome.texture.prefiltered
-            self.registry.set_dome_environment(pre.key, pre.levels)
-        for note in packed.notes:
-            self.delegate.warn(note)
-        for u in packed.unsupported:
-            self.delegate.warn(f"{u}: this light type is not shaded yet; it emits nothing")
-        for u in packed.unshadowed:
-            self.delegate.warn(u)
-        self._packed, self._packed_key, self._packed_view = packed, key, cam.view.copy()
-        return packed
-
-    def _rect_light_image(self, light) -> np.ndarray:
-        """A RectLight's texture:file as linear pixels (row 0 at t = 0), at most
-        RECT_TEXTURE_SIZE texels a side (apply_light_textures resamples it); raises
-        TextureError (the caller warns once, naming the light and the file)."""
-        from hdfx.passes.lighting import RECT_TEXTURE_SIZE
-        from hdfx.textures.loader import TextureRequest, load
-
-        tex = light.state.params.get("inputs:texture:file")
-        img = load(TextureRequest(tex.path, self.delegate.layer_of(light.path,
-                                                                  "inputs:texture:file"),
-                                  "auto", RECT_TEXTURE_SIZE))
-        if isinstance(img, dict):
-            raise HdfxError("<UDIM> textures are not supported on lights")
-        return img.pixels
+        """The packed light block (passes/lighting.py ``LightPacking``), rebuilt only when a
+        light changed (or, for the camera headlight, the camera moved)."""
+        return self.lighting.pack(self.index, cam, self.settings.headlight,
+                                  self._dome_environment, self.delegate.warn)
 
     def _light_textures(self, packed) -> dict:
         """Texture unit -> texture of the packed lights' files: the IES table (0), the
         rect-light texture array (2); empty for scenes without them."""
-        out = {}
-        if packed.ies_table is not None:
-            out[0] = self.registry.light_texture("ies", packed.ies_table)
-        if packed.rect_textures is not None:
-            out[2] = self.registry.light_texture("rect", packed.rect_textures)
-        return out
-
-    def _shadow_cameras(self, cam: CameraState, width: int, height: int) -> list[CameraState]:
-        """The cameras of the frame range given to ``prepare_range`` (the same camera and
-        image size as this render), or this frame's camera alone."""
-        rng = self._shadow_range
-        if rng is None or cam.path.startswith("<") or len(rng[0]) < 2:
-            return [cam]
-        times = rng[0]
-        key = (cam.path, width, height, tuple(times))
-        if self._shadow_cams is None or self._shadow_cams[0] != key:
-            from hdfx.camera import camera_state
-
-            prim = self.index.sprims.get(cam.path)
-            if prim is None:
-                return [cam]
-            cams = []
-            for t in times:
-                gf, scale = self.delegate.get_camera(cam.path, _time_code(t))
-                if camera_problem(gf) is not None:
-                    continue        # that frame fails on its own; it frames no shadow
-                cams.append(camera_state(gf, width, height, cam.path,
-                                         self.settings.conform_policy, scale))
-            cams = cams or [cam]
-            self._shadow_cams = (key, cams)
-        return self._shadow_cams[1]
+        return self.registry.light_textures()
 
     def _shadow_plan(self, packed, cam: CameraState, width: int, height: int):
-        """The shadow plan (passes/shadow_maps.py: maps, resolutions, atlas rectangles,
-        distant fits) and the light block's shader configuration with the shadowed lights'
-        bits. Re-planned when the lights or the layout changed, or a distant fit no longer
-        holds this frame's receivers."""
-        from dataclasses import replace
-
-        bounds = self.index.draw_items.scene_bounds()
-        cams = self._shadow_cameras(cam, width, height)
-        key = (id(packed), self.settings.shadow_resolution, self.settings.shadow_filter,
-               self.settings.shadow_cascades,
-               id(cams) if len(cams) > 1 else cam.view.tobytes() + cam.projection.tobytes(),
-               width, height, None if bounds is None else bounds.tobytes())
-        if key == self._plan_key:
-            return self._planned
-        dome_reqs = self._dome_shadow_requests(packed)
-        plan = plan_shadows(list(packed.shadow_requests) + dome_reqs, bounds, cams, width,
-                            height,
-                            self.settings.shadow_resolution, self.settings.shadow_filter,
-                            self._shadow_fits, self._shadow_res,
-                            self.settings.shadow_cascades)
-        for u in plan.unshadowed:
-            self.delegate.warn(u)
-        groups, table = light_groups(packed.slots, plan.records, plan.modes, plan.cascades)
-        config = replace(packed.config, groups=groups, shadow_cascades=bool(plan.cascades),
-                         shadow_many_records=any(r >= EXTRA_LIGHT_RECORDS
-                                                 for r in plan.records),
-                         dome_shadowmaps=len(dome_reqs) if all(
-                             q.record in plan.records for q in dome_reqs) else 0)
-        block = packed.block[:len(packed.block) - len(table)] + table
-        planned = replace(packed, config=config, shadows=plan.views, shadow_block=plan.block,
-                          block=block)
-        if config == self._planned_config:
-            planned = replace(planned, config=self._planned_config)
-        self._plan, self._plan_key, self._planned = plan, key, planned
-        self._planned_config = config
-        return planned
-
-    def _dome_shadow_requests(self, packed) -> list:
-        """The dome's own occlusion maps (dome_occlusion "shadowmaps", full shading, a dome in
-        the scene): one hard orthographic request per direction of passes/dome_shadows.py,
-        the directions chosen again only when the dome (its map, orientation) or K changes."""
-        from hdfx.passes.dome_shadows import dome_directions, dome_requests
-
-        dome = packed.dome
-        if dome is None or self.settings.dome_occlusion != "shadowmaps" or \
-                self.settings.shading == "unlit":
-            return []
-        env = dome.texture.environment if dome.texture is not None else None
-        path = dome.texture.path if dome.texture is not None else next(
-            (p.path for p in self._light_prims or [] if p.type_name == "DomeLight"), "/dome")
-        key = (path, self.settings.dome_shadow_directions, str(self.delegate.up_axis),
-               None if env is None else (id(env.pixels), env.to_world.tobytes()))
-        if self._dome_dirs is None or self._dome_dirs[0] != key:
-            dirs, weights = dome_directions(self.settings.dome_shadow_directions, env,
-                                            str(self.delegate.up_axis))
-            self._dome_dirs = (key, dome_requests(path, dirs, weights))
-        return self._dome_dirs[1]
+        """The shadow plan and the light block's configuration with the shadowed lights'
+        bits (passes/shadow_maps.py ``ShadowPlanner.plan_for``)."""
+        return self.shadow_planner.plan_for(packed, cam, width, height, self.index,
+                                            self.delegate, self.settings, self._light_prims)
 
     def _apply_links(self, packed) -> dict:
-        """Light linking and shadow linking (the lights' collection:lightLink and
-        collection:shadowLink): per-item light masks for the instance rows, and per-light
-        caster masks for the shadow pass. Computed only when a light or the layout changes,
-        and only for lights whose collections are not the default (everything)."""
-        items = self.index.draw_items
-        key = (id(packed), items.layout_version)
-        if key == self._links_key:
-            return self._casters
-        lights = {p.path: p for p in self._light_prims or []}
-        masks = np.full(len(items), 0xFFFFFFFF, np.uint32)
-        casters: dict[str, np.ndarray] = {}
-        paths = [m.path for m in items.meshes]
-        for bit, path in packed.light_bits:
-            lit, cast = lights[path].linked(paths) if path in lights else (None, None)
-            if lit is not None:
-                masks[~lit] &= np.uint32(~np.uint32(1 << bit))
-            if cast is not None:
-                casters[path] = cast
-        with_bits = {path for _, path in packed.light_bits}
-        for slot, kind, bit, _, path in packed.slots:
-            if bit < 0 and path not in with_bits and path in lights and any(
-                    x is not None for x in lights[path].linked(paths)):
-                self.delegate.warn(f"{path}: light and shadow linking cover the first 16 sphere "
-                                   f"lights; its collections are ignored (it lights and "
-                                   f"shadows everything)")
-        if self.registry.set_light_masks(masks):
-            self.registry.commit_instances(items)       # this frame already sees them
-        self._links_key, self._casters = key, casters
-        return casters
+        """Light and shadow linking: per-item light masks uploaded, per-light caster masks
+        for the shadow pass (passes/lighting.py ``LightLinks``)."""
+        return self.links.apply(packed, self._light_prims, self.index.draw_items,
+                                self.delegate.warn)
+
+    # Read-only views of the parts' state, for the tests and tools that look at it.
+    @property
+    def _light_prims(self) -> list | None:
+        return self.lighting.light_prims
+
+    @property
+    def _packed(self):
+        return self.lighting.packed
+
+    @property
+    def _variant_config(self) -> tuple | None:
+        return self.lighting.variant_config
+
+    @property
+    def _plan(self):
+        return self.shadow_planner.plan
+
+    @property
+    def _planned(self):
+        return self.shadow_planner.planned
 
     def _background(self, packed, cam: CameraState, targets: dict) -> None:
         """With a visible dome (--enableDomeLightVisibility), the dome under everything drawn:
@@ -752,57 +598,29 @@ class Engine:
             self.dome_pass.execute(targets, cam, packed.dome)
 
     def _dome_environment(self, light, prefilter: bool) -> tuple:
-        """(DomeTexture or None, note or None) of a textured dome: its texture loaded at full
-        resolution (once per file and format), oriented by the light's transform and poleAxis
-        and, when ``prefilter``, prefiltered (or loaded from $HDFX_CACHE_DIR/environments);
-        the time it took goes into the frame's ``ms["dome_prefilter"]`` and
-        ``self.dome_prefilter``."""
-        from hdfx.materials.environment import Environment, dome_to_world
-        from hdfx.passes.lighting import DomeTexture
-        from hdfx.textures.loader import TextureError, TextureRequest, load
+        """(DomeTexture or None, note or None) of a textured dome, as the registry's commit
+        loaded (and prefiltered) it: textures/light_files.py ``LightFiles.dome``."""
+        return self.registry.light_files.dome(light, prefilter)
 
-        p = light.state.params
-        tex = p.get("inputs:texture:file")
-        fmt = str(p.get("inputs:texture:format") or "automatic")
-        key = (light.path, getattr(tex, "resolvedPath", "") or getattr(tex, "path", ""), fmt)
-        rec = self._dome_envs.get(key)
-        note = None
-        if rec is None:
-            rec = self._dome_envs[key] = {"env": None, "pre": None, "mean": None}
-            try:
-                img = load(TextureRequest(tex.path, self.delegate.layer_of(
-                    light.path, "inputs:texture:file"), "raw"))
-                if isinstance(img, dict):
-                    raise TextureError(f"{tex.path}: <UDIM> is not a dome texture")
-                env = Environment(img.pixels, fmt, name=light.path)
-                rec["env"], rec["mean"] = env, env.mean_radiance()
-                note = "; ".join(env.notes) or None
-            except TextureError as exc:
-                return None, f"{light.path}: {exc}; the dome lights with its colour only"
-        if rec["env"] is None:
-            return None, None
-        env = rec["env"].oriented(dome_to_world(light.state.transform, light.type_name,
-                                                p.get("poleAxis"), str(self.delegate.up_axis)))
-        if prefilter and rec["pre"] is None:
-            method = self.settings.dome_prefilter
-            if method == "auto":
-                from hdfx.passes.dome_prefilter import MAX_SAMPLES
+    @property
+    def dome_prefilter(self) -> dict[str, dict]:
+        """Per textured dome: {"ms", "cached", "resolution", "levels", "samples",
+        "method"} of its prefiltering (done in the registry's commit)."""
+        return self.registry.light_files.dome_prefilter
 
-                wide = env.level0_width(self.settings.dome_resolution) > GL_PREFILTER_MIN_WIDTH
-                fits = self.settings.dome_prefilter_samples <= MAX_SAMPLES
-                method = "gl" if wide and fits else "numpy"
-            pre = rec["pre"] = env.prefiltered(
-                self.settings.dome_resolution, self.settings.dome_prefilter_samples,
-                levels_fn=self.dome_prefilter_pass.levels if method == "gl" else None,
-                method=method)
-            self._dome_ms += pre.ms
-            self.dome_prefilter[light.path] = {
-                "ms": round(pre.ms, 3), "cached": pre.cached,
-                "resolution": int(pre.levels[0].shape[1]), "levels": len(pre.levels),
-                "samples": int(self.settings.dome_prefilter_samples),
-                "method": method}
-        return DomeTexture(light.path, env, rec["pre"] if prefilter else None,
-                           rec["mean"]), note
+    @property
+    def _dome_envs(self) -> dict:
+        """(light, file, format) -> {"env", "pre", "mean", "note"} of the loaded domes."""
+        return self.registry.light_files.domes
+
+    @property
+    def _dome_ms(self) -> float:
+        """Prefilter ms not yet reported in a frame's ``ms["dome_prefilter"]``."""
+        return self.registry.light_files.dome_ms
+
+    @_dome_ms.setter
+    def _dome_ms(self, value: float) -> None:
+        self.registry.light_files.dome_ms = value
 
     def _read_back(self, targets: dict, aovs: tuple[str, ...], w: int, h: int) -> dict:
         out = {}
@@ -835,7 +653,6 @@ class Engine:
         self.shadow_pass.forget()
         self.post_aa_pass.release()
         self.registry.release()
-        self._dome_envs.clear()
         self.index = self.delegate = self.stage = None
 
     def close(self) -> None:

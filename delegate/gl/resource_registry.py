@@ -262,7 +262,15 @@ class ResourceRegistry:
         # --textureSize auto: (asset path, anchor) -> the size decided for the frame range
         # (Engine.prepare_range); the explicit cap above still applies on top.
         self.texture_auto_sizes: dict[tuple, int] = {}
-        self._light_textures: dict[str, tuple] = {}     # kind -> (source array, texture)
+        self._light_textures: dict[str, tuple] = {}     # kind -> (content key, texture)
+        # The files lights read (IES, rect textures, dome maps; textures/light_files.py),
+        # loaded in commit when a light changed; _light_files_version: the index version
+        # they were last brought up to date at.
+        from hdfx.textures.light_files import LightFiles
+
+        self.light_files = LightFiles()
+        self.light_files.count = self._count
+        self._light_files_version = None
         self.materials_version = 0
         self.anisotropy = 16.0
         self.warnings: list[str] = []
@@ -290,6 +298,11 @@ class ResourceRegistry:
                 rec["texture"].release()
         self._texture_files.clear()
         self._texture_records.clear()
+        self.light_files.drop()
+        self._light_files_version = None
+        for _key, tex in self._light_textures.values():
+            tex.release()
+        self._light_textures.clear()
         for path in list(self.meshes):
             self._release_mesh(path)
         self._material_dirty.update(self._material_slots)
@@ -297,6 +310,9 @@ class ResourceRegistry:
         self._instance_layout_version = -1
         self._item_range_key = None
         self.materials_version += 1
+
+    def _count(self, name: str, n: int = 1) -> None:
+        self.counters[name] += n
 
     def _warn(self, message: str) -> None:
         if message not in self.warnings:
@@ -326,9 +342,10 @@ class ResourceRegistry:
             self._shadow_samplers = None
         if self._dfg is not None:
             self._dfg.release()
-        for _src, tex in self._light_textures.values():
+        for _key, tex in self._light_textures.values():
             tex.release()
         self._light_textures.clear()
+        self.light_files.records.clear()
         if self._dome_env is not None:
             self._dome_env[1].release()
             self._dome_env = None
@@ -467,6 +484,7 @@ class ResourceRegistry:
             report.meshes_uploaded += 1
         self._refresh_item_ranges(index.draw_items)
         self._commit_materials(index, changed)
+        self._commit_light_files(index, changed)
         report.instances_uploaded = self._commit_instances(index.draw_items)
         report.counters = Counter(self.counters)
         return report
@@ -954,12 +972,53 @@ class ResourceRegistry:
         self.counters["render_targets"] += 1
         return t
 
-    def light_texture(self, kind: str, data: np.ndarray):
-        """The texture of a light table, uploaded when ``data`` is a new array (a repack of
-        the lights) and kept otherwise: ``"ies"`` (rows, columns) float -> R32F 2D, read with
-        texelFetch; ``"rect"`` (layers, H, W, 4) -> an RGBA16F mip-mapped 2D array."""
+    # ------------------------------------------------------------------ light files
+    def _commit_light_files(self, index, changed) -> None:
+        """Load the files of the lights (textures/light_files.py: IES profiles, rect-light
+        textures, dome maps and the dome's prefilter) when a light changed or lights came or
+        went, once per content; files no light refers to any more are dropped."""
+        from hdfx.index.prims import Light
+
+        if self._light_files_version == index.version and not any(
+                isinstance(p, Light) for p in changed):
+            return
+        self._light_files_version = index.version
+        self.light_files.update(list(index.prims_of(Light)))
+
+    def commit_lights(self, packed) -> None:
+        """Upload what light packing (passes/lighting.py) built from the loaded light files:
+        the IES table (``packed.ies_table``), the rect-light texture array
+        (``packed.rect_textures``) and the textured dome's prefiltered chain, each only when
+        its content key changed; a table the lights no longer use is released."""
+        for kind, data, key in (("ies", packed.ies_table, packed.ies_key),
+                                ("rect", packed.rect_textures, packed.rect_key)):
+            if data is None:
+                rec = self._light_textures.pop(kind, None)
+                if rec is not None:
+                    rec[1].release()
+                    self.counters["textures_evicted"] += 1
+            else:
+                self._light_texture(kind, data, key)
+        if packed.dome is not None and packed.dome.textured:
+            pre = packed.dome.texture.prefiltered
+            self.set_dome_environment(pre.key, pre.levels)
+
+    def light_textures(self) -> dict:
+        """Texture unit -> texture of the lights' files as the last :meth:`commit_lights`
+        left them: the IES table (0), the rect-light texture array (2)."""
+        units = {"ies": 0, "rect": 2}
+        return {units[k]: rec[1] for k, rec in self._light_textures.items()}
+
+    def light_texture(self, kind: str, data: np.ndarray, key=None):
+        """The texture of a light table: ``"ies"`` (rows, columns) float -> R32F 2D, read
+        with texelFetch; ``"rect"`` (layers, H, W, 4) -> an RGBA16F mip-mapped 2D array.
+        Uploaded when ``key`` (the table's content: which file in which band or layer; the
+        array itself when None) differs from the last upload, kept otherwise."""
+        return self._light_texture(kind, data, key)
+
+    def _light_texture(self, kind: str, data: np.ndarray, key=None):
         rec = self._light_textures.get(kind)
-        if rec is not None and rec[0] is data:
+        if rec is not None and (rec[0] is data if key is None else rec[0] == key):
             return rec[1]
         if rec is not None:
             rec[1].release()
@@ -974,7 +1033,7 @@ class ResourceRegistry:
             tex.build_mipmaps()
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = False
-        self._light_textures[kind] = (data, tex)
+        self._light_textures[kind] = (data if key is None else key, tex)
         self.counters["textures"] += 1
         return tex
 

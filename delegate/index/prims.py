@@ -235,6 +235,7 @@ class LightParams:
 
 
 _LIGHT_SERIALS = itertools.count(1)
+LIGHT_FILE_INPUTS = ("inputs:texture:file", "inputs:shaping:ies:file")
 
 
 class Light(Prim):
@@ -252,6 +253,7 @@ class Light(Prim):
         # bad prim's replacement state did), and a cache would take it for the old state.
         self.state_serial = 0
         self.links: tuple = (None, None)
+        self.file_anchors: dict[str, str | None] = {}
 
     def initial_dirty_bits(self) -> DirtyBits:
         return DirtyBits.TRANSFORM | DirtyBits.PARAMS | DirtyBits.VISIBILITY
@@ -261,6 +263,10 @@ class Light(Prim):
 
         self.state = delegate.get_light(self.path, time)
         self.state_serial = next(_LIGHT_SERIALS)
+        # The layers the light's file inputs were authored in (relative paths anchor there):
+        # what the registry's commit loads them with (textures/light_files.py).
+        self.file_anchors = {n: delegate.layer_of(self.path, n) for n in LIGHT_FILE_INPUTS
+                             if getattr(self.state.params.get(n), "path", "")}
         self.links = delegate.get_light_links(self.path)   # (light link, shadow link) or None
         bad = light_problem(self.state)
         if bad is not None:         # skipped for this frame: it emits nothing

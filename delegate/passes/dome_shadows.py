@@ -112,3 +112,28 @@ def dome_requests(path: str, directions: np.ndarray, weights: np.ndarray,
                           (0.0, 0.0), 0, (0.0, 0.0, 0.0), -1.0, -1.0, 1.0,
                           resolution=int(resolution), weight=float(w))
             for k, (d, w) in enumerate(zip(directions, weights))]
+
+
+class DomeShadowDirections:
+    """The dome's own occlusion maps of a stage (dome_occlusion "shadowmaps", full shading,
+    a dome in the scene): one hard orthographic request per direction, the directions
+    chosen again only when the dome (its map, orientation), K or the up axis changes. Kept
+    by the shadow planner (shadow_maps.py ShadowPlanner); was Engine._dome_shadow_requests."""
+
+    def __init__(self) -> None:
+        self._cached: tuple | None = None         # (key, [ShadowRequest])
+
+    def requests(self, packed, directions: int, dome_occlusion: str, shading: str,
+                 light_prims, up_axis: str) -> list:
+        dome = packed.dome
+        if dome is None or dome_occlusion != "shadowmaps" or shading == "unlit":
+            return []
+        env = dome.texture.environment if dome.texture is not None else None
+        path = dome.texture.path if dome.texture is not None else next(
+            (p.path for p in light_prims or [] if p.type_name == "DomeLight"), "/dome")
+        key = (path, directions, up_axis,
+               None if env is None else (id(env.pixels), env.to_world.tobytes()))
+        if self._cached is None or self._cached[0] != key:
+            dirs, weights = dome_directions(directions, env, up_axis)
+            self._cached = (key, dome_requests(path, dirs, weights))
+        return self._cached[1]

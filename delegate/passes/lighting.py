@@ -34,7 +34,10 @@ from hdfx.passes.shadow_maps import (AREA_MAX_CONE, CUBE_FORWARD, ShadowRequest,
 MAX_DISTANT = layout.MAX_DISTANT
 MAX_SPHERE = layout.MAX_SPHERE
 MAX_RECT = layout.MAX_RECT
-RECT_TEXTURE_SIZE = 256  # texels per side of a rect light's layer in the texture array
+# Texels per side of a rect light's layer in the texture array (textures/light_files.py).
+from hdfx.textures.light_files import IES_TYPES, RECT_TEXTURE_SIZE  # noqa: E402,F401
+from hdfx.textures.light_files import asset_file as _asset_file  # noqa: E402,F401
+from hdfx.textures.light_files import resample as _resample  # noqa: E402,F401
 MAX_DOME_LEVELS = layout.MAX_DOME_LEVELS   # u_dome_poles: two per prefiltered mip
 # The dome's rows of LightConstants: u_dome_radiance .. u_dome_poles.
 DOME_FLOATS = layout.LIGHT_CONSTANTS.at("u_rect") - layout.LIGHT_CONSTANTS.at("u_dome_radiance")
@@ -77,9 +80,13 @@ class PackedLights:
     dome: DomePacking | None = None                       # the dome as packed (IBL included)
     # Light linking: (bit of the light in the per-instance mask, light path) per packed light.
     light_bits: list[tuple[int, str]] = field(default_factory=list)
-    # apply_light_textures: the IES table (unit 0) and the rect-light texture array (unit 2).
+    # apply_light_textures: the IES table (unit 0) and the rect-light texture array (unit 2),
+    # each with its content key (the files in each band or layer; the registry uploads a
+    # table again only when its key changes, ResourceRegistry.commit_lights).
     ies_table: np.ndarray | None = None
     rect_textures: np.ndarray | None = None
+    ies_key: tuple | None = None
+    rect_key: tuple | None = None
     # (slot, kind, link bit or -1, shadow record, path) per packed light in slot order: kind
     # "distant", "sphere", "rect", "disk" or "cylinder"; light_groups turns them (and the
     # shadow plan) into the group table. Slots: distant 0-7, sphere 8-71, rect/disk/cylinder
@@ -384,9 +391,6 @@ def _collect_domes(domes: list[Light], dome_environment, notes: list[str]) -> Do
 # ---------------------------------------------------------------------------------------------
 # Light textures: IES profiles (sphere, rect, disk, cylinder lights) and RectLight texture:file
 
-IES_TYPES = ("SphereLight", "RectLight", "DiskLight", "CylinderLight")
-
-
 def ies_band(bit: int) -> int:
     """The row band of the IES table (IES_PHI_SAMPLES rows each) that the light with link
     bit ``bit`` takes: sphere slot i -> band i (as before area lights had profiles), rect /
@@ -394,29 +398,27 @@ def ies_band(bit: int) -> int:
     return bit - MAX_DISTANT
 
 
-def _asset_file(value) -> str:
-    """An asset attribute's file: the resolved path, else the path as authored."""
-    if value is None:
-        return ""
-    return getattr(value, "resolvedPath", "") or getattr(value, "path", "") or ""
-
-
 def apply_light_textures(packed: PackedLights, lights: list[Light],
-                         rect_image=None) -> PackedLights:
+                         files=None) -> PackedLights:
     """Add what the lights' files say to a packed block: ShapingAPI IES profiles of sphere,
     rect, disk and cylinder lights (materials/ies.py, resampled by materials/lights.py
     ``ies_table`` into one band of rows per light, ``ies_band``; a sphere's shaping floats,
     an area light's IES frame (its vec4 7 and 8) get the band, the light's -Z and +X axes and
     angleScale; area lights evaluate the profile from their origin, shaders/lights.glsl
-    area_ies) and RectLight ``texture:file`` (``rect_image(light)`` -> (H, W, >=3) linear
-    pixels, row 0 at st t = 0; resampled to one layer per rect slot; the rect floats get the
-    mean and the layer). A file that fails is said once in ``notes`` (light and file named)
-    and the light works without it. Scenes without such files come back unchanged, so
-    their programs and blocks are the same as before."""
+    area_ies) and RectLight ``texture:file`` (its layer resampled to RECT_TEXTURE_SIZE, one
+    layer per rect slot; the rect floats get the mean and the layer). The files come loaded
+    from ``files`` (textures/light_files.py LightFiles, brought up to date in the registry's
+    commit): nothing is read here. A file that fails is said once in ``notes`` (light and
+    file named) and the light works without it. Scenes without such files come back
+    unchanged, so their programs and blocks are the same as before."""
     from dataclasses import replace
 
-    from hdfx.materials import ies as ies_files
-    from hdfx.materials.lights import IES_PHI_SAMPLES, IES_THETA_SAMPLES, ies_table
+    from hdfx.materials.lights import IES_PHI_SAMPLES, IES_THETA_SAMPLES
+    from hdfx.textures.light_files import LightFiles
+
+    files = files if files is not None else LightFiles()
+    ies_keys: dict[int, tuple] = {}
+    rect_keys: dict[int, tuple] = {}
 
     by_path = {light.path: light for light in lights}
     block = None
@@ -437,10 +439,9 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
                          f"only; {ies_file} is ignored")
         profile = None
         if ies_file and light.type_name in IES_TYPES:
-            try:
-                profile = ies_files.load(ies_file)
-            except ies_files.IESError as exc:
-                notes.append(f"{path}: IES profile {exc}; the light shines without it")
+            ies_key, profile, error = files.ies(ies_file)
+            if error is not None:
+                notes.append(f"{path}: IES profile {error}; the light shines without it")
         if profile is not None:
             band = ies_band(bit)
             if block is None:
@@ -458,26 +459,24 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
             block[code_at] = -(band + 1.0) if mirrored else (band + 1.0)
             block[x_at:x_at + 3] = m[:3, 0] / max(np.linalg.norm(m[:3, 0]), 1e-30)
             block[x_at + 3] = float(_f(p, "inputs:shaping:ies:angleScale", 0.0))
-            bands[band] = ies_table(profile, bool(_f(p, "inputs:shaping:ies:normalize",
-                                                    False)))
+            normalize = bool(_f(p, "inputs:shaping:ies:normalize", False))
+            bands[band] = files.ies_table(ies_file, normalize)
+            ies_keys[band] = (ies_key, normalize)
         tex_file = _asset_file(p.get("inputs:texture:file"))
-        if tex_file and light.type_name == "RectLight" and rect_image is not None:
+        if tex_file and light.type_name == "RectLight":
             i = bit - MAX_DISTANT - MAX_SPHERE
-            try:
-                px = rect_image(light)
-            except Exception as exc:  # noqa: BLE001 - TextureError and decode failures alike
-                notes.append(f"{path}: texture {tex_file}: {exc}; it emits its colour "
+            rect_key, mean, layer, error = files.rect(light)
+            if error is not None:
+                notes.append(f"{path}: texture {tex_file}: {error}; it emits its colour "
                              f"uniformly")
                 continue
-            px = np.asarray(px, np.float64)
-            rgb = np.repeat(px[..., :1], 3, axis=2) if px.shape[2] < 3 else px[..., :3]
-            rgb = np.maximum(np.nan_to_num(rgb, nan=0.0, posinf=0.0), 0.0)
             if block is None:
                 block = np.frombuffer(packed.block, np.float32).copy()
             o = rect_base + i * R.floats + R.at("texture")
-            block[o:o + 3] = rgb.mean(axis=(0, 1))
+            block[o:o + 3] = mean
             block[o + 3] = i + 1.0
-            layers[i] = _resample(rgb, RECT_TEXTURE_SIZE)
+            layers[i] = layer
+            rect_keys[i] = rect_key
     if block is None:
         return replace(packed, notes=notes) if notes != packed.notes else packed
     table = None
@@ -495,18 +494,123 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
             array[i, ..., 3] = 1.0
     config = replace(packed.config, ies=bool(bands), rect_texture=bool(layers))
     return replace(packed, config=config, block=block.tobytes(), notes=notes,
-                   ies_table=table, rect_textures=array)
+                   ies_table=table, rect_textures=array,
+                   ies_key=(len(table), tuple(sorted(ies_keys.items()))) if bands else None,
+                   rect_key=(len(array), tuple(sorted(rect_keys.items()))) if layers else None)
 
 
-def _resample(px: np.ndarray, size: int) -> np.ndarray:
-    """Bilinear resampling of (H, W, C) onto (size, size, C) at texel centres: the layer a
-    rect light's texture takes in the array (its mean is taken before, from the file)."""
-    h, w = px.shape[:2]
-    y = np.clip((np.arange(size) + 0.5) / size * h - 0.5, 0.0, h - 1.0)
-    x = np.clip((np.arange(size) + 0.5) / size * w - 0.5, 0.0, w - 1.0)
-    y0, x0 = np.floor(y).astype(int), np.floor(x).astype(int)
-    y1, x1 = np.minimum(y0 + 1, h - 1), np.minimum(x0 + 1, w - 1)
-    fy, fx = (y - y0)[:, None, None], (x - x0)[None, :, None]
-    top = px[y0][:, x0] * (1 - fx) + px[y0][:, x1] * fx
-    bottom = px[y1][:, x0] * (1 - fx) + px[y1][:, x1] * fx
-    return top * (1 - fy) + bottom * fy
+# ---------------------------------------------------------------------------------------------
+# The lights of a stage between frames (was Engine's): the packed block and its variants, and
+# the light-link masks.
+
+class LightPacking:
+    """The packed light block of a stage, rebuilt only when a light changed (or, for the
+    camera headlight, the camera moved); the light files it reads were loaded by the
+    registry's commit, and the tables it builds are uploaded by the registry
+    (``ResourceRegistry.commit_lights``) before any pass binds them. Also keeps the shader
+    configuration's variants (``shader_config``) so a pass's plan sees the same object
+    while nothing changed."""
+
+    def __init__(self, registry) -> None:
+        self.registry = registry
+        self.light_prims: list | None = None
+        self._index_version = -1
+        self.packed: PackedLights | None = None
+        self._key = None
+        self._view = None
+        # (planned config, with DFG_ANALYTIC / AREA_LIGHTS_AS_POINTS as the settings ask)
+        self.variant_config: tuple | None = None
+        self._ao_config: tuple | None = None       # (planned config, with occlusion on)
+
+    def lights(self, index) -> list:
+        """The stage's Light prims (listed again when prims came or went)."""
+        if self.light_prims is None or index.version != self._index_version:
+            self.light_prims = list(index.prims_of(Light))
+            self._index_version = index.version
+        return self.light_prims
+
+    def pack(self, index, cam: CameraState, headlight: bool, dome_environment, warn
+             ) -> PackedLights:
+        lights = self.lights(index)
+        key = (tuple(p.state_serial for p in lights), headlight,
+               index.draw_items.layout_version)
+        if self.packed is not None and key == self._key and not (
+                self.packed.headlight and not np.array_equal(self._view, cam.view)):
+            return self.packed
+        packed = pack_lights(lights, cam, headlight, index.draw_items.scene_bounds(),
+                             dome_environment)
+        packed = apply_light_textures(packed, lights, self.registry.light_files)
+        self.registry.commit_lights(packed)
+        for note in packed.notes:
+            warn(note)
+        for u in packed.unsupported:
+            warn(f"{u}: this light type is not shaded yet; it emits nothing")
+        for u in packed.unshadowed:
+            warn(u)
+        self.packed, self._key, self._view = packed, key, cam.view.copy()
+        return packed
+
+    def shader_config(self, config: LightConfig, settings, ao_pass, scene_bounds
+                      ) -> LightConfig:
+        """The light configuration with the analytic split-sum when ``dfg`` is "analytic"
+        and point sphere lights when ``area_lights`` is "point", and with the dome's
+        screen-space occlusion switched on when the scene has a dome, ``dome_occlusion`` is
+        "ssao" and shading is full (the same object while ``config`` is, so the main pass
+        keeps its plan), setting the occlusion pass's world radius for this frame."""
+        from dataclasses import replace
+
+        from hdfx.passes.ao_pass import default_radius
+
+        analytic = config.dome and settings.dfg == "analytic"
+        point = config.sphere > 0 and settings.area_lights == "point"
+        if analytic or point:
+            if self.variant_config is None or self.variant_config[0] is not config:
+                self.variant_config = (config, replace(config, dfg_analytic=analytic,
+                                                       area_as_point=point))
+            config = self.variant_config[1]
+        if not (config.dome and settings.dome_occlusion == "ssao"
+                and settings.shading != "unlit"):
+            return config
+        r = settings.dome_occlusion_radius
+        ao_pass.radius = float(r) if r is not None else default_radius(scene_bounds())
+        if self._ao_config is None or self._ao_config[0] is not config:
+            self._ao_config = (config, replace(config, dome_occlusion=True))
+        return self._ao_config[1]
+
+
+class LightLinks:
+    """Light linking and shadow linking (the lights' collection:lightLink and
+    collection:shadowLink): per-item light masks for the instance rows (uploaded through the
+    registry), and per-light caster masks for the shadow pass. Computed only when a light or
+    the layout changes, and only for lights whose collections are not the default."""
+
+    def __init__(self, registry) -> None:
+        self.registry = registry
+        self._key = None
+        self.casters: dict[str, np.ndarray] = {}
+
+    def apply(self, packed: PackedLights, light_prims, items, warn) -> dict:
+        key = (id(packed), items.layout_version)
+        if key == self._key:
+            return self.casters
+        lights = {p.path: p for p in light_prims or []}
+        masks = np.full(len(items), 0xFFFFFFFF, np.uint32)
+        casters: dict[str, np.ndarray] = {}
+        paths = [m.path for m in items.meshes]
+        for bit, path in packed.light_bits:
+            lit, cast = lights[path].linked(paths) if path in lights else (None, None)
+            if lit is not None:
+                masks[~lit] &= np.uint32(~np.uint32(1 << bit))
+            if cast is not None:
+                casters[path] = cast
+        with_bits = {path for _, path in packed.light_bits}
+        for slot, kind, bit, _, path in packed.slots:
+            if bit < 0 and path not in with_bits and path in lights and any(
+                    x is not None for x in lights[path].linked(paths)):
+                warn(f"{path}: light and shadow linking cover the first 16 sphere "
+                     f"lights; its collections are ignored (it lights and "
+                     f"shadows everything)")
+        if self.registry.set_light_masks(masks):
+            self.registry.commit_instances(items)       # this frame already sees them
+        self._key, self.casters = key, casters
+        return casters

@@ -857,3 +857,97 @@ def _ortho_near_far(p: np.ndarray) -> tuple[float, float]:
     a, b = p[2, 2], p[2, 3]              # 1/(f-n), f/(f-n)
     f = b / a
     return f - 1.0 / a, f
+
+
+class ShadowPlanner:
+    """What the shadow plan carries between frames of a stage (was Engine's): the frame
+    range given to ``Engine.prepare_range`` and its cameras, the distant fits and cascade
+    sets, the automatic resolutions, the dome's own directions (dome_shadows.py) and the
+    last plan with the light block it produced. ``plan`` re-plans only when the lights or
+    the layout changed, or a distant fit no longer holds this frame's receivers."""
+
+    def __init__(self) -> None:
+        from hdfx.passes.dome_shadows import DomeShadowDirections
+
+        self.range: tuple | None = None          # (times, camera, width, height)
+        self._cams: tuple | None = None          # (key, [CameraState] of the range)
+        self.fits: dict = {}                     # distant light -> DistantFit, CascadeSet
+        self.resolutions: dict = {}              # light -> its last automatic resolution
+        self.dome_directions = DomeShadowDirections()
+        self.plan: ShadowPlan | None = None
+        self.key = None
+        self.planned = None                      # the PackedLights of the last plan
+        self._planned_config = None
+
+    def reset(self, carried: bool = True) -> None:
+        """Re-plan at the next frame; ``carried``: also forget the fits and resolutions
+        frames carry (a fresh engine's state, Engine.replay)."""
+        if carried:
+            self.fits.clear()
+            self.resolutions.clear()
+        self.key = None
+
+    def cameras(self, cam: CameraState, width: int, height: int, index, delegate,
+                conform_policy: str) -> list[CameraState]:
+        """The cameras of the frame range given to ``prepare_range`` (the same camera and
+        image size as this render), or this frame's camera alone."""
+        rng = self.range
+        if rng is None or cam.path.startswith("<") or len(rng[0]) < 2:
+            return [cam]
+        times = rng[0]
+        key = (cam.path, width, height, tuple(times))
+        if self._cams is None or self._cams[0] != key:
+            from hdfx.camera import camera_state
+            from hdfx.usd.validity import camera_problem
+
+            prim = index.sprims.get(cam.path)
+            if prim is None:
+                return [cam]
+            cams = []
+            for t in times:
+                gf, scale = delegate.get_camera(cam.path, math.nan if t is None else float(t))
+                if camera_problem(gf) is not None:
+                    continue        # that frame fails on its own; it frames no shadow
+                cams.append(camera_state(gf, width, height, cam.path, conform_policy, scale))
+            cams = cams or [cam]
+            self._cams = (key, cams)
+        return self._cams[1]
+
+    def plan_for(self, packed, cam: CameraState, width: int, height: int, index, delegate,
+                 settings, light_prims):
+        """The shadow plan (maps, resolutions, atlas rectangles, distant fits) and the light
+        block's shader configuration with the shadowed lights' bits."""
+        from dataclasses import replace
+
+        from hdfx.passes.lighting import light_groups
+
+        bounds = index.draw_items.scene_bounds()
+        cams = self.cameras(cam, width, height, index, delegate, settings.conform_policy)
+        key = (id(packed), settings.shadow_resolution, settings.shadow_filter,
+               settings.shadow_cascades,
+               id(cams) if len(cams) > 1 else cam.view.tobytes() + cam.projection.tobytes(),
+               width, height, None if bounds is None else bounds.tobytes())
+        if key == self.key:
+            return self.planned
+        dome_reqs = self.dome_directions.requests(
+            packed, settings.dome_shadow_directions, settings.dome_occlusion, settings.shading,
+            light_prims, str(delegate.up_axis))
+        plan = plan_shadows(list(packed.shadow_requests) + dome_reqs, bounds, cams, width,
+                            height, settings.shadow_resolution, settings.shadow_filter,
+                            self.fits, self.resolutions, settings.shadow_cascades)
+        for u in plan.unshadowed:
+            delegate.warn(u)
+        groups, table = light_groups(packed.slots, plan.records, plan.modes, plan.cascades)
+        config = replace(packed.config, groups=groups, shadow_cascades=bool(plan.cascades),
+                         shadow_many_records=any(r >= EXTRA_LIGHT_RECORDS
+                                                 for r in plan.records),
+                         dome_shadowmaps=len(dome_reqs) if all(
+                             q.record in plan.records for q in dome_reqs) else 0)
+        block = packed.block[:len(packed.block) - len(table)] + table
+        planned = replace(packed, config=config, shadows=plan.views, shadow_block=plan.block,
+                          block=block)
+        if config == self._planned_config:
+            planned = replace(planned, config=self._planned_config)
+        self.plan, self.key, self.planned = plan, key, planned
+        self._planned_config = config
+        return planned
