@@ -405,7 +405,7 @@ def union_features(features: list[SurfaceFeatures]) -> SurfaceFeatures:
 
 
 # ------------------------------------------------------------------ external effects
-MAX_EFFECT_PARAMS = 16
+MAX_EFFECT_PARAMS = _layout.MAX_EFFECT_PARAMS    # materials/layout.py (EffectParams)
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 #: Parameter types an effect file may declare, and their widths (texture: a sampler).
 EFFECT_TYPES = {"float": 1, "float2": 2, "float3": 3, "float4": 4, "color3f": 3,

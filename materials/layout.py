@@ -1,6 +1,8 @@
 """The GPU layout of the material block, declared once: the ``TextureSlot`` and ``Material``
-structs of the std430 ``Materials`` storage buffer (binding 1) and the constants the shaders
-share with the packer (MAX_TEXTURES, the SRC_* input sources, the TEX_* slot kinds).
+structs of the std430 ``Materials`` storage buffer (binding 1), the external effects'
+``EffectParams`` buffer (binding 2: MAX_EFFECT_PARAMS vec4 per material slot; declared by
+``HDFX_DECLARE_EFFECT_PARAMS`` where a program reads it) and the constants the shaders share
+with the packer (MAX_TEXTURES, the SRC_* input sources, the TEX_* slot kinds).
 
 ``materials/effect.py material_block`` packs at the offsets this module gives
 (``MATERIAL.at("params0")``, ``TEXTURE_SLOT.at("mode")``) and the GLSL declarations are
@@ -24,6 +26,7 @@ from pathlib import Path
 
 # Shared with the shaders (emitted as #defines).
 MAX_TEXTURES = 8
+MAX_EFFECT_PARAMS = 16        # vec4 parameters per material slot of an external effect
 SRC_CONST, SRC_TEX, SRC_COLOR, SRC_OPACITY, SRC_PRIMVAR = 0, 1, 2, 3, 4
 TEX_2D, TEX_UDIM = 1, 2
 
@@ -145,6 +148,8 @@ MATERIAL = Struct("Material", (
 
 STRUCTS = {s.name: s for s in (TEXTURE_SLOT, MATERIAL)}
 MATERIAL_BINDING = 1
+EFFECT_PARAMS_BINDING = 2
+EFFECT_PARAMS_BYTES = MAX_EFFECT_PARAMS * SCALAR_TYPES["vec4"][1]   # per material slot
 MATERIAL_FLOATS = MATERIAL.words               # 32-bit words per material (the buffer stride)
 TEXTURE_SLOT_FLOATS = TEXTURE_SLOT.words
 
@@ -177,6 +182,13 @@ def emit_glsl() -> str:
     out.append(MATERIAL.glsl())
     out.append(f"layout(std430, binding = {MATERIAL_BINDING}) readonly buffer Materials {{\n"
                f"    Material materials[];\n}};\n")
+    out += ["// External effects (external_surface.frag.glsl): MAX_EFFECT_PARAMS vec4 per "
+            "material slot,",
+            "// effect_params[slot * MAX_EFFECT_PARAMS + i]; declared where a program reads it.",
+            f"#define MAX_EFFECT_PARAMS {MAX_EFFECT_PARAMS}",
+            f"#define HDFX_DECLARE_EFFECT_PARAMS layout(std430, binding = "
+            f"{EFFECT_PARAMS_BINDING}) readonly buffer EffectParams {{ vec4 effect_params[]; }};",
+            ""]
     out.append("#endif")
     return "\n".join(out) + "\n"
 

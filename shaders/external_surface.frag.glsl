@@ -28,10 +28,8 @@
 
 #include "surface_io.glsl"
 
-#define MAX_EFFECT_PARAMS 16
-layout(std430, binding = 2) readonly buffer EffectParams {
-    vec4 effect_params[];
-};
+// EffectParams (binding 2) and MAX_EFFECT_PARAMS: material_block.glsl (materials/layout.py).
+HDFX_DECLARE_EFFECT_PARAMS
 #define hdfx_param(i) effect_params[v_material * uint(MAX_EFFECT_PARAMS) + uint(i)]
 #define hdfx_texture(SLOT, ST) sample_slot(HDFX_CAT(u_tex, SLOT), materials[v_material].tex[SLOT], ST)
 

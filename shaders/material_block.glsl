@@ -41,4 +41,9 @@ layout(std430, binding = 1) readonly buffer Materials {
     Material materials[];
 };
 
+// External effects (external_surface.frag.glsl): MAX_EFFECT_PARAMS vec4 per material slot,
+// effect_params[slot * MAX_EFFECT_PARAMS + i]; declared where a program reads it.
+#define MAX_EFFECT_PARAMS 16
+#define HDFX_DECLARE_EFFECT_PARAMS layout(std430, binding = 2) readonly buffer EffectParams { vec4 effect_params[]; };
+
 #endif

@@ -32,10 +32,12 @@ def test_no_shader_declares_the_block_itself():
         text = f.read_text()
         for name in ("TextureSlot", "Material"):
             assert not re.search(rf"struct\s+{name}\b", text), (f.name, name)
-        assert not re.search(r"buffer\s+Materials\b", text), f.name
-        for const in ("MAX_TEXTURES", "SRC_CONST", "SRC_TEX", "TEX_2D", "TEX_UDIM"):
+        assert not re.search(r"buffer\s+(Materials|EffectParams)\b", text), f.name
+        for const in ("MAX_TEXTURES", "SRC_CONST", "SRC_TEX", "TEX_2D", "TEX_UDIM",
+                      "MAX_EFFECT_PARAMS"):
             assert not re.search(rf"#define\s+{const}\b", text), (f.name, const)
     assert '#include "material_block.glsl"' in (SHADERS / "material.glsl").read_text()
+    assert "HDFX_DECLARE_EFFECT_PARAMS" in (SHADERS / "external_surface.frag.glsl").read_text()
 
 
 def _parse_structs(text: str) -> dict[str, list[tuple[str, str, str | None]]]:
@@ -102,8 +104,14 @@ def test_glsl_constants_are_the_packers():
     text = (SHADERS / "material_block.glsl").read_text()
     defines = {k: int(v) for k, v in re.findall(r"#define (\w+) (\d+)", text)}
     for name in ("SRC_CONST", "SRC_TEX", "SRC_COLOR", "SRC_OPACITY", "SRC_PRIMVAR",
-                 "TEX_2D", "TEX_UDIM", "MAX_TEXTURES"):
+                 "TEX_2D", "TEX_UDIM", "MAX_TEXTURES", "MAX_EFFECT_PARAMS"):
         assert defines[name] == getattr(effect, name), name
+    # EffectParams: a runtime-sized vec4 array (std430 stride 16), MAX_EFFECT_PARAMS rows per
+    # material slot, as effect_params_block packs them.
+    decl = re.search(r"#define HDFX_DECLARE_EFFECT_PARAMS (.*)", text).group(1)
+    assert re.fullmatch(r"layout\(std430, binding = 2\) readonly buffer EffectParams "
+                        r"\{ vec4 effect_params\[\]; \};", decl)
+    assert layout.EFFECT_PARAMS_BYTES == defines["MAX_EFFECT_PARAMS"] * STD430["vec4"][1]
 
 
 def _material(tmp_path) -> Usd.Stage:

@@ -224,14 +224,14 @@ class ResourceRegistry:
         self._render_targets: dict[tuple, dict] = {}
         self._default_fbo = None
         self._display_targets: dict[tuple, object] = {}
-        from hdfx.materials.effect import MATERIAL_FLOATS
+        from hdfx.materials.layout import EFFECT_PARAMS_BYTES, MATERIAL_FLOATS
 
         self._material_bytes = MATERIAL_FLOATS * 4
         self._material_slots: dict[str | None, int] = {}
         self._material_dirty: set = set()
         self._material_capacity = 1
         self.material_buffer = self.ctx.buffer(reserve=self._material_bytes)
-        self._effect_bytes = 16 * 16
+        self._effect_bytes = EFFECT_PARAMS_BYTES
         self.effect_param_buffer = self.ctx.buffer(reserve=self._effect_bytes)
         self._networks: dict = {}
         self._features: dict = {}
