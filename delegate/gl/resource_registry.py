@@ -345,7 +345,7 @@ class ResourceRegistry:
         for _key, tex in self._light_textures.values():
             tex.release()
         self._light_textures.clear()
-        self.light_files.records.clear()
+        self.light_files.clear()
         if self._dome_env is not None:
             self._dome_env[1].release()
             self._dome_env = None

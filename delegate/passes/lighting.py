@@ -479,24 +479,32 @@ def apply_light_textures(packed: PackedLights, lights: list[Light],
             rect_keys[i] = rect_key
     if block is None:
         return replace(packed, notes=notes) if notes != packed.notes else packed
-    table = None
+    # The tables, each keyed by its content (which file in which band or layer): the same
+    # content as the last packing's gives back the same array (nothing to build or upload).
+    table = ies_key = None
     if bands:
         n_bands = MAX_SPHERE if max(bands) < MAX_SPHERE else MAX_SPHERE + MAX_RECT
-        table = np.zeros((n_bands * IES_PHI_SAMPLES, IES_THETA_SAMPLES), np.float32)
-        for i, t in bands.items():
-            table[i * IES_PHI_SAMPLES:(i + 1) * IES_PHI_SAMPLES] = t
-    array = None
+        ies_key = (n_bands, tuple(sorted(ies_keys.items())))
+        table = files.table("ies", ies_key)
+        if table is None:
+            table = np.zeros((n_bands * IES_PHI_SAMPLES, IES_THETA_SAMPLES), np.float32)
+            for i, t in bands.items():
+                table[i * IES_PHI_SAMPLES:(i + 1) * IES_PHI_SAMPLES] = t
+            files.keep_table("ies", ies_key, table)
+    array = rect_key = None
     if layers:
-        array = np.zeros((max(layers) + 1, RECT_TEXTURE_SIZE, RECT_TEXTURE_SIZE, 4),
-                         np.float32)
-        for i, layer in layers.items():
-            array[i, ..., :3] = layer
-            array[i, ..., 3] = 1.0
+        rect_key = (max(layers) + 1, tuple(sorted(rect_keys.items())))
+        array = files.table("rect", rect_key)
+        if array is None:
+            array = np.zeros((max(layers) + 1, RECT_TEXTURE_SIZE, RECT_TEXTURE_SIZE, 4),
+                             np.float32)
+            for i, layer in layers.items():
+                array[i, ..., :3] = layer
+                array[i, ..., 3] = 1.0
+            files.keep_table("rect", rect_key, array)
     config = replace(packed.config, ies=bool(bands), rect_texture=bool(layers))
     return replace(packed, config=config, block=block.tobytes(), notes=notes,
-                   ies_table=table, rect_textures=array,
-                   ies_key=(len(table), tuple(sorted(ies_keys.items()))) if bands else None,
-                   rect_key=(len(array), tuple(sorted(rect_keys.items()))) if layers else None)
+                   ies_table=table, rect_textures=array, ies_key=ies_key, rect_key=rect_key)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -52,6 +52,16 @@ class LightFiles:
         self.dome_ms = 0.0                        # prefilter ms not yet reported in a frame
         # Per textured dome: {"ms", "cached", "resolution", "levels", "samples", "method"}.
         self.dome_prefilter: dict[str, dict] = {}
+        # The last IES table and rect-light array packing assembled: kind -> (key, array).
+        self._tables: dict[str, tuple] = {}
+
+    def table(self, kind: str, key) -> np.ndarray | None:
+        """The table of ``kind`` ("ies" or "rect") last assembled for content ``key``."""
+        rec = self._tables.get(kind)
+        return rec[1] if rec is not None and rec[0] == key else None
+
+    def keep_table(self, kind: str, key, array: np.ndarray) -> None:
+        self._tables[kind] = (key, array)
 
     def _count(self, name: str, n: int = 1) -> None:
         if self.count is not None and n:
@@ -87,7 +97,14 @@ class LightFiles:
         stale = [k for k in self.records if k not in used]
         for k in stale:
             del self.records[k]
+        if stale:
+            self._tables.clear()
         self._count("light_files_evicted", len(stale))
+
+    def clear(self) -> None:
+        """Forget everything (the registry's release)."""
+        self.records.clear()
+        self._tables.clear()
 
     def drop(self) -> None:
         """The untracked mode (RenderSettings.change_tracking False): IES and rect files are
@@ -95,6 +112,7 @@ class LightFiles:
         $HDFX_CACHE_DIR/environments entry would give it back anyway)."""
         for k in [k for k in self.records if k[0] != "dome"]:
             del self.records[k]
+        self._tables.clear()
 
     # ------------------------------------------------------------------ IES
     def _ies(self, file: str) -> tuple[tuple, dict]:
