@@ -137,3 +137,16 @@ def test_removed_light_evicts_its_file(make_engine, tmp_path):
     assert f.counters.get("light_files_evicted", 0) == 1
     assert 0 not in engine.registry.light_textures()       # the IES table is released
     assert f.counters.get("light_files", 0) == 0
+
+
+def test_untracked_mode_reads_the_files_every_frame(make_engine, tmp_path):
+    """change_tracking False (the 2004 paper's behaviour): every frame reads the IES and
+    rect files again and uploads both tables, and draws the tracked engine's pixels."""
+    path = build(tmp_path)
+    tracked = make_engine(path, samples=1, color_target="f4")
+    untracked = make_engine(path, samples=1, color_target="f4", change_tracking=False)
+    for t in (1, 2):
+        a = tracked.render(t, camera="/cam", width=16, height=16)
+        b = untracked.render(t, camera="/cam", width=16, height=16)
+        assert b.counters["light_files"] == 2 and b.rebuilt["textures"] >= 2
+        np.testing.assert_array_equal(a.aovs["color"], b.aovs["color"])
