@@ -937,12 +937,12 @@ def _near_far_from_projection(p: np.ndarray) -> tuple[float, float]:
 class EngineThread:
     """An engine living on its own worker thread; calls are queued and run there."""
 
-    def __init__(self, settings: RenderSettings | None = None) -> None:
+    def __init__(self, settings: RenderSettings | None = None, name: str = "hdfx-engine") -> None:
         self._jobs: Queue = Queue()
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, args=(settings,), daemon=True,
-                                        name="hdfx-engine")
+                                        name=name)
         self._thread.start()
         self._ready.wait()
         if self._error:
@@ -950,7 +950,7 @@ class EngineThread:
 
     def _run(self, settings) -> None:
         try:
-            self.engine = Engine(settings=settings)
+            self.engine = self._make(settings)
         except BaseException as exc:  # reported to the creating thread
             self._error = exc
             self._ready.set()
@@ -966,6 +966,11 @@ class EngineThread:
                 done.put((fn(self.engine), None))
             except BaseException as exc:
                 done.put((None, exc))
+
+    def _make(self, settings):
+        """What lives on the thread (``call``'s argument; ``close()`` at the end): an
+        Engine here, a farm worker's render session in farm/dask_farm.py."""
+        return Engine(settings=settings)
 
     def call(self, fn: Callable[[Engine], Any]) -> Any:
         done: Queue = Queue()

@@ -9,40 +9,11 @@ import os
 import OpenImageIO as oiio
 import pytest
 from conftest import run_cli
+from stages import effect_stage
 
 from hdfx.gl.shader_source import ShaderSourceError, assemble
 
-STAGE = """#usda 1.0
-(
-    upAxis = "Y"
-)
-def Sphere "Ball" (prepend apiSchemas = ["MaterialBindingAPI"])
-{
-    double radius = 1
-    rel material:binding = </Looks/Fx>
-}
-def Camera "main_cam"
-{
-    float focalLength = 35
-    float horizontalAperture = 24
-    float verticalAperture = 24
-    double3 xformOp:translate = (0, 0, 6)
-    uniform token[] xformOpOrder = ["xformOp:translate"]
-}
-def Scope "Looks"
-{
-    def Material "Fx"
-    {
-        token outputs:hdfx:surface.connect = </Looks/Fx/Effect.outputs:surface>
-        def Shader "Effect"
-        {
-            uniform token info:implementationSource = "sourceAsset"
-            asset info:glslfx:sourceAsset = @fx/effect.glsl@
-            token outputs:surface
-        }
-    }
-}
-"""
+STAGE = effect_stage("fx/effect.glsl")
 
 EFFECT = """// @param float gain = 1
 {include}

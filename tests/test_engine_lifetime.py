@@ -9,6 +9,7 @@ import resource
 
 import numpy as np
 import pytest
+from stages import camera
 
 from hdfx.errors import HdfxError
 
@@ -40,20 +41,13 @@ def Scope "Looks"
         }}
     }}
 }}
-def Camera "main_cam"
-{{
-    float focalLength = 35
-    float horizontalAperture = 24
-    float verticalAperture = 24
-    double3 xformOp:translate = (0, 0, 8)
-    uniform token[] xformOpOrder = ["xformOp:translate"]
-}}
-"""
+{camera}"""
 
 
 def write(tmp_path, i, x=0.0, radius=1.0):
     path = tmp_path / f"s{i}.usda"
-    path.write_text(STAGE.format(i=i, x=x, radius=radius, r=round(0.2 + 0.015 * i, 3)))
+    path.write_text(STAGE.format(camera=camera(8), i=i, x=x, radius=radius,
+                                 r=round(0.2 + 0.015 * i, 3)))
     return path
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 from conftest import run_cli
+from stages import camera
 
 TIMEOUT = 120
 
@@ -35,15 +36,7 @@ def SphereLight "lamp" (prepend apiSchemas = ["ShapingAPI"])
     double3 xformOp:translate = (0, 0, 3)
     uniform token[] xformOpOrder = ["xformOp:translate"]
 }}
-def Camera "main_cam"
-{{
-    float focalLength = 35
-    float horizontalAperture = 24
-    float verticalAperture = 24
-    double3 xformOp:translate = (0, 0, 5)
-    uniform token[] xformOpOrder = ["xformOp:translate"]
-}}
-def Scope "Looks"
+{camera}def Scope "Looks"
 {{
     def Material "M"
     {{
@@ -77,7 +70,8 @@ EFFECT_BLOCK = """token outputs:hdfx:surface.connect = </Looks/M/Fx.outputs:surf
 
 def write_stage(tmp_path, texture="missing.png", sublayers="", extra="", ies="", effect=""):
     path = tmp_path / "s.usda"
-    path.write_text(STAGE.format(texture=texture, sublayers=sublayers, extra=extra, ies=ies,
+    path.write_text(STAGE.format(camera=camera(5), texture=texture, sublayers=sublayers, extra=extra,
+                                 ies=ies,
                                  effect=effect))
     return path
 

@@ -8,40 +8,10 @@ import time
 
 import OpenImageIO as oiio
 from conftest import run_cli
+from stages import effect_stage
 
-STAGE = """#usda 1.0
-(
-    startTimeCode = 1
-    endTimeCode = 3
-)
-def Sphere "Ball" (prepend apiSchemas = ["MaterialBindingAPI"])
-{
-    double radius = 1
-    rel material:binding = </Looks/Fx>
-}
-def Camera "main_cam"
-{
-    float focalLength = 35
-    float horizontalAperture = 24
-    float verticalAperture = 24
-    double3 xformOp:translate = (0, 0, 6)
-    uniform token[] xformOpOrder = ["xformOp:translate"]
-}
-def Scope "Looks"
-{
-    def Material "Fx"
-    {
-        token outputs:hdfx:surface.connect = </Looks/Fx/Effect.outputs:surface>
-        def Shader "Effect"
-        {
-            uniform token info:implementationSource = "sourceAsset"
-            asset info:glslfx:sourceAsset = @slow.glsl@
-            float inputs:n.timeSamples = {1: 1, 2: 65000, 3: 1}
-            token outputs:surface
-        }
-    }
-}
-"""
+STAGE = effect_stage("slow.glsl", inputs="float inputs:n.timeSamples = {1: 1, 2: 65000, 3: 1}",
+                     header="startTimeCode = 1\n    endTimeCode = 3")
 
 
 def slow_effect() -> str:

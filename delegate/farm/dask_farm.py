@@ -41,64 +41,38 @@ _FILE_FLAGS = ("stage", "output", "sessionLayer")
 
 
 # --------------------------------------------------------------------------- worker side
-class _SessionThread:
-    """A RenderSession living on its own thread; ``call(fn)`` runs ``fn(session, writer)``
-    there."""
+class _Job:
+    """A worker's open job: its render session and frame writer."""
 
     def __init__(self, ns) -> None:
-        self._jobs: queue.Queue = queue.Queue()
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
-        self.open_ms = 0.0
-        self._thread = threading.Thread(target=self._run, args=(ns,), daemon=True,
-                                        name="hdfx-farm-session")
-        self._thread.start()
-        self._ready.wait()
-        if self._error is not None:
-            raise self._error
-
-    def _run(self, ns) -> None:
         from hdfx.cli import FrameWriter, _write_json_atomic
         from hdfx.farm.session import RenderPlan, RenderSession
         from hdfx.output.writers import write_image
 
-        t0 = time.perf_counter()
-        try:
-            session = RenderSession(RenderPlan.from_args(ns))
-            writer = FrameWriter(write_image, _write_json_atomic, threaded=False)
-        except BaseException as exc:    # reported to the task, raised there
-            self._error = exc
-            self._ready.set()
-            return
-        self.open_ms = (time.perf_counter() - t0) * 1e3
-        self._ready.set()
-        while True:
-            fn, done = self._jobs.get()
-            if fn is None:
-                session.close()
-                done.put((None, None))
-                return
-            try:
-                done.put((fn(session, writer), None))
-            except BaseException as exc:
-                done.put((None, exc))
-
-    def call(self, fn):
-        done: queue.Queue = queue.Queue()
-        self._jobs.put((fn, done))
-        result, exc = done.get()
-        if exc is not None:
-            raise exc
-        return result
+        self.session = RenderSession(RenderPlan.from_args(ns))
+        self.writer = FrameWriter(write_image, _write_json_atomic, threaded=False)
 
     def close(self) -> None:
-        done: queue.Queue = queue.Queue()
-        self._jobs.put((None, done))
-        done.get()
-        self._thread.join()
+        self.session.close()
 
 
-_SESSIONS: dict[str, _SessionThread] = {}     # per worker process: job key -> session
+def _session_thread(ns):
+    """A ``_Job`` living on its own thread (``hdfx.engine.EngineThread``: GL contexts belong
+    to the thread that made them); ``call(fn)`` runs ``fn(job)`` there, ``open_ms`` is what
+    opening the job took."""
+    from hdfx.engine import EngineThread
+
+    class SessionThread(EngineThread):
+        def _make(self, settings):
+            t0 = time.perf_counter()
+            job = _Job(ns)
+            self.open_ms = (time.perf_counter() - t0) * 1e3
+            return job
+
+    return SessionThread(name="hdfx-farm-session")
+
+
+_SESSIONS: dict[str, Any] = {}     # per worker process: job key -> session
 _SESSIONS_LOCK = threading.Lock()
 MAX_SESSIONS = 2                              # open jobs a worker keeps (oldest closed)
 
@@ -108,7 +82,7 @@ def job_key(ns) -> str:
     return repr(sorted((k, v) for k, v in vars(ns).items() if k != "argv"))
 
 
-def _session_for(ns) -> tuple[_SessionThread, bool]:
+def _session_for(ns) -> tuple[Any, bool]:
     key = job_key(ns)
     with _SESSIONS_LOCK:
         st = _SESSIONS.get(key)
@@ -118,7 +92,7 @@ def _session_for(ns) -> tuple[_SessionThread, bool]:
             _SESSIONS.pop(next(iter(_SESSIONS))).close()
         if not _SESSIONS:
             _quiet_exit()
-        st = _SESSIONS[key] = _SessionThread(ns)
+        st = _SESSIONS[key] = _session_thread(ns)
         return st, True
 
 
@@ -153,8 +127,9 @@ def render_chunk(ns, indices: list[int], chunk: int) -> dict:
 
     try:
         st, opened = _session_for(ns)
-        records, _ = st.call(lambda s, w: render_range(s, indices, w, on_frame=on_frame))
-        info = st.call(lambda s, w: engine_stats(s))
+        records, _ = st.call(lambda j: render_range(j.session, indices, j.writer,
+                                                    on_frame=on_frame))
+        info = st.call(lambda j: engine_stats(j.session))
     except HdfxError as exc:    # a user error (camera, files): the same on every worker,
         return {"chunk": chunk, "error": str(exc), "worker": name, "pid": pid}  # no retry
     return {"chunk": chunk, "records": records, "engine": info, "worker": name, "pid": pid,

@@ -118,25 +118,29 @@ def _glsl_members(head: str, fields: tuple[Field, ...]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# Fields that several records share, declared once.
+MULTIPLIERS = Field("params", "vec4", doc="x: diffuse multiplier, y: specular multiplier")
+IES_FRAME = Field("ies", "vec4", doc="xyz: the light's +X axis (world, unit; phi = 0), w: angleScale")
+
 DISTANT = Struct("DistantLight", (
     Field("direction", "vec4", doc="xyz: unit vector towards the light (world); w: angular "
                                    "radius (rad)"),
     Field("irradiance", "vec4", doc="rgb: irradiance on a surface facing the light"),
-    Field("params", "vec4", doc="x: diffuse multiplier, y: specular multiplier"),
+    MULTIPLIERS,
 ))
 
 SPHERE = Struct("SphereLight", (
     Field("position", "vec4", doc="xyz: centre (world); w: radius (0: a point)"),
     Field("radiance", "vec4", doc="rgb: radiance L of the surface (nits, normalize already\n"
                                   "applied); for a point: its radiant intensity"),
-    Field("params", "vec4", doc="x: diffuse multiplier, y: specular multiplier"),
+    MULTIPLIERS,
     Field("axis", "vec4", doc="xyz: emission axis (the light's -Z, world); w: 1 if shaped"),
     Field("cone", "vec4", doc="x: cos(coneAngle), y: cos(coneAngle * (1 - softness)),\n"
                               "z: focus"),
     Field("focus_tint", "vec4", doc="rgb: focusTint; w: IES profile: 0 none, else\n"
                                     "+-(band + 1), band its rows of u_ies (the light's slot),\n"
                                     "negative: a mirrored frame"),
-    Field("ies", "vec4", doc="xyz: the light's +X axis (world, unit; phi = 0), w: angleScale"),
+    IES_FRAME,
 ))
 
 RECT = Struct("RectLight", (
@@ -149,13 +153,13 @@ RECT = Struct("RectLight", (
                               "a rect or disk, the shaping axis of all three; w: 0 rect,\n"
                               "1 disk, 2 cylinder"),
     Field("radiance", "vec4", doc="rgb: radiance L (normalize applied)"),
-    Field("params", "vec4", doc="x: diffuse multiplier, y: specular multiplier"),
+    MULTIPLIERS,
     Field("texture", "vec4", doc="RectLight texture:file: rgb its mean, w: array layer + 1\n"
                                  "(0: none)"),
     Field("ies_axis", "vec4", doc="IES profile: xyz the light's -Z (world, unit; theta = 0),\n"
                                   "w: 0 none, else +-(band + 1), band its rows of u_ies,\n"
                                   "negative: mirrored frame"),
-    Field("ies", "vec4", doc="xyz: the light's +X axis (world, unit; phi = 0), w: angleScale"),
+    IES_FRAME,
     Field("cone", "vec4", doc="ShapingAPI: x cos(coneAngle), y cos(coneAngle (1 -\n"
                               "softness)), z focus, w 1 if shaped"),
     Field("focus_tint", "vec4", doc="rgb: focusTint"),

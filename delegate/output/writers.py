@@ -566,10 +566,9 @@ def write_json(path: str, data: Any, default=None) -> None:
     as JSON, rename); :class:`OutputError` names the path and the cause."""
     path = os.fspath(path)
     _make_parent(path)
-    temp, fd = None, None
-    try:
-        temp, fd = claim_temp(path)
-        text = json.dumps(data, indent=1, default=default).encode()
+    text = json.dumps(data, indent=1, default=default).encode()
+
+    def fill(temp: str, fd: int) -> None:
         view = memoryview(text)
         while view:
             written = os.write(fd, view)
@@ -578,10 +577,23 @@ def write_json(path: str, data: Any, default=None) -> None:
         if os.path.getsize(temp) != len(text):
             raise OutputError(f"cannot write {path}: only {os.path.getsize(temp)} of "
                               f"{len(text)} bytes reached the disk")
+
+    _write_claimed(path, fill)
+
+
+def _write_claimed(path: str, fill, label: str = "") -> None:
+    """Claim a locked temporary for ``path`` (``claim_temp``), let ``fill(temp, fd)`` write
+    and check it, and rename it into place. An ``OSError`` becomes an :class:`OutputError`
+    naming ``path`` (after ``label``); on any failure the temporary is removed; the lock is
+    released either way."""
+    temp, fd = None, None
+    try:
+        temp, fd = claim_temp(path)
+        fill(temp, fd)
         os.replace(temp, path)
         temp = None
     except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise OutputError(f"{label}cannot write {path}: {exc.strerror or exc}") from None
     finally:
         if temp is not None:
             _remove_quietly(temp)
@@ -674,9 +686,8 @@ def write_image(
     if os.path.isdir(path):
         raise OutputError(f"cannot write {path}: it is a folder")
     label = _frame_label(metadata)
-    temp, fd = None, None
-    try:
-        temp, fd = claim_temp(path)
+
+    def fill(temp: str, fd: int) -> None:
         out = oiio.ImageOutput.create(temp)
         if out is None:
             raise OutputError(f"{label}cannot write {path}: "
@@ -700,14 +711,8 @@ def write_image(
         if problem is not None:
             raise OutputError(f"{label}cannot write {path}: the written file does not verify "
                               f"({problem}; is the disk full?)")
-        os.replace(temp, path)
-        temp = None
-    except OSError as exc:
-        raise OutputError(f"{label}cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        if temp is not None:
-            _remove_quietly(temp)
-        _release_temp(fd)
+
+    _write_claimed(path, fill, label)
     _fsync_folder(os.path.dirname(os.path.abspath(path)))
 
 

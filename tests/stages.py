@@ -1,0 +1,46 @@
+"""Small stages shared by tests (one text, used by several test files)."""
+from __future__ import annotations
+
+
+def camera(z: float) -> str:
+    """``main_cam``: a 35 mm lens, a 24 mm square aperture, on +Z at ``z`` looking down -Z."""
+    return f"""def Camera "main_cam"
+{{
+    float focalLength = 35
+    float horizontalAperture = 24
+    float verticalAperture = 24
+    double3 xformOp:translate = (0, 0, {z:g})
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}}
+"""
+
+
+def effect_stage(asset: str, inputs: str = "", header: str = 'upAxis = "Y"') -> str:
+    """A unit sphere in front of ``main_cam`` (35 mm lens, 24 mm square aperture, 6 units
+    away) bound to an external GLSL effect ``asset``; ``inputs`` are extra lines of the
+    effect shader (its ``inputs:...``), ``header`` the layer metadata."""
+    extra = "".join(f"            {line.strip()}\n" for line in inputs.splitlines()
+                    if line.strip())
+    return f"""#usda 1.0
+(
+    {header}
+)
+def Sphere "Ball" (prepend apiSchemas = ["MaterialBindingAPI"])
+{{
+    double radius = 1
+    rel material:binding = </Looks/Fx>
+}}
+{camera(6)}def Scope "Looks"
+{{
+    def Material "Fx"
+    {{
+        token outputs:hdfx:surface.connect = </Looks/Fx/Effect.outputs:surface>
+        def Shader "Effect"
+        {{
+            uniform token info:implementationSource = "sourceAsset"
+            asset info:glslfx:sourceAsset = @{asset}@
+{extra}            token outputs:surface
+        }}
+    }}
+}}
+"""
