@@ -14,8 +14,16 @@ import time
 PROCESS_T0 = time.perf_counter()
 
 
+_AGE_OFFSET = 0.0   # a forked watchdog worker: its supervisor's age at the fork
+
+
 def _process_age_s() -> float:
-    """Seconds since this process started (Linux /proc), else since this module loaded."""
+    """Seconds since this process (a forked watchdog worker: its supervisor) started
+    (Linux /proc), else since this module loaded."""
+    return _AGE_OFFSET + _own_age_s()
+
+
+def _own_age_s() -> float:
     try:
         with open("/proc/self/stat") as f:
             start_ticks = float(f.read().rsplit(")", 1)[1].split()[19])
@@ -107,7 +115,9 @@ def add_render_arguments(p) -> None:
     p.add_argument("--stats", metavar="FILE.json", help="write per-frame timings and counts")
     p.add_argument("--frameTimeout", type=float, metavar="SEC",
                    help="fail a frame that renders longer than SEC seconds and go on with the "
-                        "next in a fresh worker process (README 'Failure behaviour')")
+                        "next in a fresh worker process; 0: no watchdog (default for a range: "
+                        "$HDFX_FRAME_TIMEOUT, else the first frame 600 s, then 10x the "
+                        "slowest frame, at least 120 s; README 'Failure behaviour')")
     p.add_argument("--skip-existing", action="store_true",
                    help="do not re-render frames whose files all exist and verify (resume a "
                         "render)")
@@ -306,15 +316,19 @@ def run_render(args) -> int:
     from hdfx.output.writers import (DATA_AOVS, check_output_writable, check_run_outputs,
                                      image_format, write_image)
 
-    if args.frameTimeout is not None:         # a supervisor of worker processes
-        from hdfx.output.watchdog import supervise
+    from hdfx.output import watchdog
 
-        if not args.frameTimeout > 0:
-            raise HdfxError(f"--frameTimeout must be a positive number of seconds, got "
-                            f"{args.frameTimeout}")
-        frames_given = parse_frame_spec(args.frames) if args.frames else None
-        return supervise(args.argv, frames_given or [None], args.frameTimeout, args.stats,
-                         args.quiet)
+    frames_given = parse_frame_spec(args.frames) if args.frames else None
+    try:
+        timeout = watchdog.default_timeout(args.frameTimeout, len(frames_given or [None]),
+                                           farm=bool(args.scheduler))
+    except ValueError as exc:
+        raise HdfxError(str(exc)) from None
+    if timeout is not None and not args.scheduler:     # a supervisor of worker processes
+        return watchdog.supervise(args.argv, frames_given or [None], timeout, args.stats,
+                                  args.quiet, plan=args.planFrames or args.frames)
+    supervised = watchdog.supervised()
+    watchdog.worker_started()
     log = log_from_args(args)
     if args.disableGpu:
         log.debug("--disableGpu has no effect: hdfx renders with OpenGL on EGL (llvmpipe "
@@ -357,12 +371,14 @@ def run_render(args) -> int:
             _remove_stale_temporaries(folder)
     else:
         session = RenderSession(plan)
-        writer = FrameWriter(write_image, _write_json_atomic)
+        # a watchdog's worker writes in line: a frame it reports done is on the disk
+        writer = FrameWriter(write_image, _write_json_atomic,
+                             threaded=False if supervised else None)
         try:
             records, skipped = render_range(
                 session, range(len(plan.times)), writer, skip_existing=args.skip_existing,
                 on_frame=lambda i, path, ms, sk: progress.frame(plan.times[i], path, ms, sk),
-                failures=failures, warn=log.warning)
+                failures=failures, warn=None if supervised else log.warning)
         finally:
             writer.close()      # frames already rendered still reach the disk
         info = engine_stats(session)
@@ -423,6 +439,8 @@ def run_render(args) -> int:
     if farm is None:
         session.close()
     if failures:
+        if supervised:      # the supervisor said each and sums up the whole range
+            return 2
         raise HdfxError(failures.summary(len(plan.times)))
     return 0
 

@@ -385,12 +385,12 @@ def render_range(session: RenderSession, indices, writer, on_frame=None,
     records, skipped = [], 0
     plan = session.plan
     for i in indices:
-        report_frame("start", i)            # to a --frameTimeout supervisor, if any
+        report_frame("start", i)            # to a watchdog supervisor, if any
         if skip_existing and plan.complete(i):
             skipped += 1
             if on_frame:
                 on_frame(i, plan.color_file(i), None, True)
-            report_frame("done", i)
+            report_frame("done", i, {"skipped": True})
             continue
         t0 = time.perf_counter()
         try:
@@ -401,7 +401,7 @@ def render_range(session: RenderSession, indices, writer, on_frame=None,
             note = failures.add(plan.times[i], str(exc))
             if note and warn is not None:
                 warn(note)
-            report_frame("done", i)
+            report_frame("done", i, {"failed": failures.failed[-1][1]})
             continue
         tw = time.perf_counter()
         writer.submit(jobs, meta, sidecar, record)
@@ -410,7 +410,7 @@ def render_range(session: RenderSession, indices, writer, on_frame=None,
         records.append(record)
         if on_frame:
             on_frame(i, plan.color_file(i), (time.perf_counter() - t0) * 1e3, False)
-        report_frame("done", i)
+        report_frame("done", i, record)     # with the writer in line: on the disk now
     return records, skipped
 
 

@@ -1,45 +1,142 @@
-"""The frame watchdog: ``hdfx render --frameTimeout SECONDS``.
+"""The frame watchdog: ``hdfx render --frameTimeout SECONDS``, and by default for ranges.
 
 A GL draw cannot be interrupted from inside its process (an effect with an endless loop keeps
-llvmpipe busy for as long as it runs, a GPU driver may hang outright), so with a timeout the
-CLI becomes a supervisor: it runs the range in a worker process (the same ``hdfx render``
-without ``--frameTimeout``, told the frames still to do) that reports on a pipe when each frame
-starts and ends. A frame that runs past the timeout is reported as failed, the worker is killed
-and a fresh one (a fresh GL context) goes on with the frames after it. Frames already written
-stay; the run ends with one error line naming the frames that failed and exits 2.
+llvmpipe busy for as long as it runs, a GPU driver may hang outright), so under the watchdog
+the CLI is a supervisor: it runs the range in a worker process (the same ``hdfx render``
+with ``--frameTimeout 0``, told the frames still to do and, as ``--planFrames``, the whole
+range, so a replacement worker makes the same range-wide choices) that reports on a pipe when
+each frame starts and ends, with the frame's stats record. A frame that runs past its limit
+is reported as failed, the worker is killed and a fresh one (a fresh GL context) goes on with
+the frames after it. Frames already written stay; the run ends with one error line naming
+the frames that failed and exits 2.
 
-``--stats`` is written by the supervisor: the workers' per-frame records joined, with
-``frames_failed``. Without ``--frameTimeout`` nothing here runs (the in-process path).
+The limit (``frame_limit``): ``--frameTimeout SEC`` is a fixed one; without the flag a range
+of more than one frame (not on a farm) runs under the default, ``HDFX_FRAME_TIMEOUT`` seconds
+when that is set, else ``auto``: the first frame may take ``FIRST_FRAME_S``, every later
+one ``max(FLOOR_S, FACTOR x the slowest frame so far)``. ``--frameTimeout 0`` (or
+``HDFX_FRAME_TIMEOUT=0``) turns the watchdog off.
+
+Workers are forked from the supervisor (before it has imported USD or made a GL context, so
+the child starts where a fresh ``hdfx render`` would, without paying a second interpreter's
+start-up); from a process that already runs threads (a Dask worker) they are spawned
+instead (``python -m hdfx.cli``). A worker dies with its supervisor (``PR_SET_PDEATHSIG``),
+and SIGTERM/SIGINT/SIGHUP to the supervisor are passed on to the worker.
+
+``--stats`` is written by the supervisor: the per-frame records as the workers reported them
+(a killed worker's frames before the killed one included), the last finished worker's engine
+entries, ``frames_failed`` (every failed frame with its reason: the timeout, or what the
+worker said) and ``watchdog`` (the limit, workers started, frames timed out).
 """
 from __future__ import annotations
 
 import json
+import math
 import os
 import select
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
-__all__ = ["report_frame", "supervise", "PROGRESS_ENV"]
+__all__ = ["report_frame", "supervise", "frame_limit", "default_timeout", "PROGRESS_ENV",
+           "FIRST_FRAME_S", "FLOOR_S", "FACTOR"]
 
 #: The environment variable that gives a worker the file descriptor of its progress pipe.
 PROGRESS_ENV = "HDFX_PROGRESS_FD"
+#: The environment variable that sets the default timeout of ranges (seconds; 0: off).
+DEFAULT_ENV = "HDFX_FRAME_TIMEOUT"
+#: The automatic default: the first frame's limit, the later frames' floor and factor.
+FIRST_FRAME_S = 600.0
+FLOOR_S = 120.0
+FACTOR = 10.0
 
 _progress = None
 
 
-def report_frame(event: str, index: int) -> None:
+def supervised() -> bool:
+    """Whether this process is a watchdog's worker."""
+    return bool(os.environ.get(PROGRESS_ENV))
+
+
+def worker_started() -> None:
+    """In a worker, at its start: die with the supervisor (a spawned worker sets this
+    itself, ``preexec_fn`` being unsafe in a threaded parent such as a Dask worker)."""
+    if supervised():
+        _die_with_parent()
+
+
+def report_frame(event: str, index: int, payload: dict | None = None) -> None:
     """In a worker: tell the supervisor that frame ``index`` of the range ``start``s or is
-    ``done`` (rendered, skipped or failed). Does nothing outside a supervised run."""
+    ``done``; ``payload`` is the frame's stats record, ``{"skipped": True}`` or
+    ``{"failed": reason}``. Does nothing outside a supervised run."""
     global _progress
     fd = os.environ.get(PROGRESS_ENV)
     if not fd:
         return
     if _progress is None:
         _progress = os.fdopen(int(fd), "w", buffering=1)
-    _progress.write(f"{event} {index}\n")
+    text = "" if payload is None else " " + json.dumps(payload, default=_json_default)
+    _progress.write(f"{event} {index}{text}\n")
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    return str(o)
+
+
+def default_timeout(flag: float | None, frames: int, farm: bool) -> float | str | None:
+    """The watchdog's limit for a run: ``flag`` (``--frameTimeout``; 0 = off) when given,
+    else for a range of more than one frame off a farm ``HDFX_FRAME_TIMEOUT`` or ``"auto"``;
+    ``None``: no watchdog. ``ValueError`` for a negative or non-numeric value."""
+    def check(value: float, what: str) -> float:
+        if not (value >= 0 and math.isfinite(value)):
+            raise ValueError(f"{what} must be a number of seconds >= 0 (0: no watchdog), "
+                             f"got {value:g}")
+        return value
+
+    if flag is not None:
+        return check(flag, "--frameTimeout") or None
+    if farm or frames < 2:
+        return None
+    env = os.environ.get(DEFAULT_ENV, "").strip()
+    if env:
+        if env == "auto":
+            return "auto"
+        try:
+            value = float(env)
+        except ValueError:
+            raise ValueError(f"{DEFAULT_ENV}={env!r}: expected seconds (0: no watchdog) or "
+                             f"auto") from None
+        return check(value, DEFAULT_ENV) or None
+    return "auto"
+
+
+def frame_limit(timeout: float | str, slowest: float | None) -> float:
+    """Seconds the next frame may take: ``timeout`` when fixed; ``auto``: ``FIRST_FRAME_S``
+    before any frame was measured, then ``max(FLOOR_S, FACTOR * slowest)``."""
+    if timeout != "auto":
+        return float(timeout)
+    if slowest is None:
+        return FIRST_FRAME_S
+    return max(FLOOR_S, FACTOR * slowest)
+
+
+def describe(timeout: float | str) -> str:
+    if timeout == "auto":
+        return (f"the default frame timeout (first frame {FIRST_FRAME_S:g} s, then "
+                f"{FACTOR:g}x the slowest frame, at least {FLOOR_S:g} s; --frameTimeout SEC "
+                f"sets one, 0 turns it off)")
+    return f"--frameTimeout {timeout:g} s"
 
 
 def _strip(argv: list[str], flags: dict[str, int]) -> list[str]:
@@ -61,58 +158,199 @@ def _frame_text(t: float) -> str:
     return format(float(t), ".12g")
 
 
-def supervise(argv: list[str], times: list, timeout: float, stats_path: str | None,
-              quiet: bool) -> int:
-    """Render ``times`` (the expanded ``--frames``; ``[None]`` for ``--defaultTime``) with
-    ``argv`` (the user's ``render ...`` arguments) in worker processes under ``timeout``
-    seconds per frame. Returns the exit status."""
-    from hdfx.errors import OutputError
-    from hdfx.output.frames import FrameFailures
-    from hdfx.output.writers import write_json
+class _Forked:
+    """A forked worker, with the part of ``subprocess.Popen``'s interface used here."""
 
-    base = _strip(argv, {"--frameTimeout": 1, "--frames": 1, "--stats": 1})
+    def __init__(self, pid: int) -> None:
+        self.pid, self.returncode = pid, None
+
+    def poll(self):
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self):
+        if self.returncode is None:
+            _, status = os.waitpid(self.pid, 0)
+            self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def send_signal(self, sig) -> None:
+        if self.returncode is None:
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+def _die_with_parent() -> None:
+    """In a worker: be killed when the supervisor dies (Linux ``PR_SET_PDEATHSIG``)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)      # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):              # pragma: no cover - not Linux
+        pass
+
+
+def _start_worker(cmd: list[str], write_fd: int, read_fd: int, fork: bool, capture: bool,
+                  cwd: str | None = None):
+    """Start a worker running ``hdfx`` ``cmd`` with its progress pipe on ``write_fd`` (a
+    spawned one in ``cwd``; it sets its own PR_SET_PDEATHSIG: ``worker_started``)."""
+    if not fork:
+        env = dict(os.environ, **{PROGRESS_ENV: str(write_fd)})
+        return subprocess.Popen([sys.executable, "-m", "hdfx.cli", *cmd], env=env,
+                                pass_fds=(write_fd,), cwd=cwd,
+                                stdout=subprocess.DEVNULL if capture else None,
+                                stderr=subprocess.PIPE if capture else None, text=True)
+    from hdfx import cli
+
+    age = cli._process_age_s()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid:
+        return _Forked(pid)
+    rc = 1
+    try:                                            # the worker: a fresh hdfx render
+        os.close(read_fd)
+        _die_with_parent()
+        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_DFL)
+        os.environ[PROGRESS_ENV] = str(write_fd)
+        cli._AGE_OFFSET = age       # the render's start-up counts from the supervisor's start
+        rc = cli.main(cmd)
+    except SystemExit as exc:
+        rc = exc.code if isinstance(exc.code, int) else 1
+    except BaseException:                          # noqa: BLE001 - main() reports its own
+        rc = 1
+    finally:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(rc)
+
+
+class _PassSignals:
+    """While supervising: SIGTERM/SIGINT/SIGHUP go to the worker; after it ended, the
+    supervisor ends as the signal says (the exit status of a killed render)."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+
+    def __init__(self) -> None:
+        self.proc, self.received, self._old = None, None, {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, sig, frame) -> None:
+        self.received = sig
+        if self.proc is not None:
+            self.proc.send_signal(sig)
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        if self.received is not None:
+            signal.signal(self.received, signal.SIG_DFL)
+            os.kill(os.getpid(), self.received)
+
+
+class WatchResult:
+    """What ``watch`` saw: per-frame records, failures, workers."""
+
+    def __init__(self) -> None:
+        from hdfx.output.frames import FrameFailures
+
+        self.records: list[dict] = []
+        self.skipped = 0
+        self.failures = FrameFailures()
+        self.worker_stats: list[dict] = []
+        self.workers = 0
+        self.timed_out: list[int] = []
+        self.status = 0
+        self.errors: list[str] = []     # the workers' own error lines (captured workers)
+        self.slowest: float | None = None
+
+
+def watch(base: list[str], times: list, timeout: float | str, *, plan: str | None = None,
+          fork: bool | None = None, capture: bool = False, warn=None,
+          on_frame=None, cwd: str | None = None) -> WatchResult:
+    """Render the frames ``times`` (``[None]``: the worker's own default frame) with the
+    ``hdfx`` arguments ``base`` in worker processes under ``timeout`` (seconds or ``auto``).
+    ``plan``: the ``--planFrames`` spec given to every worker; ``capture``: the workers'
+    stdout is dropped and their stderr kept (``errors``, for a farm task); ``warn(text)``
+    says a failure as it happens; ``on_frame(index, payload)`` after each frame."""
+    if fork is None:
+        fork = threading.active_count() == 1
+    result = WatchResult()
     remaining = list(range(len(times)))
-    failures = FrameFailures()
-    worker_stats: list[dict] = []
-    status = 0
-    with tempfile.TemporaryDirectory(prefix="hdfx-watchdog-") as scratch:
-        runs = 0
+    movie_flags = {"--movie": 1, "--contactSheet": 1}
+    with _PassSignals() as signals, \
+            tempfile.TemporaryDirectory(prefix="hdfx-watchdog-") as scratch:
         while remaining:
-            runs += 1
+            result.workers += 1
             frames = [times[i] for i in remaining]
-            cmd = [sys.executable, "-m", "hdfx.cli", *base]
+            cmd = list(base) + ["--frameTimeout", "0"]
+            if result.timed_out:            # a movie of part of the range: not made
+                cmd = _strip(cmd, movie_flags)
             if frames != [None]:
                 cmd += ["--frames", ",".join(_frame_text(t) for t in frames)]
-            stats_file = os.path.join(scratch, f"stats{runs}.json")
+                if plan:
+                    cmd += ["--planFrames", plan]
+            stats_file = os.path.join(scratch, f"stats{result.workers}.json")
             cmd += ["--stats", stats_file]
             read_fd, write_fd = os.pipe()
-            env = dict(os.environ, **{PROGRESS_ENV: str(write_fd)})
-            proc = subprocess.Popen(cmd, env=env, pass_fds=(write_fd,))
+            proc = _start_worker(cmd, write_fd, read_fd, fork, capture, cwd)
+            signals.proc = proc
             os.close(write_fd)
-            current, started, buffer, done = None, None, b"", set()
+            stderr_lines: list[str] = []
+            reader = None
+            if capture and proc.stderr is not None:
+                reader = threading.Thread(target=lambda: stderr_lines.extend(proc.stderr),
+                                          daemon=True)
+                reader.start()
+            current, started, buffer, done = None, None, b"", 0
             timed_out = False
             try:
                 while True:
-                    wait = 0.5 if started is None else max(0.05, timeout - (time.monotonic()
-                                                                              - started))
+                    limit = frame_limit(timeout, result.slowest)
+                    wait = 0.5 if started is None else max(
+                        0.05, limit - (time.monotonic() - started))
                     ready, _, _ = select.select([read_fd], [], [], min(wait, 0.5))
                     if ready:
-                        chunk = os.read(read_fd, 4096)
+                        chunk = os.read(read_fd, 65536)
                         if not chunk:
                             break                       # the worker closed the pipe: it ended
                         buffer += chunk
                         *lines, buffer = buffer.split(b"\n")
                         for line in lines:
-                            event, _, k = line.decode().partition(" ")
+                            event, _, rest = line.decode().partition(" ")
+                            k, _, payload = rest.partition(" ")
                             k = int(k)
                             if event == "start":
                                 current, started = k, time.monotonic()
                             elif event == "done":
-                                done.add(k)
+                                took = time.monotonic() - started if started else 0.0
+                                done += 1
+                                _frame_done(result, remaining[k], times, took,
+                                            json.loads(payload) if payload else {}, warn,
+                                            on_frame)
                                 current = started = None
-                    if started is not None and time.monotonic() - started > timeout:
+                    if started is not None and time.monotonic() - started > limit \
+                            and signals.received is None:
                         timed_out = True
-                        proc.send_signal(signal.SIGKILL)
+                        proc.kill()
                         break
                 rc = proc.wait()
             finally:
@@ -120,34 +358,95 @@ def supervise(argv: list[str], times: list, timeout: float, stats_path: str | No
                 if proc.poll() is None:
                     proc.kill()
                     proc.wait()
+                signals.proc = None
+                if reader is not None:
+                    reader.join(5)
+            result.errors += [ln.rstrip("\n") for ln in stderr_lines
+                              if ln.startswith("hdfx: error:")]
             if os.path.exists(stats_file):
                 with open(stats_file) as f:
-                    worker_stats.append(json.load(f))
+                    result.worker_stats.append(json.load(f))
+            if signals.received is not None:
+                result.status = max(result.status, rc if rc > 0 else 1)
+                break
             if timed_out:
                 index = remaining[current]
-                note = failures.add(times[index], f"the frame ran longer than --frameTimeout "
-                                                  f"{timeout:g} s; its worker was replaced")
-                if note:
-                    print(f"hdfx: warning: {note}", file=sys.stderr)
+                result.timed_out.append(index)
+                note = result.failures.add(
+                    times[index], f"the frame ran longer than {describe(timeout)}; "
+                                  f"its worker was replaced")
+                if note and warn is not None:
+                    warn(note)
+                if on_frame is not None:
+                    on_frame(index, {"failed": "timeout"})
                 remaining = remaining[current + 1:]
                 continue
-            status = max(status, rc)
-            if rc != 0 and len(done) < len(remaining):
-                break               # the worker stopped on an error of its own (printed)
-            remaining = []
+            if rc < 0 and current is not None:     # the worker died in a frame (a crash)
+                index = remaining[current]
+                note = result.failures.add(times[index], f"its worker died "
+                                           f"({signal.Signals(-rc).name}); it was replaced")
+                if note and warn is not None:
+                    warn(note)
+                if on_frame is not None:
+                    on_frame(index, {"failed": "crash"})
+                remaining = remaining[current + 1:]
+                continue
+            result.status = max(result.status, rc if rc >= 0 else 1)
+            remaining = []          # the worker ended: all done, or an error of its own
+    return result
+
+
+def _frame_done(result: WatchResult, index: int, times: list, took: float, payload: dict,
+                warn, on_frame) -> None:
+    if "failed" in payload:
+        note = result.failures.add(times[index], payload["failed"])
+        if note and warn is not None:
+            warn(note)
+    elif payload.get("skipped"):
+        result.skipped += 1
+    else:
+        if payload:
+            result.records.append(payload)
+        result.slowest = took if result.slowest is None else max(result.slowest, took)
+    if on_frame is not None:
+        on_frame(index, payload)
+
+
+def supervise(argv: list[str], times: list, timeout: float | str, stats_path: str | None,
+              quiet: bool, plan: str | None = None) -> int:
+    """Render ``times`` (the expanded ``--frames``; ``[None]`` for the worker's default)
+    with ``argv`` (the user's ``render ...`` arguments) in worker processes under
+    ``timeout`` per frame (seconds or ``auto``); ``plan``: the ``--planFrames`` spec.
+    Returns the exit status."""
+    from hdfx.errors import OutputError
+    from hdfx.output.writers import check_stats_path, write_json
+
     if stats_path:
-        merged = dict(worker_stats[-1]) if worker_stats else {}
-        merged["frames"] = [r for s in worker_stats for r in s.get("frames", [])]
-        merged["frames_rendered"] = sum(s.get("frames_rendered", 0) for s in worker_stats)
-        merged["frames_skipped"] = sum(s.get("frames_skipped", 0) for s in worker_stats)
-        merged["frames_failed"] = [{"frame": f, "reason": r} for f, r in failures.failed]
-        merged["workers"] = len(worker_stats)
+        check_stats_path(stats_path)            # before any frame
+    base = _strip(argv, {"--frameTimeout": 1, "--frames": 1, "-f": 1, "--stats": 1,
+                         "--planFrames": 1})
+    res = watch(base, times, timeout, plan=plan,
+                warn=lambda note: print(f"hdfx: warning: {note}", file=sys.stderr))
+    if res.timed_out and any(a.split("=", 1)[0] in ("--movie", "--contactSheet")
+                             for a in argv):
+        print("hdfx: warning: --movie/--contactSheet not written: frames of the range "
+              "failed", file=sys.stderr)
+    if stats_path:
+        merged = dict(res.worker_stats[-1]) if res.worker_stats else {}
+        merged["frames"] = sorted(res.records, key=lambda r: (r.get("frame") is None,
+                                                               r.get("frame") or 0))
+        merged["frames_rendered"] = len(res.records)
+        merged["frames_skipped"] = res.skipped
+        merged["frames_failed"] = [{"frame": f, "reason": r} for f, r in res.failures.failed]
+        merged["watchdog"] = {"timeout": timeout, "workers": res.workers,
+                              "frames_timed_out": [times[i] for i in res.timed_out]}
+        merged["workers"] = res.workers
         try:
-            write_json(stats_path, merged)
+            write_json(stats_path, merged, default=_json_default)
         except OutputError as exc:
             print(f"hdfx: error: {exc}", file=sys.stderr)
             return 2
-    if failures:
-        print(f"hdfx: error: {failures.summary(len(times))}", file=sys.stderr)
+    if res.failures:
+        print(f"hdfx: error: {res.failures.summary(len(times))}", file=sys.stderr)
         return 2
-    return status
+    return res.status

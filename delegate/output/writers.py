@@ -373,19 +373,24 @@ def check_run_outputs(color_paths: Sequence[str], aovs: Sequence[str] = ("color"
         for aov in aovs:
             check_output_writable(aov_path(os.fspath(path), aov))
     if stats is not None:
-        stats = os.fspath(stats)
-        if os.path.isdir(stats):
-            raise OutputError(f"--stats {stats}: it is a folder")
-        try:
-            _make_parent(stats)
-        except OutputError as exc:
-            raise OutputError(f"--stats {exc}") from None
-        try:
-            temp, fd = claim_temp(stats)
-        except OSError as exc:
-            raise OutputError(f"--stats {stats}: cannot write: {exc.strerror or exc}") from None
-        _remove_quietly(temp)
-        _release_temp(fd)
+        check_stats_path(stats)
+
+
+def check_stats_path(stats: str) -> None:
+    """The ``--stats`` path is a file that can be created; :class:`OutputError` if not."""
+    stats = os.fspath(stats)
+    if os.path.isdir(stats):
+        raise OutputError(f"--stats {stats}: it is a folder")
+    try:
+        _make_parent(stats)
+    except OutputError as exc:
+        raise OutputError(f"--stats {exc}") from None
+    try:
+        temp, fd = claim_temp(stats)
+    except OSError as exc:
+        raise OutputError(f"--stats {stats}: cannot write: {exc.strerror or exc}") from None
+    _remove_quietly(temp)
+    _release_temp(fd)
 
 
 def _matrix_values(name: str, value: Any) -> tuple[float, ...] | None:
