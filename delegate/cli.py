@@ -367,6 +367,10 @@ def run_render(args) -> int:
 
         farm = run_farm(args, plan, log, progress)
         records, skipped, info = farm["records"], farm["skipped"], farm["engine"]
+        for f in farm["summary"].get("frames_failed", []):     # --frameTimeout on workers
+            note = failures.add(f["frame"], f["reason"])
+            if note:
+                log.warning(note)
         for folder in folders:          # a lost worker's temporaries
             _remove_stale_temporaries(folder)
     else:

@@ -44,3 +44,18 @@ def Sphere "Ball" (prepend apiSchemas = ["MaterialBindingAPI"])
     }}
 }}
 """
+
+
+#: An effect input for ``slow_effect``: its loop runs 65000 times at frame 2 only.
+SLOW_AT_FRAME_2 = "float inputs:n.timeSamples = {1: 1, 2: 65000, 3: 1}"
+
+
+def slow_effect() -> str:
+    """An effect whose loop runs ``n`` times (a runaway frame on llvmpipe at n = 65000:
+    about a minute for 32x32 pixels)."""
+    # llvmpipe caps a loop at 65535 iterations: the cost is in the body (150 dependent sins)
+    body = " ".join(f"acc = sin(acc * 1.0001 + 0.{k % 9 + 1});" for k in range(150))
+    return ("// @param float n = 1\nvec4 hdfx_effect(EffectInput e) {\n"
+            "    float acc = e.position.x;\n    int count = int(hdfx_param(PARAM_n).x);\n"
+            f"    for (int i = 0; i < count; i++) {{ {body} }}\n"
+            "    return vec4(vec3(0.5 + 0.01 * acc), 1.0);\n}\n")

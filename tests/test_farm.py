@@ -15,6 +15,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 from conftest import run_cli
+from stages import SLOW_AT_FRAME_2, effect_stage, slow_effect
 
 pytest.importorskip("distributed")
 
@@ -208,3 +209,34 @@ def test_farm_flag_errors(single_run, tmp_path, capsys):
         rc = main(["render", str(stage), str(tmp_path / "f.####.png"), "-f", "1:3", *flags])
         err = capsys.readouterr().err
         assert rc == 2 and words in err, err
+
+
+def test_farm_chunks_run_under_the_frame_watchdog(tmp_path):
+    """--frameTimeout on a farm: a chunk renders its frames under the watchdog; the runaway
+    frame 2 fails, the chunk goes on with frames 3 and 4 (no retry of the chunk: a timeout
+    is the frame's failure), the run names the frame and exits 2, and --stats keeps every
+    rendered frame's record and the failed frame with its cause."""
+    (tmp_path / "slow.glsl").write_text(slow_effect())
+    stage = tmp_path / "s.usda"
+    stage.write_text(effect_stage("slow.glsl", inputs=SLOW_AT_FRAME_2.replace("3: 1", "4: 1"),
+                                  header="startTimeCode = 1\n    endTimeCode = 4"))
+    stats = tmp_path / "s.json"
+    out = tmp_path / "out"
+    proc = run_cli("render", str(stage), str(out / "f.####.exr"), "--frames", "1:4",
+                   "--imageWidth", "32", "--aa", "1", "--scheduler", "local", "--workers", "1",
+                   "--chunk", "4", "--frameTimeout", "6", "--stats", str(stats), timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("hdfx: error:")]
+    assert len(errors) == 1 and "1 of 4" in errors[0] and "frame 2" in errors[0], proc.stderr
+    assert "--frameTimeout 6 s" in errors[0]
+    assert "Traceback" not in proc.stderr and "restarted" not in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["f.0001.exr", "f.0003.exr", "f.0004.exr"]
+    for name in ("f.0001.exr", "f.0004.exr"):
+        px = oiio.ImageBuf(str(out / name)).get_pixels(oiio.FLOAT)
+        assert px[16, 16, 3] > 0.99 and 0.4 < px[16, 16, 0] < 0.6
+    s = json.loads(stats.read_text())
+    assert [f["frame"] for f in s["frames"]] == [1.0, 3.0, 4.0]
+    assert [f["frame"] for f in s["farm"]["frames_failed"]] == [2.0]
+    assert s["farm"]["chunks"] == 1 and s["farm"]["chunks_restarted"] == 0
+    assert s["farm"]["render_processes"] == 2         # the killed one and its replacement
+    assert s["gl_renderer"]

@@ -48,6 +48,7 @@ def Mesh "quad" (prepend apiSchemas = ["MaterialBindingAPI"])
     }}
 }}
 """
+QUAD = QUAD.replace("{camera}", camera(3.5).replace("{", "{{").replace("}", "}}"))
 
 
 def write_big_png(path, side: int) -> None:
@@ -103,7 +104,7 @@ def peak_rss_mb(cmd, env=None) -> tuple[int, float, str]:
 @pytest.mark.slow
 def test_16k_png_renders_within_2gb_by_default(png16k, tmp_path):
     stage = tmp_path / "s.usda"
-    stage.write_text(QUAD.format(camera=camera(3.5), frames=1, file=f" = @{png16k}@"))
+    stage.write_text(QUAD.format(frames=1, file=f" = @{png16k}@"))
     out = tmp_path / "out.exr"
     rc, peak, err = peak_rss_mb([sys.executable, "-m", "hdfx.cli", "render", str(stage),
                                  str(out), "--imageWidth", "64", "--shading", "unlit",
@@ -127,8 +128,7 @@ def test_distinct_textures_are_evicted_past_the_budget(make_engine, tmp_path):
         oiio.ImageBuf(img).write(str(tmp_path / f"t{i}.png"))
     samples = ", ".join(f"{i}: @t{i}.png@" for i in range(1, frames + 1))
     stage = tmp_path / "seq.usda"
-    stage.write_text(QUAD.format(camera=camera(3.5), frames=frames,
-                                 file=f".timeSamples = {{{samples}}}"))
+    stage.write_text(QUAD.format(frames=frames, file=f".timeSamples = {{{samples}}}"))
 
     def run(texture_memory):
         engine = make_engine(stage, texture_memory=texture_memory, shading="unlit")
@@ -156,7 +156,7 @@ def test_bad_texture_flags_are_user_errors(tmp_path):
     from conftest import run_cli
 
     stage = tmp_path / "s.usda"
-    stage.write_text(QUAD.format(camera=camera(3.5), frames=1, file=" = @none.png@"))
+    stage.write_text(QUAD.format(frames=1, file=" = @none.png@"))
     for flag, value in (("--textureMaxSize", "0"), ("--textureMemory", "-1")):
         proc = run_cli("render", str(stage), str(tmp_path / "o.exr"), flag, value, "--quiet")
         assert proc.returncode == 2, proc.stderr

@@ -12,19 +12,10 @@ import time
 
 import OpenImageIO as oiio
 from conftest import run_cli
-from stages import effect_stage
+from stages import SLOW_AT_FRAME_2, effect_stage, slow_effect
 
-STAGE = effect_stage("slow.glsl", inputs="float inputs:n.timeSamples = {1: 1, 2: 65000, 3: 1}",
+STAGE = effect_stage("slow.glsl", inputs=SLOW_AT_FRAME_2,
                      header="startTimeCode = 1\n    endTimeCode = 3")
-
-
-def slow_effect() -> str:
-    # llvmpipe caps a loop at 65535 iterations: the cost is in the body (150 dependent sins)
-    body = " ".join(f"acc = sin(acc * 1.0001 + 0.{k % 9 + 1});" for k in range(150))
-    return ("// @param float n = 1\nvec4 hdfx_effect(EffectInput e) {\n"
-            "    float acc = e.position.x;\n    int count = int(hdfx_param(PARAM_n).x);\n"
-            f"    for (int i = 0; i < count; i++) {{ {body} }}\n"
-            "    return vec4(vec3(0.5 + 0.01 * acc), 1.0);\n}\n")
 
 
 def test_a_frame_past_the_timeout_fails_and_the_range_goes_on(tmp_path):

@@ -112,7 +112,8 @@ def _quiet_exit() -> None:
 
 
 def render_chunk(ns, indices: list[int], chunk: int) -> dict:
-    """A Dask task: render the plan's times at ``indices`` on this worker's session."""
+    """A Dask task: render the plan's times at ``indices`` on this worker's session (with
+    ``--frameTimeout``: under the watchdog, ``_watched_chunk``)."""
     from distributed import get_worker
     from hdfx.farm.session import engine_stats, render_range
 
@@ -125,6 +126,8 @@ def render_chunk(ns, indices: list[int], chunk: int) -> dict:
         worker.log_event(TOPIC, {"event": "frame", "chunk": chunk, "index": i, "path": path,
                                  "ms": ms, "worker": name, "pid": pid})
 
+    if getattr(ns, "frameTimeout", None):
+        return _watched_chunk(ns, indices, chunk, worker, name, pid)
     try:
         st, opened = _session_for(ns)
         records, _ = st.call(lambda j: render_range(j.session, indices, j.writer,
@@ -134,6 +137,48 @@ def render_chunk(ns, indices: list[int], chunk: int) -> dict:
         return {"chunk": chunk, "error": str(exc), "worker": name, "pid": pid}  # no retry
     return {"chunk": chunk, "records": records, "engine": info, "worker": name, "pid": pid,
             "open_ms": round(st.open_ms, 1) if opened else None}
+
+
+class ChunkWorkerDied(RuntimeError):
+    """A watched chunk's render process ended without finishing (not a timeout): the task
+    raises, and ``--retries`` re-runs the chunk."""
+
+
+def _watched_chunk(ns, indices: list[int], chunk: int, worker, name: str, pid: int) -> dict:
+    """A chunk under the frame watchdog (output/watchdog.py): its frames render in a render
+    process of their own (spawned: a Dask worker runs threads), which is killed past
+    ``--frameTimeout``; that frame fails and a fresh process goes on with the chunk's next
+    frames. The chunk returns its frames' records and failures; a render process that dies
+    otherwise fails the task (``--retries``), a user error stops the job (no retry)."""
+    from hdfx.output.watchdog import watch
+
+    plan_times = ns.watch_times
+    times = [plan_times[i] for i in indices]
+    paths = ns.watch_paths
+
+    def on_frame(k, payload):
+        if "failed" in payload or payload.get("skipped"):
+            return
+        i = indices[k]
+        worker.log_event(TOPIC, {"event": "frame", "chunk": chunk, "index": i,
+                                 "path": paths[i], "ms": payload.get("ms", {}).get("total"),
+                                 "worker": name, "pid": pid})
+
+    res = watch(ns.watch_argv, times, ns.frameTimeout, plan=ns.planFrames, fork=False,
+                capture=True, on_frame=on_frame,
+                cwd=ns.watch_cwd if os.path.isdir(ns.watch_cwd) else None)
+    if res.status != 0 and not res.records and not res.failures and res.errors:
+        return {"chunk": chunk, "error": res.errors[-1].removeprefix("hdfx: error: "),
+                "worker": name, "pid": pid}
+    if res.status != 0 and not res.failures:
+        raise ChunkWorkerDied(f"chunk {chunk}: its render process exited with status "
+                              f"{res.status}: {'; '.join(res.errors) or 'no message'}")
+    stats = res.worker_stats[-1] if res.worker_stats else {}
+    info = {k: stats.get(k, v) for k, v in _no_engine().items()}
+    return {"chunk": chunk, "records": res.records, "engine": info, "worker": name,
+            "pid": pid, "open_ms": stats.get("startup_ms"),     # its render process's
+            "failed": [list(f) for f in res.failures.failed],
+            "processes": res.workers}
 
 
 # --------------------------------------------------------------------------- client side
@@ -154,7 +199,20 @@ def worker_namespace(args, plan) -> Any:
         setattr(ns, flag, None)
     ns.skip_existing = False
     ns.argv = [a for a in getattr(args, "argv", ()) if a.startswith("-")]
+    if getattr(ns, "frameTimeout", None):     # the watchdog's render processes: hdfx render
+        from hdfx.output.watchdog import _strip  # as given, in the client's folder
+
+        ns.watch_argv = _strip(list(getattr(args, "argv", ())), _CLIENT_FLAGS)
+        ns.watch_cwd = os.getcwd()
+        ns.watch_times = list(plan.times)
+        ns.watch_paths = [plan.color_file(i) for i in range(len(plan.times))]
     return ns
+
+
+#: Flags a chunk's render process is not given (the client's; --frames: the chunk's own).
+_CLIENT_FLAGS = {"--scheduler": 1, "--workers": 1, "--chunk": 1, "--retries": 1,
+                 "--movie": 1, "--contactSheet": 1, "--stats": 1, "--skip-existing": 0,
+                 "--frames": 1, "-f": 1, "--planFrames": 1, "--frameTimeout": 1}
 
 
 def default_chunk(frames: int, workers: int) -> int:
@@ -243,6 +301,11 @@ def run_farm(args, plan, log, progress) -> dict:
         client.close()
         if cluster is not None:
             cluster.close()
+    failed = [tuple(f) for res in sorted(results, key=lambda r: r["chunk"])
+              for f in res.get("failed", [])]
+    summary["frames_failed"] = [{"frame": f, "reason": r} for f, r in failed]
+    if "processes" in results[0]:
+        summary["render_processes"] = sum(res["processes"] for res in results)
     records = [r for res in sorted(results, key=lambda r: r["chunk"]) for r in res["records"]]
     engine = dict(results[0]["engine"])
     engine["warnings"] = list(dict.fromkeys(w for res in results

@@ -158,6 +158,15 @@ def _frame_text(t: float) -> str:
     return format(float(t), ".12g")
 
 
+def can_fork() -> bool:
+    """Whether a worker can be forked from this process: one Python thread, and neither
+    USD (its TBB thread pool) nor a GL context (moderngl) loaded - the CLI before its first
+    frame. A process that has them (a Dask worker, a test session that called
+    ``hdfx.cli.main``) spawns its workers."""
+    return threading.active_count() == 1 and not any(
+        m in sys.modules for m in ("pxr", "moderngl", "glcontext"))
+
+
 class _Forked:
     """A forked worker, with the part of ``subprocess.Popen``'s interface used here."""
 
@@ -292,7 +301,7 @@ def watch(base: list[str], times: list, timeout: float | str, *, plan: str | Non
     stdout is dropped and their stderr kept (``errors``, for a farm task); ``warn(text)``
     says a failure as it happens; ``on_frame(index, payload)`` after each frame."""
     if fork is None:
-        fork = threading.active_count() == 1
+        fork = can_fork()
     result = WatchResult()
     remaining = list(range(len(times)))
     movie_flags = {"--movie": 1, "--contactSheet": 1}
