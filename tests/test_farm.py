@@ -218,7 +218,7 @@ def test_farm_chunks_run_under_the_frame_watchdog(tmp_path):
     rendered frame's record and the failed frame with its cause."""
     (tmp_path / "slow.glsl").write_text(slow_effect())
     stage = tmp_path / "s.usda"
-    stage.write_text(effect_stage("slow.glsl", inputs=SLOW_AT_FRAME_2.replace("3: 1", "4: 1"),
+    stage.write_text(effect_stage("slow.glsl", inputs=SLOW_AT_FRAME_2,
                                   header="startTimeCode = 1\n    endTimeCode = 4"))
     stats = tmp_path / "s.json"
     out = tmp_path / "out"
@@ -230,6 +230,8 @@ def test_farm_chunks_run_under_the_frame_watchdog(tmp_path):
     assert len(errors) == 1 and "1 of 4" in errors[0] and "frame 2" in errors[0], proc.stderr
     assert "--frameTimeout 6 s" in errors[0]
     assert "Traceback" not in proc.stderr and "restarted" not in proc.stderr
+    written = [ln for ln in proc.stderr.splitlines() if ln.startswith("frame ")]
+    assert len(written) == 3 and not any("f.0002" in ln for ln in written), proc.stderr
     assert sorted(p.name for p in out.iterdir()) == ["f.0001.exr", "f.0003.exr", "f.0004.exr"]
     for name in ("f.0001.exr", "f.0004.exr"):
         px = oiio.ImageBuf(str(out / name)).get_pixels(oiio.FLOAT)
@@ -240,3 +242,55 @@ def test_farm_chunks_run_under_the_frame_watchdog(tmp_path):
     assert s["farm"]["chunks"] == 1 and s["farm"]["chunks_restarted"] == 0
     assert s["farm"]["render_processes"] == 2         # the killed one and its replacement
     assert s["gl_renderer"]
+
+
+def test_a_watched_chunk_whose_render_process_dies_is_retried(single_run, tmp_path):
+    """Under --frameTimeout a chunk renders in a render process below the Dask worker; one
+    SIGKILLed (a crash, not a timeout) fails the task and --retries re-runs the chunk: every
+    frame is written, bit for bit those of a single run, exit 0."""
+    import time
+
+    from distributed import Client, LocalCluster
+
+    stage, ref = single_run
+    out = tmp_path / "farm"
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        worker_pid = list(client.run(os.getpid).values())[0]
+        killed: list[int] = []
+
+        def kill_the_first_render_process():
+            deadline = time.monotonic() + 120
+            while not killed and time.monotonic() < deadline:
+                kids = []
+                try:
+                    for task in os.listdir(f"/proc/{worker_pid}/task"):   # any thread's
+                        with open(f"/proc/{worker_pid}/task/{task}/children") as f:
+                            kids += f.read().split()
+                except OSError:
+                    pass
+                for child in kids:
+                    try:
+                        with open(f"/proc/{child}/cmdline", "rb") as c:
+                            if b"hdfx.cli" not in c.read():
+                                continue
+                        os.kill(int(child), signal.SIGKILL)
+                        killed.append(int(child))
+                    except OSError:
+                        pass
+                time.sleep(0.01)
+
+        killer = threading.Thread(target=kill_the_first_render_process, daemon=True)
+        killer.start()
+        proc = subprocess.run(
+            [sys.executable, "-m", "hdfx.cli", "render", str(stage), str(out / "f.####.png"),
+             "--frames", "1:12", "-w", WIDTH, "--scheduler", cluster.scheduler_address,
+             "--chunk", "12", "--frameTimeout", "120", "--stats", str(tmp_path / "s.json")],
+            capture_output=True, text=True, timeout=300)
+        killer.join(5)
+    assert proc.returncode == 0, proc.stderr
+    stats = json.loads((tmp_path / "s.json").read_text())
+    assert len(killed) == 1, killed
+    assert stats["farm"]["chunks_restarted"] == 1 and "restarted on worker" in proc.stderr
+    assert stats["farm"]["frames_failed"] == [] and stats["frames_rendered"] == 12
+    assert_same_frames(ref, out)

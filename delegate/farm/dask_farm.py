@@ -165,19 +165,21 @@ def _watched_chunk(ns, indices: list[int], chunk: int, worker, name: str, pid: i
                                  "worker": name, "pid": pid})
 
     res = watch(ns.watch_argv, times, ns.frameTimeout, plan=ns.planFrames, fork=False,
-                capture=True, on_frame=on_frame,
+                capture=True, on_frame=on_frame, crash_fails_frame=False,
                 cwd=ns.watch_cwd if os.path.isdir(ns.watch_cwd) else None)
-    if res.status != 0 and not res.records and not res.failures and res.errors:
+    if res.unfinished and res.status == 2 and res.errors:     # a user error: no retry
         return {"chunk": chunk, "error": res.errors[-1].removeprefix("hdfx: error: "),
                 "worker": name, "pid": pid}
-    if res.status != 0 and not res.failures:
-        raise ChunkWorkerDied(f"chunk {chunk}: its render process exited with status "
-                              f"{res.status}: {'; '.join(res.errors) or 'no message'}")
+    if res.unfinished:
+        raise ChunkWorkerDied(f"chunk {chunk}: its render process ended with status "
+                              f"{res.status} before frame {times[res.unfinished[0]]}: "
+                              f"{'; '.join(res.errors) or 'no message'}")
     stats = res.worker_stats[-1] if res.worker_stats else {}
     info = {k: stats.get(k, v) for k, v in _no_engine().items()}
     return {"chunk": chunk, "records": res.records, "engine": info, "worker": name,
             "pid": pid, "open_ms": stats.get("startup_ms"),     # its render process's
             "failed": [list(f) for f in res.failures.failed],
+            "failed_indices": [indices[k] for k in res.failed_indices],
             "processes": res.workers}
 
 
@@ -370,8 +372,9 @@ def _follow(client, futures, events, plan, progress, log, summary, chunks) -> li
     time.sleep(0.3)                         # the last frame events may trail the results
     drain()
     for res in results:                     # frames whose events never arrived
+        failed = set(res.get("failed_indices", ()))
         for i in chunks[res["chunk"]]:
-            if i not in reported:
+            if i not in reported and i not in failed:
                 reported.add(i)
                 progress.frame(plan.times[i], plan.color_file(i), None)
     return results

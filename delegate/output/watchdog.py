@@ -287,6 +287,8 @@ class WatchResult:
         self.worker_stats: list[dict] = []
         self.workers = 0
         self.timed_out: list[int] = []
+        self.failed_indices: list[int] = []     # positions in ``times`` of failed frames
+        self.unfinished: list[int] = []         # ... of frames a worker that ended left
         self.status = 0
         self.errors: list[str] = []     # the workers' own error lines (captured workers)
         self.slowest: float | None = None
@@ -294,12 +296,15 @@ class WatchResult:
 
 def watch(base: list[str], times: list, timeout: float | str, *, plan: str | None = None,
           fork: bool | None = None, capture: bool = False, warn=None,
-          on_frame=None, cwd: str | None = None) -> WatchResult:
+          on_frame=None, cwd: str | None = None, crash_fails_frame: bool = True) -> WatchResult:
     """Render the frames ``times`` (``[None]``: the worker's own default frame) with the
     ``hdfx`` arguments ``base`` in worker processes under ``timeout`` (seconds or ``auto``).
     ``plan``: the ``--planFrames`` spec given to every worker; ``capture``: the workers'
     stdout is dropped and their stderr kept (``errors``, for a farm task); ``warn(text)``
-    says a failure as it happens; ``on_frame(index, payload)`` after each frame."""
+    says a failure as it happens; ``on_frame(index, payload)`` after each frame. A worker
+    that dies in a frame (not killed here) fails that frame and a fresh one goes on, or
+    with ``crash_fails_frame=False`` ends the watch with status 1 (a farm task then raises
+    and is retried)."""
     if fork is None:
         fork = can_fork()
     result = WatchResult()
@@ -381,6 +386,7 @@ def watch(base: list[str], times: list, timeout: float | str, *, plan: str | Non
             if timed_out:
                 index = remaining[current]
                 result.timed_out.append(index)
+                result.failed_indices.append(index)
                 note = result.failures.add(
                     times[index], f"the frame ran longer than {describe(timeout)}; "
                                   f"its worker was replaced")
@@ -390,8 +396,9 @@ def watch(base: list[str], times: list, timeout: float | str, *, plan: str | Non
                     on_frame(index, {"failed": "timeout"})
                 remaining = remaining[current + 1:]
                 continue
-            if rc < 0 and current is not None:     # the worker died in a frame (a crash)
+            if rc < 0 and current is not None and crash_fails_frame:    # died in a frame
                 index = remaining[current]
+                result.failed_indices.append(index)
                 note = result.failures.add(times[index], f"its worker died "
                                            f"({signal.Signals(-rc).name}); it was replaced")
                 if note and warn is not None:
@@ -401,6 +408,7 @@ def watch(base: list[str], times: list, timeout: float | str, *, plan: str | Non
                 remaining = remaining[current + 1:]
                 continue
             result.status = max(result.status, rc if rc >= 0 else 1)
+            result.unfinished = remaining[done:]    # the worker stopped early: its error
             remaining = []          # the worker ended: all done, or an error of its own
     return result
 
@@ -408,6 +416,7 @@ def watch(base: list[str], times: list, timeout: float | str, *, plan: str | Non
 def _frame_done(result: WatchResult, index: int, times: list, took: float, payload: dict,
                 warn, on_frame) -> None:
     if "failed" in payload:
+        result.failed_indices.append(index)
         note = result.failures.add(times[index], payload["failed"])
         if note and warn is not None:
             warn(note)
