@@ -337,6 +337,11 @@ def run_render(args) -> int:
         from hdfx.output.movie import check_movie_args
 
         check_movie_args(args)
+        from hdfx.output.writers import check_file_path
+
+        for flag, path in (("--movie", args.movie), ("--contactSheet", args.contactSheet)):
+            if path:
+                check_file_path(path, flag)     # before the first frame, not after the last
     plan = RenderPlan.from_args(args)
     for note in plan.notes:
         log.debug(note)

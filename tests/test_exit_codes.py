@@ -70,3 +70,43 @@ def test_non_finite_and_huge_texels_are_sanitised_with_one_warning(stage, tmp_pa
     assert np.isfinite(px).all() and px.max() <= 65504
     assert px[16, 6, :3] == pytest.approx([0, 0, 0], abs=1e-6)       # Inf read as 0
     assert px[20, 24, 0] == pytest.approx(0.25, abs=0.02)
+
+
+def test_unwritable_movie_and_contact_sheet_are_reported_before_the_first_frame(stage,
+                                                                                tmp_path):
+    blocker = tmp_path / "blocked"
+    blocker.write_text("a file, not a folder")
+    out = tmp_path / "o"
+    for flag, name in (("--movie", "m.mp4"), ("--contactSheet", "c.png")):
+        line = one_error(run_cli("render", str(stage), str(out / "f.####.png"), "--frames",
+                                 "1:2", flag, str(blocker / name), "--imageWidth", "16",
+                                 "--quiet"))
+        assert line.startswith(f"hdfx: error: {flag} ") and str(blocker) in line, line
+        assert not out.exists() or not any(out.iterdir()), "no frame before the check"
+
+
+INJECT = ("import sys; from hdfx.farm import session\n"
+          "def render(self, i): raise RuntimeError('injected fault at frame %d' % i)\n"
+          "session.RenderSession.render = render\n"
+          "from hdfx.cli import main; sys.exit(main(sys.argv[1:]))")
+
+
+@pytest.mark.parametrize("frames", ["1", "1:2"])
+def test_internal_error_is_one_line_that_says_how_to_report_it(stage, tmp_path, frames):
+    """An internal failure (injected: the frame render raises), in-process (one frame) and
+    in a watchdog worker (a range): exit 1, one line naming the exception and HDFX_DEBUG=1;
+    with HDFX_DEBUG=1 the traceback."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-c", INJECT, "render", str(stage), str(tmp_path / "f.####.exr"),
+           "--frames", frames, "--imageWidth", "16", "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert lines == ["hdfx: internal error: RuntimeError: injected fault at frame 0 "
+                     "(HDFX_DEBUG=1 shows the traceback)"], proc.stderr
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120,
+                          env={**__import__("os").environ, "HDFX_DEBUG": "1"})
+    assert proc.returncode == 1 and "Traceback" in proc.stderr
+    assert "injected fault at frame 0" in proc.stderr

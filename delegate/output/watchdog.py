@@ -237,7 +237,10 @@ def _start_worker(cmd: list[str], write_fd: int, read_fd: int, fork: bool, captu
         rc = cli.main(cmd)
     except SystemExit as exc:
         rc = exc.code if isinstance(exc.code, int) else 1
-    except BaseException:                          # noqa: BLE001 - main() reports its own
+    except BaseException:                          # noqa: BLE001 - HDFX_DEBUG=1: main()
+        import traceback                           # re-raised; show it as Python would
+
+        traceback.print_exc()
         rc = 1
     finally:
         try:
@@ -437,10 +440,10 @@ def supervise(argv: list[str], times: list, timeout: float | str, stats_path: st
     ``timeout`` per frame (seconds or ``auto``); ``plan``: the ``--planFrames`` spec.
     Returns the exit status."""
     from hdfx.errors import OutputError
-    from hdfx.output.writers import check_stats_path, write_json
+    from hdfx.output.writers import check_file_path, write_json
 
     if stats_path:
-        check_stats_path(stats_path)            # before any frame
+        check_file_path(stats_path)             # before any frame
     base = _strip(argv, {"--frameTimeout": 1, "--frames": 1, "-f": 1, "--stats": 1,
                          "--planFrames": 1})
     res = watch(base, times, timeout, plan=plan,

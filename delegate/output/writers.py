@@ -373,22 +373,23 @@ def check_run_outputs(color_paths: Sequence[str], aovs: Sequence[str] = ("color"
         for aov in aovs:
             check_output_writable(aov_path(os.fspath(path), aov))
     if stats is not None:
-        check_stats_path(stats)
+        check_file_path(stats)
 
 
-def check_stats_path(stats: str) -> None:
-    """The ``--stats`` path is a file that can be created; :class:`OutputError` if not."""
+def check_file_path(stats: str, flag: str = "--stats") -> None:
+    """The path given to ``flag`` (``--stats``, ``--movie``, ``--contactSheet``) is a file
+    that can be created; :class:`OutputError` naming the flag if not."""
     stats = os.fspath(stats)
     if os.path.isdir(stats):
-        raise OutputError(f"--stats {stats}: it is a folder")
+        raise OutputError(f"{flag} {stats}: it is a folder")
     try:
         _make_parent(stats)
     except OutputError as exc:
-        raise OutputError(f"--stats {exc}") from None
+        raise OutputError(f"{flag} {exc}") from None
     try:
         temp, fd = claim_temp(stats)
     except OSError as exc:
-        raise OutputError(f"--stats {stats}: cannot write: {exc.strerror or exc}") from None
+        raise OutputError(f"{flag} {stats}: cannot write: {exc.strerror or exc}") from None
     _remove_quietly(temp)
     _release_temp(fd)
 
