@@ -37,7 +37,9 @@ def test_a_frame_past_the_timeout_fails_and_the_range_goes_on(tmp_path):
         assert px[16, 16, 3] > 0.99 and 0.4 < px[16, 16, 0] < 0.6
     s = json.loads(stats.read_text())
     assert [f["frame"] for f in s["frames_failed"]] == [2.0]
-    assert 3.0 in [f["frame"] for f in s["frames"]]
+    assert "--frameTimeout 8 s" in s["frames_failed"][0]["reason"]
+    # frame 1 was rendered by the worker that was killed at frame 2: its record stays
+    assert [f["frame"] for f in s["frames"]] == [1.0, 3.0] and s["frames_rendered"] == 2
     assert wall < 120, f"the watchdog should bound the run ({wall:.0f} s)"
 
 
