@@ -116,8 +116,8 @@ def add_render_arguments(p) -> None:
     p.add_argument("--frameTimeout", type=float, metavar="SEC",
                    help="fail a frame that renders longer than SEC seconds and go on with the "
                         "next in a fresh worker process; 0: no watchdog (default for a range: "
-                        "$HDFX_FRAME_TIMEOUT, else the first frame 600 s, then 10x the "
-                        "slowest frame, at least 120 s; README 'Failure behaviour')")
+                        "$HDFX_FRAME_TIMEOUT, else a worker's first frame 600 s, then 10x "
+                        "the slowest frame, at least 120 s; README 'Failure behaviour')")
     p.add_argument("--skip-existing", action="store_true",
                    help="do not re-render frames whose files all exist and verify (resume a "
                         "render)")
@@ -320,16 +320,19 @@ def run_render(args) -> int:
 
     frames_given = parse_frame_spec(args.frames) if args.frames else None
     try:
-        timeout = watchdog.default_timeout(args.frameTimeout, len(frames_given or [None]),
-                                           farm=bool(args.scheduler))
+        # the default: for the hdfx command; main(argv) from Python renders in its process
+        timeout = watchdog.default_timeout(
+            args.frameTimeout, len(frames_given or [None]),
+            default=getattr(args, "command_line", False) and not args.scheduler)
     except ValueError as exc:
         raise HdfxError(str(exc)) from None
+    log = log_from_args(args)
     if timeout is not None and not args.scheduler:     # a supervisor of worker processes
         return watchdog.supervise(args.argv, frames_given or [None], timeout, args.stats,
-                                  args.quiet, plan=args.planFrames or args.frames)
+                                  args.quiet, plan=args.planFrames or args.frames,
+                                  warn=log.warning)
     supervised = watchdog.supervised()
     watchdog.worker_started()
-    log = log_from_args(args)
     if args.disableGpu:
         log.debug("--disableGpu has no effect: hdfx renders with OpenGL on EGL (llvmpipe "
                   "where there is no GPU)")
@@ -484,6 +487,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
+    args.command_line = argv is None        # the hdfx command (the watchdog's default)
     try:
         from hdfx.errors import HdfxError
     except ImportError as exc:  # pragma: no cover

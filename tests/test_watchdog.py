@@ -117,6 +117,8 @@ def test_the_automatic_limit():
     assert frame_limit("auto", None) == 600          # the first frame: start-up included
     assert frame_limit("auto", 0.05) == 120          # the floor
     assert frame_limit("auto", 30.0) == 300          # 10x the slowest frame so far
+    assert frame_limit("auto", 0.05, first=True) == 600     # a replacement worker's first
+    assert frame_limit("auto", 90.0, first=True) == 900
     assert frame_limit(7.5, None) == frame_limit(7.5, 100.0) == 7.5
 
 

@@ -11,10 +11,11 @@ the frames after it. Frames already written stay; the run ends with one error li
 the frames that failed and exits 2.
 
 The limit (``frame_limit``): ``--frameTimeout SEC`` is a fixed one; without the flag a range
-of more than one frame (not on a farm) runs under the default, ``HDFX_FRAME_TIMEOUT`` seconds
-when that is set, else ``auto``: the first frame may take ``FIRST_FRAME_S``, every later
-one ``max(FLOOR_S, FACTOR x the slowest frame so far)``. ``--frameTimeout 0`` (or
-``HDFX_FRAME_TIMEOUT=0``) turns the watchdog off.
+of more than one frame given to the ``hdfx`` command (not on a farm, and not
+``hdfx.cli.main(argv)`` called from Python, which renders in its caller's process) runs
+under the default, ``HDFX_FRAME_TIMEOUT`` seconds when that is set, else ``auto``: a
+worker's first frame may take ``FIRST_FRAME_S``, every later one ``max(FLOOR_S, FACTOR x the
+slowest frame so far)``. ``--frameTimeout 0`` (or ``HDFX_FRAME_TIMEOUT=0``) turns the watchdog off.
 
 Workers are forked from the supervisor (before it has imported USD or made a GL context, so
 the child starts where a fresh ``hdfx render`` would, without paying a second interpreter's
@@ -94,10 +95,11 @@ def _json_default(o):
     return str(o)
 
 
-def default_timeout(flag: float | None, frames: int, farm: bool) -> float | str | None:
+def default_timeout(flag: float | None, frames: int, default: bool) -> float | str | None:
     """The watchdog's limit for a run: ``flag`` (``--frameTimeout``; 0 = off) when given,
-    else for a range of more than one frame off a farm ``HDFX_FRAME_TIMEOUT`` or ``"auto"``;
-    ``None``: no watchdog. ``ValueError`` for a negative or non-numeric value."""
+    else, where a ``default`` applies (the ``hdfx`` command, not on a farm) to a range of
+    more than one frame, ``HDFX_FRAME_TIMEOUT`` or ``"auto"``; ``None``: no watchdog.
+    ``ValueError`` for a negative or non-numeric value."""
     def check(value: float, what: str) -> float:
         if not (value >= 0 and math.isfinite(value)):
             raise ValueError(f"{what} must be a number of seconds >= 0 (0: no watchdog), "
@@ -106,7 +108,7 @@ def default_timeout(flag: float | None, frames: int, farm: bool) -> float | str 
 
     if flag is not None:
         return check(flag, "--frameTimeout") or None
-    if farm or frames < 2:
+    if not default or frames < 2:
         return None
     env = os.environ.get(DEFAULT_ENV, "").strip()
     if env:
@@ -121,19 +123,20 @@ def default_timeout(flag: float | None, frames: int, farm: bool) -> float | str 
     return "auto"
 
 
-def frame_limit(timeout: float | str, slowest: float | None) -> float:
-    """Seconds the next frame may take: ``timeout`` when fixed; ``auto``: ``FIRST_FRAME_S``
-    before any frame was measured, then ``max(FLOOR_S, FACTOR * slowest)``."""
+def frame_limit(timeout: float | str, slowest: float | None, first: bool = False) -> float:
+    """Seconds the next frame may take: ``timeout`` when fixed; ``auto``: the ``first``
+    frame of a worker (it pays the start-up: program links, texture decodes) and any frame
+    before one was measured ``FIRST_FRAME_S``, every frame ``max(FLOOR_S, FACTOR *
+    slowest)`` at least."""
     if timeout != "auto":
         return float(timeout)
-    if slowest is None:
-        return FIRST_FRAME_S
-    return max(FLOOR_S, FACTOR * slowest)
+    limit = FIRST_FRAME_S if first or slowest is None else FLOOR_S
+    return max(limit, FACTOR * slowest) if slowest is not None else limit
 
 
 def describe(timeout: float | str) -> str:
     if timeout == "auto":
-        return (f"the default frame timeout (first frame {FIRST_FRAME_S:g} s, then "
+        return (f"the default frame timeout (a worker's first frame {FIRST_FRAME_S:g} s, then "
                 f"{FACTOR:g}x the slowest frame, at least {FLOOR_S:g} s; --frameTimeout SEC "
                 f"sets one, 0 turns it off)")
     return f"--frameTimeout {timeout:g} s"
@@ -341,7 +344,7 @@ def watch(base: list[str], times: list, timeout: float | str, *, plan: str | Non
             timed_out = False
             try:
                 while True:
-                    limit = frame_limit(timeout, result.slowest)
+                    limit = frame_limit(timeout, result.slowest, first=done == 0)
                     wait = 0.5 if started is None else max(
                         0.05, limit - (time.monotonic() - started))
                     ready, _, _ = select.select([read_fd], [], [], min(wait, 0.5))
@@ -434,11 +437,15 @@ def _frame_done(result: WatchResult, index: int, times: list, took: float, paylo
 
 
 def supervise(argv: list[str], times: list, timeout: float | str, stats_path: str | None,
-              quiet: bool, plan: str | None = None) -> int:
+              quiet: bool, plan: str | None = None, warn=None) -> int:
     """Render ``times`` (the expanded ``--frames``; ``[None]`` for the worker's default)
     with ``argv`` (the user's ``render ...`` arguments) in worker processes under
-    ``timeout`` per frame (seconds or ``auto``); ``plan``: the ``--planFrames`` spec.
+    ``timeout`` per frame (seconds or ``auto``); ``plan``: the ``--planFrames`` spec;
+    ``warn(text)`` says a failed frame (the run's log; default: a ``hdfx: warning:`` line).
     Returns the exit status."""
+    if warn is None:
+        def warn(note: str) -> None:
+            print(f"hdfx: warning: {note}", file=sys.stderr)
     from hdfx.errors import OutputError
     from hdfx.output.writers import check_file_path, write_json
 
@@ -446,12 +453,10 @@ def supervise(argv: list[str], times: list, timeout: float | str, stats_path: st
         check_file_path(stats_path)             # before any frame
     base = _strip(argv, {"--frameTimeout": 1, "--frames": 1, "-f": 1, "--stats": 1,
                          "--planFrames": 1})
-    res = watch(base, times, timeout, plan=plan,
-                warn=lambda note: print(f"hdfx: warning: {note}", file=sys.stderr))
+    res = watch(base, times, timeout, plan=plan, warn=warn)
     if res.timed_out and any(a.split("=", 1)[0] in ("--movie", "--contactSheet")
                              for a in argv):
-        print("hdfx: warning: --movie/--contactSheet not written: frames of the range "
-              "failed", file=sys.stderr)
+        warn("--movie/--contactSheet not written: frames of the range failed")
     if stats_path:
         merged = dict(res.worker_stats[-1]) if res.worker_stats else {}
         merged["frames"] = sorted(res.records, key=lambda r: (r.get("frame") is None,
