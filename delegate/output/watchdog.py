@@ -233,8 +233,9 @@ def _start_worker(cmd: list[str], write_fd: int, read_fd: int, fork: bool, captu
     try:                                            # the worker: a fresh hdfx render
         os.close(read_fd)
         _die_with_parent()
-        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+        for sig in (signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)   # "hdfx: interrupted"
         os.environ[PROGRESS_ENV] = str(write_fd)
         cli._AGE_OFFSET = age       # the render's start-up counts from the supervisor's start
         rc = cli.main(cmd)
@@ -255,7 +256,8 @@ def _start_worker(cmd: list[str], write_fd: int, read_fd: int, fork: bool, captu
 
 class _PassSignals:
     """While supervising: SIGTERM/SIGINT/SIGHUP go to the worker; after it ended, the
-    supervisor ends as the signal says (the exit status of a killed render)."""
+    supervisor ends as the signal says (the exit status of a killed render), or for SIGINT
+    with the worker's status (130, "hdfx: interrupted")."""
 
     SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
@@ -276,7 +278,7 @@ class _PassSignals:
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
             signal.signal(sig, old)
-        if self.received is not None:
+        if self.received not in (None, signal.SIGINT):     # SIGINT: the worker said it
             signal.signal(self.received, signal.SIG_DFL)
             os.kill(os.getpid(), self.received)
 
