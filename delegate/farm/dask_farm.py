@@ -12,6 +12,12 @@ scheduler reschedules a lost worker's chunk on another worker (Dask's
 ``distributed.scheduler.allowed-failures`` times), ``--retries`` re-runs a chunk that
 raised. Workers report each frame on the ``hdfx-progress`` event topic; the client feeds
 them into the same progress output as a single-process run.
+
+With ``--frameTimeout SEC`` a chunk runs under the frame watchdog (output/watchdog.py) in a
+render process of its own below the worker: a frame over the timeout fails and the chunk
+goes on in a fresh process (no retry: the frame would run away again); a render process
+that dies otherwise makes the task raise, so ``--retries`` re-runs the chunk. The client
+counts the failed frames into the run's exit status.
 """
 from __future__ import annotations
 
