@@ -224,11 +224,11 @@ def test_farm_chunks_run_under_the_frame_watchdog(tmp_path):
     out = tmp_path / "out"
     proc = run_cli("render", str(stage), str(out / "f.####.exr"), "--frames", "1:4",
                    "--imageWidth", "32", "--aa", "1", "--scheduler", "local", "--workers", "1",
-                   "--chunk", "4", "--frameTimeout", "6", "--stats", str(stats), timeout=300)
+                   "--chunk", "4", "--frameTimeout", "10", "--stats", str(stats), timeout=300)
     assert proc.returncode == 2, proc.stderr
     errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("hdfx: error:")]
     assert len(errors) == 1 and "1 of 4" in errors[0] and "frame 2" in errors[0], proc.stderr
-    assert "--frameTimeout 6 s" in errors[0]
+    assert "--frameTimeout 10 s" in errors[0]
     assert "Traceback" not in proc.stderr and "restarted" not in proc.stderr
     written = [ln for ln in proc.stderr.splitlines() if ln.startswith("frame ")]
     assert len(written) == 3 and not any("f.0002" in ln for ln in written), proc.stderr

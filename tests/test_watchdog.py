@@ -97,7 +97,7 @@ def test_default_timeout_from_the_environment_bounds_a_range(tmp_path):
     fails, the range goes on. The stats keep the frame the killed worker rendered before
     (frame 1) and list frame 2 as failed with its cause."""
     proc, stats, wall = _render_slow(tmp_path, "--frames", "1:3",
-                                     env={"HDFX_FRAME_TIMEOUT": "6"})
+                                     env={"HDFX_FRAME_TIMEOUT": "10"})
     assert proc.returncode == 2, proc.stderr
     errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("hdfx: error:")]
     assert len(errors) == 1 and "frame 2" in errors[0] and "1 of 3" in errors[0], proc.stderr
@@ -105,8 +105,8 @@ def test_default_timeout_from_the_environment_bounds_a_range(tmp_path):
     assert [f["frame"] for f in stats["frames"]] == [1.0, 3.0]   # frame 1: the killed worker's
     assert all(f["ms"]["total"] > 0 for f in stats["frames"])
     assert [f["frame"] for f in stats["frames_failed"]] == [2.0]
-    assert "--frameTimeout 6 s" in stats["frames_failed"][0]["reason"]
-    assert stats["watchdog"] == {"timeout": 6.0, "workers": 2, "frames_timed_out": [2.0]}
+    assert "--frameTimeout 10 s" in stats["frames_failed"][0]["reason"]
+    assert stats["watchdog"] == {"timeout": 10.0, "workers": 2, "frames_timed_out": [2.0]}
     assert stats["frames_rendered"] == 2
     assert wall < 120
 

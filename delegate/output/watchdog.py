@@ -201,7 +201,10 @@ class _Forked:
 
 
 def _die_with_parent() -> None:
-    """In a worker: be killed when the supervisor dies (Linux ``PR_SET_PDEATHSIG``)."""
+    """In a worker: be killed when the supervisor dies (Linux ``PR_SET_PDEATHSIG``). It
+    fires when the *thread* that started the worker ends: ``watch`` keeps that thread
+    waiting on the worker for the worker's whole life (which is also why a farm's render
+    process is not kept across chunks, whose tasks may run on other threads)."""
     try:
         import ctypes
 
