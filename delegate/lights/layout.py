@@ -120,7 +120,8 @@ def _glsl_members(head: str, fields: tuple[Field, ...]) -> str:
 
 # Fields that several records share, declared once.
 MULTIPLIERS = Field("params", "vec4", doc="x: diffuse multiplier, y: specular multiplier")
-IES_FRAME = Field("ies", "vec4", doc="xyz: the light's +X axis (world, unit; phi = 0), w: angleScale")
+IES_FRAME = Field("ies", "vec4",
+                  doc="xyz: the light's +X axis (world, unit; phi = 0), w: angleScale")
 
 DISTANT = Struct("DistantLight", (
     Field("direction", "vec4", doc="xyz: unit vector towards the light (world); w: angular "

@@ -41,8 +41,8 @@ import tempfile
 import threading
 import time
 
-__all__ = ["report_frame", "supervise", "frame_limit", "default_timeout", "PROGRESS_ENV",
-           "FIRST_FRAME_S", "FLOOR_S", "FACTOR"]
+__all__ = ["FACTOR", "FIRST_FRAME_S", "FLOOR_S", "PROGRESS_ENV", "default_timeout",
+           "frame_limit", "report_frame", "supervise", "watch"]
 
 #: The environment variable that gives a worker the file descriptor of its progress pipe.
 PROGRESS_ENV = "HDFX_PROGRESS_FD"
@@ -307,7 +307,8 @@ class WatchResult:
 
 def watch(base: list[str], times: list, timeout: float | str, *, plan: str | None = None,
           fork: bool | None = None, capture: bool = False, warn=None,
-          on_frame=None, cwd: str | None = None, crash_fails_frame: bool = True) -> WatchResult:
+          on_frame=None, cwd: str | None = None,
+          crash_fails_frame: bool = True) -> WatchResult:
     """Render the frames ``times`` (``[None]``: the worker's own default frame) with the
     ``hdfx`` arguments ``base`` in worker processes under ``timeout`` (seconds or ``auto``).
     ``plan``: the ``--planFrames`` spec given to every worker; ``capture``: the workers'
@@ -342,7 +343,7 @@ def watch(base: list[str], times: list, timeout: float | str, *, plan: str | Non
             stderr_lines: list[str] = []
             reader = None
             if capture and proc.stderr is not None:
-                reader = threading.Thread(target=lambda: stderr_lines.extend(proc.stderr),
+                reader = threading.Thread(target=stderr_lines.extend, args=(proc.stderr,),
                                           daemon=True)
                 reader.start()
             current, started, buffer, done = None, None, b"", 0
