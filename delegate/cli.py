@@ -386,11 +386,22 @@ def run_render(args) -> int:
         # a watchdog's worker writes in line: a frame it reports done is on the disk
         writer = FrameWriter(write_image, _write_json_atomic,
                              threaded=False if supervised else None)
+        # a watchdog's worker renders the batches its supervisor sends (output/watchdog.py)
+        batches = watchdog.requests() or [range(len(plan.times))]
+        records, skipped = [], 0
         try:
-            records, skipped = render_range(
-                session, range(len(plan.times)), writer, skip_existing=args.skip_existing,
-                on_frame=lambda i, path, ms, sk: progress.frame(plan.times[i], path, ms, sk),
-                failures=failures, warn=None if supervised else log.warning)
+            for batch in batches:
+                done, skips = render_range(
+                    session, batch, writer, skip_existing=args.skip_existing,
+                    on_frame=lambda i, path, ms, sk: progress.frame(plan.times[i], path, ms,
+                                                                    sk),
+                    failures=failures, warn=None if supervised else log.warning)
+                records += done
+                skipped += skips
+                if supervised:
+                    first = writer.first_on_disk
+                    watchdog.batch_done(dict(engine_stats(session), startup_ms=None if first
+                                             is None else round(first * 1e3, 1)))
         finally:
             writer.close()      # frames already rendered still reach the disk
         info = engine_stats(session)

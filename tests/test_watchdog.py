@@ -19,15 +19,7 @@ STAGE = effect_stage("slow.glsl", inputs=SLOW_AT_FRAME_2,
 
 
 def test_a_frame_past_the_timeout_fails_and_the_range_goes_on(tmp_path):
-    (tmp_path / "slow.glsl").write_text(slow_effect())
-    stage = tmp_path / "s.usda"
-    stage.write_text(STAGE)
-    stats = tmp_path / "stats.json"
-    t0 = time.monotonic()
-    proc = run_cli("render", str(stage), str(tmp_path / "out" / "f.####.exr"), "--frames",
-                   "1:3", "--imageWidth", "32", "--aa", "1", "--frameTimeout", "8", "--quiet",
-                   "--stats", str(stats), timeout=240)
-    wall = time.monotonic() - t0
+    proc, s, wall = _render_slow(tmp_path, "--frames", "1:3", "--frameTimeout", "8")
     assert proc.returncode == 2, proc.stderr
     errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("hdfx: error:")]
     assert len(errors) == 1 and "frame 2" in errors[0] and "--frameTimeout" in errors[0]
@@ -35,7 +27,6 @@ def test_a_frame_past_the_timeout_fails_and_the_range_goes_on(tmp_path):
     for name in ("f.0001.exr", "f.0003.exr"):
         px = oiio.ImageBuf(str(tmp_path / "out" / name)).get_pixels(oiio.FLOAT)
         assert px[16, 16, 3] > 0.99 and 0.4 < px[16, 16, 0] < 0.6
-    s = json.loads(stats.read_text())
     assert [f["frame"] for f in s["frames_failed"]] == [2.0]
     assert "--frameTimeout 8 s" in s["frames_failed"][0]["reason"]
     # frame 1 was rendered by the worker that was killed at frame 2: its record stays

@@ -13,11 +13,11 @@ scheduler reschedules a lost worker's chunk on another worker (Dask's
 raised. Workers report each frame on the ``hdfx-progress`` event topic; the client feeds
 them into the same progress output as a single-process run.
 
-With ``--frameTimeout SEC`` a chunk runs under the frame watchdog (output/watchdog.py) in a
-render process of its own below the worker: a frame over the timeout fails and the chunk
-goes on in a fresh process (no retry: the frame would run away again); a render process
-that dies otherwise makes the task raise, so ``--retries`` re-runs the chunk. The client
-counts the failed frames into the run's exit status.
+With ``--frameTimeout SEC`` the job's session is a render process below the worker (a
+watchdog ``Watcher``, kept across chunks) instead of an engine: a frame over the timeout
+fails and the chunk goes on in a fresh process (no retry: the frame would run away again);
+a render process that dies otherwise makes the task raise, so ``--retries`` re-runs the
+chunk. The client counts the failed frames into the run's exit status.
 """
 from __future__ import annotations
 
@@ -62,6 +62,32 @@ class _Job:
         self.session.close()
 
 
+class _WatchedJob:
+    """A worker's open job under ``--frameTimeout``: a watchdog ``Watcher`` whose render
+    process (spawned on the session's thread, which it dies with) renders the chunks, kept
+    from chunk to chunk until a frame runs past the timeout."""
+
+    def __init__(self, ns) -> None:
+        import tempfile
+
+        from hdfx.output.watchdog import Watcher
+
+        self.scratch = tempfile.mkdtemp(prefix="hdfx-watchdog-")
+        cwd = ns.watch_cwd if os.path.isdir(ns.watch_cwd) else None
+        self.watcher = Watcher(ns.watch_argv, ns.watch_times, ns.frameTimeout, self.scratch,
+                               plan=ns.planFrames, fork=False, capture=True, cwd=cwd,
+                               crash_fails_frame=False)
+        self.watcher.paths = ns.watch_paths
+
+    def close(self) -> None:
+        import shutil
+
+        try:
+            self.watcher.close()
+        finally:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+
+
 def _session_thread(ns):
     """A ``_Job`` living on its own thread (``hdfx.engine.EngineThread``: GL contexts belong
     to the thread that made them); ``call(fn)`` runs ``fn(job)`` there, ``open_ms`` is what
@@ -71,7 +97,7 @@ def _session_thread(ns):
     class SessionThread(EngineThread):
         def _make(self, settings):
             t0 = time.perf_counter()
-            job = _Job(ns)
+            job = _WatchedJob(ns) if getattr(ns, "frameTimeout", None) else _Job(ns)
             self.open_ms = (time.perf_counter() - t0) * 1e3
             return job
 
@@ -133,7 +159,9 @@ def render_chunk(ns, indices: list[int], chunk: int) -> dict:
                                  "ms": ms, "worker": name, "pid": pid})
 
     if getattr(ns, "frameTimeout", None):
-        return _watched_chunk(ns, indices, chunk, worker, name, pid)
+        st, _ = _session_for(ns)
+        return st.call(lambda job: _watched_chunk(job.watcher, indices, chunk, worker, name,
+                                                  pid))
     try:
         st, opened = _session_for(ns)
         records, _ = st.call(lambda j: render_range(j.session, indices, j.writer,
@@ -150,43 +178,42 @@ class ChunkWorkerDied(RuntimeError):
     raises, and ``--retries`` re-runs the chunk."""
 
 
-def _watched_chunk(ns, indices: list[int], chunk: int, worker, name: str, pid: int) -> dict:
-    """A chunk under the frame watchdog (output/watchdog.py): its frames render in a render
-    process of their own (spawned: a Dask worker runs threads), which is killed past
-    ``--frameTimeout``; that frame fails and a fresh process goes on with the chunk's next
-    frames. The chunk returns its frames' records and failures; a render process that dies
-    otherwise fails the task (``--retries``), a user error stops the job (no retry)."""
-    from hdfx.output.watchdog import watch
+def _watched_chunk(watcher, indices: list[int], chunk: int, worker, name: str,
+                   pid: int) -> dict:
+    """A chunk under the frame watchdog (output/watchdog.py), on the job's session thread:
+    the job's render process renders its frames and is killed past ``--frameTimeout``; that
+    frame fails and a fresh process goes on with the chunk's next frames. The chunk returns
+    its frames' records and failures; a render process that dies otherwise fails the task
+    (``--retries``), a user error stops the job (no retry)."""
+    from hdfx.output.watchdog import WatchResult
 
-    plan_times = ns.watch_times
-    times = [plan_times[i] for i in indices]
-    paths = ns.watch_paths
+    paths = watcher.paths
 
-    def on_frame(k, payload):
+    def on_frame(i, payload):
         if "failed" in payload or payload.get("skipped"):
             return
-        i = indices[k]
         worker.log_event(TOPIC, {"event": "frame", "chunk": chunk, "index": i,
                                  "path": paths[i], "ms": payload.get("ms", {}).get("total"),
                                  "worker": name, "pid": pid})
 
-    res = watch(ns.watch_argv, times, ns.frameTimeout, plan=ns.planFrames, fork=False,
-                capture=True, on_frame=on_frame, crash_fails_frame=False,
-                cwd=ns.watch_cwd if os.path.isdir(ns.watch_cwd) else None)
-    if res.unfinished and res.status == 2 and res.errors:     # a user error: no retry
-        return {"chunk": chunk, "error": res.errors[-1].removeprefix("hdfx: error: "),
-                "worker": name, "pid": pid}
+    res, before = WatchResult(), watcher.workers
+    watcher.render(indices, res, on_frame=on_frame)
     if res.unfinished:
+        errors, watcher.errors = watcher.errors, []
+        if res.status == 2 and errors:          # a user error: no retry
+            return {"chunk": chunk, "error": errors[-1].removeprefix("hdfx: error: "),
+                    "worker": name, "pid": pid}
         raise ChunkWorkerDied(f"chunk {chunk}: its render process ended with status "
-                              f"{res.status} before frame {times[res.unfinished[0]]}: "
-                              f"{'; '.join(res.errors) or 'no message'}")
-    stats = res.worker_stats[-1] if res.worker_stats else {}
-    info = {k: stats.get(k, v) for k, v in _no_engine().items()}
+                              f"{res.status} before frame "
+                              f"{watcher.times[res.unfinished[0]]}: "
+                              f"{'; '.join(errors) or 'no message'}")
+    info = {k: (res.engine or {}).get(k, v) for k, v in _no_engine().items()}
+    started = watcher.workers - before      # render processes this chunk started
     return {"chunk": chunk, "records": res.records, "engine": info, "worker": name,
-            "pid": pid, "open_ms": stats.get("startup_ms"),     # its render process's
+            "pid": pid, "open_ms": info["startup_ms"] if started else None,
             "failed": [list(f) for f in res.failures.failed],
-            "failed_indices": [indices[k] for k in res.failed_indices],
-            "processes": res.workers}
+            "failed_indices": list(res.failed_indices),
+            "processes": started}
 
 
 # --------------------------------------------------------------------------- client side

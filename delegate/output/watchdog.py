@@ -2,13 +2,15 @@
 
 A GL draw cannot be interrupted from inside its process (an effect with an endless loop keeps
 llvmpipe busy for as long as it runs, a GPU driver may hang outright), so under the watchdog
-the CLI is a supervisor: it runs the range in a worker process (the same ``hdfx render``
-with ``--frameTimeout 0``, told the frames still to do and, as ``--planFrames``, the whole
-range, so a replacement worker makes the same range-wide choices) that reports on a pipe when
-each frame starts and ends, with the frame's stats record. A frame that runs past its limit
-is reported as failed, the worker is killed and a fresh one (a fresh GL context) goes on with
-the frames after it. Frames already written stay; the run ends with one error line naming
-the frames that failed and exits 2.
+the CLI is a supervisor (``Watcher``): it runs the range in a worker process (the same
+``hdfx render`` with ``--frameTimeout 0``, ``--frames`` the whole range and ``--planFrames``,
+so a replacement worker makes the same range-wide choices) that renders the batches of frame
+positions it is sent on a request pipe and reports on a progress pipe when each frame starts
+and ends, with the frame's stats record, and when a batch is done. A frame that runs past its
+limit is reported as failed, the worker is killed and a fresh one (a fresh GL context) goes
+on with the frames after it. Frames already written stay; the run ends with one error line
+naming the frames that failed and exits 2. A farm worker keeps its render process across
+chunks (farm/dask_farm.py).
 
 The limit (``frame_limit``): ``--frameTimeout SEC`` is a fixed one; without the flag a range
 of more than one frame given to the ``hdfx`` command (not on a farm, and not
@@ -46,6 +48,8 @@ __all__ = ["FACTOR", "FIRST_FRAME_S", "FLOOR_S", "PROGRESS_ENV", "default_timeou
 
 #: The environment variable that gives a worker the file descriptor of its progress pipe.
 PROGRESS_ENV = "HDFX_PROGRESS_FD"
+#: The environment variable that gives a worker the read end of its request pipe.
+REQUEST_ENV = "HDFX_REQUEST_FD"
 #: The environment variable that sets the default timeout of ranges (seconds; 0: off).
 DEFAULT_ENV = "HDFX_FRAME_TIMEOUT"
 #: The automatic default: the first frame's limit, the later frames' floor and factor.
@@ -83,16 +87,9 @@ def report_frame(event: str, index: int, payload: dict | None = None) -> None:
 
 
 def _json_default(o):
-    try:
-        import numpy as np
+    from hdfx.cli import _json_default as default     # numpy values as the CLI's stats
 
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    return str(o)
+    return default(o)
 
 
 def default_timeout(flag: float | None, frames: int, default: bool) -> float | str | None:
@@ -214,14 +211,17 @@ def _die_with_parent() -> None:
         pass
 
 
-def _start_worker(cmd: list[str], write_fd: int, read_fd: int, fork: bool, capture: bool,
+def _start_worker(cmd: list[str], fds: tuple[int, int, int, int], fork: bool, capture: bool,
                   cwd: str | None = None):
-    """Start a worker running ``hdfx`` ``cmd`` with its progress pipe on ``write_fd`` (a
-    spawned one in ``cwd``; it sets its own PR_SET_PDEATHSIG: ``worker_started``)."""
+    """Start a worker running ``hdfx`` ``cmd``; ``fds``: (progress read end, progress write
+    end, request read end, request write end) - the worker keeps the write end of the
+    progress pipe and the read end of the request pipe (a spawned one runs in ``cwd`` and
+    sets its own PR_SET_PDEATHSIG: ``worker_started``)."""
+    progress_r, progress_w, request_r, request_w = fds
     if not fork:
-        env = dict(os.environ, **{PROGRESS_ENV: str(write_fd)})
+        env = dict(os.environ, **{PROGRESS_ENV: str(progress_w), REQUEST_ENV: str(request_r)})
         return subprocess.Popen([sys.executable, "-m", "hdfx.cli", *cmd], env=env,
-                                pass_fds=(write_fd,), cwd=cwd,
+                                pass_fds=(progress_w, request_r), cwd=cwd,
                                 stdout=subprocess.DEVNULL if capture else None,
                                 stderr=subprocess.PIPE if capture else None, text=True)
     from hdfx import cli
@@ -234,12 +234,14 @@ def _start_worker(cmd: list[str], write_fd: int, read_fd: int, fork: bool, captu
         return _Forked(pid)
     rc = 1
     try:                                            # the worker: a fresh hdfx render
-        os.close(read_fd)
+        os.close(progress_r)
+        os.close(request_w)
         _die_with_parent()
         for sig in (signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)   # "hdfx: interrupted"
-        os.environ[PROGRESS_ENV] = str(write_fd)
+        os.environ[PROGRESS_ENV] = str(progress_w)
+        os.environ[REQUEST_ENV] = str(request_r)
         cli._AGE_OFFSET = age       # the render's start-up counts from the supervisor's start
         rc = cli.main(cmd)
     except SystemExit as exc:
@@ -287,7 +289,7 @@ class _PassSignals:
 
 
 class WatchResult:
-    """What ``watch`` saw: per-frame records, failures, workers."""
+    """What a watch saw: per-frame records, failures, the last engine entries."""
 
     def __init__(self) -> None:
         from hdfx.output.frames import FrameFailures
@@ -295,151 +297,221 @@ class WatchResult:
         self.records: list[dict] = []
         self.skipped = 0
         self.failures = FrameFailures()
-        self.worker_stats: list[dict] = []
-        self.workers = 0
-        self.timed_out: list[int] = []
-        self.failed_indices: list[int] = []     # positions in ``times`` of failed frames
+        self.timed_out: list[int] = []          # positions in ``times`` of timed-out frames
+        self.failed_indices: list[int] = []     # ... of every failed frame
         self.unfinished: list[int] = []         # ... of frames a worker that ended left
         self.status = 0
-        self.errors: list[str] = []     # the workers' own error lines (captured workers)
+        self.engine: dict | None = None         # the worker's engine entries after a batch
+        self.interrupted = False                # a signal ended the watch
+
+
+class Watcher:
+    """Worker processes rendering positions of ``times`` under the watchdog. A worker is
+    started with ``--frames`` all of ``times`` (and ``--planFrames plan``) and renders the
+    batches of positions it is sent on its request pipe (``requests``); it is kept across
+    ``render`` calls (a farm worker's chunks) until it is killed past the limit, dies, or
+    ``close()`` lets it finish. ``capture``: workers' stdout dropped and stderr kept
+    (``errors``); ``crash_fails_frame=False``: a worker that dies in a frame ends the batch
+    with status 1 (a farm task then raises and is retried) instead of failing that frame."""
+
+    def __init__(self, base: list[str], times: list, timeout: float | str, scratch: str, *,
+                 plan: str | None = None, fork: bool | None = None, capture: bool = False,
+                 cwd: str | None = None, crash_fails_frame: bool = True,
+                 signals: _PassSignals | None = None) -> None:
+        self.base, self.times, self.timeout, self.scratch = list(base), times, timeout, scratch
+        self.plan, self.capture, self.cwd = plan, capture, cwd
+        self.fork = can_fork() if fork is None else fork
+        self.crash_fails_frame, self.signals = crash_fails_frame, signals
+        self.proc = None
+        self.workers = 0
         self.slowest: float | None = None
+        self.worker_stats: list[dict] = []
+        self.errors: list[str] = []
+        self.no_movie = False
+
+    # ------------------------------------------------------------------ one worker
+    def _start(self) -> None:
+        self.workers += 1
+        cmd = self.base + ["--frameTimeout", "0"]
+        if self.no_movie:                   # a movie of part of the range: not made
+            cmd = _strip(cmd, {"--movie": 1, "--contactSheet": 1})
+        if self.times != [None]:
+            cmd += ["--frames", ",".join(_frame_text(t) for t in self.times)]
+            if self.plan:
+                cmd += ["--planFrames", self.plan]
+        self.stats_file = os.path.join(self.scratch, f"stats{self.workers}.json")
+        cmd += ["--stats", self.stats_file]
+        progress_r, progress_w = os.pipe()
+        request_r, request_w = os.pipe()
+        self.proc = _start_worker(cmd, (progress_r, progress_w, request_r, request_w),
+                                  self.fork, self.capture, self.cwd)
+        os.close(progress_w)
+        os.close(request_r)
+        self.progress_fd, self.buffer, self.done_here = progress_r, b"", 0
+        self.request = os.fdopen(request_w, "w", buffering=1)
+        if self.signals is not None:
+            self.signals.proc = self.proc
+        self._stderr: list[str] = []
+        self._reader = None
+        if self.capture and self.proc.stderr is not None:
+            self._reader = threading.Thread(target=self._stderr.extend,
+                                            args=(self.proc.stderr,), daemon=True)
+            self._reader.start()
+
+    def _end(self, kill: bool) -> int:
+        """End the current worker (killed, or told there is no more and left to finish);
+        its exit status."""
+        proc = self.proc
+        try:
+            self.request.close()
+        except OSError:                     # it is gone already
+            pass
+        if kill:
+            proc.kill()
+        try:
+            while not kill and os.read(self.progress_fd, 65536):
+                pass                        # to its end (its last frames' lines: said)
+            rc = proc.wait()
+        finally:
+            os.close(self.progress_fd)
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            if self.signals is not None:
+                self.signals.proc = None
+            if self._reader is not None:
+                self._reader.join(5)
+            self.proc = None
+        self.errors += [ln.rstrip("\n") for ln in self._stderr if ln.startswith("hdfx: error:")]
+        if os.path.exists(self.stats_file):
+            with open(self.stats_file) as f:
+                self.worker_stats.append(json.load(f))
+        return rc
+
+    # ------------------------------------------------------------------ batches
+    def render(self, positions, result: WatchResult, warn=None, on_frame=None) -> None:
+        """Render ``times`` at ``positions`` into ``result``; ``warn(text)`` says a failure
+        as it happens, ``on_frame(position, payload)`` follows each frame."""
+        remaining = list(positions)
+        while remaining:
+            if self.proc is None:
+                self._start()
+            try:
+                self.request.write(",".join(str(k) for k in remaining) + "\n")
+            except OSError:                 # the worker is gone: its end is read below
+                pass
+            current, started, done, ended, timed_out = None, None, set(), False, False
+            while not ended:
+                limit = frame_limit(self.timeout, self.slowest, first=self.done_here == 0)
+                wait = 0.5 if started is None else max(0.05, limit - (time.monotonic() -
+                                                                      started))
+                ready, _, _ = select.select([self.progress_fd], [], [], min(wait, 0.5))
+                if ready:
+                    chunk = os.read(self.progress_fd, 65536)
+                    if not chunk:
+                        break                           # the worker ended
+                    self.buffer += chunk
+                    *lines, self.buffer = self.buffer.split(b"\n")
+                    for line in lines:
+                        event, _, rest = line.decode().partition(" ")
+                        k, _, payload = rest.partition(" ")
+                        k, payload = int(k), json.loads(payload) if payload else {}
+                        if event == "start":
+                            current, started = k, time.monotonic()
+                        elif event == "done":
+                            took = time.monotonic() - started if started else 0.0
+                            done.add(k)
+                            self.done_here += 1
+                            self._frame_done(result, k, took, payload, warn, on_frame)
+                            current = started = None
+                        elif event == "end":
+                            result.engine, ended = payload, True
+                if started is not None and time.monotonic() - started > limit and not (
+                        self.signals is not None and self.signals.received is not None):
+                    timed_out = True
+                    break
+            if ended:
+                return
+            rc = self._end(kill=timed_out)
+            if self.signals is not None and self.signals.received is not None:
+                result.status = max(result.status, rc if rc > 0 else 1)
+                result.interrupted = True
+                return
+            if timed_out or (rc < 0 and current is not None and self.crash_fails_frame):
+                result.failed_indices.append(current)
+                if timed_out:
+                    result.timed_out.append(current)
+                    self.no_movie = True
+                    reason = (f"the frame ran longer than {describe(self.timeout)}; its "
+                              f"worker was replaced")
+                else:
+                    reason = f"its worker died ({signal.Signals(-rc).name}); it was replaced"
+                note = result.failures.add(self.times[current], reason)
+                if note and warn is not None:
+                    warn(note)
+                if on_frame is not None:
+                    on_frame(current, {"failed": "timeout" if timed_out else "crash"})
+                remaining = remaining[remaining.index(current) + 1:]
+                continue
+            result.status = max(result.status, rc if rc >= 0 else 1)
+            result.unfinished = [k for k in remaining if k not in done]
+            return
+
+    def _frame_done(self, result: WatchResult, k: int, took: float, payload: dict, warn,
+                    on_frame) -> None:
+        if "failed" in payload:
+            result.failed_indices.append(k)
+            note = result.failures.add(self.times[k], payload["failed"])
+            if note and warn is not None:
+                warn(note)
+        elif payload.get("skipped"):
+            result.skipped += 1
+        else:
+            if payload:
+                result.records.append(payload)
+            self.slowest = took if self.slowest is None else max(self.slowest, took)
+        if on_frame is not None:
+            on_frame(k, payload)
+
+    def close(self, result: WatchResult | None = None) -> None:
+        """Let the current worker finish (its summary, stats file); its status into
+        ``result``."""
+        if self.proc is not None:
+            rc = self._end(kill=False)
+            if result is not None:
+                result.status = max(result.status, rc if rc >= 0 else 1)
 
 
 def watch(base: list[str], times: list, timeout: float | str, *, plan: str | None = None,
-          fork: bool | None = None, capture: bool = False, warn=None,
-          on_frame=None, cwd: str | None = None,
-          crash_fails_frame: bool = True) -> WatchResult:
-    """Render the frames ``times`` (``[None]``: the worker's own default frame) with the
-    ``hdfx`` arguments ``base`` in worker processes under ``timeout`` (seconds or ``auto``).
-    ``plan``: the ``--planFrames`` spec given to every worker; ``capture``: the workers'
-    stdout is dropped and their stderr kept (``errors``, for a farm task); ``warn(text)``
-    says a failure as it happens; ``on_frame(index, payload)`` after each frame. A worker
-    that dies in a frame (not killed here) fails that frame and a fresh one goes on, or
-    with ``crash_fails_frame=False`` ends the watch with status 1 (a farm task then raises
-    and is retried)."""
-    if fork is None:
-        fork = can_fork()
+          fork: bool | None = None, warn=None, on_frame=None) -> tuple[WatchResult, Watcher]:
+    """Render all of ``times`` (``[None]``: the worker's own default frame) with the ``hdfx``
+    arguments ``base`` under the watchdog, with signals passed on to the worker: the CLI's
+    supervisor. (result, the watcher: its workers and their stats files)."""
     result = WatchResult()
-    remaining = list(range(len(times)))
-    movie_flags = {"--movie": 1, "--contactSheet": 1}
     with _PassSignals() as signals, \
             tempfile.TemporaryDirectory(prefix="hdfx-watchdog-") as scratch:
-        while remaining:
-            result.workers += 1
-            frames = [times[i] for i in remaining]
-            cmd = list(base) + ["--frameTimeout", "0"]
-            if result.timed_out:            # a movie of part of the range: not made
-                cmd = _strip(cmd, movie_flags)
-            if frames != [None]:
-                cmd += ["--frames", ",".join(_frame_text(t) for t in frames)]
-                if plan:
-                    cmd += ["--planFrames", plan]
-            stats_file = os.path.join(scratch, f"stats{result.workers}.json")
-            cmd += ["--stats", stats_file]
-            read_fd, write_fd = os.pipe()
-            proc = _start_worker(cmd, write_fd, read_fd, fork, capture, cwd)
-            signals.proc = proc
-            os.close(write_fd)
-            stderr_lines: list[str] = []
-            reader = None
-            if capture and proc.stderr is not None:
-                reader = threading.Thread(target=stderr_lines.extend, args=(proc.stderr,),
-                                          daemon=True)
-                reader.start()
-            current, started, buffer, done = None, None, b"", 0
-            timed_out = False
-            try:
-                while True:
-                    limit = frame_limit(timeout, result.slowest, first=done == 0)
-                    wait = 0.5 if started is None else max(
-                        0.05, limit - (time.monotonic() - started))
-                    ready, _, _ = select.select([read_fd], [], [], min(wait, 0.5))
-                    if ready:
-                        chunk = os.read(read_fd, 65536)
-                        if not chunk:
-                            break                       # the worker closed the pipe: it ended
-                        buffer += chunk
-                        *lines, buffer = buffer.split(b"\n")
-                        for line in lines:
-                            event, _, rest = line.decode().partition(" ")
-                            k, _, payload = rest.partition(" ")
-                            k = int(k)
-                            if event == "start":
-                                current, started = k, time.monotonic()
-                            elif event == "done":
-                                took = time.monotonic() - started if started else 0.0
-                                done += 1
-                                _frame_done(result, remaining[k], times, took,
-                                            json.loads(payload) if payload else {}, warn,
-                                            on_frame)
-                                current = started = None
-                    if started is not None and time.monotonic() - started > limit \
-                            and signals.received is None:
-                        timed_out = True
-                        proc.kill()
-                        break
-                rc = proc.wait()
-            finally:
-                os.close(read_fd)
-                if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
-                signals.proc = None
-                if reader is not None:
-                    reader.join(5)
-            result.errors += [ln.rstrip("\n") for ln in stderr_lines
-                              if ln.startswith("hdfx: error:")]
-            if os.path.exists(stats_file):
-                with open(stats_file) as f:
-                    result.worker_stats.append(json.load(f))
-            if signals.received is not None:
-                result.status = max(result.status, rc if rc > 0 else 1)
-                break
-            if timed_out:
-                index = remaining[current]
-                result.timed_out.append(index)
-                result.failed_indices.append(index)
-                note = result.failures.add(
-                    times[index], f"the frame ran longer than {describe(timeout)}; "
-                                  f"its worker was replaced")
-                if note and warn is not None:
-                    warn(note)
-                if on_frame is not None:
-                    on_frame(index, {"failed": "timeout"})
-                remaining = remaining[current + 1:]
-                continue
-            if rc < 0 and current is not None and crash_fails_frame:    # died in a frame
-                index = remaining[current]
-                result.failed_indices.append(index)
-                note = result.failures.add(times[index], f"its worker died "
-                                           f"({signal.Signals(-rc).name}); it was replaced")
-                if note and warn is not None:
-                    warn(note)
-                if on_frame is not None:
-                    on_frame(index, {"failed": "crash"})
-                remaining = remaining[current + 1:]
-                continue
-            result.status = max(result.status, rc if rc >= 0 else 1)
-            result.unfinished = remaining[done:]    # the worker stopped early: its error
-            remaining = []          # the worker ended: all done, or an error of its own
-    return result
+        watcher = Watcher(base, times, timeout, scratch, plan=plan, fork=fork,
+                          signals=signals)
+        try:
+            watcher.render(range(len(times)), result, warn=warn, on_frame=on_frame)
+        finally:
+            watcher.close(result)
+    return result, watcher
 
 
-def _frame_done(result: WatchResult, index: int, times: list, took: float, payload: dict,
-                warn, on_frame) -> None:
-    if "failed" in payload:
-        result.failed_indices.append(index)
-        note = result.failures.add(times[index], payload["failed"])
-        if note and warn is not None:
-            warn(note)
-    elif payload.get("skipped"):
-        result.skipped += 1
-    else:
-        if payload:
-            result.records.append(payload)
-        result.slowest = took if result.slowest is None else max(result.slowest, took)
-    if on_frame is not None:
-        on_frame(index, payload)
+def requests():
+    """In a worker: the batches of frame positions (of its ``--frames``) the supervisor
+    sends, until it closes the request pipe; None outside a supervised run."""
+    fd = os.environ.get(REQUEST_ENV)
+    if not fd:
+        return None
+    pipe = os.fdopen(int(fd), "r")
+    return ([int(k) for k in line.split(",") if k.strip()] for line in pipe)
+
+
+def batch_done(engine: dict) -> None:
+    """In a worker: a batch is rendered; ``engine``: its engine entries (``engine_stats``)."""
+    report_frame("end", -1, engine)
 
 
 def supervise(argv: list[str], times: list, timeout: float | str, stats_path: str | None,
@@ -459,20 +531,20 @@ def supervise(argv: list[str], times: list, timeout: float | str, stats_path: st
         check_file_path(stats_path)             # before any frame
     base = _strip(argv, {"--frameTimeout": 1, "--frames": 1, "-f": 1, "--stats": 1,
                          "--planFrames": 1})
-    res = watch(base, times, timeout, plan=plan, warn=warn)
+    res, watcher = watch(base, times, timeout, plan=plan, warn=warn)
     if res.timed_out and any(a.split("=", 1)[0] in ("--movie", "--contactSheet")
                              for a in argv):
         warn("--movie/--contactSheet not written: frames of the range failed")
     if stats_path:
-        merged = dict(res.worker_stats[-1]) if res.worker_stats else {}
+        merged = dict(watcher.worker_stats[-1]) if watcher.worker_stats else {}
         merged["frames"] = sorted(res.records, key=lambda r: (r.get("frame") is None,
                                                                r.get("frame") or 0))
         merged["frames_rendered"] = len(res.records)
         merged["frames_skipped"] = res.skipped
         merged["frames_failed"] = [{"frame": f, "reason": r} for f, r in res.failures.failed]
-        merged["watchdog"] = {"timeout": timeout, "workers": res.workers,
+        merged["watchdog"] = {"timeout": timeout, "workers": watcher.workers,
                               "frames_timed_out": [times[i] for i in res.timed_out]}
-        merged["workers"] = res.workers
+        merged["workers"] = watcher.workers
         try:
             write_json(stats_path, merged, default=_json_default)
         except OutputError as exc:
