@@ -14,8 +14,16 @@ import time
 PROCESS_T0 = time.perf_counter()
 
 
+_AGE_OFFSET = 0.0   # a forked watchdog worker: its supervisor's age at the fork
+
+
 def _process_age_s() -> float:
-    """Seconds since this process started (Linux /proc), else since this module loaded."""
+    """Seconds since this process (a forked watchdog worker: its supervisor) started
+    (Linux /proc), else since this module loaded."""
+    return _AGE_OFFSET + _own_age_s()
+
+
+def _own_age_s() -> float:
     try:
         with open("/proc/self/stat") as f:
             start_ticks = float(f.read().rsplit(")", 1)[1].split()[19])
@@ -107,7 +115,9 @@ def add_render_arguments(p) -> None:
     p.add_argument("--stats", metavar="FILE.json", help="write per-frame timings and counts")
     p.add_argument("--frameTimeout", type=float, metavar="SEC",
                    help="fail a frame that renders longer than SEC seconds and go on with the "
-                        "next in a fresh worker process (README 'Failure behaviour')")
+                        "next in a fresh worker process; 0: no watchdog (default for a range: "
+                        "$HDFX_FRAME_TIMEOUT, else a worker's first frame 600 s, then 10x "
+                        "the slowest frame, at least 120 s; README 'Failure behaviour')")
     p.add_argument("--skip-existing", action="store_true",
                    help="do not re-render frames whose files all exist and verify (resume a "
                         "render)")
@@ -306,16 +316,23 @@ def run_render(args) -> int:
     from hdfx.output.writers import (DATA_AOVS, check_output_writable, check_run_outputs,
                                      image_format, write_image)
 
-    if args.frameTimeout is not None:         # a supervisor of worker processes
-        from hdfx.output.watchdog import supervise
+    from hdfx.output import watchdog
 
-        if not args.frameTimeout > 0:
-            raise HdfxError(f"--frameTimeout must be a positive number of seconds, got "
-                            f"{args.frameTimeout}")
-        frames_given = parse_frame_spec(args.frames) if args.frames else None
-        return supervise(args.argv, frames_given or [None], args.frameTimeout, args.stats,
-                         args.quiet)
+    frames_given = parse_frame_spec(args.frames) if args.frames else None
+    try:
+        # the default: for the hdfx command; main(argv) from Python renders in its process
+        timeout = watchdog.default_timeout(
+            args.frameTimeout, len(frames_given or [None]),
+            default=getattr(args, "command_line", False) and not args.scheduler)
+    except ValueError as exc:
+        raise HdfxError(str(exc)) from None
     log = log_from_args(args)
+    if timeout is not None and not args.scheduler:     # a supervisor of worker processes
+        return watchdog.supervise(args.argv, frames_given or [None], timeout, args.stats,
+                                  args.quiet, plan=args.planFrames or args.frames,
+                                  warn=log.warning)
+    supervised = watchdog.supervised()
+    watchdog.worker_started()
     if args.disableGpu:
         log.debug("--disableGpu has no effect: hdfx renders with OpenGL on EGL (llvmpipe "
                   "where there is no GPU)")
@@ -323,6 +340,11 @@ def run_render(args) -> int:
         from hdfx.output.movie import check_movie_args
 
         check_movie_args(args)
+        from hdfx.output.writers import check_file_path
+
+        for flag, path in (("--movie", args.movie), ("--contactSheet", args.contactSheet)):
+            if path:
+                check_file_path(path, flag)     # before the first frame, not after the last
     plan = RenderPlan.from_args(args)
     for note in plan.notes:
         log.debug(note)
@@ -353,16 +375,33 @@ def run_render(args) -> int:
 
         farm = run_farm(args, plan, log, progress)
         records, skipped, info = farm["records"], farm["skipped"], farm["engine"]
+        for f in farm["summary"].get("frames_failed", []):     # --frameTimeout on workers
+            note = failures.add(f["frame"], f["reason"])
+            if note:
+                log.warning(note)
         for folder in folders:          # a lost worker's temporaries
             _remove_stale_temporaries(folder)
     else:
         session = RenderSession(plan)
-        writer = FrameWriter(write_image, _write_json_atomic)
+        # a watchdog's worker writes in line: a frame it reports done is on the disk
+        writer = FrameWriter(write_image, _write_json_atomic,
+                             threaded=False if supervised else None)
+        # a watchdog's worker renders the batches its supervisor sends (output/watchdog.py)
+        batches = watchdog.requests() or [range(len(plan.times))]
+        records, skipped = [], 0
         try:
-            records, skipped = render_range(
-                session, range(len(plan.times)), writer, skip_existing=args.skip_existing,
-                on_frame=lambda i, path, ms, sk: progress.frame(plan.times[i], path, ms, sk),
-                failures=failures, warn=log.warning)
+            for batch in batches:
+                done, skips = render_range(
+                    session, batch, writer, skip_existing=args.skip_existing,
+                    on_frame=lambda i, path, ms, sk: progress.frame(plan.times[i], path, ms,
+                                                                    sk),
+                    failures=failures, warn=None if supervised else log.warning)
+                records += done
+                skipped += skips
+                if supervised:
+                    first = writer.first_on_disk
+                    watchdog.batch_done(dict(engine_stats(session), startup_ms=None if first
+                                             is None else round(first * 1e3, 1)))
         finally:
             writer.close()      # frames already rendered still reach the disk
         info = engine_stats(session)
@@ -423,6 +462,8 @@ def run_render(args) -> int:
     if farm is None:
         session.close()
     if failures:
+        if supervised:      # the supervisor said each and sums up the whole range
+            return 2
         raise HdfxError(failures.summary(len(plan.times)))
     return 0
 
@@ -457,6 +498,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
+    args.command_line = argv is None        # the hdfx command (the watchdog's default)
     try:
         from hdfx.errors import HdfxError
     except ImportError as exc:  # pragma: no cover

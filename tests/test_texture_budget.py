@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from stages import camera
 
 from hdfx.textures.loader import TextureRequest, load
 
@@ -27,15 +28,7 @@ def Mesh "quad" (prepend apiSchemas = ["MaterialBindingAPI"])
     uniform token subdivisionScheme = "none"
     rel material:binding = </Looks/M>
 }}
-def Camera "main_cam"
-{{
-    float focalLength = 35
-    float horizontalAperture = 24
-    float verticalAperture = 24
-    double3 xformOp:translate = (0, 0, 3.5)
-    uniform token[] xformOpOrder = ["xformOp:translate"]
-}}
-def Scope "Looks"
+{camera}def Scope "Looks"
 {{
     def Material "M"
     {{
@@ -55,6 +48,7 @@ def Scope "Looks"
     }}
 }}
 """
+QUAD = QUAD.replace("{camera}", camera(3.5).replace("{", "{{").replace("}", "}}"))
 
 
 def write_big_png(path, side: int) -> None:

@@ -12,6 +12,12 @@ scheduler reschedules a lost worker's chunk on another worker (Dask's
 ``distributed.scheduler.allowed-failures`` times), ``--retries`` re-runs a chunk that
 raised. Workers report each frame on the ``hdfx-progress`` event topic; the client feeds
 them into the same progress output as a single-process run.
+
+With ``--frameTimeout SEC`` the job's session is a render process below the worker (a
+watchdog ``Watcher``, kept across chunks) instead of an engine: a frame over the timeout
+fails and the chunk goes on in a fresh process (no retry: the frame would run away again);
+a render process that dies otherwise makes the task raise, so ``--retries`` re-runs the
+chunk. The client counts the failed frames into the run's exit status.
 """
 from __future__ import annotations
 
@@ -41,64 +47,64 @@ _FILE_FLAGS = ("stage", "output", "sessionLayer")
 
 
 # --------------------------------------------------------------------------- worker side
-class _SessionThread:
-    """A RenderSession living on its own thread; ``call(fn)`` runs ``fn(session, writer)``
-    there."""
+class _Job:
+    """A worker's open job: its render session and frame writer."""
 
     def __init__(self, ns) -> None:
-        self._jobs: queue.Queue = queue.Queue()
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
-        self.open_ms = 0.0
-        self._thread = threading.Thread(target=self._run, args=(ns,), daemon=True,
-                                        name="hdfx-farm-session")
-        self._thread.start()
-        self._ready.wait()
-        if self._error is not None:
-            raise self._error
-
-    def _run(self, ns) -> None:
         from hdfx.cli import FrameWriter, _write_json_atomic
         from hdfx.farm.session import RenderPlan, RenderSession
         from hdfx.output.writers import write_image
 
-        t0 = time.perf_counter()
-        try:
-            session = RenderSession(RenderPlan.from_args(ns))
-            writer = FrameWriter(write_image, _write_json_atomic, threaded=False)
-        except BaseException as exc:    # reported to the task, raised there
-            self._error = exc
-            self._ready.set()
-            return
-        self.open_ms = (time.perf_counter() - t0) * 1e3
-        self._ready.set()
-        while True:
-            fn, done = self._jobs.get()
-            if fn is None:
-                session.close()
-                done.put((None, None))
-                return
-            try:
-                done.put((fn(session, writer), None))
-            except BaseException as exc:
-                done.put((None, exc))
-
-    def call(self, fn):
-        done: queue.Queue = queue.Queue()
-        self._jobs.put((fn, done))
-        result, exc = done.get()
-        if exc is not None:
-            raise exc
-        return result
+        self.session = RenderSession(RenderPlan.from_args(ns))
+        self.writer = FrameWriter(write_image, _write_json_atomic, threaded=False)
 
     def close(self) -> None:
-        done: queue.Queue = queue.Queue()
-        self._jobs.put((None, done))
-        done.get()
-        self._thread.join()
+        self.session.close()
 
 
-_SESSIONS: dict[str, _SessionThread] = {}     # per worker process: job key -> session
+class _WatchedJob:
+    """A worker's open job under ``--frameTimeout``: a watchdog ``Watcher`` whose render
+    process (spawned on the session's thread, which it dies with) renders the chunks, kept
+    from chunk to chunk until a frame runs past the timeout."""
+
+    def __init__(self, ns) -> None:
+        import tempfile
+
+        from hdfx.output.watchdog import Watcher
+
+        self.scratch = tempfile.mkdtemp(prefix="hdfx-watchdog-")
+        cwd = ns.watch_cwd if os.path.isdir(ns.watch_cwd) else None
+        self.watcher = Watcher(ns.watch_argv, ns.watch_times, ns.frameTimeout, self.scratch,
+                               plan=ns.planFrames, fork=False, capture=True, cwd=cwd,
+                               crash_fails_frame=False)
+        self.watcher.paths = ns.watch_paths
+
+    def close(self) -> None:
+        import shutil
+
+        try:
+            self.watcher.close()
+        finally:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+
+
+def _session_thread(ns):
+    """A ``_Job`` living on its own thread (``hdfx.engine.EngineThread``: GL contexts belong
+    to the thread that made them); ``call(fn)`` runs ``fn(job)`` there, ``open_ms`` is what
+    opening the job took."""
+    from hdfx.engine import EngineThread
+
+    class SessionThread(EngineThread):
+        def _make(self, settings):
+            t0 = time.perf_counter()
+            job = _WatchedJob(ns) if getattr(ns, "frameTimeout", None) else _Job(ns)
+            self.open_ms = (time.perf_counter() - t0) * 1e3
+            return job
+
+    return SessionThread(name="hdfx-farm-session")
+
+
+_SESSIONS: dict[str, Any] = {}     # per worker process: job key -> session
 _SESSIONS_LOCK = threading.Lock()
 MAX_SESSIONS = 2                              # open jobs a worker keeps (oldest closed)
 
@@ -108,7 +114,7 @@ def job_key(ns) -> str:
     return repr(sorted((k, v) for k, v in vars(ns).items() if k != "argv"))
 
 
-def _session_for(ns) -> tuple[_SessionThread, bool]:
+def _session_for(ns) -> tuple[Any, bool]:
     key = job_key(ns)
     with _SESSIONS_LOCK:
         st = _SESSIONS.get(key)
@@ -118,7 +124,7 @@ def _session_for(ns) -> tuple[_SessionThread, bool]:
             _SESSIONS.pop(next(iter(_SESSIONS))).close()
         if not _SESSIONS:
             _quiet_exit()
-        st = _SESSIONS[key] = _SessionThread(ns)
+        st = _SESSIONS[key] = _session_thread(ns)
         return st, True
 
 
@@ -138,7 +144,8 @@ def _quiet_exit() -> None:
 
 
 def render_chunk(ns, indices: list[int], chunk: int) -> dict:
-    """A Dask task: render the plan's times at ``indices`` on this worker's session."""
+    """A Dask task: render the plan's times at ``indices`` on this worker's session (with
+    ``--frameTimeout``: under the watchdog, ``_watched_chunk``)."""
     from distributed import get_worker
     from hdfx.farm.session import engine_stats, render_range
 
@@ -151,14 +158,62 @@ def render_chunk(ns, indices: list[int], chunk: int) -> dict:
         worker.log_event(TOPIC, {"event": "frame", "chunk": chunk, "index": i, "path": path,
                                  "ms": ms, "worker": name, "pid": pid})
 
+    if getattr(ns, "frameTimeout", None):
+        st, _ = _session_for(ns)
+        return st.call(lambda job: _watched_chunk(job.watcher, indices, chunk, worker, name,
+                                                  pid))
     try:
         st, opened = _session_for(ns)
-        records, _ = st.call(lambda s, w: render_range(s, indices, w, on_frame=on_frame))
-        info = st.call(lambda s, w: engine_stats(s))
+        records, _ = st.call(lambda j: render_range(j.session, indices, j.writer,
+                                                    on_frame=on_frame))
+        info = st.call(lambda j: engine_stats(j.session))
     except HdfxError as exc:    # a user error (camera, files): the same on every worker,
         return {"chunk": chunk, "error": str(exc), "worker": name, "pid": pid}  # no retry
     return {"chunk": chunk, "records": records, "engine": info, "worker": name, "pid": pid,
             "open_ms": round(st.open_ms, 1) if opened else None}
+
+
+class ChunkWorkerDied(RuntimeError):
+    """A watched chunk's render process ended without finishing (not a timeout): the task
+    raises, and ``--retries`` re-runs the chunk."""
+
+
+def _watched_chunk(watcher, indices: list[int], chunk: int, worker, name: str,
+                   pid: int) -> dict:
+    """A chunk under the frame watchdog (output/watchdog.py), on the job's session thread:
+    the job's render process renders its frames and is killed past ``--frameTimeout``; that
+    frame fails and a fresh process goes on with the chunk's next frames. The chunk returns
+    its frames' records and failures; a render process that dies otherwise fails the task
+    (``--retries``), a user error stops the job (no retry)."""
+    from hdfx.output.watchdog import WatchResult
+
+    paths = watcher.paths
+
+    def on_frame(i, payload):
+        if "failed" in payload or payload.get("skipped"):
+            return
+        worker.log_event(TOPIC, {"event": "frame", "chunk": chunk, "index": i,
+                                 "path": paths[i], "ms": payload.get("ms", {}).get("total"),
+                                 "worker": name, "pid": pid})
+
+    res, before = WatchResult(), watcher.workers
+    watcher.render(indices, res, on_frame=on_frame)
+    if res.unfinished:
+        errors, watcher.errors = watcher.errors, []
+        if res.status == 2 and errors:          # a user error: no retry
+            return {"chunk": chunk, "error": errors[-1].removeprefix("hdfx: error: "),
+                    "worker": name, "pid": pid}
+        raise ChunkWorkerDied(f"chunk {chunk}: its render process ended with status "
+                              f"{res.status} before frame "
+                              f"{watcher.times[res.unfinished[0]]}: "
+                              f"{'; '.join(errors) or 'no message'}")
+    info = {k: (res.engine or {}).get(k, v) for k, v in _no_engine().items()}
+    started = watcher.workers - before      # render processes this chunk started
+    return {"chunk": chunk, "records": res.records, "engine": info, "worker": name,
+            "pid": pid, "open_ms": info["startup_ms"] if started else None,
+            "failed": [list(f) for f in res.failures.failed],
+            "failed_indices": list(res.failed_indices),
+            "processes": started}
 
 
 # --------------------------------------------------------------------------- client side
@@ -179,7 +234,20 @@ def worker_namespace(args, plan) -> Any:
         setattr(ns, flag, None)
     ns.skip_existing = False
     ns.argv = [a for a in getattr(args, "argv", ()) if a.startswith("-")]
+    if getattr(ns, "frameTimeout", None):     # the watchdog's render processes: hdfx render
+        from hdfx.output.watchdog import _strip  # as given, in the client's folder
+
+        ns.watch_argv = _strip(list(getattr(args, "argv", ())), _CLIENT_FLAGS)
+        ns.watch_cwd = os.getcwd()
+        ns.watch_times = list(plan.times)
+        ns.watch_paths = [plan.color_file(i) for i in range(len(plan.times))]
     return ns
+
+
+#: Flags a chunk's render process is not given (the client's; --frames: the chunk's own).
+_CLIENT_FLAGS = {"--scheduler": 1, "--workers": 1, "--chunk": 1, "--retries": 1,
+                 "--movie": 1, "--contactSheet": 1, "--stats": 1, "--skip-existing": 0,
+                 "--frames": 1, "-f": 1, "--planFrames": 1, "--frameTimeout": 1}
 
 
 def default_chunk(frames: int, workers: int) -> int:
@@ -268,6 +336,11 @@ def run_farm(args, plan, log, progress) -> dict:
         client.close()
         if cluster is not None:
             cluster.close()
+    failed = [tuple(f) for res in sorted(results, key=lambda r: r["chunk"])
+              for f in res.get("failed", [])]
+    summary["frames_failed"] = [{"frame": f, "reason": r} for f, r in failed]
+    if "processes" in results[0]:
+        summary["render_processes"] = sum(res["processes"] for res in results)
     records = [r for res in sorted(results, key=lambda r: r["chunk"]) for r in res["records"]]
     engine = dict(results[0]["engine"])
     engine["warnings"] = list(dict.fromkeys(w for res in results
@@ -332,8 +405,9 @@ def _follow(client, futures, events, plan, progress, log, summary, chunks) -> li
     time.sleep(0.3)                         # the last frame events may trail the results
     drain()
     for res in results:                     # frames whose events never arrived
+        failed = set(res.get("failed_indices", ()))
         for i in chunks[res["chunk"]]:
-            if i not in reported:
+            if i not in reported and i not in failed:
                 reported.add(i)
                 progress.frame(plan.times[i], plan.color_file(i), None)
     return results
