@@ -119,6 +119,11 @@ class RenderSettings:
     # Subdivision surfaces: usdrecord's --complexity, low|medium|high|veryhigh = uniform
     # refinement levels 0-3 (low draws the control cage; geometry/subdivision.py).
     complexity: str = "low"
+    # Opaque and cut-out UsdPreviewSurface materials: "deferred" (a G-buffer under MSAA, then
+    # one lighting pass per pixel; passes/deferred.py) or "forward" (every fragment lit, the
+    # A/B baseline). Translucent items, OIT, external effects and unlit shading are forward
+    # either way.
+    shading_path: str = "deferred"
 
 
 def complexity_level(complexity: str) -> int:
@@ -167,6 +172,7 @@ class Engine:
                               ("dfg", ("table", "analytic")),
                               ("dome_prefilter", ("auto", "gl", "numpy")),
                               ("area_lights", ("area", "point")),
+                              ("shading_path", ("deferred", "forward")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
@@ -215,6 +221,7 @@ class Engine:
         self.registry.texture_budget = int(mb) * 2**20 if mb else None
         self.main_pass = MainPass(self.registry)
         self.main_pass.transparency = self.settings.transparency
+        self.main_pass.shading_path = self.settings.shading_path
         self.resolve_pass = ResolvePass(self.registry)
         self.post_aa_pass = PostAAPass(self.registry)
         self.color_pass = ColorPass(self.registry)

@@ -11,7 +11,11 @@
 // 1.3-1.8x slower that way than unrolled).
 // Light linking: bit k of the instance's mask says whether the light with link bit k lights
 // it (an order entry's z; -1: a light without a bit, always linked).
+#ifdef DEFERRED_LIGHTING
+uint v_light_mask;      // the lighting pass: the mask of the G-buffer sample being shaded
+#else
 flat in uint v_light_mask;
+#endif
 #define LINKED(bit) ((bit) < 0 ? 1.0 : float((v_light_mask >> uint(max(bit, 0))) & 1u))
 
 // An order entry e: x the light's slot, y its cascade count, z its link bit, w its shadow

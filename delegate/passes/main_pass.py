@@ -12,6 +12,11 @@ their values come from the material storage buffer by slot.
 Per frame only vectorised work happens: frustum-cull all instance boxes, compact visible slots
 per item, write one 5-integer indirect command per item. Grouping is recomputed only when the
 layout, a material or the light configuration changes.
+
+With ``shading_path = "deferred"`` (passes/deferred.py) the opaque and cut-out standard
+materials draw into a G-buffer instead and one lighting pass shades each pixel once; the
+other items (external effects, translucent ones, ``--shading unlit``) are drawn forward after
+it, as here.
 """
 from __future__ import annotations
 
@@ -24,6 +29,8 @@ from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
 from hdfx.index.draw_items import DrawItems
 from hdfx.index.prims import CameraState
 from hdfx.materials.effect import LightConfig, effect_defines
+from hdfx.passes.deferred import (GBUFFER_FRAG, DeferredLighting, deferrable,
+                                  gbuffer_program_key, gbuffer_targets)
 
 SURFACE_VERT = "mesh.vert.glsl"
 SURFACE_FRAG = "preview_surface.frag.glsl"
@@ -86,11 +93,14 @@ class MainPass:
         # draw at 4x MSAA, medians of 5): off by default, a knob for the accuracy bench.
         self.depth_prepass = False
         self.transparency = "sorted"      # RenderSettings.transparency: "sorted" | "oit"
+        self.shading_path = "forward"     # RenderSettings.shading_path: "deferred" | "forward"
+        self.deferred = DeferredLighting(registry)
+        self._deferred_clearcoat = False
 
     def _plan(self, items: DrawItems, lights: LightConfig, aovs: tuple[str, ...],
               materials_version: int, unlit: bool, msaa: bool) -> None:
         key = (items.layout_version, lights, aovs, materials_version, unlit, msaa,
-               self.transparency)
+               self.transparency, self.shading_path)
         if key == self._plan_key:
             return
         reg = self.registry
@@ -103,6 +113,12 @@ class MainPass:
         translucent = np.array([f.opacity == "translucent" for f in feats], bool)
         self._item_keys = [surface_program_key(f, lights, aovs, bool(t), unlit, msaa)
                            for f, t in zip(feats, translucent)]
+        self._deferred_clearcoat = False
+        if self.shading_path == "deferred" and not unlit:
+            for i, f in enumerate(feats):
+                if not translucent[i] and deferrable(f):
+                    self._item_keys[i] = gbuffer_program_key(f, lights, aovs, msaa)
+                    self._deferred_clearcoat |= f.clearcoat
         self._item_textures = [reg.textures_of(items.item_material[i],
                                                items.meshes[i].translucent, layouts[i])
                                for i in range(n)]
@@ -261,20 +277,18 @@ class MainPass:
         if self.depth_prepass and self._opaque_groups:
             self._prepass(fbo, opaque_count)
             ctx.depth_func = ">=" if reversed_z else "<="
-        for g in self._opaque_groups:
-            if not opaque_count[g.start:g.start + g.count].any():
-                continue
-            rec = reg.program(g.key)
-            self.programs_used.add(g.key)
-            self._bind_textures(g.textures)
-            self._face_state(g)
-            a2c = ("ALPHA_TO_COVERAGE", True) in g.key.defines
-            if a2c:
-                self._alpha_to_coverage(True)
-            self._draw(rec, g.count, g.start)
-            if a2c:
-                self._alpha_to_coverage(False)
+        live = [g for g in self._opaque_groups if opaque_count[g.start:g.start + g.count].any()]
+        gbuffer = [g for g in live if g.key.fragment == GBUFFER_FRAG]
+        if gbuffer:
+            # The deferred path: the G-buffer under the frame's MSAA, then one lighting pass.
+            gbuffer_targets(reg, targets)["fbo"].use()
+            self._draw_opaque(gbuffer, stats)
+            ctx.front_face = "ccw"
+            key = self.deferred.execute(targets, lights, reversed_z, self._deferred_clearcoat,
+                                        self._draw_once)
+            self.programs_used.add(key)
             stats.draw_calls += 1
+        self._draw_opaque([g for g in live if g.key.fragment != GBUFFER_FRAG], stats)
         ctx.front_face = "ccw"
         if oit:
             self._draw_oit(targets, t_count, n_opaque, stats)
@@ -302,6 +316,21 @@ class MainPass:
             ctx.disable(moderngl.BLEND)
         ctx.disable(moderngl.CULL_FACE)
         return stats
+
+    def _draw_opaque(self, groups: list[Group], stats: DrawStats) -> None:
+        reg = self.registry
+        for g in groups:
+            rec = reg.program(g.key)
+            self.programs_used.add(g.key)
+            self._bind_textures(g.textures)
+            self._face_state(g)
+            a2c = ("ALPHA_TO_COVERAGE", True) in g.key.defines
+            if a2c:
+                self._alpha_to_coverage(True)
+            self._draw(rec, g.count, g.start)
+            if a2c:
+                self._alpha_to_coverage(False)
+            stats.draw_calls += 1
 
     def _draw_oit(self, targets: dict, t_count: np.ndarray, first: int,
                   stats: DrawStats) -> None:
@@ -393,22 +422,26 @@ class MainPass:
         ctx.disable(moderngl.BLEND)
 
     def _draw(self, rec, count: int, first: int) -> None:
-        """One indirect multi-draw. A program's first draw is timed on its own: on llvmpipe
-        (and many drivers) that is when the real compile happens."""
+        """One indirect multi-draw."""
         reg = self.registry
         vao = reg.mesh_vao(rec)
+        self._draw_once(rec, lambda: vao.render_indirect(
+            reg.command_buffer, mode=moderngl.TRIANGLES, count=count, first=first))
+
+    def _draw_once(self, rec, draw) -> None:
+        """Run ``draw`` with ``rec``'s program. A program's first draw is timed on its own:
+        on llvmpipe (and many drivers) that is when the real compile happens."""
         if rec.first_draw_ms is None:
             import time
 
-            reg.ctx.finish()
+            ctx = self.registry.ctx
+            ctx.finish()
             t0 = time.perf_counter()
-            vao.render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES, count=count,
-                                first=first)
-            reg.ctx.finish()
+            draw()
+            ctx.finish()
             rec.first_draw_ms = (time.perf_counter() - t0) * 1e3
         else:
-            vao.render_indirect(reg.command_buffer, mode=moderngl.TRIANGLES, count=count,
-                                first=first)
+            draw()
 
     def _bind_textures(self, textures: tuple) -> None:
         from OpenGL import GL
