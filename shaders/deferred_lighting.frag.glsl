@@ -35,6 +35,40 @@ layout(binding = 19) uniform sampler2D u_gb_depth;
 
 layout(location = 0) out vec4 o_color;
 
+// The lit part of the surface held by sample s (gp: its GB_P texel), exposure applied.
+vec3 shade_sample(ivec2 px, int s, uvec4 gp) {
+    uvec4 ga = GB_FETCH(u_gb_a, s), gb = GB_FETCH(u_gb_b, s);
+    vec2 a0 = unpackHalf2x16(ga.x), a1 = unpackHalf2x16(ga.y);
+    vec2 a2 = unpackHalf2x16(ga.z), a3 = unpackHalf2x16(ga.w);
+    vec2 b0 = unpackHalf2x16(gb.x), b1 = unpackHalf2x16(gb.y);
+    MaterialInputs mi;
+    mi.diffuse_color = vec3(a0, a1.x);
+    mi.presence = a1.y >= 0.0;
+    mi.opacity = mi.presence ? a1.y : -1.0 - a1.y;
+    mi.specular_workflow = a2.y >= 0.0;
+    mi.specular_color = vec3(a2, a3.x);
+    mi.metallic = a2.x;
+    mi.roughness = a3.y;
+    mi.clearcoat = b0.x;
+    mi.clearcoat_roughness = b0.y;
+    mi.ior = b1.x;
+    mi.occlusion = b1.y;
+    mi.emissive = vec3(0.0);
+    mi.coverage = 1.0;
+    mi.n = oct_decode(unpackSnorm2x16(gb.z));
+    vec3 ng = oct_decode(unpackSnorm2x16(gb.w));
+    v_light_mask = gp.w;
+
+    vec3 p = uintBitsToFloat(gp.xyz);
+    vec3 to_camera = u_exposure.y > 0.5 ? -u_view_dir.xyz : u_camera_pos.xyz - p;
+    vec3 v = safe_normalize(to_camera, vec3(0.0, 0.0, 1.0));
+    vec3 diffuse_part, specular_part;
+    shade_surface(mi, p, ng, v, diffuse_part, specular_part);
+    vec3 lit = composite_radiance(diffuse_part, specular_part, vec3(0.0), mi.opacity,
+                                  mi.presence);
+    return clamp_to_half(vec4(lit * u_exposure.x, 0.0)).rgb;
+}
+
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     uvec3 pos[SAMPLES];
@@ -49,6 +83,10 @@ void main() {
         todo |= covered ? (1u << uint(s)) : 0u;
         pos[s] = GB_FETCH(u_gb_p, s).xyz;
     }
+    // One trip per distinct surface among the covered samples: one inside a surface, two
+    // where an edge crosses the pixel, none for an empty one. Measured against a do-while
+    // (every lane runs the first trip, empty pixels weighted 0), CPU ms of this pass at
+    // 640x480 4x: sample shot 282 vs 330, lights_16 847 vs 1080, lights_1 133 vs 93.
     vec3 acc = vec3(0.0);
     while (todo != 0u) {
         int s = findLSB(todo);
@@ -58,37 +96,7 @@ void main() {
             same |= all(equal(pos[t], gp.xyz)) ? (1u << uint(t)) : 0u;
         same &= todo;
         todo &= ~same;
-
-        uvec4 ga = GB_FETCH(u_gb_a, s), gb = GB_FETCH(u_gb_b, s);
-        vec2 a0 = unpackHalf2x16(ga.x), a1 = unpackHalf2x16(ga.y);
-        vec2 a2 = unpackHalf2x16(ga.z), a3 = unpackHalf2x16(ga.w);
-        vec2 b0 = unpackHalf2x16(gb.x), b1 = unpackHalf2x16(gb.y);
-        MaterialInputs mi;
-        mi.diffuse_color = vec3(a0, a1.x);
-        mi.presence = a1.y >= 0.0;
-        mi.opacity = mi.presence ? a1.y : -1.0 - a1.y;
-        mi.specular_workflow = a2.y >= 0.0;
-        mi.specular_color = vec3(a2, a3.x);
-        mi.metallic = a2.x;
-        mi.roughness = a3.y;
-        mi.clearcoat = b0.x;
-        mi.clearcoat_roughness = b0.y;
-        mi.ior = b1.x;
-        mi.occlusion = b1.y;
-        mi.emissive = vec3(0.0);
-        mi.coverage = 1.0;
-        mi.n = oct_decode(unpackSnorm2x16(gb.z));
-        vec3 ng = oct_decode(unpackSnorm2x16(gb.w));
-        v_light_mask = gp.w;
-
-        vec3 p = uintBitsToFloat(gp.xyz);
-        vec3 to_camera = u_exposure.y > 0.5 ? -u_view_dir.xyz : u_camera_pos.xyz - p;
-        vec3 v = safe_normalize(to_camera, vec3(0.0, 0.0, 1.0));
-        vec3 diffuse_part, specular_part;
-        shade_surface(mi, p, ng, v, diffuse_part, specular_part);
-        vec3 lit = composite_radiance(diffuse_part, specular_part, vec3(0.0), mi.opacity,
-                                      mi.presence);
-        acc += clamp_to_half(vec4(lit * u_exposure.x, 0.0)).rgb * float(bitCount(same));
+        acc += shade_sample(px, s, gp) * float(bitCount(same));
     }
     o_color = vec4(acc / float(SAMPLES), 0.0);
 }
