@@ -43,6 +43,7 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("split-sum DFG: table lookup vs analytic", "dfg", ("table", "analytic"), "table"),
     ("area-light approximation (sphere lights)", "area_lights", ("area", "point"), "area"),
     ("post-process anti-aliasing", "post_aa", ("none", "fxaa"), "none"),
+    ("shading path", "shading_path", ("deferred", "forward"), "forward"),
 )
 
 #: Knobs the issue names that hdfx does not have as alternatives yet (reported, not faked).

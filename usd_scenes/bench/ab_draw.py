@@ -9,9 +9,15 @@ minimum and median ``ms.draw`` / ``ms.total`` over all rounds (the minimum is th
 least disturbed by other processes), and the per-light slope between the first and the
 last stage when ``--lights`` gives their light counts.
 
+A ``--python`` entry may carry RenderSettings fields as JSON after ``@``, so one checkout
+runs as several variants (the deferred and forward shading paths against a baseline):
+``--python .venv/bin/python@'{"shading_path": "forward"}' .venv/bin/python B/.venv/bin/python``.
+``--cpu`` also reports the process CPU time of the main pass (llvmpipe's threads included):
+on a machine shared with other jobs it moves far less than the wall-clock ``ms.draw``.
+
 Run: python usd_scenes/bench/ab_draw.py --python A/.venv/bin/python B/.venv/bin/python
          --stages usd_scenes/bench/lights_1.usda usd_scenes/bench/lights_16.usda
-         --lights 1 16 [--rounds 2] [--frames 3] [--imageWidth 640] [--aa 4]
+         --lights 1 16 [--rounds 2] [--frames 3] [--imageWidth 640] [--aa 4] [--cpu]
 """
 from __future__ import annotations
 
@@ -23,22 +29,31 @@ import subprocess
 import tempfile
 
 WORKER = r"""
-import json, sys
+import json, sys, time
 from hdfx.engine import Engine, RenderSettings
 from hdfx.gl.context import create_context
-stages, width, aa, frames = json.loads(sys.argv[1])
+stages, width, aa, frames, extra = json.loads(sys.argv[1])
 gl = create_context()           # one context for every engine (as the tests share one)
 engines = []
 for s in stages:
-    e = Engine(gl=gl, settings=RenderSettings(samples=aa))
+    e = Engine(gl=gl, settings=RenderSettings(samples=aa, **extra))
     e.open(s)
     e.render(None, width=width)
+    mp = e.main_pass
+    def timed(*a, _run=mp.execute, _e=e, **k):
+        _e.gl.ctx.finish()
+        t0 = time.process_time()
+        r = _run(*a, **k)
+        _e.gl.ctx.finish()
+        _e.cpu_ms = (time.process_time() - t0) * 1e3
+        return r
+    mp.execute = timed
     engines.append(e)
 out = {s: [] for s in stages}
 for _ in range(frames):
     for s, e in zip(stages, engines):
         f = e.render(None, width=width)
-        out[s].append((f.ms["draw"], f.ms["total"]))
+        out[s].append((f.ms["draw"], f.ms["total"], e.cpu_ms))
 print(json.dumps(out))
 """
 
@@ -52,6 +67,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=3)
     ap.add_argument("--imageWidth", type=int, default=640)
     ap.add_argument("--aa", type=int, default=4)
+    ap.add_argument("--cpu", action="store_true")
     ap.add_argument("--json")
     args = ap.parse_args()
     stages = [os.path.abspath(s) for s in args.stages]
@@ -60,8 +76,10 @@ def main() -> None:
     for r in range(args.rounds):
         for py in args.python:
             env = dict(os.environ, HDFX_CACHE_DIR=caches[py])
-            res = subprocess.run([py, "-c", WORKER, json.dumps([stages, args.imageWidth,
-                                                               args.aa, args.frames])],
+            exe, _, extra = py.partition("@")
+            res = subprocess.run([exe, "-c", WORKER, json.dumps([stages, args.imageWidth,
+                                                                args.aa, args.frames,
+                                                                json.loads(extra or "{}")])],
                                  capture_output=True, text=True, env=env, check=True)
             for s, v in json.loads(res.stdout.strip().splitlines()[-1]).items():
                 got[py][s].extend(v)
@@ -70,19 +88,23 @@ def main() -> None:
     for py in args.python:
         report[py] = {}
         for s in stages:
-            draws = [d for d, _ in got[py][s]]
-            totals = [t for _, t in got[py][s]]
+            draws = [v[0] for v in got[py][s]]
+            totals = [v[1] for v in got[py][s]]
+            cpus = [v[2] for v in got[py][s]]
             report[py][s] = {"draw_min": min(draws), "draw_median": statistics.median(draws),
                              "total_min": min(totals),
-                             "total_median": statistics.median(totals)}
+                             "total_median": statistics.median(totals),
+                             "cpu_min": min(cpus), "cpu_median": statistics.median(cpus)}
             x = report[py][s]
+            cpu = (f", main-pass CPU min {x['cpu_min']:.0f} median {x['cpu_median']:.0f} ms"
+                   if args.cpu else "")
             print(f"{py}  {os.path.basename(s)}: draw min {x['draw_min']:.0f} median "
                   f"{x['draw_median']:.0f} ms, total min {x['total_min']:.0f} median "
-                  f"{x['total_median']:.0f} ms")
+                  f"{x['total_median']:.0f} ms{cpu}")
         if args.lights and len(args.lights) == len(stages) and len(stages) > 1:
             a, b = report[py][stages[0]], report[py][stages[-1]]
             n = args.lights[-1] - args.lights[0]
-            for k in ("draw_min", "draw_median"):
+            for k in ("draw_min", "draw_median") + (("cpu_median",) if args.cpu else ()):
                 print(f"{py}  per extra light ({k}): {(b[k] - a[k]) / n:.1f} ms")
             report[py]["per_light_draw_min_ms"] = (b["draw_min"] - a["draw_min"]) / n
     if args.json:
