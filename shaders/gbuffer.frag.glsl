@@ -1,7 +1,7 @@
 // The G-buffer pass of the deferred path: the opaque and cut-out UsdPreviewSurface items write
 // their material inputs after textures and primvar readers (material_inputs.glsl, the same
 // evaluation as the forward effect) into the G-buffer (gbuffer_layout.glsl), under the
-// frame's MSAA; cut-outs keep alpha-to-coverage. The colour target gets the emitted part
+// frame's MSAA; cut-outs keep alpha-to-coverage (as a sample mask, below). The colour target gets the emitted part
 // (composite_radiance with no light: it does not depend on the lights); the lighting pass
 // (deferred_lighting.frag.glsl) adds the lit part once per pixel. The data AOVs are written
 // exactly as the forward effect writes them.
@@ -41,8 +41,15 @@ void main() {
     // surface_shading.glsl composite_radiance without light: the emitted part, both modes.
     vec3 emitted = mi.emissive * mi.opacity;
     vec4 result = vec4(emitted * u_exposure.x, mi.opacity);
-#ifdef OPACITY_MASKED
-    result.a = mi.coverage;  // read by alpha-to-coverage; alpha-to-one stores 1 per sample
+#ifdef ALPHA_TO_COVERAGE
+    // Alpha-to-coverage done here as a sample mask rather than by GL: GL's alpha-to-one
+    // would also overwrite the .w word of every G-buffer target (llvmpipe treats integer
+    // targets alike), and without it the colour's alpha would be the coverage instead of 1
+    // per kept sample. Sample s is kept where coverage > s / N, as llvmpipe's own
+    // alpha-to-coverage does (lp_bld_alpha), so the edges match the forward path's.
+    int keep = int(clamp(ceil(mi.coverage * float(gl_NumSamples)), 0.0,
+                         float(gl_NumSamples)));
+    gl_SampleMask[0] = int((1u << uint(keep)) - 1u);
 #endif
     o_color = clamp_to_half(result);
     write_aovs(mi.n);

@@ -324,7 +324,9 @@ class MainPass:
             self.programs_used.add(g.key)
             self._bind_textures(g.textures)
             self._face_state(g)
-            a2c = ("ALPHA_TO_COVERAGE", True) in g.key.defines
+            # The G-buffer program writes its coverage as gl_SampleMask (gbuffer.frag.glsl).
+            a2c = ("ALPHA_TO_COVERAGE", True) in g.key.defines and \
+                g.key.fragment != GBUFFER_FRAG
             if a2c:
                 self._alpha_to_coverage(True)
             self._draw(rec, g.count, g.start)
