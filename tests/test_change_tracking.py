@@ -82,8 +82,9 @@ def material_stage(tmp_path, name, fill):
 
 
 def surface_programs(engine):
+    """The material programs: forward effects, or G-buffer ones on the deferred path."""
     return [r for r in engine.registry.programs.values()
-            if r.key.fragment == "preview_surface.frag.glsl"]
+            if r.key.fragment in ("preview_surface.frag.glsl", "gbuffer.frag.glsl")]
 
 
 

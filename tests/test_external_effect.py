@@ -23,7 +23,8 @@ def test_mixed_stage_uses_both_kinds_of_program(make_engine):
     f = engine.render(None, width=300, aovs=("color", "primId"))
     keys = [rec.key for rec in engine.registry.programs.values()]
     external = [k for k in keys if k.fragment == "external_surface.frag.glsl"]
-    preview = [k for k in keys if k.fragment == "preview_surface.frag.glsl"]
+    # The emulated materials: forward programs, or G-buffer ones on the deferred path.
+    preview = [k for k in keys if k.fragment in ("preview_surface.frag.glsl", "gbuffer.frag.glsl")]
     assert len(external) == 1 and len(preview) == 2
     # The effect sees all of the scene's lights in its single pass.
     loops = dict(external[0].defines)["LIGHT_LOOPS"]

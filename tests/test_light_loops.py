@@ -67,8 +67,10 @@ def _spots(n: int) -> list[tuple[str, dict]]:
 
 
 def _surface_keys(engine) -> list:
+    # The programs holding the light loops: the forward effect, or the deferred path's
+    # lighting pass.
     return [rec.key for rec in engine.registry.programs.values()
-            if rec.key.fragment == "preview_surface.frag.glsl"]
+            if rec.key.fragment in ("preview_surface.frag.glsl", "deferred_lighting.frag.glsl")]
 
 
 def test_one_and_five_lights_of_a_type_share_one_program(make_engine, tmp_path):
