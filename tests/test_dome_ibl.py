@@ -288,7 +288,8 @@ def test_analytic_split_sum_matches_its_twin_and_stays_near_the_table(make_engin
     path = dome_stage(tmp_path, f"a{roughness}.usda", tex, inputs)
     eng_a, _, ca = render(make_engine, path, dfg="analytic")
     eng_t, _, ct = render(make_engine, path)
-    assert ("DFG_ANALYTIC", True) in eng_a.main_pass.programs_used.pop().defines
+    # (the deferred path also uses a G-buffer program, which evaluates no light)
+    assert any(("DFG_ANALYTIC", True) in k.defines for k in eng_a.main_pass.programs_used)
     assert all(("DFG_ANALYTIC", True) not in k.defines for k in eng_t.main_pass.programs_used)
 
     def expected(ab):
