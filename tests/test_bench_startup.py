@@ -20,7 +20,9 @@ def test_startup_reports_cold_and_warm_programs(tmp_path):
     for mode in ("cold", "warm"):
         (run,) = d["runs"]["this"][mode]
         assert run["startup_ms"] > 0 and run["wall_ms"] >= run["startup_ms"] * 0.5
-        surface = [p for p in run["programs"] if "preview_surface" in p["key"]]
+        # The program holding the light loops: the forward effect or the deferred lighting.
+        surface = [p for p in run["programs"]
+                   if "preview_surface" in p["key"] or "deferred_lighting" in p["key"]]
         assert len(surface) == 1 and "LIGHT_LOOPS=SHADE_SPHERES(" in surface[0]["key"]
         p = surface[0]
         assert p["compile_ms"] > 0 and p["link_ms"] >= 0 and p["first_draw_ms"] > 0
