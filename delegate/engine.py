@@ -113,6 +113,10 @@ class RenderSettings:
     # Sphere lights: "area" (exact horizon-aware form factor + representative point, the
     # default) or "point" (a point of the same power at the centre, as HdStorm lights them).
     area_lights: str = "area"
+    # Rect, disk, sphere and cylinder lights' specular: "ltc" (linearly transformed cosines
+    # fitted to the BRDF, materials/ltc.py; the default) or "point" (Karis's representative
+    # point, the model before it; an accuracy-bench alternative).
+    area_specular: str = "ltc"
     # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
     # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
     post_aa: str = "none"
@@ -167,6 +171,7 @@ class Engine:
                               ("dfg", ("table", "analytic")),
                               ("dome_prefilter", ("auto", "gl", "numpy")),
                               ("area_lights", ("area", "point")),
+                              ("area_specular", ("ltc", "point")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
@@ -561,10 +566,12 @@ class Engine:
 
         analytic = config.dome and self.settings.dfg == "analytic"
         point = config.sphere > 0 and self.settings.area_lights == "point"
-        if analytic or point:
+        spec_point = self.settings.area_specular == "point"
+        if analytic or point or spec_point:
             if self._variant_config is None or self._variant_config[0] is not config:
                 self._variant_config = (config, replace(config, dfg_analytic=analytic,
-                                                    area_as_point=point))
+                                                    area_as_point=point,
+                                                    area_specular_point=spec_point))
             config = self._variant_config[1]
         if not (config.dome and self.settings.dome_occlusion == "ssao"
                 and self.settings.shading != "unlit"):
@@ -626,6 +633,10 @@ class Engine:
             out[0] = self.registry.light_texture("ies", packed.ies_table)
         if packed.rect_textures is not None:
             out[2] = self.registry.light_texture("rect", packed.rect_textures)
+        if self.settings.area_specular == "ltc" and (packed.config.sphere or packed.config.rect):
+            from hdfx.materials.ltc import GL_UNIT
+
+            out[GL_UNIT] = self.registry.ltc_texture()      # AREA_SPECULAR_LTC's table
         return out
 
     def _shadow_cameras(self, cam: CameraState, width: int, height: int) -> list[CameraState]:

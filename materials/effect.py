@@ -77,6 +77,9 @@ class LightConfig:
     dfg_analytic: bool = False
     # RenderSettings.area_lights "point": sphere lights as points of the same power.
     area_as_point: bool = False
+    # RenderSettings.area_specular "point": area lights' specular from the representative
+    # point (Karis 2013) instead of linearly transformed cosines (materials/ltc.py, unit 16).
+    area_specular_point: bool = False
     ies: bool = False             # some sphere or area light has an IES profile (u_ies, 0)
     rect_texture: bool = False    # some rect light has texture:file (u_rect_tex, unit 2)
     area_shaping: bool = False    # some rect/disk/cylinder light has a ShapingAPI cone/focus
@@ -115,6 +118,9 @@ class LightConfig:
                 d.append(("DFG_ANALYTIC", True))
         if self.area_as_point and any(g.startswith("sphere") for g in self.groups):
             d.append(("AREA_LIGHTS_AS_POINTS", True))
+        if not self.area_specular_point and any(
+                g.startswith(("sphere", "rect", "disk", "cylinder")) for g in self.groups):
+            d.append(("AREA_SPECULAR_LTC", True))
         if self.ies:
             d.append(("HAS_IES", True))
         if self.rect_texture:

@@ -244,6 +244,16 @@ void dome_response(Surface s, vec3 n, vec3 v, float roughness, float cc_roughnes
 }
 
 
+// Area-light specular (RenderSettings.area_specular): "ltc" (AREA_SPECULAR_LTC, the default)
+// integrates each GGX lobe over the light's polygon with linearly transformed cosines (the
+// eval_*_ltc functions below; LightHit.e_specular is then the light's radiance alone),
+// "point" keeps the representative point (Karis 2013; e_specular = radiance x form factor).
+#ifdef AREA_SPECULAR_LTC
+#define AREA_SPEC_FF(ff) 1.0
+#else
+#define AREA_SPEC_FF(ff) (ff)
+#endif
+
 // Illuminance factor of a sphere of angular radius sigma (sin^2 sigma = r^2/d^2) seen at
 // elevation cos_theta above the horizon, for a Lambertian receiver: pi sin^2(sigma) cos(theta)
 // while the sphere is wholly above the horizon, and the exact partial form factor while it
@@ -303,7 +313,11 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
         hit.e_diffuse = PI * L;
         hit.l_diffuse = n;
         hit.l_specular = n;
+#ifdef AREA_SPECULAR_LTC
+        hit.e_specular = L;          // eval_sphere_ltc: the whole lobe
+#else
         hit.e_specular = PI * L * max(dot(n, n), 0.0);
+#endif
         return hit;
     }
     float sin_sigma_sq = r > 0.0 ? (r * r) / d2 : 0.0;
@@ -336,7 +350,13 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float solid = r > 0.0 ? PI * sin_sigma_sq : 1.0 / max(d2, 1e-8);
     hit.widen = r > 0.0 ? 0.5 * r / d : 0.0;
     hit.l_specular = ls;
+#ifdef AREA_SPECULAR_LTC
+    // eval_sphere_ltc integrates the lobes over the sphere's silhouette: the radiance alone
+    // (a point keeps the representative-point form).
+    hit.e_specular = r > 0.0 ? L : L * solid * max(dot(n, ls), 0.0);
+#else
     hit.e_specular = L * solid * max(dot(n, ls), 0.0);
+#endif
     return hit;
 }
 
@@ -402,7 +422,7 @@ LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float dist = length(cl);
     float radius = sqrt(length(cross(u, w)) * 4.0 / PI);   // the disc of equal area
     hit.widen = 0.5 * radius / max(dist, 1e-6);
-    hit.e_specular = light.radiance.rgb * ff;
+    hit.e_specular = light.radiance.rgb * AREA_SPEC_FF(ff);
 #ifdef HAS_RECT_TEXTURE
     if (light.texture.w > 0.5) {
         // texture:file: the diffuse part takes the texture's mean over the area (exact for
@@ -470,7 +490,7 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     vec3 cl = c + (dl > radius ? d * (radius / dl) : d);
     hit.l_specular = safe_normalize(cl, hit.l_diffuse);
     hit.widen = 0.5 * radius / max(length(cl), 1e-6);
-    hit.e_specular = light.radiance.rgb * ff;
+    hit.e_specular = light.radiance.rgb * AREA_SPEC_FF(ff);
     return hit;
 }
 
@@ -492,7 +512,7 @@ LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     hit.l_diffuse = safe_normalize(c, n);
     if (length(w) <= radius) {                        // inside the emitter
         hit.e_diffuse = PI * light.radiance.rgb; hit.l_specular = n;
-        hit.e_specular = PI * light.radiance.rgb;
+        hit.e_specular = light.radiance.rgb * AREA_SPEC_FF(PI);
         return hit;
     }
     float ff = quad_form_factor(c - axis - side, c + axis - side, c + axis + side,
@@ -507,6 +527,128 @@ LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     vec3 cl = c + a * t;
     hit.l_specular = safe_normalize(cl, hit.l_diffuse);
     hit.widen = 0.5 * radius / max(length(cl), 1e-6);
-    hit.e_specular = light.radiance.rgb * ff;
+    hit.e_specular = light.radiance.rgb * AREA_SPEC_FF(ff);
     return hit;
 }
+
+
+#ifdef AREA_SPECULAR_LTC
+// Linearly transformed cosines (Heitz, Dupuy, Hill & Neubelt 2016), fitted to this BRDF's GGX
+// lobe by materials/ltc.py (numpy twin: ltc.specular and friends). u_ltc layer 0: (a, b, c,
+// d) of M = R(theta) [[a, 0, b], [0, c, 0], [d, 0, 1]], layer 1: the lobe's energy split by
+// Schlick's weight (A, B) and theta; rows perceptual roughness r = i / (N - 1), columns
+// sqrt(1 - n.v) = j / (N - 1).
+#ifndef LTC_UNIT
+#define LTC_UNIT 16
+#endif
+layout(binding = LTC_UNIT) uniform sampler2DArray u_ltc;
+
+struct LtcLobe {
+    mat3 w;         // world (relative to the point) -> the cosine's space: M^-1 T^T
+    vec2 ab;        // E = F0 A + F90 B
+};
+
+LtcLobe ltc_lobe(vec3 n, vec3 v, float alpha) {
+    float nv = dot(n, v);
+    vec3 t = v - n * nv;
+    float tl = dot(t, t);
+    t = tl > 1e-14 ? t * inversesqrt(tl)
+                   : normalize(abs(n.z) < 0.9 ? cross(n, vec3(0.0, 0.0, 1.0))
+                                              : cross(n, vec3(1.0, 0.0, 0.0)));
+    vec3 b = cross(n, t);
+    float size = float(textureSize(u_ltc, 0).x);
+    vec2 uv = (vec2(sqrt(max(1.0 - clamp(nv, 0.0, 1.0), 0.0)), sqrt(clamp(alpha, 0.0, 1.0)))
+               * (size - 1.0) + 0.5) / size;
+    vec4 m = texture(u_ltc, vec3(uv, 0.0));
+    vec4 e = texture(u_ltc, vec3(uv, 1.0));
+    LtcLobe lobe;
+    lobe.ab = e.xy;
+    // S^-1 (the shears' 2x2 block inverted in closed form) times R(theta)^T, columns.
+    float det = m.x - m.y * m.w;
+    mat3 s_inv = mat3(1.0 / det, 0.0, -m.w / det, 0.0, 1.0 / m.z, 0.0, -m.y / det, 0.0,
+                      m.x / det);
+    float c = cos(e.z), sn = sin(e.z);
+    mat3 rt = mat3(c, 0.0, sn, 0.0, 1.0, 0.0, -sn, 0.0, c);
+    lobe.w = s_inv * rt * transpose(mat3(t, b, n));
+    return lobe;
+}
+
+// The LTC integrals (the cosine's form factor / pi of the turned polygon, clipped to its
+// horizon) of a parallelogram c +- u +- w and of an equal-area 16-gon c + e1 cos + e2 sin.
+float ltc_quad(mat3 w, vec3 c, vec3 u, vec3 v2) {
+    return quad_form_factor(w * (c - u - v2), w * (c + u - v2), w * (c + u + v2),
+                            w * (c - u + v2), vec3(0.0, 0.0, 1.0)) * (1.0 / PI);
+}
+
+float ltc_disk(mat3 w, vec3 c, vec3 e1, vec3 e2) {
+    const float k = 1.01300;    // sqrt(2 pi / (16 sin(2 pi / 16))), as eval_disk
+    return disk_form_factor(w * c, w * (e1 * k), w * (e2 * k), vec3(0.0, 0.0, 1.0))
+           * (1.0 / PI);
+}
+
+// shape: 0 the parallelogram (c, a, b), 1 the ellipse (c, a, b), 2 the whole hemisphere.
+float ltc_integral(mat3 w, int shape, vec3 c, vec3 a, vec3 b) {
+    return shape == 2 ? 1.0 : (shape == 0 ? ltc_quad(w, c, a, b) : ltc_disk(w, c, a, b));
+}
+
+// Both lobes over one emitter shape: the base lobe (F0 A + F90 B) I, dimmed by the coat's
+// transmission at n.v and towards the light's centre l_c, plus the clearcoat's own lobe.
+// Multiplied by the light's radiance (LightHit.e_specular) it is the specular radiance.
+vec3 ltc_lobes(Surface s, vec3 n, vec3 v, vec3 l_c, int shape, vec3 c, vec3 a, vec3 b) {
+    if (dot(n, v) <= 0.0) return vec3(0.0);
+    LtcLobe base = ltc_lobe(n, v, s.alpha);
+    vec3 spec = (s.f0 * base.ab.x + s.f90 * base.ab.y) * ltc_integral(base.w, shape, c, a, b);
+#ifdef HAS_CLEARCOAT
+    spec *= coat_transmission(s, clamp(dot(n, v), 0.0, 1.0))
+          * coat_transmission(s, clamp(dot(n, l_c), 0.0, 1.0));
+    LtcLobe coat = ltc_lobe(n, v, s.cc_alpha);
+    spec += vec3(s.clearcoat * (s.cc_f0 * coat.ab.x + s.cc_f90 * coat.ab.y)
+                 * ltc_integral(coat.w, shape, c, a, b));
+#endif
+    return max(spec, vec3(0.0));
+}
+
+vec3 eval_rect_ltc(RectLight light, Surface s, vec3 p, vec3 n, vec3 v, LightHit hit) {
+    return ltc_lobes(s, n, v, hit.l_diffuse, 0, light.centre.xyz - p, light.half_u.xyz,
+                     light.half_v.xyz);
+}
+
+vec3 eval_disk_ltc(RectLight light, Surface s, vec3 p, vec3 n, vec3 v, LightHit hit) {
+    return ltc_lobes(s, n, v, hit.l_diffuse, 1, light.centre.xyz - p, light.half_u.xyz,
+                     light.half_v.xyz);
+}
+
+// A CylinderLight's specular: the lobes over its silhouette rectangle (eval_cylinder's), the
+// whole lobe inside the emitter. An approximation: the side's radiance seen at grazing
+// angles and its curvature are not integrated.
+vec3 eval_cylinder_ltc(RectLight light, Surface s, vec3 p, vec3 n, vec3 v, LightHit hit) {
+    vec3 c = light.centre.xyz - p;
+    vec3 axis = light.half_u.xyz;
+    float radius = light.half_v.x;
+    vec3 a = safe_normalize(axis, vec3(1.0, 0.0, 0.0));
+    vec3 w = c - a * dot(a, c);
+    vec3 side = safe_normalize(cross(a, w), cross(a, vec3(0.0, 1.0, 0.0))) * radius;
+    return ltc_lobes(s, n, v, hit.l_diffuse, length(w) <= radius ? 2 : 0, c, axis, side);
+}
+
+// A sphere light's specular: the lobes over its silhouette, the disc that bounds the visible
+// cap (radius r sqrt(d^2 - r^2) / d at distance d - r^2 / d), so it subtends exactly the
+// sphere's solid angle; the whole lobe inside the sphere. A point (radius 0) keeps the
+// representative-point lobe.
+vec3 eval_sphere_ltc(SphereLight light, Surface s, vec3 p, vec3 n, vec3 v, LightHit hit) {
+    float r = max(light.position.w, 0.0);
+#ifdef AREA_LIGHTS_AS_POINTS
+    r = 0.0;
+#endif
+    if (r <= 0.0) return brdf_specular_area(s, n, v, hit.l_specular, 0.0);
+    vec3 to_c = light.position.xyz - p;
+    float d = length(to_c);
+    vec3 lc = to_c / max(d, 1e-20);
+    float rho = r * sqrt(max(d * d - r * r, 0.0)) / max(d, 1e-20);
+    vec3 t = normalize(abs(lc.z) < 0.9 ? cross(lc, vec3(0.0, 0.0, 1.0))
+                                        : cross(lc, vec3(1.0, 0.0, 0.0)));
+    vec3 b = cross(lc, t);
+    return ltc_lobes(s, n, v, hit.l_diffuse, d <= r * (1.0 + 1e-5) ? 2 : 1,
+                     lc * (d - r * r / max(d, 1e-20)), t * rho, b * rho);
+}
+#endif

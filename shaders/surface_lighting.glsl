@@ -14,6 +14,14 @@
 flat in uint v_light_mask;
 #define LINKED(bit) ((bit) < 0 ? 1.0 : float((v_light_mask >> uint(max(bit, 0))) & 1u))
 
+// The specular lobes of an area light (lights.glsl AREA_SPEC_FF): its LTC integral, or the
+// representative-point lobe ("point"); EVAL##_ltc is the group's LTC twin of EVAL.
+#ifdef AREA_SPECULAR_LTC
+#define AREA_SPECULAR(EVAL, light, hit) EVAL##_ltc(light, surf, p, n, v, hit)
+#else
+#define AREA_SPECULAR(EVAL, light, hit) brdf_specular_area(surf, n, v, hit.l_specular, hit.widen)
+#endif
+
 // An order entry e: x the light's slot, y its cascade count, z its link bit, w its shadow
 // record. Distant lights: slots 0-7 (u_distant[slot]).
 #define SHADE_DISTANTS(g, SHADOWED, CASCADED, PCSS, LIMITED) \
@@ -43,7 +51,7 @@ flat in uint v_light_mask;
                                        LIMITED); \
             hit.e_diffuse *= tint; hit.e_specular *= tint; } \
         if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-            vec3 fs = brdf_specular_area(surf, n, v, hit.l_specular, hit.widen); \
+            vec3 fs = AREA_SPECULAR(eval_sphere, sl, hit); \
             direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * sl.params.x; \
             direct_s += fs * hit.e_specular * sl.params.y; } ++j; } while (j < j_end); }
 
@@ -60,7 +68,7 @@ flat in uint v_light_mask;
                                        LIMITED); \
             hit.e_diffuse *= tint; hit.e_specular *= tint; } \
         if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-            vec3 fs = brdf_specular_area(surf, n, v, hit.l_specular, hit.widen); \
+            vec3 fs = AREA_SPECULAR(EVAL, rl, hit); \
             direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * rl.params.x; \
             direct_s += fs * hit.e_specular * rl.params.y; } ++j; } while (j < j_end); }
 

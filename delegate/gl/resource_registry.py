@@ -251,6 +251,7 @@ class ResourceRegistry:
         self._shadow_samplers: tuple[int, int] | None = None   # (comparison, raw depth)
         self.shadow_atlas_version = 0                  # bumped when the atlas is replaced
         self._dfg = None
+        self._ltc = None
         self._dome_env = None          # (content key, texture) of the textured dome
         self._ao_targets: dict | None = None           # dome occlusion (ao_targets)
         self.texture_max_size: int | None = None
@@ -326,6 +327,9 @@ class ResourceRegistry:
             self._shadow_samplers = None
         if self._dfg is not None:
             self._dfg.release()
+        if self._ltc is not None:
+            self._ltc.release()
+            self._ltc = None
         for _src, tex in self._light_textures.values():
             tex.release()
         self._light_textures.clear()
@@ -1118,6 +1122,23 @@ class ResourceRegistry:
             self._dfg = tex
             self.counters["luts"] += 1
         return self._dfg
+
+    def ltc_texture(self):
+        """The LTC table (materials/ltc.py) as an RGBA32F 2D array, built once: layer 0 the
+        matrices' parts (a, b, c, d), layer 1 the lobe energies (A, B), theta and the fit
+        error."""
+        if self._ltc is None:
+            from hdfx.materials import ltc
+
+            t = ltc.table()
+            layers = np.stack([t[..., 0:4], t[..., 4:8]])
+            tex = self.ctx.texture_array((t.shape[1], t.shape[0], 2), 4,
+                                         np.ascontiguousarray(layers).tobytes(), dtype="f4")
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            tex.repeat_x = tex.repeat_y = False
+            self._ltc = tex
+            self.counters["luts"] += 1
+        return self._ltc
 
     def set_dome_environment(self, key: str, levels: list) -> bool:
         """Upload a textured dome's prefiltered lat-long mip chain (materials/environment.py:

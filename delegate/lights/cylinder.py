@@ -49,3 +49,19 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
     return [Emitter(kind="cylinder", radiance=L / area if norm else L, u=half_axis, radius=r,
                     area=area, ies=_ies(p, m, light.path, warn),
                     shaping=_shaping(p, common["axis"]), **common)]
+
+
+def specular(params, point, normal, view, centre, half_axis, radius: float, L) -> np.ndarray:
+    """The numpy twin of the GL specular ("ltc"), an approximation: both lobes over the
+    silhouette rectangle (length x diameter, facing the point; shaders/lights.glsl
+    eval_cylinder_ltc), (3,)."""
+    from hdfx.materials import ltc
+
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    a = np.asarray(half_axis, float)
+    a_hat = a / max(float(np.linalg.norm(a)), 1e-30)
+    w = c - a_hat * float(a_hat @ c)
+    side = np.cross(a_hat, w)
+    side = side / max(float(np.linalg.norm(side)), 1e-30) * radius
+    return np.asarray(L, float) * ltc.specular(ltc.table(), params, normal, view,
+                                               ltc.rect_polygon(centre, a, side, point), c)

@@ -1,5 +1,5 @@
 """DiskLight: the equal-area 16-gon's clipped form factor (within about 0.3% of the disc),
-a representative-point specular, ``normalize`` by its world area. GPU record: layout.RECT
+an LTC specular over the same 16-gon (materials/ltc.py), ``normalize`` by its world area. GPU record: layout.RECT
 with emit.w 1 and half_u, half_v its radius vectors (shaders/lights.glsl eval_disk); shadow:
 a spot map from its centre, disc kernel; numpy twin materials/lights.py
 disk_light_irradiance; reference emitter: :func:`emitter`."""
@@ -41,3 +41,13 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
     return [Emitter(kind="disk", radiance=L / area if norm else L, u=hu, v=hv, area=area,
                     shaping=_shaping(p, common["axis"]), texture=None,
                     ies=_ies(p, m, light.path, warn), **common)]
+
+
+def specular(params, point, normal, view, centre, radius_u, radius_v, L) -> np.ndarray:
+    """The numpy twin of the GL specular ("ltc"): both lobes over the equal-area 16-gon of
+    the disc (shaders/lights.glsl eval_disk_ltc), (3,)."""
+    from hdfx.materials import ltc
+
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    return np.asarray(L, float) * ltc.specular(ltc.table(), params, normal, view,
+                                               ltc.ngon(c, radius_u, radius_v), c)

@@ -1,5 +1,6 @@
 """RectLight: the exact, horizon-clipped polygon form factor (Lambert) for its irradiance,
-a representative-point specular, ``normalize`` by its world area, ``texture:file``
+a linearly-transformed-cosine specular (materials/ltc.py; the representative point with
+area_specular "point"), ``normalize`` by its world area, ``texture:file``
 (lighting.py apply_light_textures). GPU record: layout.RECT with emit.w 0 (shaders/lights.glsl
 eval_rect); shadow: a spot map from its centre with a rectangular PCSS kernel; numpy twin
 materials/lights.py rect_light_irradiance; reference emitter: :func:`emitter`."""
@@ -40,3 +41,15 @@ def emitter(light, L, norm: bool, common: dict, warn=None, texture_of=None, **_)
     return [Emitter(kind="rect", radiance=L / area if norm else L, u=hu, v=hv, area=area,
                     shaping=_shaping(p, common["axis"]), texture=tex,
                     ies=_ies(p, m, light.path, warn), **common)]
+
+
+def specular(params, point, normal, view, centre, half_u, half_v, L) -> np.ndarray:
+    """The numpy twin of the GL specular (RenderSettings.area_specular "ltc"): both lobes of
+    ``params`` (brdf.SurfaceParams) over the rectangle centre +- half_u +- half_v of radiance
+    L at ``point``, (3,) (materials/ltc.py; shaders/lights.glsl eval_rect_ltc)."""
+    from hdfx.materials import ltc
+
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    return np.asarray(L, float) * ltc.specular(ltc.table(), params, normal, view,
+                                               ltc.rect_polygon(centre, half_u, half_v, point),
+                                               c)

@@ -1,4 +1,4 @@
-"""SphereLight: an area (exact horizon-aware irradiance, representative-point specular) or,
+"""SphereLight: an area (exact horizon-aware irradiance, LTC specular over its silhouette disc; materials/ltc.py) or,
 with ``treatAsPoint`` / radius 0, a point of the same power; ``normalize`` divides L by the
 world area (a scaled sphere is shaded as the sphere of equal area). ShapingAPI cone/focus
 and IES. GPU record: layout.SPHERE (shaders/lights.glsl eval_sphere); shadow: a spot map
@@ -62,3 +62,17 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
                         ies=ies, **common)]
     return [Emitter(kind="sphere", radiance=L / area if norm else L, radius=r, area=area,
                     shaping=shaping, ies=ies, **common)]
+
+
+def specular(params, point, normal, view, centre, radius: float, L) -> np.ndarray:
+    """The numpy twin of the GL specular ("ltc"): both lobes over the sphere's silhouette
+    disc (materials/ltc.py sphere_polygon; shaders/lights.glsl eval_sphere_ltc), the whole
+    lobe inside the sphere, (3,)."""
+    from hdfx.materials import ltc
+
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    verts = ltc.sphere_polygon(centre, radius, point)
+    tab = ltc.table()
+    if verts is None:                       # inside: every direction meets the emitter
+        return np.asarray(L, float) * ltc.full_lobes(tab, params, normal, view)
+    return np.asarray(L, float) * ltc.specular(tab, params, normal, view, verts, c)
