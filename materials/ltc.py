@@ -357,13 +357,32 @@ def polygon_integral(verts: np.ndarray, w: np.ndarray) -> float:
     return polygon_form_factor(clip_polygon_to_hemisphere(q, z), z) / np.pi
 
 
-def lobe_factor(tab, n, v, alpha, f0, f90, verts) -> np.ndarray:
+def tail_bound(n, v, alpha: float, l_rep, ff: float) -> float:
+    """The lobe's value D V at the representative direction l_rep times the emitter's
+    projected solid angle ff: the bound lights.glsl ltc_bounded puts on E I (inf where it
+    does not apply: l_rep below the horizon, ff 0)."""
+    if l_rep is None or ff is None or ff <= 0.0:
+        return np.inf
+    n, v = np.asarray(n, float), np.asarray(v, float)
+    l_rep = np.asarray(l_rep, float) / np.linalg.norm(l_rep)
+    nl = float(n @ l_rep)
+    if nl <= 0.0:
+        return np.inf
+    h = v + l_rep
+    h = h / np.linalg.norm(h)
+    c = np.cross(n, h)
+    d = float(brdf.ggx_d(float(n @ h), alpha, float(c @ c)))
+    return d * float(brdf.smith_visibility(float(n @ v), nl, alpha)) * ff
+
+
+def lobe_factor(tab, n, v, alpha, f0, f90, verts, l_rep=None, ff=None) -> np.ndarray:
     """(F0 A + F90 B) I of one GGX lobe over a polygon: the specular radiance per unit light
-    radiance, (3,)."""
+    radiance, (3,); I bounded by ``tail_bound`` / (A + B) when l_rep and ff are given."""
     if float(np.dot(n, v)) <= 0.0:
         return np.zeros(3)
     w, a, b = frame_minv(tab, n, v, alpha)
     i = polygon_integral(verts, w)
+    i = min(i, tail_bound(n, v, alpha, l_rep, ff) / max(a + b, 1e-6))
     return (np.asarray(f0, float) * a + np.asarray(f90, float) * b) * i
 
 
@@ -399,7 +418,8 @@ def sphere_polygon(centre, radius: float, point, sides: int = 16) -> np.ndarray 
     return ngon(base, t * rho, b * rho, sides)
 
 
-def specular(tab, params: brdf.SurfaceParams, n, v, verts, towards_light=None) -> np.ndarray:
+def specular(tab, params: brdf.SurfaceParams, n, v, verts, towards_light=None, l_rep=None,
+             ff=None) -> np.ndarray:
     """The specular lobes (base and clearcoat, each its own LTC) of a UsdPreviewSurface over a
     polygon light of unit radiance, (3,): the twin of lights.glsl ltc_lobes. The base lobe is
     dimmed by the coat's transmission at n.v and at the light's centre direction."""
@@ -409,7 +429,7 @@ def specular(tab, params: brdf.SurfaceParams, n, v, verts, towards_light=None) -
     mu = float(np.dot(n, v))
     if mu <= 0.0:
         return np.zeros(3)
-    base = lobe_factor(tab, n, v, float(r.alpha[..., 0]), r.f0, r.f90, verts)
+    base = lobe_factor(tab, n, v, float(r.alpha[..., 0]), r.f0, r.f90, verts, l_rep, ff)
     cc = float(r.clearcoat[..., 0])
     if cc > 0.0:
         lc = np.mean(verts, axis=0) if towards_light is None else np.asarray(towards_light, float)
@@ -422,7 +442,7 @@ def specular(tab, params: brdf.SurfaceParams, n, v, verts, towards_light=None) -
 
         base = base * t_cc(mu) * t_cc(nl)
         base = base + cc * lobe_factor(tab, n, v, float(r.alpha_cc[..., 0]),
-                                       np.full(3, f0c), np.full(3, f90c), verts)
+                                       np.full(3, f0c), np.full(3, f90c), verts, l_rep, ff)
     return base
 
 
@@ -444,6 +464,20 @@ def full_lobes(tab, params: brdf.SurfaceParams, n, v) -> np.ndarray:
         base = base * t * (1.0 - cc * float(brdf.fresnel_schlick(f0c, f90c, 1.0))) \
             + cc * (f0c * ec[4] + f90c * ec[5])
     return base
+
+
+def reflect_point_on_plane(c, emit, n, v) -> np.ndarray:
+    """Where the reflected view ray meets the light's plane (the centre c, relative to the
+    point, when it runs parallel or away), as lights.glsl eval_rect / eval_disk."""
+    r = 2.0 * float(n @ v) * n - v
+    denom = float(r @ emit)
+    return r * (float(c @ emit) / denom) if denom < -1e-6 else c
+
+
+def polygon_ff(verts, n) -> float:
+    from hdfx.materials.lights import clip_polygon_to_hemisphere, polygon_form_factor
+
+    return polygon_form_factor(clip_polygon_to_hemisphere(np.asarray(verts, float), n), n)
 
 
 def brute_force_lobe(n, v, alpha: float, verts: np.ndarray, samples: int = 256) -> float:

@@ -283,12 +283,15 @@ struct LightHit {
     float widen;        // the roughness the light's size adds to each specular lobe: the
                         // BRDF scales a lobe of roughness alpha by (alpha / (alpha + widen))^2
                         // (Karis 2013; preview_brdf.glsl brdf_specular_area)
+    float ff;           // the emitter's projected solid angle (E / L of its diffuse part):
+                        // with l_specular it bounds an LTC lobe's tail (ltc_lobes)
 };
 
 LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // (shadows are applied by the caller, which knows the constant map index)
     LightHit hit;
     hit.widen = 0.0;
+    hit.ff = 0.0;
     vec3 to_c = light.position.xyz - p;
     float d2 = max(dot(to_c, to_c), 1e-20);
     float d = sqrt(d2);
@@ -312,7 +315,7 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
         // Inside (or touching) the emitter: the whole hemisphere glows.
         hit.e_diffuse = PI * L;
         hit.l_diffuse = n;
-        hit.l_specular = n;
+        hit.l_specular = n;          // (ff stays 0: the whole lobe, unbounded)
 #ifdef AREA_SPECULAR_LTC
         hit.e_specular = L;          // eval_sphere_ltc: the whole lobe
 #else
@@ -336,7 +339,8 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
         }
     }
     if (r > 0.0) {
-        hit.e_diffuse = L * sphere_form_factor(cos_theta, sin_sigma_sq);
+        hit.ff = sphere_form_factor(cos_theta, sin_sigma_sq);
+        hit.e_diffuse = L * hit.ff;
     } else {
         // A point: L is its radiant intensity; 1e-4 bounds 1/d^2 (NUMERICS.md).
         hit.e_diffuse = L * max(cos_theta, 0.0) / max(d2, 1e-8);
@@ -396,6 +400,7 @@ float quad_form_factor(vec3 p0, vec3 p1, vec3 p2, vec3 p3, vec3 n) {
 LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     LightHit hit;
     hit.widen = 0.0;
+    hit.ff = 0.0;
     light.radiance.rgb *= area_profile(light, p);
     vec3 c = light.centre.xyz - p;
     vec3 u = light.half_u.xyz, w = light.half_v.xyz;
@@ -405,6 +410,7 @@ LightHit eval_rect(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
         return hit;
     }
     float ff = quad_form_factor(c - u - w, c + u - w, c + u + w, c - u + w, n);
+    hit.ff = ff;
     hit.e_diffuse = light.radiance.rgb * ff;
     // Representative point: where the reflected ray meets the light's plane, clamped to the
     // rectangle (Karis 2013), with the energy of the whole area.
@@ -470,6 +476,7 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u, half_v are the radius vectors (scaled axes).
     LightHit hit;
     hit.widen = 0.0;
+    hit.ff = 0.0;
     light.radiance.rgb *= area_profile(light, p);
     vec3 c = light.centre.xyz - p;
     hit.l_diffuse = safe_normalize(c, n);
@@ -480,6 +487,7 @@ LightHit eval_disk(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Equal area: the polygon's circumradius is r * sqrt(2 pi / (N sin(2 pi / N))).
     const float k = 1.01300;    // sqrt(2 pi / (16 sin(2 pi / 16)))
     float ff = disk_form_factor(c, light.half_u.xyz * k, light.half_v.xyz * k, n);
+    hit.ff = ff;
     hit.e_diffuse = light.radiance.rgb * ff;
     vec3 r = reflect(-v, n);
     float denom = dot(r, light.emit.xyz);
@@ -502,6 +510,7 @@ LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     // Packed like a rect: half_u = half the length along the axis, half_v.x = radius.
     LightHit hit;
     hit.widen = 0.0;
+    hit.ff = 0.0;
     light.radiance.rgb *= area_profile(light, p);
     vec3 c = light.centre.xyz - p;
     vec3 axis = light.half_u.xyz;
@@ -511,12 +520,13 @@ LightHit eval_cylinder(RectLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     vec3 side = safe_normalize(cross(a, w), cross(a, vec3(0.0, 1.0, 0.0))) * radius;
     hit.l_diffuse = safe_normalize(c, n);
     if (length(w) <= radius) {                        // inside the emitter
-        hit.e_diffuse = PI * light.radiance.rgb; hit.l_specular = n;
+        hit.e_diffuse = PI * light.radiance.rgb; hit.l_specular = n;   // ff 0: unbounded
         hit.e_specular = light.radiance.rgb * AREA_SPEC_FF(PI);
         return hit;
     }
     float ff = quad_form_factor(c - axis - side, c + axis - side, c + axis + side,
                                 c - axis + side, n);
+    hit.ff = ff;
     hit.e_diffuse = light.radiance.rgb * ff;
     // Representative point: the closest point of the axis segment to the reflected ray.
     vec3 r = reflect(-v, n);
@@ -591,30 +601,47 @@ float ltc_integral(mat3 w, int shape, vec3 c, vec3 a, vec3 b) {
     return shape == 2 ? 1.0 : (shape == 0 ? ltc_quad(w, c, a, b) : ltc_disk(w, c, a, b));
 }
 
+// One lobe's integral over the emitter, E I: the LTC's, bounded by the lobe's value at the
+// representative point l_rep (where it peaks over the emitter when the lobe is narrower than
+// the light or the light lies off the mirror direction) times the emitter's projected solid
+// angle ff. The bound removes the fitted cosine's heavy back-scatter tail (a light on the
+// viewer's side of a grazing view: up to 10x the lobe there, README "Lights"); it never
+// binds near the mirror direction, where D V ff far exceeds the integral.
+float ltc_bounded(float i, vec2 ab, float alpha, vec3 n, vec3 v, vec3 l_rep, float ff) {
+    float nl = dot(n, l_rep);
+    if (nl <= 0.0 || ff <= 0.0) return i;
+    vec3 h = normalize(v + l_rep);
+    float bound = ggx_d(n, h, alpha) * smith_visibility(dot(n, v), nl, alpha) * ff;
+    return min(i, bound / max(ab.x + ab.y, 1e-6));
+}
+
 // Both lobes over one emitter shape: the base lobe (F0 A + F90 B) I, dimmed by the coat's
 // transmission at n.v and towards the light's centre l_c, plus the clearcoat's own lobe.
 // Multiplied by the light's radiance (LightHit.e_specular) it is the specular radiance.
-vec3 ltc_lobes(Surface s, vec3 n, vec3 v, vec3 l_c, int shape, vec3 c, vec3 a, vec3 b) {
+vec3 ltc_lobes(Surface s, vec3 n, vec3 v, LightHit hit, int shape, vec3 c, vec3 a, vec3 b) {
     if (dot(n, v) <= 0.0) return vec3(0.0);
     LtcLobe base = ltc_lobe(n, v, s.alpha);
-    vec3 spec = (s.f0 * base.ab.x + s.f90 * base.ab.y) * ltc_integral(base.w, shape, c, a, b);
+    float ib = ltc_bounded(ltc_integral(base.w, shape, c, a, b), base.ab, s.alpha, n, v,
+                           hit.l_specular, hit.ff);
+    vec3 spec = (s.f0 * base.ab.x + s.f90 * base.ab.y) * ib;
 #ifdef HAS_CLEARCOAT
     spec *= coat_transmission(s, clamp(dot(n, v), 0.0, 1.0))
-          * coat_transmission(s, clamp(dot(n, l_c), 0.0, 1.0));
+          * coat_transmission(s, clamp(dot(n, hit.l_diffuse), 0.0, 1.0));
     LtcLobe coat = ltc_lobe(n, v, s.cc_alpha);
-    spec += vec3(s.clearcoat * (s.cc_f0 * coat.ab.x + s.cc_f90 * coat.ab.y)
-                 * ltc_integral(coat.w, shape, c, a, b));
+    float ic = ltc_bounded(ltc_integral(coat.w, shape, c, a, b), coat.ab, s.cc_alpha, n, v,
+                           hit.l_specular, hit.ff);
+    spec += vec3(s.clearcoat * (s.cc_f0 * coat.ab.x + s.cc_f90 * coat.ab.y) * ic);
 #endif
     return max(spec, vec3(0.0));
 }
 
 vec3 eval_rect_ltc(RectLight light, Surface s, vec3 p, vec3 n, vec3 v, LightHit hit) {
-    return ltc_lobes(s, n, v, hit.l_diffuse, 0, light.centre.xyz - p, light.half_u.xyz,
+    return ltc_lobes(s, n, v, hit, 0, light.centre.xyz - p, light.half_u.xyz,
                      light.half_v.xyz);
 }
 
 vec3 eval_disk_ltc(RectLight light, Surface s, vec3 p, vec3 n, vec3 v, LightHit hit) {
-    return ltc_lobes(s, n, v, hit.l_diffuse, 1, light.centre.xyz - p, light.half_u.xyz,
+    return ltc_lobes(s, n, v, hit, 1, light.centre.xyz - p, light.half_u.xyz,
                      light.half_v.xyz);
 }
 
@@ -628,7 +655,7 @@ vec3 eval_cylinder_ltc(RectLight light, Surface s, vec3 p, vec3 n, vec3 v, Light
     vec3 a = safe_normalize(axis, vec3(1.0, 0.0, 0.0));
     vec3 w = c - a * dot(a, c);
     vec3 side = safe_normalize(cross(a, w), cross(a, vec3(0.0, 1.0, 0.0))) * radius;
-    return ltc_lobes(s, n, v, hit.l_diffuse, length(w) <= radius ? 2 : 0, c, axis, side);
+    return ltc_lobes(s, n, v, hit, length(w) <= radius ? 2 : 0, c, axis, side);
 }
 
 // A sphere light's specular: the lobes over its silhouette, the disc that bounds the visible
@@ -648,7 +675,7 @@ vec3 eval_sphere_ltc(SphereLight light, Surface s, vec3 p, vec3 n, vec3 v, Light
     vec3 t = normalize(abs(lc.z) < 0.9 ? cross(lc, vec3(0.0, 0.0, 1.0))
                                         : cross(lc, vec3(1.0, 0.0, 0.0)));
     vec3 b = cross(lc, t);
-    return ltc_lobes(s, n, v, hit.l_diffuse, d <= r * (1.0 + 1e-5) ? 2 : 1,
+    return ltc_lobes(s, n, v, hit, d <= r * (1.0 + 1e-5) ? 2 : 1,
                      lc * (d - r * r / max(d, 1e-20)), t * rho, b * rho);
 }
 #endif

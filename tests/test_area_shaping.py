@@ -280,7 +280,7 @@ def test_unshaped_scenes_keep_their_programs(make_engine, tmp_path):
     from hdfx.passes.lighting import group_loops
 
     assert LightConfig(rect=1, groups=("rect",)).defines() == (
-        ("LIGHT_LOOPS", group_loops(("rect",))),)
+        ("LIGHT_LOOPS", group_loops(("rect",))), ("AREA_SPECULAR_LTC", True))
     assert ("HAS_AREA_SHAPING", True) in LightConfig(rect=1, groups=("rect",),
                                                      area_shaping=True).defines()
     plain, e0 = render(make_engine, area_stage(tmp_path, "p.usda", "rect"))

@@ -54,14 +54,23 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
 def specular(params, point, normal, view, centre, half_axis, radius: float, L) -> np.ndarray:
     """The numpy twin of the GL specular ("ltc"), an approximation: both lobes over the
     silhouette rectangle (length x diameter, facing the point; shaders/lights.glsl
-    eval_cylinder_ltc), (3,)."""
+    eval_cylinder_ltc), bounded at the axis point closest to the reflected ray, (3,)."""
     from hdfx.materials import ltc
 
+    n = unit(normal)
+    v = unit(view)
     c = np.asarray(centre, float) - np.asarray(point, float)
     a = np.asarray(half_axis, float)
-    a_hat = a / max(float(np.linalg.norm(a)), 1e-30)
+    a_hat = unit(a)
     w = c - a_hat * float(a_hat @ c)
-    side = np.cross(a_hat, w)
-    side = side / max(float(np.linalg.norm(side)), 1e-30) * radius
-    return np.asarray(L, float) * ltc.specular(ltc.table(), params, normal, view,
-                                               ltc.rect_polygon(centre, a, side, point), c)
+    if float(np.linalg.norm(w)) <= radius:
+        return np.asarray(L, float) * ltc.full_lobes(ltc.table(), params, n, v)
+    side = unit(np.cross(a_hat, w)) * radius
+    r = 2.0 * float(n @ v) * n - v
+    rr = float(r @ a_hat)
+    den = 1.0 - rr * rr
+    t = (float(c @ r) * rr - float(c @ a_hat)) / den if den > 1e-6 else -float(c @ a_hat)
+    t = float(np.clip(t, -np.linalg.norm(a), np.linalg.norm(a)))
+    verts = ltc.rect_polygon(centre, a, side, point)
+    return np.asarray(L, float) * ltc.specular(ltc.table(), params, n, v, verts, c,
+                                               c + a_hat * t, ltc.polygon_ff(verts, n))

@@ -45,9 +45,20 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
 
 def specular(params, point, normal, view, centre, radius_u, radius_v, L) -> np.ndarray:
     """The numpy twin of the GL specular ("ltc"): both lobes over the equal-area 16-gon of
-    the disc (shaders/lights.glsl eval_disk_ltc), (3,)."""
+    the disc, bounded at eval_disk's representative point (shaders/lights.glsl
+    eval_disk_ltc), (3,)."""
     from hdfx.materials import ltc
 
+    n = unit(normal)
+    v = unit(view)
+    u, w = np.asarray(radius_u, float), np.asarray(radius_v, float)
     c = np.asarray(centre, float) - np.asarray(point, float)
-    return np.asarray(L, float) * ltc.specular(ltc.table(), params, normal, view,
-                                               ltc.ngon(c, radius_u, radius_v), c)
+    emit = -unit(np.cross(u, w))
+    if float(emit @ -c) <= 0.0:
+        return np.zeros(3)
+    d = ltc.reflect_point_on_plane(c, emit, n, v) - c
+    radius, dl = float(np.linalg.norm(u)), float(np.linalg.norm(d))
+    cl = c + (d * (radius / dl) if dl > radius else d)
+    verts = ltc.ngon(c, u, w)
+    return np.asarray(L, float) * ltc.specular(ltc.table(), params, n, v, verts, c, cl,
+                                               ltc.polygon_ff(verts, n))

@@ -45,11 +45,22 @@ def emitter(light, L, norm: bool, common: dict, warn=None, texture_of=None, **_)
 
 def specular(params, point, normal, view, centre, half_u, half_v, L) -> np.ndarray:
     """The numpy twin of the GL specular (RenderSettings.area_specular "ltc"): both lobes of
-    ``params`` (brdf.SurfaceParams) over the rectangle centre +- half_u +- half_v of radiance
-    L at ``point``, (3,) (materials/ltc.py; shaders/lights.glsl eval_rect_ltc)."""
+    ``params`` (brdf.SurfaceParams) over the rectangle centre +- half_u +- half_v (emitting
+    along -(half_u x half_v), the light's -Z) of radiance L at ``point``, (3,)
+    (materials/ltc.py; shaders/lights.glsl eval_rect_ltc, the tail bound at eval_rect's
+    representative point included)."""
     from hdfx.materials import ltc
 
+    n = unit(normal)
+    v = unit(view)
+    u, w = np.asarray(half_u, float), np.asarray(half_v, float)
     c = np.asarray(centre, float) - np.asarray(point, float)
-    return np.asarray(L, float) * ltc.specular(ltc.table(), params, normal, view,
-                                               ltc.rect_polygon(centre, half_u, half_v, point),
-                                               c)
+    emit = -unit(np.cross(u, w))
+    if float(emit @ -c) <= 0.0:
+        return np.zeros(3)
+    d = ltc.reflect_point_on_plane(c, emit, n, v) - c
+    su = np.clip(float(d @ u) / max(float(u @ u), 1e-20), -1.0, 1.0)
+    sw = np.clip(float(d @ w) / max(float(w @ w), 1e-20), -1.0, 1.0)
+    verts = ltc.rect_polygon(centre, u, w, point)
+    return np.asarray(L, float) * ltc.specular(ltc.table(), params, n, v, verts, c,
+                                               c + u * su + w * sw, ltc.polygon_ff(verts, n))

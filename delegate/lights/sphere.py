@@ -66,13 +66,22 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
 
 def specular(params, point, normal, view, centre, radius: float, L) -> np.ndarray:
     """The numpy twin of the GL specular ("ltc"): both lobes over the sphere's silhouette
-    disc (materials/ltc.py sphere_polygon; shaders/lights.glsl eval_sphere_ltc), the whole
-    lobe inside the sphere, (3,)."""
+    disc (materials/ltc.py sphere_polygon; shaders/lights.glsl eval_sphere_ltc), bounded at
+    eval_sphere's representative point (the sphere's point closest to the reflected ray),
+    the whole lobe inside the sphere, (3,)."""
     from hdfx.materials import ltc
+    from hdfx.materials.lights import cone_irradiance
 
+    n = unit(normal)
+    v = unit(view)
     c = np.asarray(centre, float) - np.asarray(point, float)
     verts = ltc.sphere_polygon(centre, radius, point)
     tab = ltc.table()
     if verts is None:                       # inside: every direction meets the emitter
-        return np.asarray(L, float) * ltc.full_lobes(tab, params, normal, view)
-    return np.asarray(L, float) * ltc.specular(tab, params, normal, view, verts, c)
+        return np.asarray(L, float) * ltc.full_lobes(tab, params, n, v)
+    d = float(np.linalg.norm(c))
+    refl = 2.0 * float(n @ v) * n - v
+    ctr = float(c @ refl) * refl - c
+    closest = c + ctr * np.clip(radius / max(float(np.linalg.norm(ctr)), 1e-12), 0.0, 1.0)
+    ff = float(cone_irradiance((radius / d) ** 2, float(n @ c) / d))
+    return np.asarray(L, float) * ltc.specular(tab, params, n, v, verts, c, closest, ff)
