@@ -386,7 +386,11 @@ def lobe_factor(tab, n, v, alpha, f0, f90, verts, l_rep=None, ff=None) -> np.nda
     return (np.asarray(f0, float) * a + np.asarray(f90, float) * b) * i
 
 
-def ngon(centre, e1, e2, sides: int = 16) -> np.ndarray:
+#: The LTC's disc and sphere silhouette: an equal-area 12-gon (lights.glsl LTC_DISK_SIDES).
+DISK_SIDES = 12
+
+
+def ngon(centre, e1, e2, sides: int = DISK_SIDES) -> np.ndarray:
     """The regular polygon of ``sides`` of the same area as the ellipse centre + e1 cos +
     e2 sin (circumradius scaled by sqrt(2 pi / (N sin(2 pi / N))), as lights.glsl)."""
     k = np.sqrt(2.0 * np.pi / (sides * np.sin(2.0 * np.pi / sides)))
@@ -401,7 +405,8 @@ def rect_polygon(centre, half_u, half_v, point) -> np.ndarray:
     return np.array([c - u - w, c + u - w, c + u + w, c - u + w])
 
 
-def sphere_polygon(centre, radius: float, point, sides: int = 16) -> np.ndarray | None:
+def sphere_polygon(centre, radius: float, point, sides: int = DISK_SIDES
+                   ) -> np.ndarray | None:
     """The sphere's silhouette as seen from ``point`` (the disc bounding the visible cap, so
     it subtends exactly the sphere's solid angle), as an equal-area ``sides``-gon; None when
     the point is inside the sphere."""

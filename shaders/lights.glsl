@@ -590,10 +590,33 @@ float ltc_quad(mat3 w, vec3 c, vec3 u, vec3 v2) {
                             w * (c - u + v2), vec3(0.0, 0.0, 1.0)) * (1.0 / PI);
 }
 
+// The disc (and a sphere's silhouette) as the equal-area 12-gon (the diffuse part takes a
+// 16-gon): its LTC integral is within 1.2 % of the disc's on average, up to tens of percent
+// only on the rim of a mirror-like highlight (README "Area-light specular"); the polygon is
+// built in the cosine's space (w is linear).
+#define LTC_DISK_SIDES 12
 float ltc_disk(mat3 w, vec3 c, vec3 e1, vec3 e2) {
-    const float k = 1.01300;    // sqrt(2 pi / (16 sin(2 pi / 16))), as eval_disk
-    return disk_form_factor(w * c, w * (e1 * k), w * (e2 * k), vec3(0.0, 0.0, 1.0))
-           * (1.0 / PI);
+    const float k = 1.02333;    // sqrt(2 pi / (12 sin(2 pi / 12)))
+    vec3 cw = w * c, aw = w * (e1 * k), bw = w * (e2 * k);
+    vec3 q[LTC_DISK_SIDES + 1];
+    int m = 0;
+    vec3 prev = cw + aw;
+    for (int i = 1; i <= LTC_DISK_SIDES; ++i) {
+        float t = 6.28318530718 * float(i) / float(LTC_DISK_SIDES);
+        vec3 cur = cw + aw * cos(t) + bw * sin(t);
+        if (prev.z >= 0.0 && m <= LTC_DISK_SIDES) { q[m] = prev; m++; }
+        if ((prev.z >= 0.0) != (cur.z >= 0.0) && m <= LTC_DISK_SIDES) {
+            q[m] = prev + (prev.z / (prev.z - cur.z)) * (cur - prev); m++;
+        }
+        prev = cur;
+    }
+    if (m < 3) return 0.0;
+    float total = 0.0;
+    for (int i = 0; i <= LTC_DISK_SIDES; ++i) {
+        if (i >= m) break;
+        total += edge_term(normalize(q[i]), normalize(q[(i + 1) % m]), vec3(0.0, 0.0, 1.0));
+    }
+    return abs(0.5 * total) * (1.0 / PI);
 }
 
 // shape: 0 the parallelogram (c, a, b), 1 the ellipse (c, a, b), 2 the whole hemisphere.

@@ -1,5 +1,5 @@
 """DiskLight: the equal-area 16-gon's clipped form factor (within about 0.3% of the disc),
-an LTC specular over the same 16-gon (materials/ltc.py), ``normalize`` by its world area. GPU record: layout.RECT
+an LTC specular over the equal-area 12-gon (materials/ltc.py), ``normalize`` by its world area. GPU record: layout.RECT
 with emit.w 1 and half_u, half_v its radius vectors (shaders/lights.glsl eval_disk); shadow:
 a spot map from its centre, disc kernel; numpy twin materials/lights.py
 disk_light_irradiance; reference emitter: :func:`emitter`."""
@@ -44,7 +44,7 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
 
 
 def specular(params, point, normal, view, centre, radius_u, radius_v, L) -> np.ndarray:
-    """The numpy twin of the GL specular ("ltc"): both lobes over the equal-area 16-gon of
+    """The numpy twin of the GL specular ("ltc"): both lobes over the equal-area 12-gon of
     the disc, bounded at eval_disk's representative point (shaders/lights.glsl
     eval_disk_ltc), (3,)."""
     from hdfx.materials import ltc
@@ -59,6 +59,6 @@ def specular(params, point, normal, view, centre, radius_u, radius_v, L) -> np.n
     d = ltc.reflect_point_on_plane(c, emit, n, v) - c
     radius, dl = float(np.linalg.norm(u)), float(np.linalg.norm(d))
     cl = c + (d * (radius / dl) if dl > radius else d)
-    verts = ltc.ngon(c, u, w)
-    return np.asarray(L, float) * ltc.specular(ltc.table(), params, n, v, verts, c, cl,
-                                               ltc.polygon_ff(verts, n))
+    verts = ltc.ngon(c, u, w)                 # the 12-gon (lights.glsl ltc_disk)
+    ff = ltc.polygon_ff(ltc.ngon(c, u, w, 16), n)   # the diffuse 16-gon's (eval_disk)
+    return np.asarray(L, float) * ltc.specular(ltc.table(), params, n, v, verts, c, cl, ff)
