@@ -93,22 +93,38 @@ def test_ltc_integral_matches_brute_force_near_the_mirror_direction(roughness):
     assert worst < 0.15, worst
 
 
-def test_ltc_back_scatter_tail_is_bounded():
-    """Known limitation (README "Lights"): a cosine's tail is heavier than GGX's towards
-    back-scatter, so a light behind a grazing view (far from the mirror direction) gets too
-    much; it stays a small fraction of the peak."""
+@pytest.mark.parametrize("roughness", [0.1, 0.3, 0.6])
+def test_back_scatter_tail_is_capped_at_the_representative_point(roughness):
+    """A rect light behind the far end of a glossy floor's grazing view (on the viewer's side):
+    the fitted cosine's tail is 1.3-10x the lobe there; capped by the lobe's value at the
+    representative point times the projected solid angle (lights.glsl ltc_bounded) it is
+    within 5 % of the brute-force integral, and the cap does not bind at the mirror
+    direction."""
     tab = ltc.table()
-    n = np.array([0.0, 0.0, 1.0])
-    t = math.radians(70.0)
-    v = np.array([math.sin(t), 0.0, math.cos(t)])
-    for roughness in (0.3, 0.6):
-        alpha = float(brdf.roughness_to_alpha(roughness))
-        w, a, b = ltc.frame_minv(tab, n, v, alpha)
-        back = _rect([1.0, 0.0, 1.0], 0.0, 0.8, 0.5)     # towards the viewer's side
-        front = _rect([-1.0, 0.0, 1.0], 0.0, 0.8, 0.5)
-        peak = ltc.brute_force_lobe(n, v, alpha, front, 120)
-        approx = (a + b) * ltc.polygon_integral(back, w)
-        assert approx < 0.5 * peak, (roughness, approx, peak)
+    alpha = float(brdf.roughness_to_alpha(roughness))
+    a = math.radians(-60.0)
+    hu = np.array([0.75, 0.0, 0.0])
+    hv = np.array([0.0, math.cos(a), math.sin(a)]) * 0.4
+    centre = np.array([0.0, 2.0, -1.5])
+    emit = -np.cross(hu, hv) / np.linalg.norm(np.cross(hu, hv))
+    n, cam = np.array([0.0, 1.0, 0.0]), np.array([0.0, 3.0, 6.0])
+    for z, capped in ((-3.0, True), (-3.8, True), (1.0, False)):
+        p = np.array([0.0, 0.0, z])
+        v = (cam - p) / np.linalg.norm(cam - p)
+        c = centre - p
+        verts = ltc.rect_polygon(centre, hu, hv, p)
+        exact = ltc.brute_force_lobe(n, v, alpha, verts, 120)
+        w, ea, eb = ltc.frame_minv(tab, n, v, alpha)
+        raw = (ea + eb) * ltc.polygon_integral(verts, w)
+        d = ltc.reflect_point_on_plane(c, emit, n, v) - c
+        su = np.clip(d @ hu / (hu @ hu), -1, 1)
+        sw = np.clip(d @ hv / (hv @ hv), -1, 1)
+        bound = ltc.tail_bound(n, v, alpha, c + hu * su + hv * sw, ltc.polygon_ff(verts, n))
+        if capped:
+            assert raw > 1.3 * exact                       # the cosine's tail, uncapped
+            assert min(raw, bound) == pytest.approx(exact, rel=0.05), (z, raw, bound, exact)
+        else:
+            assert bound > raw                             # no cap near the mirror direction
 
 
 # ---------------------------------------------------------------------------------------------
