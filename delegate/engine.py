@@ -113,10 +113,11 @@ class RenderSettings:
     # Sphere lights: "area" (exact horizon-aware form factor + representative point, the
     # default) or "point" (a point of the same power at the centre, as HdStorm lights them).
     area_lights: str = "area"
-    # Rect, disk, sphere and cylinder lights' specular: "ltc" (linearly transformed cosines
-    # fitted to the BRDF, materials/ltc.py; the default) or "point" (Karis's representative
-    # point, the model before it; an accuracy-bench alternative).
-    area_specular: str = "ltc"
+    # Area lights' specular: "auto" (linearly transformed cosines fitted to the BRDF,
+    # materials/ltc.py, for rect, disk and cylinder lights; sphere lights keep the
+    # representative point, 8x cheaper per light on llvmpipe), "ltc" (the LTC for sphere
+    # lights too) or "point" (Karis's representative point for all, the model before).
+    area_specular: str = "auto"
     # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
     # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
     post_aa: str = "none"
@@ -171,7 +172,7 @@ class Engine:
                               ("dfg", ("table", "analytic")),
                               ("dome_prefilter", ("auto", "gl", "numpy")),
                               ("area_lights", ("area", "point")),
-                              ("area_specular", ("ltc", "point")),
+                              ("area_specular", ("auto", "ltc", "point")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
@@ -567,11 +568,13 @@ class Engine:
         analytic = config.dome and self.settings.dfg == "analytic"
         point = config.sphere > 0 and self.settings.area_lights == "point"
         spec_point = self.settings.area_specular == "point"
-        if analytic or point or spec_point:
+        sphere_ltc = self.settings.area_specular == "ltc"
+        if analytic or point or spec_point or sphere_ltc:
             if self._variant_config is None or self._variant_config[0] is not config:
                 self._variant_config = (config, replace(config, dfg_analytic=analytic,
                                                     area_as_point=point,
-                                                    area_specular_point=spec_point))
+                                                    area_specular_point=spec_point,
+                                                    sphere_specular_ltc=sphere_ltc))
             config = self._variant_config[1]
         if not (config.dome and self.settings.dome_occlusion == "ssao"
                 and self.settings.shading != "unlit"):
@@ -633,7 +636,8 @@ class Engine:
             out[0] = self.registry.light_texture("ies", packed.ies_table)
         if packed.rect_textures is not None:
             out[2] = self.registry.light_texture("rect", packed.rect_textures)
-        if self.settings.area_specular == "ltc" and (packed.config.sphere or packed.config.rect):
+        mode = self.settings.area_specular
+        if (mode != "point" and packed.config.rect) or (mode == "ltc" and packed.config.sphere):
             from hdfx.materials.ltc import GL_UNIT
 
             out[GL_UNIT] = self.registry.ltc_texture()      # AREA_SPECULAR_LTC's table

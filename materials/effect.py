@@ -78,8 +78,10 @@ class LightConfig:
     # RenderSettings.area_lights "point": sphere lights as points of the same power.
     area_as_point: bool = False
     # RenderSettings.area_specular "point": area lights' specular from the representative
-    # point (Karis 2013) instead of linearly transformed cosines (materials/ltc.py, unit 16).
+    # point (Karis 2013) instead of linearly transformed cosines (materials/ltc.py, unit 16);
+    # sphere lights take the LTC only with "ltc" (sphere_specular_ltc), not with "auto".
     area_specular_point: bool = False
+    sphere_specular_ltc: bool = False
     ies: bool = False             # some sphere or area light has an IES profile (u_ies, 0)
     rect_texture: bool = False    # some rect light has texture:file (u_rect_tex, unit 2)
     area_shaping: bool = False    # some rect/disk/cylinder light has a ShapingAPI cone/focus
@@ -118,9 +120,13 @@ class LightConfig:
                 d.append(("DFG_ANALYTIC", True))
         if self.area_as_point and any(g.startswith("sphere") for g in self.groups):
             d.append(("AREA_LIGHTS_AS_POINTS", True))
-        if not self.area_specular_point and any(
-                g.startswith(("sphere", "rect", "disk", "cylinder")) for g in self.groups):
+        ltc_spheres = self.sphere_specular_ltc and not self.area_specular_point and any(
+            g.startswith("sphere") for g in self.groups)
+        if ltc_spheres or (not self.area_specular_point and any(
+                g.startswith(("rect", "disk", "cylinder")) for g in self.groups)):
             d.append(("AREA_SPECULAR_LTC", True))
+        if ltc_spheres:
+            d.append(("SPHERE_SPECULAR_LTC", True))
         if self.ies:
             d.append(("HAS_IES", True))
         if self.rect_texture:

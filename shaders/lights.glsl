@@ -244,10 +244,11 @@ void dome_response(Surface s, vec3 n, vec3 v, float roughness, float cc_roughnes
 }
 
 
-// Area-light specular (RenderSettings.area_specular): "ltc" (AREA_SPECULAR_LTC, the default)
-// integrates each GGX lobe over the light's polygon with linearly transformed cosines (the
-// eval_*_ltc functions below; LightHit.e_specular is then the light's radiance alone),
-// "point" keeps the representative point (Karis 2013; e_specular = radiance x form factor).
+// Area-light specular (RenderSettings.area_specular): AREA_SPECULAR_LTC integrates each GGX
+// lobe over a rect, disk or cylinder light's polygon with linearly transformed cosines (the
+// eval_*_ltc functions below; LightHit.e_specular is then the light's radiance alone), and
+// SPHERE_SPECULAR_LTC ("ltc") over a sphere light's silhouette too; otherwise the
+// representative point (Karis 2013; e_specular = radiance x form factor).
 #ifdef AREA_SPECULAR_LTC
 #define AREA_SPEC_FF(ff) 1.0
 #else
@@ -316,7 +317,7 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
         hit.e_diffuse = PI * L;
         hit.l_diffuse = n;
         hit.l_specular = n;          // (ff stays 0: the whole lobe, unbounded)
-#ifdef AREA_SPECULAR_LTC
+#ifdef SPHERE_SPECULAR_LTC
         hit.e_specular = L;          // eval_sphere_ltc: the whole lobe
 #else
         hit.e_specular = PI * L * max(dot(n, n), 0.0);
@@ -354,7 +355,7 @@ LightHit eval_sphere(SphereLight light, vec3 p, vec3 n, vec3 v, float alpha) {
     float solid = r > 0.0 ? PI * sin_sigma_sq : 1.0 / max(d2, 1e-8);
     hit.widen = r > 0.0 ? 0.5 * r / d : 0.0;
     hit.l_specular = ls;
-#ifdef AREA_SPECULAR_LTC
+#ifdef SPHERE_SPECULAR_LTC
     // eval_sphere_ltc integrates the lobes over the sphere's silhouette: the radiance alone
     // (a point keeps the representative-point form).
     hit.e_specular = r > 0.0 ? L : L * solid * max(dot(n, ls), 0.0);

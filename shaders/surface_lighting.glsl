@@ -21,6 +21,11 @@ flat in uint v_light_mask;
 #else
 #define AREA_SPECULAR(EVAL, light, hit) brdf_specular_area(surf, n, v, hit.l_specular, hit.widen)
 #endif
+#ifdef SPHERE_SPECULAR_LTC
+#define SPHERE_SPECULAR(light, hit) eval_sphere_ltc(light, surf, p, n, v, hit)
+#else
+#define SPHERE_SPECULAR(light, hit) brdf_specular_area(surf, n, v, hit.l_specular, hit.widen)
+#endif
 
 // An order entry e: x the light's slot, y its cascade count, z its link bit, w its shadow
 // record. Distant lights: slots 0-7 (u_distant[slot]).
@@ -51,7 +56,7 @@ flat in uint v_light_mask;
                                        LIMITED); \
             hit.e_diffuse *= tint; hit.e_specular *= tint; } \
         if (any(greaterThan(hit.e_diffuse + hit.e_specular, vec3(0.0)))) { \
-            vec3 fs = AREA_SPECULAR(eval_sphere, sl, hit); \
+            vec3 fs = SPHERE_SPECULAR(sl, hit); \
             direct_d += brdf_diffuse(surf, n, v, hit.l_diffuse) * hit.e_diffuse * sl.params.x; \
             direct_s += fs * hit.e_specular * sl.params.y; } ++j; } while (j < j_end); }
 

@@ -202,7 +202,7 @@ def test_gl_matches_the_numpy_twin(make_engine, tmp_path, kind, roughness, coat)
 
     view = 40.0
     g = _stage(tmp_path / "s.usda", kind, roughness, view, coat)
-    e = make_engine(str(tmp_path / "s.usda"), samples=1, color_target="f4")
+    e = make_engine(str(tmp_path / "s.usda"), samples=1, color_target="f4", area_specular="ltc")
     gl = e.render(None, camera="/cam", width=N, height=N).aovs["color"][..., 0]
     pts, v = _pixel_points(view)
     params = brdf.SurfaceParams(diffuse_color=(0, 0, 0), use_specular_workflow=1,

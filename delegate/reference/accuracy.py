@@ -42,7 +42,7 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("dome occlusion", "dome_occlusion", ("none", "ssao", "shadowmaps"), "shadowmaps"),
     ("split-sum DFG: table lookup vs analytic", "dfg", ("table", "analytic"), "table"),
     ("area-light approximation (sphere lights)", "area_lights", ("area", "point"), "area"),
-    ("area-light specular (LTC vs representative point)", "area_specular", ("ltc", "point"), "ltc"),
+    ("area-light specular (LTC vs representative point)", "area_specular", ("point", "auto", "ltc"), "ltc"),
     ("post-process anti-aliasing", "post_aa", ("none", "fxaa"), "none"),
 )
 
