@@ -116,6 +116,11 @@ class RenderSettings:
     # Sphere lights: "area" (exact horizon-aware form factor + representative point, the
     # default) or "point" (a point of the same power at the centre, as HdStorm lights them).
     area_lights: str = "area"
+    # Area lights' specular: "auto" (linearly transformed cosines fitted to the BRDF,
+    # materials/ltc.py, for rect, disk and cylinder lights; sphere lights keep the
+    # representative point, 8x cheaper per light on llvmpipe), "ltc" (the LTC for sphere
+    # lights too) or "point" (Karis's representative point for all, the model before).
+    area_specular: str = "auto"
     # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
     # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
     post_aa: str = "none"
@@ -176,6 +181,7 @@ class Engine:
                               ("dome_prefilter", ("auto", "gl", "numpy")),
                               ("area_lights", ("area", "point")),
                               ("shading_path", ("deferred", "forward")),
+                              ("area_specular", ("auto", "ltc", "point")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
@@ -532,7 +538,13 @@ class Engine:
     def _light_textures(self, packed) -> dict:
         """Texture unit -> texture of the packed lights' files: the IES table (0), the
         rect-light texture array (2); empty for scenes without them."""
-        return self.registry.light_textures()
+        out = self.registry.light_textures()
+        mode = self.settings.area_specular
+        if (mode != "point" and packed.config.rect) or (mode == "ltc" and packed.config.sphere):
+            from hdfx.materials.ltc import GL_UNIT
+
+            out[GL_UNIT] = self.registry.ltc_texture()      # AREA_SPECULAR_LTC's table
+        return out
 
     def _shadow_plan(self, packed, cam: CameraState, width: int, height: int):
         """The shadow plan and the light block's configuration with the shadowed lights'

@@ -1,4 +1,4 @@
-"""SphereLight: an area (exact horizon-aware irradiance, representative-point specular) or,
+"""SphereLight: an area (exact horizon-aware irradiance, LTC specular over its silhouette disc; materials/ltc.py) or,
 with ``treatAsPoint`` / radius 0, a point of the same power; ``normalize`` divides L by the
 world area (a scaled sphere is shaded as the sphere of equal area). ShapingAPI cone/focus
 and IES. GPU record: layout.SPHERE (shaders/lights.glsl eval_sphere); shadow: a spot map
@@ -62,3 +62,26 @@ def emitter(light, L, norm: bool, common: dict, warn=None, **_):
                         ies=ies, **common)]
     return [Emitter(kind="sphere", radiance=L / area if norm else L, radius=r, area=area,
                     shaping=shaping, ies=ies, **common)]
+
+
+def specular(params, point, normal, view, centre, radius: float, L) -> np.ndarray:
+    """The numpy twin of the GL specular ("ltc"): both lobes over the sphere's silhouette
+    disc (materials/ltc.py sphere_polygon; shaders/lights.glsl eval_sphere_ltc), bounded at
+    eval_sphere's representative point (the sphere's point closest to the reflected ray),
+    the whole lobe inside the sphere, (3,)."""
+    from hdfx.materials import ltc
+    from hdfx.materials.lights import cone_irradiance
+
+    n = unit(normal)
+    v = unit(view)
+    c = np.asarray(centre, float) - np.asarray(point, float)
+    verts = ltc.sphere_polygon(centre, radius, point)
+    tab = ltc.table()
+    if verts is None:                       # inside: every direction meets the emitter
+        return np.asarray(L, float) * ltc.full_lobes(tab, params, n, v)
+    d = float(np.linalg.norm(c))
+    refl = 2.0 * float(n @ v) * n - v
+    ctr = float(c @ refl) * refl - c
+    closest = c + ctr * np.clip(radius / max(float(np.linalg.norm(ctr)), 1e-12), 0.0, 1.0)
+    ff = float(cone_irradiance((radius / d) ** 2, float(n @ c) / d))
+    return np.asarray(L, float) * ltc.specular(tab, params, n, v, verts, c, closest, ff)

@@ -560,8 +560,10 @@ class LightPacking:
 
     def shader_config(self, config: LightConfig, settings, ao_pass, scene_bounds
                       ) -> LightConfig:
-        """The light configuration with the analytic split-sum when ``dfg`` is "analytic"
-        and point sphere lights when ``area_lights`` is "point", and with the dome's
+        """The light configuration with the analytic split-sum when ``dfg`` is "analytic",
+        point sphere lights when ``area_lights`` is "point", the area-light specular model of
+        ``area_specular`` (LTC for rect / disk / cylinder under "auto", for spheres too under
+        "ltc", the representative point everywhere under "point"), and with the dome's
         screen-space occlusion switched on when the scene has a dome, ``dome_occlusion`` is
         "ssao" and shading is full (the same object while ``config`` is, so the main pass
         keeps its plan), setting the occlusion pass's world radius for this frame."""
@@ -571,10 +573,14 @@ class LightPacking:
 
         analytic = config.dome and settings.dfg == "analytic"
         point = config.sphere > 0 and settings.area_lights == "point"
-        if analytic or point:
+        spec_point = settings.area_specular == "point"
+        sphere_ltc = settings.area_specular == "ltc"
+        if analytic or point or spec_point or sphere_ltc:
             if self.variant_config is None or self.variant_config[0] is not config:
                 self.variant_config = (config, replace(config, dfg_analytic=analytic,
-                                                       area_as_point=point))
+                                                       area_as_point=point,
+                                                       area_specular_point=spec_point,
+                                                       sphere_specular_ltc=sphere_ltc))
             config = self.variant_config[1]
         if not (config.dome and settings.dome_occlusion == "ssao"
                 and settings.shading != "unlit"):
