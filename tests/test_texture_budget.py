@@ -137,6 +137,9 @@ def test_distinct_textures_are_evicted_past_the_budget(make_engine, tmp_path):
             f = engine.render(t, width=32)
             red = f.aovs["color"][16, 16, 0]
             resident.append(engine.registry.texture_bytes())
+            # Counted in the engine's own context (glIsTexture asks the current one; in a
+            # full suite another test's context can be current on this thread).
+            engine.gl.make_current()
             textures.append(gl_object_counts()["textures"])
             want = ((t * 7) / 255.0 + 0.055) / 1.055
             assert red == pytest.approx(want ** 2.4, rel=0.05, abs=2e-3), t   # this frame's file
@@ -147,6 +150,7 @@ def test_distinct_textures_are_evicted_past_the_budget(make_engine, tmp_path):
     resident, textures = run(budget_mb)
     assert max(resident) <= budget_mb * 2**20
     # 128^2 decodes (a quarter of the budget at most): 12 fit, then one goes per new one
+    assert min(textures) > 0, textures                     # counted in the right context
     assert textures[-1] == textures[-12], textures         # flat GL texture count
     unbounded, grown = run(0)                              # no budget: the old behaviour
     assert unbounded[-1] > 20 * unbounded[0] and grown[-1] > textures[-1] + 20
