@@ -66,6 +66,13 @@ def add_parser(sub) -> None:
                    help="folder for accuracy.json/.csv/.md/.png and reference.exr")
     a.add_argument("--deactivate", nargs="+", default=[], metavar="PRIM",
                    help="deactivate these prims first (isolate an error source)")
+    a.add_argument("--budget", action="store_true",
+                   help="the error budget instead of the sweep: each light alone, diffuse "
+                        "and specular lobes, shadows off, the dome without its occlusion, "
+                        "each against its own (cached) reference; writes OUT/budget.md/.json")
+    a.add_argument("--quality", default="final",
+                   help="--budget: the preset whose GL frames are judged (default final; "
+                        "'default': RenderSettings' defaults)")
     a.add_argument("--reuse-reference", action="store_true",
                    help="reuse OUT/reference_seeds.npz from an earlier run of the same frame")
     a.add_argument("--json", metavar="FILE")
@@ -239,6 +246,8 @@ def bench_accuracy(args) -> dict:
 
     from hdfx.reference.accuracy import run_accuracy
 
+    if args.budget:
+        return _bench_budget(args)
     reference = None
     kept = os.path.join(args.out, "reference_seeds.npz")
     if args.reuse_reference and os.path.exists(kept):
@@ -250,6 +259,34 @@ def bench_accuracy(args) -> dict:
                           presets=not args.no_presets, reference=reference,
                           deactivate=tuple(args.deactivate))
     print(f"wrote {args.out}/accuracy.json, .csv, .md, .png")
+    return report.as_dict()
+
+
+def _bench_budget(args) -> dict:
+    from hdfx.engine import Engine, RenderSettings
+    from hdfx.errors import HdfxError
+    from hdfx.quality import PRESETS, apply_preset
+    from hdfx.reference.budget import run_budget
+
+    if args.quality != "default" and args.quality not in PRESETS:
+        raise HdfxError(f"--quality: one of default, {', '.join(PRESETS)}")
+    settings = (RenderSettings() if args.quality == "default"
+                else apply_preset(RenderSettings(), args.quality))
+    frame, camera = args.frame, args.camera
+    eng = Engine(settings=RenderSettings())
+    try:
+        eng.open(args.stage)
+        if camera is None:
+            path = eng.stage.GetMetadata("renderSettingsPrimPath") or "/Render/Settings"
+            rs = eng.delegate.render_settings(path)
+            camera = rs.get("camera") if rs else None
+        if frame is None:
+            frame = eng.delegate.frame_range()[0]
+    finally:
+        eng.close()
+    report = run_budget(args.stage, settings, frame, camera, args.imageWidth,
+                        args.imageHeight, args.spp, args.out)
+    print(f"wrote {args.out}/budget.md, budget.json")
     return report.as_dict()
 
 

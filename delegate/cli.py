@@ -149,7 +149,7 @@ def add_render_arguments(p) -> None:
     p.add_argument("--shadowFilter", default="pcss", choices=("pcss", "pcf"),
                    help="pcss: penumbrae that follow each light's size (default); pcf: hard "
                         "shadows with 2x2 PCF for every light")
-    p.add_argument("--domeOcclusion", default="ssao", choices=("none", "ssao", "shadowmaps"),
+    p.add_argument("--domeOcclusion", default="ssao", choices=("none", "ssao", "shadowmaps", "volume"),
                    help="the dome light's own occlusion: ssao (screen-space, default), "
                         "shadowmaps (a few shadow maps of the dome's brightest directions) "
                         "or none")

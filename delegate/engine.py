@@ -106,6 +106,11 @@ class RenderSettings:
     # "shadowmaps": this many orthographic maps of the dome's brightest directions (1..16,
     # passes/dome_shadows.py), 512 texels a side, rendered when the layout or the dome changes.
     dome_shadow_directions: int = 8
+    # "volume": the dome's visibility traced with Embree into a world-space grid of ambient
+    # cubes (passes/dome_volume.py): this many dome directions per point, at most this many
+    # points; retraced only where geometry moved.
+    dome_volume_directions: int = 64
+    dome_volume_cells: int = 32768
     dome_occlusion_radius: float | None = None
     # The dome's split-sum terms (A, B): "table" (materials/dfg.py, integrated from the numpy
     # BRDF, one texture lookup) or "analytic" (Karis 2014's closed-form fit, no lookup).
@@ -163,7 +168,7 @@ class Engine:
         for name, allowed in (("transparency", ("sorted", "oit")),
                               ("texture_size", ("full", "auto")),
                               ("shadow_filter", ("pcss", "pcf")),
-                              ("dome_occlusion", ("none", "ssao", "shadowmaps")),
+                              ("dome_occlusion", ("none", "ssao", "shadowmaps", "volume")),
                               ("dfg", ("table", "analytic")),
                               ("dome_prefilter", ("auto", "gl", "numpy")),
                               ("area_lights", ("area", "point")),
@@ -222,6 +227,9 @@ class Engine:
         self.dome_prefilter_pass = DomePrefilterPass(self.registry)
         self.ao_pass = DomeOcclusionPass(self.registry)
         self._ao_config: tuple | None = None       # (planned config, with occlusion on)
+        self._vol_config: tuple | None = None      # (config, with the dome volume on)
+        self._dome_volume = None                   # passes/dome_volume.DomeVolume
+        self._dome_volume_key = None
         # (planned config, with DFG_ANALYTIC / AREA_LIGHTS_AS_POINTS as the settings ask)
         self._variant_config: tuple | None = None
         self.index: RenderIndex | None = None
@@ -500,12 +508,15 @@ class Engine:
                                                self.settings.color_target)
         t3 = _time.perf_counter()
         config = self._dome_occlusion(packed.config)
+        config, volume_textures = self._dome_volume_config(config, packed)
+        ms["dome_volume"] = self._dome_volume.last_ms if volume_textures else 0.0
         stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
                                        self.gl.clip_control, config, packed.block,
                                        self.registry.materials_version,
                                        unlit=self.settings.shading == "unlit",
                                        background=(0.0, 0.0, 0.0, 0.0),
-                                       light_textures=self._light_textures(packed),
+                                       light_textures={**self._light_textures(packed),
+                                                       **volume_textures},
                                        dome_occlusion=self.ao_pass
                                        if config.dome_occlusion else None)
         self._background(packed, cam, targets)
@@ -567,7 +578,7 @@ class Engine:
                                                     area_as_point=point))
             config = self._variant_config[1]
         if not (config.dome and self.settings.dome_occlusion == "ssao"
-                and self.settings.shading != "unlit"):
+                and self.settings.shading != "unlit" and self._dome_casts()):
             return config
         r = self.settings.dome_occlusion_radius
         self.ao_pass.radius = float(r) if r is not None else default_radius(
@@ -691,6 +702,50 @@ class Engine:
         self._planned_config = config
         return planned
 
+    def _dome_volume_config(self, config, packed):
+        """(config with HAS_DOME_VOLUME, texture unit -> texture) when dome_occlusion is
+        "volume" (passes/dome_volume.py): the grid is traced again only for what moved since
+        the last frame (the draw items' world triangles), else ``(config, {})``."""
+        from dataclasses import replace
+
+        if not (config.dome and self.settings.dome_occlusion == "volume"
+                and self.settings.shading != "unlit" and self._dome_casts()):
+            return config, {}
+        from hdfx.passes.dome_volume import DomeVolume, flatten_positions
+
+        items = self.index.draw_items
+        key = (items.layout_version, items.data_version)
+        if self._dome_volume is None:
+            self._dome_volume = DomeVolume(self.settings.dome_volume_directions,
+                                           self.settings.dome_volume_cells)
+        vol = self._dome_volume
+        vol.last_ms = 0.0
+        if key != self._dome_volume_key:
+            t0 = _time.perf_counter()
+            data = flatten_positions(items, vol.flat_cache)
+            dome = packed.dome
+            env = dome.texture.environment if dome.texture is not None else None
+            env_key = None if env is None else (id(env.pixels), env.to_world.tobytes())
+            if vol.update(data, env, env_key):
+                vol.upload(self.gl.ctx)
+            vol.last_ms = (_time.perf_counter() - t0) * 1e3
+            self._dome_volume_key = key
+        textures = vol.bindings()
+        if not textures:
+            return config, {}
+        if self._vol_config is None or self._vol_config[0] is not config:
+            self._vol_config = (config, replace(config, dome_volume=True))
+        return self._vol_config[1], textures
+
+    def _dome_casts(self) -> bool:
+        """Whether a dome of the stage keeps ``inputs:shadow:enable`` on (the fallback): a
+        dome with it off is unoccluded, as the reference renderer traces it."""
+        from hdfx.lights.common import shadow_enabled
+
+        domes = [p for p in self._light_prims or [] if p.type_name.startswith("DomeLight")
+                 and p.state is not None and p.state.visible]
+        return not domes or any(shadow_enabled(p.state.params) for p in domes)
+
     def _dome_shadow_requests(self, packed) -> list:
         """The dome's own occlusion maps (dome_occlusion "shadowmaps", full shading, a dome in
         the scene): one hard orthographic request per direction of passes/dome_shadows.py,
@@ -699,7 +754,7 @@ class Engine:
 
         dome = packed.dome
         if dome is None or self.settings.dome_occlusion != "shadowmaps" or \
-                self.settings.shading == "unlit":
+                self.settings.shading == "unlit" or not self._dome_casts():
             return []
         env = dome.texture.environment if dome.texture is not None else None
         path = dome.texture.path if dome.texture is not None else next(
@@ -834,6 +889,9 @@ class Engine:
             self.delegate._listener = None
         self.shadow_pass.forget()
         self.post_aa_pass.release()
+        if getattr(self, "_dome_volume", None) is not None:
+            self._dome_volume.release()
+            self._dome_volume = None
         self.registry.release()
         self._dome_envs.clear()
         self.index = self.delegate = self.stage = None

@@ -95,6 +95,9 @@ class LightConfig:
     # The dome's own occlusion from this many shadow maps (RenderSettings.dome_occlusion
     # "shadowmaps", passes/dome_shadows.py: records 32 + k); 0: none.
     dome_shadowmaps: int = 0
+    # The dome's own occlusion from the traced grid (RenderSettings.dome_occlusion "volume",
+    # passes/dome_volume.py: units 16-18).
+    dome_volume: bool = False
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         from hdfx.passes.lighting import group_loops
@@ -111,6 +114,8 @@ class LightConfig:
             if self.dome_shadowmaps:
                 d.append(("HAS_DOME_SHADOWMAPS", True))
                 d.append(("DOME_SHADOW_DIRECTIONS", self.dome_shadowmaps))
+            if self.dome_volume:
+                d.append(("HAS_DOME_VOLUME", True))
             if self.dfg_analytic:
                 d.append(("DFG_ANALYTIC", True))
         if self.area_as_point and any(g.startswith("sphere") for g in self.groups):

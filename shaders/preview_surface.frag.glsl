@@ -223,6 +223,9 @@ void main() {
             ds *= vis.y;
         }
 #endif
+#ifdef HAS_DOME_VOLUME
+        { vec2 vv = dome_volume_visibility(v_world_pos, ng, n, reflect(-v, n), surf.alpha); dd *= vv.x; ds *= vv.y; }
+#endif
         diffuse_part += dd * u_dome_params.x;
         specular_part += ds * u_dome_params.y;
     }

@@ -342,3 +342,32 @@ vec2 dome_shadow_visibility(vec3 p, vec3 ng, vec3 r, float alpha) {
 }
 #undef DOME_SM_TAP
 #endif
+
+#ifdef HAS_DOME_VOLUME
+// The dome's own occlusion traced into a world-space grid of ambient cubes
+// (delegate/passes/dome_volume.py): unit 16 holds (V+x, V+y, V+z, valid), unit 17
+// (V-x, V-y, V-z, valid), both premultiplied by the validity (0 inside geometry); unit 18
+// texel 0 = (grid origin, cell), texel 1 = (1 / dims). Sampled trilinearly half a cell off
+// the surface along the geometric normal; returns (V diffuse at n, V specular at r, blended
+// towards V(n) by alpha).
+layout(binding = 16) uniform sampler3D u_dome_vol_pos;
+layout(binding = 17) uniform sampler3D u_dome_vol_neg;
+layout(binding = 18) uniform sampler2D u_dome_vol_frame;
+float dome_cube(vec3 vp, vec3 vn, vec3 d) {
+    return dot(d * d, mix(vn, vp, step(vec3(0.0), d)));
+}
+vec2 dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha) {
+    vec4 f0 = texelFetch(u_dome_vol_frame, ivec2(0, 0), 0);
+    vec4 f1 = texelFetch(u_dome_vol_frame, ivec2(1, 0), 0);
+    vec3 uvw = ((p + ng * (0.5 * f0.w) - f0.xyz) / f0.w + 0.5) * f1.xyz;
+    vec4 a = texture(u_dome_vol_pos, uvw);
+    vec4 b = texture(u_dome_vol_neg, uvw);
+    // No valid point around (deep inside geometry): unoccluded.
+    float inv = a.w > 1e-3 ? 1.0 / a.w : 0.0;
+    vec3 vp = mix(vec3(1.0), a.rgb * inv, step(1e-3, a.w));
+    vec3 vn = mix(vec3(1.0), b.rgb * inv, step(1e-3, a.w));
+    float vd = dome_cube(vp, vn, n);
+    float vs = dome_cube(vp, vn, r);
+    return clamp(vec2(vd, mix(vs, vd, clamp(alpha, 0.0, 1.0))), 0.0, 1.0);
+}
+#endif

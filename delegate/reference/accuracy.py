@@ -39,7 +39,13 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("dome prefilter resolution", "dome_resolution", (64, 128, 256, 512), 512),
     ("colour target precision", "color_target", ("f2", "f4"), "f4"),
     ("transparency", "transparency", ("sorted", "oit"), "sorted"),
-    ("dome occlusion", "dome_occlusion", ("none", "ssao", "shadowmaps"), "shadowmaps"),
+    ("dome occlusion", "dome_occlusion", ("none", "ssao", "shadowmaps", "volume"), "volume"),
+    ("dome shadow-map directions (dome_occlusion shadowmaps)", "dome_shadow_directions",
+     (4, 8, 16), 8),
+    ("dome volume directions (dome_occlusion volume)", "dome_volume_directions",
+     (32, 64, 128), 64),
+    ("dome volume points (dome_occlusion volume)", "dome_volume_cells",
+     (8192, 32768, 131072), 32768),
     ("split-sum DFG: table lookup vs analytic", "dfg", ("table", "analytic"), "table"),
     ("area-light approximation (sphere lights)", "area_lights", ("area", "point"), "area"),
     ("post-process anti-aliasing", "post_aa", ("none", "fxaa"), "none"),
@@ -149,7 +155,6 @@ def run_accuracy(stage: str, frame: float | None = None, camera: str | None = No
                  deactivate: tuple[str, ...] = ()) -> AccuracyReport:
     from hdfx.engine import Engine, RenderSettings
     from hdfx.quality import PRESETS, apply_preset
-    from hdfx.reference.integrator import ReferenceRenderer
     from hdfx.reference.metrics import Comparer
 
     os.makedirs(out_dir, exist_ok=True)
@@ -164,21 +169,18 @@ def run_accuracy(stage: str, frame: float | None = None, camera: str | None = No
         if frame is None:
             frame = eng.delegate.frame_range()[0]
         max_samples = eng.gl.max_samples
-        if reference is None:
-            ref = ReferenceRenderer(eng, threads=os.cpu_count() or 2)
-            t0 = time.perf_counter()
-            a = ref.render(frame, camera=camera, width=width, height=height, spp=spp,
-                           seed=seed).aovs["color"]
-            ref_ms = (time.perf_counter() - t0) * 1e3
-            b = ref.render(frame, camera=camera, width=width, height=height, spp=spp,
-                           seed=seed + 1).aovs["color"]
-            np.savez_compressed(os.path.join(out_dir, "reference_seeds.npz"), a=a, b=b,
-                                ms=ref_ms, spp=spp)
-        else:       # (seed a, seed b, ms per seed): a reference kept from an earlier run
-            a, b, ref_ms = reference
-        height, width = a.shape[:2]
     finally:
         eng.close()
+    if reference is None:       # content-cached under $HDFX_CACHE_DIR/reference
+        from hdfx.reference.budget import cached_reference
+
+        a, b, ref_ms = cached_reference(stage, tuple(("deactivate", p) for p in deactivate),
+                                        frame, camera, width, height, spp, seed, log=log)
+        np.savez_compressed(os.path.join(out_dir, "reference_seeds.npz"), a=a, b=b,
+                            ms=ref_ms, spp=spp)
+    else:       # (seed a, seed b, ms per seed): a reference kept from an earlier run
+        a, b, ref_ms = reference
+    height, width = a.shape[:2]
     reference = 0.5 * (a + b)
     comparer = Comparer(reference)
     floor = Comparer(a).errors(b).as_dict()

@@ -1,0 +1,360 @@
+"""The dome's own occlusion traced with Embree into a world-space grid
+(RenderSettings.dome_occlusion = "volume").
+
+What is stored
+--------------
+A grid of points over the scene bounds (cells of ``cell`` metres, at most ``max_cells``
+points); at each point c, K rays towards directions l_k of the dome (the same set for every
+point: a luminance-importance-sampled rank-1 lattice of a textured dome,
+passes/dome_shadows.py ``lattice``; a uniform spherical Fibonacci set for a textureless one),
+traced against the reference renderer's Embree scene (reference/scene.py ``flatten``). Per
+point the **ambient cube** of the dome's visibility (Valve's ambient cube, used here for a
+visible fraction instead of a radiance): for each of the six axis directions a,
+
+    V_a(c) = sum_k w_k max(a.l_k, 0) vis_k(c) / sum_k w_k max(a.l_k, 0),
+
+w_k = Y(L(l_k)) / pdf(l_k) as in dome_shadows.py (a ratio estimator: the scale of L cancels).
+A receiver with unit normal n reads V(n) = sum_i n_i^2 V_{sign(n_i) e_i}, a function of the
+normal that is exact for the six axes and smooth between them.
+
+Inside geometry a point sees back faces: a point whose rays meet a back face of a
+single-sided triangle in more than ``INSIDE_FRACTION`` of its directions is marked invalid
+(weight 0), so the filtering never pulls darkness from inside a wall or a crate onto its
+surface. The two RGBA16F 3D textures hold (V_+x, V_+y, V_+z, valid) and
+(V_-x, V_-y, V_-z, valid) premultiplied by the validity; the shader
+(shaders/shadows.glsl ``dome_volume_visibility``) samples them trilinearly at the receiver
+moved half a cell along its geometric normal and divides by the filtered validity.
+The diffuse part reads V(n), the specular part V(r) at the reflection vector, blended back
+towards V(n) by the roughness.
+
+Cost and caching
+----------------
+Cold: points x K rays (the default 32k points x 64 directions: 2M rays, 0.3-0.6 s with
+Embree on two cores). The grid is cached by the geometry's content (per draw item a digest
+of its world triangles): when items move, only the rays that pass through the old or the new
+bounds of the moved items are traced again (a vectorised slab test over all rays), so a ball
+rolling across the floor retraces a few percent of the rays per frame.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+
+INSIDE_FRACTION = 0.25
+DEFAULT_DIRECTIONS = 64
+DEFAULT_MAX_CELLS = 32768
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+def fibonacci_sphere(k: int) -> np.ndarray:
+    i = np.arange(k) + 0.5
+    z = 1.0 - 2.0 * i / k
+    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    phi = math.pi * (3.0 - math.sqrt(5.0)) * i
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def volume_directions(k: int, environment=None) -> tuple[np.ndarray, np.ndarray]:
+    """(K,3) unit directions towards the dome and their weights w_k (sum 1)."""
+    from hdfx.passes.dome_shadows import lattice
+
+    if environment is not None:
+        u1, u2 = lattice(k)
+        d, pdf = environment.sample(u1, u2)
+        lum = environment.radiance(d) @ LUMA
+        w = np.where(pdf > 0.0, lum / np.maximum(pdf, 1e-300), 0.0)
+    else:
+        d = fibonacci_sphere(k)
+        w = np.ones(k)
+    d = np.asarray(d, np.float64)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    total = float(w.sum())
+    return d, (w / total if total > 0 else np.full(k, 1.0 / k))
+
+
+AXES = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0], [0, -1, 0], [0, 0, -1]],
+                np.float64)
+
+
+def grid_for(bounds: np.ndarray, max_cells: int) -> tuple[np.ndarray, float, tuple]:
+    """(origin of point (0,0,0), cell size, dims (nx, ny, nz)) covering ``bounds`` with one
+    cell of margin and at most ``max_cells`` points."""
+    lo, hi = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
+    ext = np.maximum(hi - lo, 1e-3)
+    cell = float(np.cbrt(np.prod(ext) / max_cells))
+    for _ in range(20):
+        dims = tuple(int(x) for x in np.ceil(ext / cell).astype(int) + 3)
+        if np.prod(dims) <= max_cells:
+            break
+        cell *= 1.05
+    origin = lo - cell
+    return origin, cell, dims
+
+
+def ray_hits_boxes(o: np.ndarray, d: np.ndarray, boxes: list[np.ndarray]) -> np.ndarray:
+    """(P,K) bool, conservative: the ray from point p along direction k passes within the
+    bounding sphere of one of the (2,3) boxes (one (P,3) x (3,K) product per box, float32).
+    ``o`` (P,3), ``d`` (K,3) unit."""
+    out = np.zeros((len(o), len(d)), bool)
+    o32, d32 = o.astype(np.float32), d.astype(np.float32)
+    for box in boxes:
+        c = (0.5 * (box[0] + box[1])).astype(np.float32)
+        r2 = np.float32((0.5 * np.linalg.norm(box[1] - box[0]) * 1.001 + 1e-6) ** 2)
+        cp = c[None, :] - o32                                   # (P,3)
+        cp2 = np.einsum("ij,ij->i", cp, cp)[:, None] - r2       # (P,1)
+        along = cp @ d32.T                                      # (P,K)
+        out |= ((along > 0.0) & (along * along >= cp2)) | (cp2 <= 0.0)
+    return out
+
+
+def flatten_positions(draw_items, cache: dict | None = None) -> dict:
+    """Per draw item i: (digest, world triangles (T,3,3), unit geometric normals (T,3),
+    world bounds (2,3), double-sided) - the triangles the grid is traced against, as
+    reference/scene.py ``flatten`` builds them but without the shading attributes. The
+    digest covers the item's mesh points and triangles and its instance transforms;
+    ``cache`` (digest -> data) keeps the items that did not change from one call to the
+    next, so only moved or edited items are transformed again."""
+    cache = {} if cache is None else cache
+    keep: dict = {}
+    out: dict = {}
+    for i, mesh in enumerate(draw_items.meshes):
+        geo = mesh.geometry
+        first, count = int(draw_items.item_first[i]), int(draw_items.item_count[i])
+        t0, tc = int(draw_items.item_tri_first[i]), int(draw_items.item_tri_count[i])
+        if tc == 0 or count == 0:
+            continue
+        models = draw_items.models[first:first + count]
+        h = hashlib.sha1(np.ascontiguousarray(models).tobytes())
+        h.update(np.ascontiguousarray(geo.positions).tobytes())
+        h.update(np.ascontiguousarray(geo.triangles[t0:t0 + tc]).tobytes())
+        h.update(repr((i, bool(mesh.double_sided))).encode())
+        key = h.digest()
+        got = cache.get(key)
+        if got is None:
+            tris = geo.triangles[t0:t0 + tc].astype(np.int64)
+            with np.errstate(invalid="ignore"):
+                vol = np.linalg.det(models[:, :3, :3])
+            m = models[np.isfinite(vol) & (vol != 0.0)]
+            if len(m) == 0:
+                continue
+            rot = m[:, :3, :3]
+            det = np.sign(np.linalg.det(rot))
+            p = geo.positions[tris].astype(np.float64)
+            wp = np.einsum("cij,tkj->ctki", rot, p) + m[:, None, None, :3, 3]
+            g = np.cross(wp[:, :, 1] - wp[:, :, 0], wp[:, :, 2] - wp[:, :, 0]) * \
+                det[:, None, None]
+            g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-300)
+            wp = wp.reshape(-1, 3, 3)
+            wp = np.where(np.isfinite(wp).all(axis=(1, 2))[:, None, None], wp, 0.0)
+            q = wp.reshape(-1, 3)
+            got = (key, wp, g.reshape(-1, 3), np.stack([q.min(0), q.max(0)]),
+                   bool(mesh.double_sided))
+        keep[key] = got
+        out[i] = got
+    cache.clear()
+    cache.update(keep)
+    return out
+
+
+class _Part:
+    """An Embree scene of some items' triangles, with their normals and sidedness."""
+
+    def __init__(self, data: list) -> None:
+        from hdfx.reference.scene import _embree
+
+        self.scene = None
+        if not data:
+            return
+        tris = np.concatenate([d[1] for d in data]).astype(np.float32)
+        self.normals = np.concatenate([d[2] for d in data])
+        self.double_sided = np.concatenate([np.full(len(d[1]), d[4]) for d in data])
+        rtcore_scene, TriangleMesh = _embree()
+        self.scene = rtcore_scene.EmbreeScene()
+        TriangleMesh(self.scene, tris)
+
+    def trace(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t or inf, hit, back face of a single-sided triangle) per ray."""
+        n = len(o)
+        if self.scene is None or n == 0:
+            return np.full(n, np.inf), np.zeros(n, bool), np.zeros(n, bool)
+        r = self.scene.run(o.astype(np.float32), d.astype(np.float32), output=1)
+        tri = r["primID"].astype(np.int64)
+        hit = tri >= 0
+        t = np.where(hit, r["tfar"].astype(np.float64), np.inf)
+        tt = np.where(hit, tri, 0)
+        back = hit & (np.sum(self.normals[tt] * d, -1) > 0.0) & ~self.double_sided[tt]
+        return t, hit, back
+
+
+class DomeVolume:
+    """The traced grid and its GL textures (created on the engine's context)."""
+
+    def __init__(self, directions: int = DEFAULT_DIRECTIONS,
+                 max_cells: int = DEFAULT_MAX_CELLS) -> None:
+        self.k = int(directions)
+        self.max_cells = int(max_cells)
+        self.key = None             # (grid, directions) the rays were traced for
+        self.item_digest: dict = {}
+        self.item_bounds: dict = {}
+        self.vis = None             # (P,K) bool visible
+        self.back = None            # (P,K) bool ray met a back face first
+        self.points = None
+        self.grid = None
+        self.textures = None
+        self.rays_traced = 0        # last update
+        self.flat_cache: dict = {}  # flatten_positions' per-item triangles
+        self.item_digest: dict = {}
+        self.item_bounds: dict = {}
+        self.dynamic: set = set()   # items that moved since the grid was traced
+        self.static = self.moving = None
+        self.packed = None          # (2, P, 4) float16 texels of the two textures
+        self.changed = None         # points the last update traced again (None: all)
+        self.last_ms = 0.0
+
+    # ------------------------------------------------------------- CPU part
+    def update(self, items: dict, environment, env_key) -> bool:
+        """Trace what changed since the last call (``items``: flatten_positions); True when
+        the grid's values changed. Items that have moved once are kept in a second, small
+        Embree scene rebuilt per update; the static scene is built again only when an item
+        leaves it."""
+        import time
+
+        t0 = time.perf_counter()
+        boxes = {i: d[3] for i, d in items.items()}
+        if not boxes:
+            return False
+        bounds = np.stack([np.min([b[0] for b in boxes.values()], 0),
+                           np.max([b[1] for b in boxes.values()], 0)])
+        grid = self.grid
+        if grid is None or not self._covers(bounds):
+            grid = grid_for(bounds, self.max_cells)
+        key = (grid[0].tobytes(), grid[1], grid[2], self.k, env_key)
+        digests = {i: d[0] for i, d in items.items()}
+        if key != self.key:
+            origin, cell, dims = grid
+            nx, ny, nz = dims
+            iz, iy, ix = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx),
+                                     indexing="ij")
+            self.points = origin + cell * np.stack([ix, iy, iz], -1).reshape(-1, 3)
+            self.dirs, self.weights = volume_directions(self.k, environment)
+            self.grid, self.key = grid, key
+            self.dynamic = set()
+            self.static = _Part(list(items.values()))
+            self.static_digest = dict(digests)
+            self.moving = _Part([])
+            rows = np.ones((len(self.points), self.k), bool)
+            full = True
+            self.packed = None
+        else:
+            moved = {h for h, dg in digests.items() if self.item_digest.get(h) != dg}
+            moved |= {h for h in self.item_digest if h not in digests}
+            if not moved:
+                self.rays_traced = 0
+                self.last_ms = (time.perf_counter() - t0) * 1e3
+                return False
+            if moved - self.dynamic:           # an item leaves the static scene (once)
+                self.dynamic |= moved
+                self.static = _Part([d for i, d in items.items() if i not in self.dynamic])
+            self.moving = _Part([d for i, d in items.items() if i in self.dynamic])
+            near = []
+            for h in moved:           # the union of the old and the new bounds
+                bs = [b for b in (boxes.get(h), self.item_bounds.get(h)) if b is not None]
+                near.append(np.stack([np.min([b[0] for b in bs], 0),
+                                      np.max([b[1] for b in bs], 0)]))
+            rows = ray_hits_boxes(self.points, self.dirs, near)
+            full = False
+        self._trace(rows)
+        self.item_digest, self.item_bounds = digests, boxes
+        self.rays_traced = int(rows.sum())
+        self.changed = None if full else np.flatnonzero(rows.any(1))
+        self.last_ms = (time.perf_counter() - t0) * 1e3
+        return True
+
+    def _covers(self, bounds) -> bool:
+        """The current grid still holds ``bounds`` (with half a cell to spare): geometry
+        moving inside it keeps the grid, and only its rays are traced again."""
+        origin, cell, dims = self.grid
+        hi = origin + cell * (np.asarray(dims) - 1)
+        return bool(np.all(bounds[0] >= origin + 0.5 * cell) and
+                    np.all(bounds[1] <= hi - 0.5 * cell))
+
+    def _trace(self, rows: np.ndarray) -> None:
+        p_idx, k_idx = np.nonzero(rows)
+        if self.vis is None or self.vis.shape != rows.shape:
+            self.vis = np.ones(rows.shape, bool)
+            self.back = np.zeros(rows.shape, bool)
+        if len(p_idx) == 0:
+            return
+        o = self.points[p_idx]
+        d = self.dirs[k_idx]
+        vis = np.ones(len(o), bool)
+        back = np.zeros(len(o), bool)
+        chunk = 1 << 20
+        for s in range(0, len(o), chunk):
+            oc, dc = o[s:s + chunk], d[s:s + chunk]
+            t1, h1, b1 = self.static.trace(oc, dc)
+            t2, h2, b2 = self.moving.trace(oc, dc)
+            vis[s:s + chunk] = ~(h1 | h2)
+            back[s:s + chunk] = np.where(t2 < t1, b2, b1)
+        self.vis[p_idx, k_idx] = vis
+        self.back[p_idx, k_idx] = back
+
+    def cube(self, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """((P,6) V per axis, (P,) validity) of the module docstring (of ``points`` only
+        when given: the rows an update traced again)."""
+        c = (self.weights[:, None] * np.maximum(self.dirs @ AXES.T, 0.0)).astype(np.float32)
+        den = c.sum(0)
+        vis = self.vis if points is None else self.vis[points]
+        back = self.back if points is None else self.back[points]
+        v = (vis.astype(np.float32) @ c) / np.where(den > 0, den, 1.0)
+        v[:, den <= 0] = 1.0
+        valid = (back.mean(1) <= INSIDE_FRACTION).astype(np.float32)
+        return v, valid
+
+    # ------------------------------------------------------------- GL part
+    def upload(self, ctx) -> dict:
+        """Texture unit -> texture: 16, 17 the two halves of the cube, 18 the grid frame."""
+        nx, ny, nz = self.grid[2]
+        if self.packed is None or self.changed is None:
+            v, valid = self.cube()
+            self.packed = np.zeros((2, len(v), 4), np.float16)
+            rows = slice(None)
+        else:
+            rows = self.changed
+            v, valid = self.cube(rows)
+        self.packed[0, rows, :3] = v[:, 0:3] * valid[:, None]
+        self.packed[1, rows, :3] = v[:, 3:6] * valid[:, None]
+        self.packed[:, rows, 3] = valid[None, :]
+        pos, neg = self.packed[0], self.packed[1]
+        frame = np.zeros((1, 2, 4), np.float32)
+        frame[0, 0, :3], frame[0, 0, 3] = self.grid[0], self.grid[1]
+        frame[0, 1, :3] = 1.0 / np.array([nx, ny, nz], np.float64)
+        data = [pos.astype(np.float16).tobytes(), neg.astype(np.float16).tobytes()]
+        if self.textures is None or self.textures[0].size != (nx, ny, nz):
+            self.release()
+            texs = []
+            for b in data:
+                t = ctx.texture3d((nx, ny, nz), 4, b, dtype="f2")
+                t.repeat_x = t.repeat_y = t.repeat_z = False
+                texs.append(t)
+            f = ctx.texture((2, 1), 4, frame.tobytes(), dtype="f4")
+            f.filter = (ctx.NEAREST, ctx.NEAREST)
+            self.textures = (texs[0], texs[1], f)
+        else:
+            self.textures[0].write(data[0])
+            self.textures[1].write(data[1])
+            self.textures[2].write(frame.tobytes())
+        return self.bindings()
+
+    def bindings(self) -> dict:
+        if self.textures is None:
+            return {}
+        return {16: self.textures[0], 17: self.textures[1], 18: self.textures[2]}
+
+    def release(self) -> None:
+        if self.textures is not None:
+            for t in self.textures:
+                t.release()
+        self.textures = None
