@@ -23,7 +23,11 @@ single-sided triangle in more than ``INSIDE_FRACTION`` of its directions is mark
 surface. The two RGBA16F 3D textures hold (V_+x, V_+y, V_+z, valid) and
 (V_-x, V_-y, V_-z, valid) premultiplied by the validity; the shader
 (shaders/shadows.glsl ``dome_volume_visibility``) samples them trilinearly at the receiver
-moved half a cell along its geometric normal and divides by the filtered validity.
+moved half a cell along its geometric normal and divides by the filtered validity. Known
+limit: a point less than half a cell behind a *double-sided* surface sees it as an occluder
+and stays valid, so it darkens that surface's receivers by up to half a trilinear weight
+(single-sided surfaces, the usual case, mark such points invalid). Rays start 1e-4 cells
+along their direction, so a point lying on a surface is not occluded by it.
 The diffuse part reads V(n), the specular part V(r) at the reflection vector, blended back
 towards V(n) by the roughness.
 
@@ -287,8 +291,8 @@ class DomeVolume:
             self.back = np.zeros(rows.shape, bool)
         if len(p_idx) == 0:
             return
-        o = self.points[p_idx]
         d = self.dirs[k_idx]
+        o = self.points[p_idx] + d * (1e-4 * self.grid[1])
         vis = np.ones(len(o), bool)
         back = np.zeros(len(o), bool)
         chunk = 1 << 20
