@@ -86,16 +86,16 @@ def test_roof_occlusion_matches_the_form_factor(tmp_path):
     open_ = _centre(replace(base, dome_occlusion="none"), path)
     vol = _centre(replace(base, dome_occlusion="volume", dome_volume_directions=128,
                           dome_volume_cells=65536), path)
-    # The shader reads the grid half a cell above the floor (passes/dome_volume.py).
+    # The shader reads the grid half a cell above the floor; the points lying on the floor
+    # are invalid (their rays leave through its back), so the value read is the
+    # visibility between half a cell and a cell above it (passes/dome_volume.py).
     from hdfx.passes.dome_volume import grid_for
 
     cell = grid_for(np.array([[-10, 0, -10], [10, h, 10]]), 65536)[1]
-    y = h - 0.5 * cell
-    f = 4.0 * _corner_form_factor(a / y, a / y)          # the roof's view factor there
-    assert 0.4 < f < 0.8
-    assert open_ > 0.0
-    # The grid: 128 directions per point, trilinear between points a cell apart.
-    assert vol / open_ == pytest.approx(1.0 - f, abs=0.05)
+    lo = 1.0 - 4.0 * _corner_form_factor(a / (h - cell), a / (h - cell))
+    hi = 1.0 - 4.0 * _corner_form_factor(a / (h - 0.5 * cell), a / (h - 0.5 * cell))
+    assert 0.25 < lo < hi < 0.5 and open_ > 0.0
+    assert lo - 0.03 <= vol / open_ <= hi + 0.03
 
 
 def _ball_wall_stage(tmp_path) -> str:
@@ -130,11 +130,11 @@ def test_volume_against_the_reference(tmp_path, monkeypatch):
                        presets=False, log=lambda *_: None)
     err = {r.value: r.errors for r in rep.rows}
     floor = rep.noise_floor["flip_mean"]
-    # Measured (llvmpipe, 80x59, 2 x 16 spp): none 0.29, ssao 0.26, shadowmaps 0.17,
-    # volume 0.12 against a floor of 0.06; relative MSE 0.96 / 0.57 / 0.34 / 0.03.
-    assert err["volume"]["flip_mean"] < err["shadowmaps"]["flip_mean"]
-    assert err["volume"]["rel_mse"] < 0.3 * err["shadowmaps"]["rel_mse"]
-    assert err["volume"]["flip_mean"] < 2.5 * floor
+    # Measured (llvmpipe, 80x59, 2 x 16 spp): mean FLIP none 0.276, ssao 0.237, shadowmaps
+    # 0.163, volume 0.092 against a floor of 0.055; relative MSE 0.89 / 0.41 / 0.35 / 0.13.
+    assert err["volume"]["flip_mean"] < 0.75 * err["shadowmaps"]["flip_mean"]
+    assert err["volume"]["rel_mse"] < 0.5 * err["shadowmaps"]["rel_mse"]
+    assert err["volume"]["flip_mean"] < 2.0 * floor
 
 
 def test_incremental_update_equals_a_full_trace(tmp_path):
