@@ -349,7 +349,7 @@ vec2 dome_shadow_visibility(vec3 p, vec3 ng, vec3 r, float alpha) {
 // (V-x, V-y, V-z, valid), both premultiplied by the validity (0 inside geometry); unit 18
 // texel 0 = (grid origin, cell), texel 1 = (1 / dims). Sampled trilinearly half a cell off
 // the surface along the geometric normal; returns (V diffuse at n, V specular at r, blended
-// towards V(n) by alpha).
+// towards V(n) by alpha^2; 0.2152 with alpha^2 against 0.2174 with alpha).
 layout(binding = 16) uniform sampler3D u_dome_vol_pos;
 layout(binding = 17) uniform sampler3D u_dome_vol_neg;
 layout(binding = 18) uniform sampler2D u_dome_vol_frame;
@@ -367,7 +367,12 @@ vec2 dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha) {
     vec3 vp = mix(vec3(1.0), a.rgb * inv, step(1e-3, a.w));
     vec3 vn = mix(vec3(1.0), b.rgb * inv, step(1e-3, a.w));
     float vd = dome_cube(vp, vn, n);
-    float vs = dome_cube(vp, vn, r);
-    return clamp(vec2(vd, mix(vs, vd, clamp(alpha, 0.0, 1.0))), 0.0, 1.0);
+    // The specular lobe: the axes blended by |r_i|^8 instead of r_i^2 (sharper between
+    // them; on the sample shot mean FLIP 0.2174 against 0.2260 with r_i^2).
+    vec3 r8 = r * r;
+    r8 = r8 * r8;
+    r8 = r8 * r8;
+    float vs = dot(r8, mix(vn, vp, step(vec3(0.0), r))) / max(r8.x + r8.y + r8.z, 1e-6);
+    return clamp(vec2(vd, mix(vs, vd, clamp(alpha * alpha, 0.0, 1.0))), 0.0, 1.0);
 }
 #endif

@@ -31,8 +31,8 @@ point, and a ray meeting a surface within 1e-3 cells counts as meeting a back fa
 lying on a surface (single- or double-sided) is invalid, so the receivers on it read the
 points half a cell and more off it (measured on the sample shot:
 FLIP 0.226 against 0.262 with rays started 1e-4 cells off their points).
-The diffuse part reads V(n), the specular part V(r) at the reflection vector, blended back
-towards V(n) by the roughness.
+The diffuse part reads V(n); the specular part V(r) at the reflection vector with the axes
+blended by |r_i|^8 instead of r_i^2 (a narrower lobe), blended back towards V(n) by alpha^2.
 
 Cost and caching
 ----------------
