@@ -149,10 +149,11 @@ def add_render_arguments(p) -> None:
     p.add_argument("--shadowFilter", default="pcss", choices=("pcss", "pcf"),
                    help="pcss: penumbrae that follow each light's size (default); pcf: hard "
                         "shadows with 2x2 PCF for every light")
-    p.add_argument("--domeOcclusion", default="ssao", choices=("none", "ssao", "shadowmaps", "volume"),
-                   help="the dome light's own occlusion: ssao (screen-space, default), "
-                        "shadowmaps (a few shadow maps of the dome's brightest directions) "
-                        "or none")
+    p.add_argument("--domeOcclusion", default="volume",
+                   choices=("none", "ssao", "shadowmaps", "volume"),
+                   help="the dome light's own occlusion: volume (traced with Embree into a "
+                        "world-space grid, default), ssao (screen-space), shadowmaps (a few "
+                        "shadow maps of the dome's brightest directions) or none")
     p.add_argument("--dfg", default="table", choices=("table", "analytic"),
                    help="the dome's split-sum terms: table (integrated from the BRDF, "
                         "default) or analytic (Karis 2014's fit, no texture lookup)")

@@ -99,10 +99,12 @@ class RenderSettings:
     # texture the power of two at or above the largest screen size it is seen at over the
     # frame range given to Engine.prepare_range (at least 64 px; the cap still applies).
     texture_size: str = "full"
-    # The dome's own occlusion on the GL side: "ssao" (screen-space, passes/ao_pass.py; only
-    # for scenes with a dome) or "none"; its world radius (None: 10% of the scene bounds'
+    # The dome's own occlusion on the GL side: "volume" (the default: traced with Embree into
+    # a world-space grid, passes/dome_volume.py; on the sample shot's accuracy front, README
+    # "Accuracy and cost"), "shadowmaps", "ssao" (screen-space, passes/ao_pass.py; only for
+    # scenes with a dome) or "none"; the ssao world radius (None: 10% of the scene bounds'
     # diagonal).
-    dome_occlusion: str = "ssao"
+    dome_occlusion: str = "volume"
     # "shadowmaps": this many orthographic maps of the dome's brightest directions (1..16,
     # passes/dome_shadows.py), 512 texels a side, rendered when the layout or the dome changes.
     dome_shadow_directions: int = 8

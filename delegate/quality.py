@@ -10,22 +10,24 @@ from dataclasses import replace
 
 PRESETS: dict[str, dict] = {
     # Fastest frames that still show every light, shadow and texture: no MSAA, hard PCF
-    # shadows at 512, textures sized to the screen and capped at 256, a coarse dome.
+    # shadows at 512, textures sized to the screen and capped at 256, a coarse dome, the
+    # dome unoccluded (no grid to trace when geometry moves).
     "draft": {"samples": 1, "shadow_filter": "pcf", "shadow_resolution": 512,
               "texture_size": "auto", "texture_max_size": 256, "dome_resolution": 128,
               "dome_prefilter_samples": 16, "dome_occlusion": "none"},
     # Interactive look development: soft shadows at the automatic resolution, no MSAA,
-    # textures sized to the screen, the dome occluded by shadow maps (on the sample shot at
-    # 1x MSAA: FLIP 0.304 at ~146 ms against 0.455 at ~121 ms with screen-space occlusion).
+    # textures sized to the screen, the dome occluded by the traced grid
+    # (passes/dome_volume.py; README "Accuracy and cost" for the figures).
     "preview": {"samples": 1, "shadow_filter": "pcss", "shadow_resolution": None,
                 "texture_size": "auto", "texture_max_size": None, "dome_resolution": 256,
-                "dome_prefilter_samples": 32, "dome_occlusion": "shadowmaps"},
+                "dome_prefilter_samples": 32, "dome_occlusion": "volume"},
     # Frames to ship: the driver's MSAA (4x on llvmpipe), soft shadows, full textures, the
-    # full dome prefilter, the dome occluded through 8 directional shadow maps (on the sample
-    # shot FLIP 0.297 against 0.454 with screen-space occlusion and 0.484 without).
+    # full dome prefilter, the dome occluded by the traced grid (32k points x 64 directions:
+    # 4x the points bought 0.005 FLIP on the sample shot for 4x the rays). The
+    # RenderSettings defaults are this preset.
     "final": {"samples": 4, "shadow_filter": "pcss", "shadow_resolution": None,
               "texture_size": "full", "texture_max_size": None, "dome_resolution": 512,
-              "dome_prefilter_samples": 64, "dome_occlusion": "shadowmaps"},
+              "dome_prefilter_samples": 64, "dome_occlusion": "volume"},
 }
 
 

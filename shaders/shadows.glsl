@@ -344,35 +344,38 @@ vec2 dome_shadow_visibility(vec3 p, vec3 ng, vec3 r, float alpha) {
 #endif
 
 #ifdef HAS_DOME_VOLUME
-// The dome's own occlusion traced into a world-space grid of ambient cubes
-// (delegate/passes/dome_volume.py): unit 16 holds (V+x, V+y, V+z, valid), unit 17
-// (V-x, V-y, V-z, valid), both premultiplied by the validity (0 inside geometry); unit 18
-// texel 0 = (grid origin, cell), texel 1 = (1 / dims). Sampled trilinearly half a cell off
-// the surface along the geometric normal; returns (V diffuse at n, V specular at r, blended
-// towards V(n) by alpha^2; 0.2152 with alpha^2 against 0.2174 with alpha).
-layout(binding = 16) uniform sampler3D u_dome_vol_pos;
-layout(binding = 17) uniform sampler3D u_dome_vol_neg;
+// The dome's own occlusion traced into a world-space grid (delegate/passes/dome_volume.py):
+// per point the order-2 SH polynomial of the visible dome's clamped-cosine sum, units 16
+// (c0..c3), 17 (c4..c7), 19 (c8, valid), premultiplied by the validity (0 inside geometry);
+// unit 18 texel 0 = (grid origin, cell), 1 = (1 / dims), 2..4 the coefficients with every
+// direction visible. Sampled trilinearly half a cell off the surface along the geometric
+// normal; returns (V diffuse = E_occ(n) / E_all(n), V specular the same at r blended
+// towards V diffuse by alpha^2).
+layout(binding = 16) uniform sampler3D u_dome_vol_a;
+layout(binding = 17) uniform sampler3D u_dome_vol_b;
+layout(binding = 19) uniform sampler3D u_dome_vol_c;
 layout(binding = 18) uniform sampler2D u_dome_vol_frame;
-float dome_cube(vec3 vp, vec3 vn, vec3 d) {
-    return dot(d * d, mix(vn, vp, step(vec3(0.0), d)));
+float dome_sh_eval(vec4 a, vec4 b, float c8, vec3 d) {
+    return a.x + a.y * d.y + a.z * d.z + a.w * d.x + b.x * d.x * d.y + b.y * d.y * d.z
+         + b.z * (3.0 * d.z * d.z - 1.0) + b.w * d.x * d.z + c8 * (d.x * d.x - d.y * d.y);
 }
 vec2 dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha) {
     vec4 f0 = texelFetch(u_dome_vol_frame, ivec2(0, 0), 0);
     vec4 f1 = texelFetch(u_dome_vol_frame, ivec2(1, 0), 0);
+    vec4 fa = texelFetch(u_dome_vol_frame, ivec2(2, 0), 0);
+    vec4 fb = texelFetch(u_dome_vol_frame, ivec2(3, 0), 0);
+    float fc = texelFetch(u_dome_vol_frame, ivec2(4, 0), 0).x;
     vec3 uvw = ((p + ng * (0.5 * f0.w) - f0.xyz) / f0.w + 0.5) * f1.xyz;
-    vec4 a = texture(u_dome_vol_pos, uvw);
-    vec4 b = texture(u_dome_vol_neg, uvw);
+    vec4 a = texture(u_dome_vol_a, uvw);
+    vec4 b = texture(u_dome_vol_b, uvw);
+    vec2 c = texture(u_dome_vol_c, uvw).xy;
     // No valid point around (deep inside geometry): unoccluded.
-    float inv = a.w > 1e-3 ? 1.0 / a.w : 0.0;
-    vec3 vp = mix(vec3(1.0), a.rgb * inv, step(1e-3, a.w));
-    vec3 vn = mix(vec3(1.0), b.rgb * inv, step(1e-3, a.w));
-    float vd = dome_cube(vp, vn, n);
-    // The specular lobe: the axes blended by |r_i|^8 instead of r_i^2 (sharper between
-    // them; on the sample shot mean FLIP 0.2174 against 0.2260 with r_i^2).
-    vec3 r8 = r * r;
-    r8 = r8 * r8;
-    r8 = r8 * r8;
-    float vs = dot(r8, mix(vn, vp, step(vec3(0.0), r))) / max(r8.x + r8.y + r8.z, 1e-6);
+    float ok = step(1e-3, c.y);
+    float inv = ok / max(c.y, 1e-3);
+    float e_all_n = max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x);
+    float e_all_r = max(dome_sh_eval(fa, fb, fc, r), 1e-3 * fa.x);
+    float vd = mix(1.0, dome_sh_eval(a, b, c.x, n) * inv / e_all_n, ok);
+    float vs = mix(1.0, dome_sh_eval(a, b, c.x, r) * inv / e_all_r, ok);
     return clamp(vec2(vd, mix(vs, vd, clamp(alpha * alpha, 0.0, 1.0))), 0.0, 1.0);
 }
 #endif

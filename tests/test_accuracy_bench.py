@@ -57,9 +57,9 @@ def test_accuracy_bench_writes_its_files(tmp_path):
                           knobs=("samples", "shadow_filter"), log=lambda *_: None)
     data = json.loads((out / "accuracy.json").read_text())
     rows = data["rows"]
-    # shadow_filter x2, samples 1 and the driver's maximum, three presets.
+    # shadow_filter x2, samples 1 and the driver's maximum, three presets and the default.
     fields = [r["field"] for r in rows]
-    assert fields.count("shadow_filter") == 2 and fields.count("quality") == 3
+    assert fields.count("shadow_filter") == 2 and fields.count("quality") == 4
     assert 1 <= fields.count("samples") <= 4
     for r in rows:
         assert r["ms"] > 0 and all(math.isfinite(v) and v >= 0 for v in r["errors"].values())

@@ -66,6 +66,10 @@ def dome_stage(tmp_path, name, texture, inputs, fmt="latlong", light_type="DomeL
 
 
 def render(make_engine, path, **kw):
+    # The unoccluded dome (its numpy twins and integrals have no occlusion; the default
+    # traced occlusion darkens a lone ball by a few % where the grid's points around its
+    # curve see it: README "Accuracy and cost").
+    kw.setdefault("dome_occlusion", "none")
     engine = make_engine(path, samples=1, color_target="f4", **kw)
     frame = engine.render(None, camera="/cam", width=RES, height=RES)
     return engine, frame, frame.aovs["color"]
@@ -221,7 +225,8 @@ def test_visible_dome_background_follows_the_map_across_seam_and_poles(make_engi
         if rot:
             cam.AddRotateXOp().Set(rot)
         stage.GetRootLayer().Save()
-        engine = make_engine(str(p), samples=1, color_target="f4", dome_visible=True)
+        engine = make_engine(str(p), samples=1, color_target="f4", dome_visible=True,
+                             dome_occlusion="none")
         f = engine.render(None, camera="/cam", width=48, height=48)
         c = f.aovs["color"]
         assert np.isfinite(c).all() and (c[..., 3] == 1).all()

@@ -160,8 +160,28 @@ def test_incremental_update_equals_a_full_trace(tmp_path):
         fresh.grid = vol.grid                    # the same points
         fresh.update(flatten_positions(eng.index.draw_items), None, None)
         assert np.array_equal(fresh.vis, vol.vis) and np.array_equal(fresh.back, vol.back)
-        v1, ok1 = vol.cube()
-        v2, ok2 = fresh.cube()
+        v1, ok1 = vol.sh()
+        v2, ok2 = fresh.sh()
         assert np.array_equal(ok1, ok2) and np.allclose(v1, v2)
     finally:
         eng.close()
+
+
+def test_a_second_process_loads_the_grid_from_the_cache(tmp_path, monkeypatch):
+    """A full trace is kept under $HDFX_CACHE_DIR/dome_volume: a fresh engine on the same
+    stage traces nothing and renders the same image; a moved item makes a new entry."""
+    monkeypatch.setenv("HDFX_CACHE_DIR", str(tmp_path / "cache"))
+    path = _ball_wall_stage(tmp_path)
+    s = RenderSettings(samples=1, dome_occlusion="volume", dome_volume_cells=4096)
+    out = []
+    for _ in range(2):
+        eng = Engine(settings=s)
+        try:
+            eng.open(path)
+            img = eng.render(1.0, camera="/main_cam", width=40, height=30).aovs["color"]
+            out.append((eng._dome_volume.rays_traced, img))
+        finally:
+            eng.close()
+    assert out[0][0] > 0 and out[1][0] == 0
+    assert np.array_equal(out[0][1], out[1][1])
+    assert len(list((tmp_path / "cache" / "dome_volume").iterdir())) == 1

@@ -14,8 +14,12 @@ visible fraction instead of a radiance): for each of the six axis directions a,
     V_a(c) = sum_k w_k max(a.l_k, 0) vis_k(c) / sum_k w_k max(a.l_k, 0),
 
 w_k = Y(L(l_k)) / pdf(l_k) as in dome_shadows.py (a ratio estimator: the scale of L cancels).
-A receiver with unit normal n reads V(n) = sum_i n_i^2 V_{sign(n_i) e_i}, a function of the
-normal that is exact for the six axes and smooth between them.
+(The first version stored that ambient cube; a lone convex ball under a sun-like dome then
+shadowed itself - 6.5 % of the irradiance against the integral, tests/test_dome_ibl.py - since
+a face's hemisphere is not the receiver's: it now stores the order-2 spherical harmonics of
+the visible, weighted directions instead, see ``sh_poly``.) Per point the 9 coefficients of
+E_occ(n) = sum_k w_k vis_k max(n.l_k, 0) in order-2 SH; the receiver reads
+V(n) = E_occ(n) / E_all(n), E_all the same sum with every direction visible (global).
 
 Inside geometry a point sees back faces: a point whose rays meet a back face of a
 single-sided triangle in more than ``INSIDE_FRACTION`` of its directions is marked invalid
@@ -36,6 +40,9 @@ blended by |r_i|^8 instead of r_i^2 (a narrower lobe), blended back towards V(n)
 
 Cost and caching
 ----------------
+A full trace is kept on disk (``$HDFX_CACHE_DIR/dome_volume``, keyed by every item's digest,
+the points, the directions and their weights): a second process on the same stage loads it
+instead of tracing.
 Cold: points x K rays (the default 32k points x 64 directions: 2M rays, 0.3-0.6 s with
 Embree on two cores). The grid is cached by the geometry's content (per draw item a digest
 of its world triangles): when items move, only the rays that pass through the old or the new
@@ -81,8 +88,21 @@ def volume_directions(k: int, environment=None) -> tuple[np.ndarray, np.ndarray]
     return d, (w / total if total > 0 else np.full(k, 1.0 / k))
 
 
-AXES = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0], [0, -1, 0], [0, 0, -1]],
-                np.float64)
+def sh_poly(d: np.ndarray) -> np.ndarray:
+    """(K,9): A_l Y_lm(d) of the real order-2 spherical harmonics, with the clamped cosine's
+    convolution weights A = (pi, 2pi/3, pi/4) folded in and grouped as the shader's
+    polynomial E(n) = c0 + c1 y + c2 z + c3 x + c4 xy + c5 yz + c6 (3z^2 - 1) + c7 xz
+    + c8 (x^2 - y^2) (Ramamoorthi & Hanrahan 2001): the coefficient vector of one direction
+    d, so that sum_k w_k vis_k sh_poly(l_k) evaluated at n is the order-2 estimate of
+    sum_k w_k vis_k max(n.l_k, 0)."""
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    a0, a1, a2 = math.pi, 2.0 * math.pi / 3.0, math.pi / 4.0
+    k0, k1, k2, k3, k4 = 0.282095, 0.488603, 1.092548, 0.315392, 0.546274
+    return np.stack([
+        a0 * k0 * k0 * np.ones_like(x),
+        a1 * k1 * k1 * y, a1 * k1 * k1 * z, a1 * k1 * k1 * x,
+        a2 * k2 * k2 * x * y, a2 * k2 * k2 * y * z, a2 * k3 * k3 * (3 * z * z - 1),
+        a2 * k2 * k2 * x * z, a2 * k4 * k4 * (x * x - y * y)], axis=1)
 
 
 def grid_for(bounds: np.ndarray, max_cells: int) -> tuple[np.ndarray, float, tuple]:
@@ -256,6 +276,12 @@ class DomeVolume:
             rows = np.ones((len(self.points), self.k), bool)
             full = True
             self.packed = None
+            disk = self._disk_path(digests)
+            if disk is not None and self._load(disk, rows.shape):
+                self.item_digest, self.item_bounds = digests, boxes
+                self.rays_traced, self.changed = 0, None
+                self.last_ms = (time.perf_counter() - t0) * 1e3
+                return True
         else:
             moved = {h for h, dg in digests.items() if self.item_digest.get(h) != dg}
             moved |= {h for h in self.item_digest if h not in digests}
@@ -275,11 +301,58 @@ class DomeVolume:
             rows = ray_hits_boxes(self.points, self.dirs, near)
             full = False
         self._trace(rows)
+        if full:
+            self._save(self._disk_path(digests))
         self.item_digest, self.item_bounds = digests, boxes
         self.rays_traced = int(rows.sum())
         self.changed = None if full else np.flatnonzero(rows.any(1))
         self.last_ms = (time.perf_counter() - t0) * 1e3
         return True
+
+    def _disk_path(self, digests: dict) -> str | None:
+        """$HDFX_CACHE_DIR/dome_volume/<key>.npz: the traced grid of this geometry (every
+        item's digest), these points and these directions and weights (so the dome's map and
+        orientation), for the next process (a farm node's next task, the next session)."""
+        import os
+
+        from hdfx.gl.context import cache_dir
+
+        h = hashlib.sha1(repr(sorted((k, v.hex()) for k, v in digests.items())).encode())
+        for a in (self.grid[0], np.asarray(self.grid[2]), self.dirs, self.weights):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(repr((self.grid[1], INSIDE_FRACTION, 1)).encode())
+        try:
+            return os.path.join(str(cache_dir()), "dome_volume", h.hexdigest() + ".npz")
+        except Exception:       # pragma: no cover - no usable cache folder
+            return None
+
+    def _load(self, path: str, shape) -> bool:
+        import os
+
+        if not os.path.exists(path):
+            return False
+        try:
+            z = np.load(path)
+            n = shape[0] * shape[1]
+            vis = np.unpackbits(z["vis"])[:n].astype(bool).reshape(shape)
+            back = np.unpackbits(z["back"])[:n].astype(bool).reshape(shape)
+        except Exception:       # a damaged entry: trace again (and overwrite it)
+            return False
+        self.vis, self.back = vis, back
+        return True
+
+    def _save(self, path: str | None) -> None:
+        import os
+
+        if path is None:
+            return
+        try:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            tmp = f"{path}.{os.getpid()}.tmp.npz"
+            np.savez_compressed(tmp, vis=np.packbits(self.vis), back=np.packbits(self.back))
+            os.replace(tmp, path)
+        except OSError:         # a read-only cache: keep it in memory only
+            pass
 
     def _covers(self, bounds) -> bool:
         """The current grid still holds ``bounds`` (with half a cell to spare): geometry
@@ -306,42 +379,51 @@ class DomeVolume:
             touch = 1e-3 * self.grid[1]
             t1, h1, b1 = self.static.trace(oc, dc, touch)
             t2, h2, b2 = self.moving.trace(oc, dc, touch)
-            vis[s:s + chunk] = ~(h1 | h2)
-            back[s:s + chunk] = np.where(t2 < t1, b2, b1)
+            t = np.minimum(t1, t2)
+            bk = np.where(t2 < t1, b2, b1)
+            back[s:s + chunk] = bk
+            vis[s:s + chunk] = ~np.isfinite(t)
         self.vis[p_idx, k_idx] = vis
         self.back[p_idx, k_idx] = back
 
-    def cube(self, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """((P,6) V per axis, (P,) validity) of the module docstring (of ``points`` only
-        when given: the rows an update traced again)."""
-        c = (self.weights[:, None] * np.maximum(self.dirs @ AXES.T, 0.0)).astype(np.float32)
-        den = c.sum(0)
+    def sh(self, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """((P,9) the occluded irradiance's order-2 SH as the shader evaluates it, (P,)
+        validity) of the module docstring (of ``points`` only when given: the rows an update
+        traced again)."""
         vis = self.vis if points is None else self.vis[points]
         back = self.back if points is None else self.back[points]
-        v = (vis.astype(np.float32) @ c) / np.where(den > 0, den, 1.0)
-        v[:, den <= 0] = 1.0
+        coef = (vis.astype(np.float32) @ self.basis)            # (P,9)
         valid = (back.mean(1) <= INSIDE_FRACTION).astype(np.float32)
-        return v, valid
+        return coef, valid
+
+    @property
+    def basis(self) -> np.ndarray:
+        """(K,9) w_k A_l Y_lm(l_k), in the shader's polynomial form."""
+        return (self.weights[:, None] * sh_poly(self.dirs)).astype(np.float32)
 
     # ------------------------------------------------------------- GL part
     def upload(self, ctx) -> dict:
-        """Texture unit -> texture: 16, 17 the two halves of the cube, 18 the grid frame."""
+        """Texture unit -> texture: 16, 17, 19 the SH coefficients (0-3, 4-7, 8 + validity),
+        18 the grid frame and the unoccluded dome's coefficients."""
         nx, ny, nz = self.grid[2]
         if self.packed is None or self.changed is None:
-            v, valid = self.cube()
-            self.packed = np.zeros((2, len(v), 4), np.float16)
+            c, valid = self.sh()
+            self.packed = np.zeros((3, len(c), 4), np.float16)
             rows = slice(None)
         else:
             rows = self.changed
-            v, valid = self.cube(rows)
-        self.packed[0, rows, :3] = v[:, 0:3] * valid[:, None]
-        self.packed[1, rows, :3] = v[:, 3:6] * valid[:, None]
-        self.packed[:, rows, 3] = valid[None, :]
-        pos, neg = self.packed[0], self.packed[1]
-        frame = np.zeros((1, 2, 4), np.float32)
+            c, valid = self.sh(rows)
+        cv = c * valid[:, None]
+        self.packed[0, rows] = cv[:, 0:4]
+        self.packed[1, rows] = cv[:, 4:8]
+        self.packed[2, rows, 0] = cv[:, 8]
+        self.packed[2, rows, 1] = valid
+        frame = np.zeros((1, 5, 4), np.float32)
         frame[0, 0, :3], frame[0, 0, 3] = self.grid[0], self.grid[1]
         frame[0, 1, :3] = 1.0 / np.array([nx, ny, nz], np.float64)
-        data = [pos.astype(np.float16).tobytes(), neg.astype(np.float16).tobytes()]
+        full = self.basis.sum(0)                    # every direction visible
+        frame[0, 2], frame[0, 3], frame[0, 4, 0] = full[0:4], full[4:8], full[8]
+        data = [self.packed[i].tobytes() for i in range(3)]
         if self.textures is None or self.textures[0].size != (nx, ny, nz):
             self.release()
             texs = []
@@ -349,19 +431,20 @@ class DomeVolume:
                 t = ctx.texture3d((nx, ny, nz), 4, b, dtype="f2")
                 t.repeat_x = t.repeat_y = t.repeat_z = False
                 texs.append(t)
-            f = ctx.texture((2, 1), 4, frame.tobytes(), dtype="f4")
+            f = ctx.texture((5, 1), 4, frame.tobytes(), dtype="f4")
             f.filter = (ctx.NEAREST, ctx.NEAREST)
-            self.textures = (texs[0], texs[1], f)
+            self.textures = (texs[0], texs[1], texs[2], f)
         else:
-            self.textures[0].write(data[0])
-            self.textures[1].write(data[1])
-            self.textures[2].write(frame.tobytes())
+            for t, b in zip(self.textures[:3], data):
+                t.write(b)
+            self.textures[3].write(frame.tobytes())
         return self.bindings()
 
     def bindings(self) -> dict:
         if self.textures is None:
             return {}
-        return {16: self.textures[0], 17: self.textures[1], 18: self.textures[2]}
+        return {16: self.textures[0], 17: self.textures[1], 19: self.textures[2],
+                18: self.textures[3]}
 
     def release(self) -> None:
         if self.textures is not None:

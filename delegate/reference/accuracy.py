@@ -222,6 +222,12 @@ def run_accuracy(stage: str, frame: float | None = None, camera: str | None = No
             errs = comparer.errors(img).as_dict()
             report.rows.append(Row("quality preset", "quality", name, med, all_ms, errs))
             log(f"  quality={name:8} {med:8.1f} ms  FLIP {errs['flip_mean']:.4f}")
+        # The RenderSettings defaults (no --quality), measured the same way.
+        med, all_ms, img, _r, _ = _measure(stage, RenderSettings(), frame, camera, width,
+                                           height, runs, deactivate)
+        errs = comparer.errors(img).as_dict()
+        report.rows.append(Row("quality preset", "quality", "default", med, all_ms, errs))
+        log(f"  quality=default  {med:8.1f} ms  FLIP {errs['flip_mean']:.4f}")
     report.skipped += list(NOT_AVAILABLE)
     _mark_pareto(report.rows)
     write_report(report, out_dir)
