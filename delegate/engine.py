@@ -102,13 +102,20 @@ class RenderSettings:
     # texture the power of two at or above the largest screen size it is seen at over the
     # frame range given to Engine.prepare_range (at least 64 px; the cap still applies).
     texture_size: str = "full"
-    # The dome's own occlusion on the GL side: "ssao" (screen-space, passes/ao_pass.py; only
-    # for scenes with a dome) or "none"; its world radius (None: 10% of the scene bounds'
+    # The dome's own occlusion on the GL side: "volume" (the default: traced with Embree into
+    # a world-space grid, passes/dome_volume.py; on the sample shot's accuracy front, README
+    # "Accuracy and cost"), "shadowmaps", "ssao" (screen-space, passes/ao_pass.py; only for
+    # scenes with a dome) or "none"; the ssao world radius (None: 10% of the scene bounds'
     # diagonal).
-    dome_occlusion: str = "ssao"
+    dome_occlusion: str = "volume"
     # "shadowmaps": this many orthographic maps of the dome's brightest directions (1..16,
     # passes/dome_shadows.py), 512 texels a side, rendered when the layout or the dome changes.
     dome_shadow_directions: int = 8
+    # "volume": the dome's visibility traced with Embree into a world-space grid of ambient
+    # cubes (passes/dome_volume.py): this many dome directions per point, at most this many
+    # points; retraced only where geometry moved.
+    dome_volume_directions: int = 64
+    dome_volume_cells: int = 32768
     dome_occlusion_radius: float | None = None
     # The dome's split-sum terms (A, B): "table" (materials/dfg.py, integrated from the numpy
     # BRDF, one texture lookup) or "analytic" (Karis 2014's closed-form fit, no lookup).
@@ -176,7 +183,7 @@ class Engine:
         for name, allowed in (("transparency", ("sorted", "oit")),
                               ("texture_size", ("full", "auto")),
                               ("shadow_filter", ("pcss", "pcf")),
-                              ("dome_occlusion", ("none", "ssao", "shadowmaps")),
+                              ("dome_occlusion", ("none", "ssao", "shadowmaps", "volume")),
                               ("dfg", ("table", "analytic")),
                               ("dome_prefilter", ("auto", "gl", "numpy")),
                               ("area_lights", ("area", "point")),
@@ -242,6 +249,9 @@ class Engine:
         files.dome_method = self.settings.dome_prefilter
         files.gl_levels = self.dome_prefilter_pass.levels
         self.ao_pass = DomeOcclusionPass(self.registry)
+        self._vol_config: tuple | None = None      # (config, with the dome volume on)
+        self._dome_volume = None                   # passes/dome_volume.DomeVolume
+        self._dome_volume_key = None
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -472,12 +482,15 @@ class Engine:
                                                self.settings.color_target)
         t3 = _time.perf_counter()
         config = self._dome_occlusion(packed.config)
+        config, volume_textures = self._dome_volume_config(config, packed)
+        ms["dome_volume"] = self._dome_volume.last_ms if volume_textures else 0.0
         stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
                                        self.gl.clip_control, config, packed.block,
                                        self.registry.materials_version,
                                        unlit=self.settings.shading == "unlit",
                                        background=(0.0, 0.0, 0.0, 0.0),
-                                       light_textures=self._light_textures(packed),
+                                       light_textures={**self._light_textures(packed),
+                                                       **volume_textures},
                                        dome_occlusion=self.ao_pass
                                        if config.dome_occlusion else None)
         self._background(packed, cam, targets)
@@ -527,7 +540,8 @@ class Engine:
         ``LightPacking.shader_config``: the dfg / area-light variants and the dome's
         screen-space occlusion)."""
         return self.lighting.shader_config(config, self.settings, self.ao_pass,
-                                           self.index.draw_items.scene_bounds)
+                                           self.index.draw_items.scene_bounds,
+                                           dome_casts=self._dome_casts())
 
     def _lights(self, cam: CameraState):
         """The packed light block (passes/lighting.py ``LightPacking``), rebuilt only when a
@@ -551,6 +565,48 @@ class Engine:
         bits (passes/shadow_maps.py ``ShadowPlanner.plan_for``)."""
         return self.shadow_planner.plan_for(packed, cam, width, height, self.index,
                                             self.delegate, self.settings, self._light_prims)
+
+    def _dome_volume_config(self, config, packed):
+        """(config with HAS_DOME_VOLUME, texture unit -> texture) when dome_occlusion is
+        "volume" (passes/dome_volume.py): the grid is traced again only for what moved since
+        the last frame (the draw items' world triangles), else ``(config, {})``."""
+        from dataclasses import replace
+
+        if not (config.dome and self.settings.dome_occlusion == "volume"
+                and self.settings.shading != "unlit" and self._dome_casts()):
+            return config, {}
+        from hdfx.passes.dome_volume import DomeVolume, flatten_positions
+
+        items = self.index.draw_items
+        key = (items.layout_version, items.data_version)
+        if self._dome_volume is None:
+            self._dome_volume = DomeVolume(self.settings.dome_volume_directions,
+                                           self.settings.dome_volume_cells)
+        vol = self._dome_volume
+        vol.last_ms = 0.0
+        if key != self._dome_volume_key:
+            t0 = _time.perf_counter()
+            data = flatten_positions(items, vol.flat_cache)
+            dome = packed.dome
+            env = dome.texture.environment if dome.texture is not None else None
+            env_key = None if env is None else (id(env.pixels), env.to_world.tobytes())
+            if vol.update(data, env, env_key):
+                vol.upload(self.gl.ctx)
+            vol.last_ms = (_time.perf_counter() - t0) * 1e3
+            self._dome_volume_key = key
+        textures = vol.bindings()
+        if not textures:
+            return config, {}
+        if self._vol_config is None or self._vol_config[0] is not config:
+            self._vol_config = (config, replace(config, dome_volume=True))
+        return self._vol_config[1], textures
+
+    def _dome_casts(self) -> bool:
+        """Whether a dome of the stage keeps ``inputs:shadow:enable`` on (the fallback): a
+        dome with it off is unoccluded, as the reference renderer traces it."""
+        from hdfx.lights.common import dome_casts
+
+        return dome_casts(self._light_prims)
 
     def _apply_links(self, packed) -> dict:
         """Light and shadow linking: per-item light masks uploaded, per-light caster masks
@@ -642,6 +698,9 @@ class Engine:
             self.delegate._listener = None
         self.shadow_pass.forget()
         self.post_aa_pass.release()
+        if getattr(self, "_dome_volume", None) is not None:
+            self._dome_volume.release()
+            self._dome_volume = None
         self.registry.release()
         self.index = self.delegate = self.stage = None
 

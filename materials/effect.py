@@ -88,7 +88,7 @@ class LightConfig:
     # RenderSettings.area_lights "point": sphere lights as points of the same power.
     area_as_point: bool = False
     # RenderSettings.area_specular "point": area lights' specular from the representative
-    # point (Karis 2013) instead of linearly transformed cosines (materials/ltc.py, unit 16);
+    # point (Karis 2013) instead of linearly transformed cosines (materials/ltc.py, unit 20);
     # sphere lights take the LTC only with "ltc" (sphere_specular_ltc), not with "auto".
     area_specular_point: bool = False
     sphere_specular_ltc: bool = False
@@ -110,6 +110,9 @@ class LightConfig:
     # The dome's own occlusion from this many shadow maps (RenderSettings.dome_occlusion
     # "shadowmaps", passes/dome_shadows.py: records 32 + k); 0: none.
     dome_shadowmaps: int = 0
+    # The dome's own occlusion from the traced grid (RenderSettings.dome_occlusion "volume",
+    # passes/dome_volume.py: units 21-24).
+    dome_volume: bool = False
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         from hdfx.passes.lighting import group_loops
@@ -126,6 +129,8 @@ class LightConfig:
             if self.dome_shadowmaps:
                 d.append(("HAS_DOME_SHADOWMAPS", True))
                 d.append(("DOME_SHADOW_DIRECTIONS", self.dome_shadowmaps))
+            if self.dome_volume:
+                d.append(("HAS_DOME_VOLUME", True))
             if self.dfg_analytic:
                 d.append(("DFG_ANALYTIC", True))
         if self.area_as_point and any(g.startswith("sphere") for g in self.groups):

@@ -60,6 +60,15 @@ void shade_surface(MaterialInputs mi, vec3 p, vec3 ng, vec3 v, out vec3 diffuse_
             ds *= vis.y;
         }
 #endif
+#ifdef HAS_DOME_VOLUME
+        {
+            // The dome's visibility traced into a world-space grid (passes/dome_volume.py,
+            // shaders/shadows.glsl dome_volume_visibility): diffuse and specular ratios.
+            vec2 vv = dome_volume_visibility(p, ng, n, reflect(-v, n), surf.alpha);
+            dd *= vv.x;
+            ds *= vv.y;
+        }
+#endif
         diffuse_part += dd * u_dome_params.x;
         specular_part += ds * u_dome_params.y;
     }

@@ -100,3 +100,12 @@ def shadow_enabled(p: dict) -> bool:
 
 def diffuse_specular(p: dict) -> tuple[float, float]:
     return float(f_(p, "inputs:diffuse", 1.0)), float(f_(p, "inputs:specular", 1.0))
+
+
+def dome_casts(light_prims) -> bool:
+    """Whether a dome of the stage keeps ``inputs:shadow:enable`` on (the fallback): a dome
+    with it off is unoccluded on the GL side (every dome-occlusion mode), as the reference
+    renderer traces it."""
+    domes = [p for p in light_prims or [] if p.type_name.startswith("DomeLight")
+             and p.state is not None and p.state.visible]
+    return not domes or any(shadow_enabled(p.state.params) for p in domes)

@@ -125,8 +125,11 @@ class DomeShadowDirections:
 
     def requests(self, packed, directions: int, dome_occlusion: str, shading: str,
                  light_prims, up_axis: str) -> list:
+        from hdfx.lights.common import dome_casts
+
         dome = packed.dome
-        if dome is None or dome_occlusion != "shadowmaps" or shading == "unlit":
+        if dome is None or dome_occlusion != "shadowmaps" or shading == "unlit" or \
+                not dome_casts(light_prims):
             return []
         env = dome.texture.environment if dome.texture is not None else None
         path = dome.texture.path if dome.texture is not None else next(

@@ -558,8 +558,8 @@ class LightPacking:
         self.packed, self._key, self._view = packed, key, cam.view.copy()
         return packed
 
-    def shader_config(self, config: LightConfig, settings, ao_pass, scene_bounds
-                      ) -> LightConfig:
+    def shader_config(self, config: LightConfig, settings, ao_pass, scene_bounds,
+                      dome_casts: bool = True) -> LightConfig:
         """The light configuration with the analytic split-sum when ``dfg`` is "analytic",
         point sphere lights when ``area_lights`` is "point", the area-light specular model of
         ``area_specular`` (LTC for rect / disk / cylinder under "auto", for spheres too under
@@ -583,7 +583,7 @@ class LightPacking:
                                                        sphere_specular_ltc=sphere_ltc))
             config = self.variant_config[1]
         if not (config.dome and settings.dome_occlusion == "ssao"
-                and settings.shading != "unlit"):
+                and settings.shading != "unlit" and dome_casts):
             return config
         r = settings.dome_occlusion_radius
         ao_pass.radius = float(r) if r is not None else default_radius(scene_bounds())
