@@ -52,13 +52,23 @@ def write(tmp_path, i, x=0.0, radius=1.0):
 
 
 def gl_object_counts(limit: int = 4096) -> dict[str, int]:
-    from OpenGL import GL
+    """The GL objects of the context current on this thread, by kind. Asked through
+    libglvnd's libOpenGL directly (dispatched to the current EGL context), not PyOpenGL:
+    in a full-suite run PyOpenGL's glIsTexture answered 0 for every name while the engine's
+    context was current (test_texture_budget), which it does not in the file alone or after
+    test_pytest_plugin; the cause was not isolated."""
+    import ctypes
 
-    kinds = {"buffers": GL.glIsBuffer, "textures": GL.glIsTexture,
-             "programs": GL.glIsProgram, "vertex_arrays": GL.glIsVertexArray,
-             "framebuffers": GL.glIsFramebuffer, "samplers": GL.glIsSampler,
-             "renderbuffers": GL.glIsRenderbuffer}
-    return {k: sum(1 for n in range(1, limit) if f(n)) for k, f in kinds.items()}
+    gl = ctypes.CDLL("libOpenGL.so.0")
+    kinds = {"buffers": "glIsBuffer", "textures": "glIsTexture", "programs": "glIsProgram",
+             "vertex_arrays": "glIsVertexArray", "framebuffers": "glIsFramebuffer",
+             "samplers": "glIsSampler", "renderbuffers": "glIsRenderbuffer"}
+    out = {}
+    for k, name in kinds.items():
+        f = getattr(gl, name)
+        f.argtypes, f.restype = [ctypes.c_uint], ctypes.c_ubyte
+        out[k] = sum(1 for n in range(1, limit) if f(n))
+    return out
 
 
 def rss_kb() -> int:

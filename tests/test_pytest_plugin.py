@@ -252,7 +252,7 @@ def test_flag_width(hdfx_render):
 def test_marker_wins(hdfx_render, hdfx_engine):
     frame = hdfx_render("cube.usda")
     assert (frame.width, frame.height, frame.request.quality) == (32, 32, "preview")
-    assert hdfx_engine.open("cube.usda", "preview").settings.dome_occlusion == "shadowmaps"
+    assert hdfx_engine.open("cube.usda", "preview").settings.texture_size == "auto"
     assert hdfx_render("cube.usda", width=36).width == 36     # an argument beats both
     from pxr import Usd
     frame = hdfx_render(Usd.Stage.Open("cube.usda"), width=20)  # a composed stage object
