@@ -24,7 +24,6 @@ import os
 from pathlib import Path
 
 import numpy as np
-
 from hdfx.materials import brdf
 
 SIZE = 32
@@ -38,10 +37,34 @@ def brdf_digest() -> str:
     return hashlib.sha1(Path(brdf.__file__).read_bytes()).hexdigest()[:12]
 
 
-def _cache_path(size: int) -> Path:
+def lut_cache_path(name: str, size: int) -> Path:
+    """Where a table integrated or fitted from this brdf.py is cached when the shipped copy
+    does not match it: ``$HDFX_CACHE_DIR/luts/<name>_<size>_<brdf hash>.npy``."""
     root = os.environ.get("HDFX_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
                                                             "hdfx")
-    return Path(root) / "luts" / f"dfg_{size}_{brdf_digest()}.npy"
+    return Path(root) / "luts" / f"{name}_{size}_{brdf_digest()}.npy"
+
+
+def _cache_path(size: int) -> Path:
+    return lut_cache_path("dfg", size)
+
+
+def cached_lut(path: Path, shape: tuple, compute) -> np.ndarray:
+    """The table cached at ``path`` when it has ``shape`` and is finite, else ``compute()``
+    written there atomically (a temporary renamed into place)."""
+    if path.is_file():
+        try:
+            t = np.load(path)
+            if t.shape == shape and np.isfinite(t).all():
+                return t
+        except (OSError, ValueError):
+            pass
+    t = compute()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp-{os.getpid()}.npy")
+    np.save(tmp, t)
+    os.replace(tmp, path)
+    return t
 
 
 def shipped(size: int = SIZE) -> np.ndarray | None:
@@ -84,20 +107,7 @@ def table(size: int = SIZE) -> np.ndarray:
     t = shipped(size)
     if t is not None:
         return t
-    path = _cache_path(size)
-    if path.is_file():
-        try:
-            t = np.load(path)
-            if t.shape == (size, size, 2) and np.isfinite(t).all():
-                return t
-        except (OSError, ValueError):
-            pass
-    t = compute(size)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp-{os.getpid()}.npy")
-    np.save(tmp, t)
-    os.replace(tmp, path)
-    return t
+    return cached_lut(_cache_path(size), (size, size, 2), lambda: compute(size))
 
 
 #: Karis 2014 (EnvBRDFApprox): r = roughness * C0 + C1.

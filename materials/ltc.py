@@ -35,13 +35,10 @@ Pure numpy; no GL.
 """
 from __future__ import annotations
 
-import hashlib
-import os
 import time
 from pathlib import Path
 
 import numpy as np
-
 from hdfx.materials import brdf
 
 SIZE = 32
@@ -56,8 +53,10 @@ ENERGY_GRID = 48
 
 
 def brdf_digest() -> str:
-    """The hash of the numpy BRDF the table was fitted to."""
-    return hashlib.sha1(Path(brdf.__file__).read_bytes()).hexdigest()[:12]
+    """The hash of the numpy BRDF the table was fitted to (the split-sum table's)."""
+    from hdfx.materials.dfg import brdf_digest as digest
+
+    return digest()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -271,31 +270,20 @@ def shipped(size: int = SIZE) -> np.ndarray | None:
 
 
 def _cache_path(size: int) -> Path:
-    root = os.environ.get("HDFX_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
-                                                            "hdfx")
-    return Path(root) / "luts" / f"ltc_{size}_{brdf_digest()}.npy"
+    from hdfx.materials.dfg import lut_cache_path
+
+    return lut_cache_path("ltc", size)
 
 
 def table(size: int = SIZE) -> np.ndarray:
     """The shipped table, or one fitted once for a changed brdf.py and cached under
     ``$HDFX_CACHE_DIR/luts`` (about a minute on 2 cores)."""
+    from hdfx.materials.dfg import cached_lut
+
     t = shipped(size)
     if t is not None:
         return t
-    path = _cache_path(size)
-    if path.is_file():
-        try:
-            t = np.load(path)
-            if t.shape == (size, size, 8) and np.isfinite(t).all():
-                return t
-        except (OSError, ValueError):
-            pass
-    t = fit(size)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp-{os.getpid()}.npy")
-    np.save(tmp, t)
-    os.replace(tmp, path)
-    return t
+    return cached_lut(_cache_path(size), (size, size, 8), lambda: fit(size))
 
 
 def write_shipped(verbose: bool = True) -> Path:

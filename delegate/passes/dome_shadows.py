@@ -74,6 +74,15 @@ def cosine_directions(k: int, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d, z / math.pi
 
 
+def environment_directions(k: int, environment) -> tuple[np.ndarray, np.ndarray]:
+    """K importance samples of a textured dome's ``environment`` on the rank-1 lattice and
+    their unnormalised weights (luminance over pdf; 0 where the pdf is)."""
+    u1, u2 = lattice(k)
+    d, pdf = environment.sample(u1, u2)
+    lum = environment.radiance(d) @ LUMA
+    return d, np.where(pdf > 0.0, lum / np.maximum(pdf, 1e-300), 0.0)
+
+
 def dome_directions(k: int, environment=None, up_axis: str = "Y"
                     ) -> tuple[np.ndarray, np.ndarray]:
     """(directions (K, 3) towards the dome, weights (K,) summing to 1) of the module
@@ -81,10 +90,7 @@ def dome_directions(k: int, environment=None, up_axis: str = "Y"
     cosine-weighted set around the stage up axis."""
     k = int(min(max(k, 1), MAX_DOME_DIRECTIONS))
     if environment is not None:
-        u1, u2 = lattice(k)
-        d, pdf = environment.sample(u1, u2)
-        lum = environment.radiance(d) @ LUMA
-        w = np.where(pdf > 0.0, lum / np.maximum(pdf, 1e-300), 0.0)
+        d, w = environment_directions(k, environment)
     else:
         d, pdf = cosine_directions(k, up_vector(up_axis))
         w = 1.0 / np.maximum(pdf, 1e-12)

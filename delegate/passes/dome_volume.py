@@ -72,13 +72,10 @@ def fibonacci_sphere(k: int) -> np.ndarray:
 
 def volume_directions(k: int, environment=None) -> tuple[np.ndarray, np.ndarray]:
     """(K,3) unit directions towards the dome and their weights w_k (sum 1)."""
-    from hdfx.passes.dome_shadows import lattice
+    from hdfx.passes.dome_shadows import environment_directions
 
     if environment is not None:
-        u1, u2 = lattice(k)
-        d, pdf = environment.sample(u1, u2)
-        lum = environment.radiance(d) @ LUMA
-        w = np.where(pdf > 0.0, lum / np.maximum(pdf, 1e-300), 0.0)
+        d, w = environment_directions(k, environment)
     else:
         d = fibonacci_sphere(k)
         w = np.ones(k)
