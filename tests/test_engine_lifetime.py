@@ -52,22 +52,37 @@ def write(tmp_path, i, x=0.0, radius=1.0):
 
 
 def gl_object_counts(limit: int = 4096) -> dict[str, int]:
-    """The GL objects of the context current on this thread, by kind. Asked through
-    libglvnd's libOpenGL directly (dispatched to the current EGL context), not PyOpenGL:
-    in a full-suite run PyOpenGL's glIsTexture answered 0 for every name while the engine's
-    context was current (test_texture_budget), which it does not in the file alone or after
-    test_pytest_plugin; the cause was not isolated."""
+    """The GL objects of the context current on this thread, by kind, among the ``limit``
+    names below the next one the driver hands out (Mesa numbers objects upwards and does not
+    reuse freed names at once, so in a long-lived shared context - a full test run - the
+    live objects of a test sit far above the first thousands). Asked through libglvnd's
+    libOpenGL directly, dispatched to the current (EGL) context."""
     import ctypes
 
     gl = ctypes.CDLL("libOpenGL.so.0")
-    kinds = {"buffers": "glIsBuffer", "textures": "glIsTexture", "programs": "glIsProgram",
-             "vertex_arrays": "glIsVertexArray", "framebuffers": "glIsFramebuffer",
-             "samplers": "glIsSampler", "renderbuffers": "glIsRenderbuffer"}
+
+    def fn(name, *args, res=None):
+        f = getattr(gl, name)
+        f.argtypes, f.restype = list(args), res
+        return f
+
+    u, pu = ctypes.c_uint, ctypes.POINTER(ctypes.c_uint)
+    kinds = {"buffers": "Buffer", "textures": "Texture", "vertex_arrays": "VertexArray",
+             "framebuffers": "Framebuffer", "samplers": "Sampler",
+             "renderbuffers": "Renderbuffer"}
     out = {}
     for k, name in kinds.items():
-        f = getattr(gl, name)
-        f.argtypes, f.restype = [ctypes.c_uint], ctypes.c_ubyte
-        out[k] = sum(1 for n in range(1, limit) if f(n))
+        plural = name + "s" if name != "VertexArray" else "VertexArrays"
+        probe = u(0)
+        fn(f"glGen{plural}", ctypes.c_int, pu)(1, ctypes.byref(probe))
+        top = probe.value
+        fn(f"glDelete{plural}", ctypes.c_int, pu)(1, ctypes.byref(probe))
+        is_ = fn(f"glIs{name}", u, res=ctypes.c_ubyte)
+        out[k] = sum(1 for n in range(max(1, top - limit), top) if is_(n))
+    top = fn("glCreateProgram", res=u)()
+    fn("glDeleteProgram", u)(top)
+    is_ = fn("glIsProgram", u, res=ctypes.c_ubyte)
+    out["programs"] = sum(1 for n in range(max(1, top - limit), top) if is_(n))
     return out
 
 

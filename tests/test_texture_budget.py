@@ -137,9 +137,7 @@ def test_distinct_textures_are_evicted_past_the_budget(make_engine, tmp_path):
             f = engine.render(t, width=32)
             red = f.aovs["color"][16, 16, 0]
             resident.append(engine.registry.texture_bytes())
-            # Counted in the engine's own context (glIsTexture asks the current one; in a
-            # full suite another test's context can be current on this thread).
-            engine.gl.make_current()
+            engine.gl.make_current()                # counted in the engine's context
             textures.append(gl_object_counts()["textures"])
             want = ((t * 7) / 255.0 + 0.055) / 1.055
             assert red == pytest.approx(want ** 2.4, rel=0.05, abs=2e-3), t   # this frame's file
