@@ -622,17 +622,24 @@ def test_real_time_playback_follows_the_clock(qapp, qtbot, shot_window):
     wait(qapp, win)
     win.realtime_box.setChecked(True)
     n = len(win.history)
-    win.play_button.setChecked(True)
-    qtbot.waitUntil(lambda: len([h for h in win.history[n:] if h["fast"]]) >= 4,
-                    timeout=60000)
-    win.play_button.setChecked(False)
+    # A clock far faster than any frame (4 ms a frame), so frames must be skipped however
+    # fast the draft frames render on this machine (at the stage's 24 fps an idle machine
+    # keeps up and no frame is skipped).
+    fps, win.fps = win.fps, 240.0
+    try:
+        win.play_button.setChecked(True)
+        qtbot.waitUntil(lambda: len([h for h in win.history[n:] if h["fast"]]) >= 4,
+                        timeout=60000)
+        win.play_button.setChecked(False)
+    finally:
+        win.fps_used, win.fps = win.fps, fps
     win.realtime_box.setChecked(False)
     wait(qapp, win)
     shown = [h for h in win.history[n:] if h["fast"]]
     span = win.end - win.start + 1
     steps = []
     for a, b in zip(shown, shown[1:]):
-        clock = (b["t_submit"] - a["t_submit"]) * win.fps        # frames the clock moved
+        clock = (b["t_submit"] - a["t_submit"]) * win.fps_used   # frames the clock moved
         moved = (b["time"] - a["time"]) % span
         assert abs(moved - clock % span) <= 1.01 or abs(moved - clock % span) >= span - 1.01
         steps.append(moved)
