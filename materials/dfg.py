@@ -67,18 +67,24 @@ def cached_lut(path: Path, shape: tuple, compute) -> np.ndarray:
     return t
 
 
-def shipped(size: int = SIZE) -> np.ndarray | None:
-    """The table shipped with the package, if it was integrated from this brdf.py at ``size``."""
+def shipped_lut(path: Path, shape: tuple) -> np.ndarray | None:
+    """The table shipped at ``path`` (an .npz of ``table`` and ``digest``), if it was made
+    from this brdf.py and has ``shape``: float32, finite."""
     try:
-        with np.load(SHIPPED) as z:
+        with np.load(path) as z:
             if str(z["digest"]) != brdf_digest():
                 return None
             t = z["table"]
     except (OSError, KeyError, ValueError):
         return None
-    if t.shape == (size, size, 2) and t.dtype == np.float32 and np.isfinite(t).all():
+    if t.shape == shape and t.dtype == np.float32 and np.isfinite(t).all():
         return t
     return None
+
+
+def shipped(size: int = SIZE) -> np.ndarray | None:
+    """The table shipped with the package, if it was integrated from this brdf.py at ``size``."""
+    return shipped_lut(SHIPPED, (size, size, 2))
 
 
 def compute(size: int = SIZE, samples: int = 16) -> np.ndarray:

@@ -257,16 +257,9 @@ def fit(size: int = SIZE, grid: int = FIT_GRID, verbose: bool = False) -> np.nda
 
 def shipped(size: int = SIZE) -> np.ndarray | None:
     """The shipped table, if it was fitted to this brdf.py at ``size``."""
-    try:
-        with np.load(SHIPPED) as z:
-            if str(z["digest"]) != brdf_digest():
-                return None
-            t = z["table"]
-    except (OSError, KeyError, ValueError):
-        return None
-    if t.shape == (size, size, 8) and t.dtype == np.float32 and np.isfinite(t).all():
-        return t
-    return None
+    from hdfx.materials.dfg import shipped_lut
+
+    return shipped_lut(SHIPPED, (size, size, 8))
 
 
 def _cache_path(size: int) -> Path:

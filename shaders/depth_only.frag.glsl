@@ -9,21 +9,7 @@
 #ifdef OPACITY_MASKED
 #include "material.glsl"
 
-in vec4 v_color;
-in vec2 v_st;
-flat in uint v_material;
-#ifdef PV0
-in vec4 v_pv0;
-#endif
-#ifdef PV1
-in vec4 v_pv1;
-#endif
-#ifdef PV2
-in vec4 v_pv2;
-#endif
-#ifdef PV3
-in vec4 v_pv3;
-#endif
+#include "surface_varyings.glsl"
 #define MATERIAL_OPACITY_ONLY
 #include "material_inputs.glsl"
 

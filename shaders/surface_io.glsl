@@ -1,26 +1,6 @@
 // The interface every surface program shares: what mesh.vert.glsl hands over, and the
 // colour plus the AOV outputs (their locations are the shader key's AOV_* defines).
-in vec3 v_world_pos;
-in vec3 v_normal;
-in vec4 v_color;
-in vec2 v_st;
-in vec4 v_tangent;
-flat in uint v_prim_id;
-flat in uint v_flags;
-flat in uint v_material;
-// Generic primvar streams the shader key uses (PV<k>), face-varying like the rest.
-#ifdef PV0
-in vec4 v_pv0;
-#endif
-#ifdef PV1
-in vec4 v_pv1;
-#endif
-#ifdef PV2
-in vec4 v_pv2;
-#endif
-#ifdef PV3
-in vec4 v_pv3;
-#endif
+#include "surface_varyings.glsl"
 
 layout(location = 0) out vec4 o_color;
 #ifdef AOV_DEPTH
