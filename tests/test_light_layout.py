@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hdfx.gl.block_layout import TYPES
 from hdfx.lights import layout
 
 SHADERS = Path(layout.__file__).resolve().parents[2] / "shaders"
@@ -46,7 +47,7 @@ def test_emitted_structs_follow_the_declared_fields():
         offset = 0
         for (t, n) in rows:
             assert s.at(n) == offset
-            offset += layout.TYPE_ROWS[t] * 4
+            offset += TYPES[t][1] // 4
         assert offset == s.floats
     from hdfx.passes import lighting, shadow_maps
 
@@ -138,3 +139,21 @@ def test_shadow_records_pack_where_the_layout_says():
     got = rec[R.at("matrix"):R.at("matrix") + 16].reshape(4, 4).T
     np.testing.assert_allclose(got, m)
     assert mode.pcss and mode.limited and not mode.omni
+
+
+def test_std140_rules_of_the_shared_engine():
+    """gl/block_layout.py under std140 (the light blocks' rules) on members the light records
+    do not use, against the spec's rules worked by hand: float a 0, vec2 b 8, vec3 c 16,
+    float d[2] 32 with stride 16 (rule 4: array elements round up to a vec4), then a vec3
+    e at 64 and a float f packed into its last word at 76; size 80 (rule 9: a struct
+    rounds up to a vec4). std430 packs d at 28 with stride 4, e at 48, f at 60; size 64."""
+    from hdfx.gl.block_layout import Field, Layout, Struct
+
+    fields = (Field("a", "float"), Field("b", "vec2"), Field("c", "vec3"),
+              Field("d", "float", 2), Field("e", "vec3"), Field("f", "float"))
+    s140 = Struct(Layout("std140", {}, doc_column=24), "Mixed", fields)
+    assert [s140.at(n) * 4 for n in "abcdef"] == [0, 8, 16, 32, 64, 76]
+    assert s140.stride("d") == 4 and s140.size == 80
+    s430 = Struct(Layout("std430", {}, doc_column=24), "Mixed", fields)
+    assert [s430.at(n) * 4 for n in "abcdef"] == [0, 8, 16, 28, 48, 60]
+    assert s430.stride("d") == 1 and s430.size == 64

@@ -89,8 +89,11 @@ def test_std430_rules_for_mixed_members():
     """The layout's rule engine on members the material block does not use yet (scalars,
     vec2, vec3, a scalar array), against the spec's worked offsets: float a 0, vec3 b 16,
     vec2 c 32, float d[3] 40 (std430: array stride 4), size rounded to 16 -> 64."""
-    s = layout.Struct("Mixed", (layout.Field("a", "float"), layout.Field("b", "vec3"),
-                                layout.Field("c", "vec2"), layout.Field("d", "float", 3)))
+    from hdfx.gl.block_layout import Layout
+
+    rules = Layout("std430", {}, doc_column=33)
+    s = layout.Struct(rules, "Mixed", (layout.Field("a", "float"), layout.Field("b", "vec3"),
+                                       layout.Field("c", "vec2"), layout.Field("d", "float", 3)))
     assert [s.at(n) * 4 for n in "abcd"] == [0, 16, 32, 40]
     assert s.size == 64 and s.align == 16
     structs = _parse_structs(s.glsl())

@@ -6,16 +6,16 @@ declarations are emitted from here into ``shaders/light_records.glsl`` (committe
 shader sources stay plain files; ``python -m hdfx.lights.layout`` rewrites it, and
 tests/test_light_layout.py checks without GL that the file is what this module emits and
 that the packers write where the layout says). Every member is a vec4, ivec4 or mat4, so
-std140 offsets are plain running sums of 16-byte rows.
+std140 offsets (gl/block_layout.py, shared with the material block) are plain running sums
+of 16-byte rows.
 """
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
-ROW_FLOATS = 4
-TYPE_ROWS = {"vec4": 1, "ivec4": 1, "uvec4": 1, "mat4": 4}
+from hdfx.gl.block_layout import (Block, Field, Layout, Struct, generated_banner, shader_path,
+                                  write_generated)
 
 MAX_DISTANT = 8
 MAX_SPHERE = 64
@@ -33,89 +33,13 @@ EXTRA_LIGHT_RECORDS = 72
 MAX_SHADOW_RECORDS_MANY = EXTRA_LIGHT_RECORDS + MAX_SPHERE - LINKED_SPHERES
 
 
-@dataclass(frozen=True)
-class Field:
-    name: str
-    type: str                   # vec4, ivec4, uvec4, mat4 or a Struct's name
-    count: int | str = 1        # an int, or the GLSL constant of the array size
-    doc: str = ""
-
-
-@dataclass(frozen=True)
-class Struct:
-    """A std140 struct of 16-byte rows."""
-
-    name: str
-    fields: tuple[Field, ...]
-
-    @property
-    def floats(self) -> int:
-        return sum(TYPE_ROWS[f.type] * _count(f.count) for f in self.fields) * ROW_FLOATS
-
-    def at(self, name: str) -> int:
-        """The float offset of field ``name`` inside one record."""
-        o = 0
-        for f in self.fields:
-            if f.name == name:
-                return o
-            o += TYPE_ROWS[f.type] * _count(f.count) * ROW_FLOATS
-        raise KeyError(f"{self.name} has no field {name}")
-
-    def glsl(self) -> str:
-        return _glsl_members(f"struct {self.name} {{", self.fields) + "};\n"
-
-
-@dataclass(frozen=True)
-class Block:
-    """A std140 uniform block of structs and rows."""
-
-    name: str
-    binding: int
-    fields: tuple[Field, ...]
-
-    def size_of(self, f: Field) -> int:
-        t = STRUCTS[f.type].floats if f.type in STRUCTS else TYPE_ROWS[f.type] * ROW_FLOATS
-        return t * _count(f.count)
-
-    def at(self, name: str) -> int:
-        o = 0
-        for f in self.fields:
-            if f.name == name:
-                return o
-            o += self.size_of(f)
-        raise KeyError(f"{self.name} has no member {name}")
-
-    @property
-    def floats(self) -> int:
-        return sum(self.size_of(f) for f in self.fields)
-
-    def glsl(self) -> str:
-        return _glsl_members(f"layout(std140, binding = {self.binding}) uniform {self.name} {{",
-                             self.fields) + "};\n"
-
-
 CONSTANTS = {"MAX_DISTANT_LIGHTS": MAX_DISTANT, "MAX_SPHERE_LIGHTS": MAX_SPHERE,
              "MAX_RECT_LIGHTS": MAX_RECT, "MAX_DOME_LEVELS": MAX_DOME_LEVELS,
              "MAX_LIGHT_SLOTS": LIGHT_SLOTS, "2 * MAX_DOME_LEVELS": 2 * MAX_DOME_LEVELS,
              "MAX_SHADOW_RECORDS": MAX_SHADOW_RECORDS}
 
 
-def _count(c: int | str) -> int:
-    return c if isinstance(c, int) else CONSTANTS[c]
-
-
-def _glsl_members(head: str, fields: tuple[Field, ...]) -> str:
-    lines = [head]
-    for f in fields:
-        decl = f"    {f.type} {f.name}" + ("" if f.count == 1 else f"[{f.count}]") + ";"
-        doc = f.doc.split("\n") if f.doc else []
-        if not doc:
-            lines.append(decl)
-            continue
-        pad = max(len(decl) + 1, 24)
-        lines.append(f"{decl:<{pad}}// {doc[0]}")
-        lines.extend(" " * pad + f"// {d}" for d in doc[1:])
-    return "\n".join(lines) + "\n"
+LAYOUT = Layout("std140", CONSTANTS, doc_column=24)
 
 
 # Fields that several records share, declared once.
@@ -123,14 +47,14 @@ MULTIPLIERS = Field("params", "vec4", doc="x: diffuse multiplier, y: specular mu
 IES_FRAME = Field("ies", "vec4",
                   doc="xyz: the light's +X axis (world, unit; phi = 0), w: angleScale")
 
-DISTANT = Struct("DistantLight", (
+DISTANT = Struct(LAYOUT, "DistantLight", (
     Field("direction", "vec4", doc="xyz: unit vector towards the light (world); w: angular "
                                    "radius (rad)"),
     Field("irradiance", "vec4", doc="rgb: irradiance on a surface facing the light"),
     MULTIPLIERS,
 ))
 
-SPHERE = Struct("SphereLight", (
+SPHERE = Struct(LAYOUT, "SphereLight", (
     Field("position", "vec4", doc="xyz: centre (world); w: radius (0: a point)"),
     Field("radiance", "vec4", doc="rgb: radiance L of the surface (nits, normalize already\n"
                                   "applied); for a point: its radiant intensity"),
@@ -144,7 +68,7 @@ SPHERE = Struct("SphereLight", (
     IES_FRAME,
 ))
 
-RECT = Struct("RectLight", (
+RECT = Struct(LAYOUT, "RectLight", (
     Field("centre", "vec4", doc="xyz: centre (world)"),
     Field("half_u", "vec4", doc="xyz: half the width along the light's X (world, scaled);\n"
                                 "cylinder: half the length along its axis"),
@@ -166,7 +90,7 @@ RECT = Struct("RectLight", (
     Field("focus_tint", "vec4", doc="rgb: focusTint"),
 ))
 
-SHADOW_RECORD = Struct("ShadowRecord", (
+SHADOW_RECORD = Struct(LAYOUT, "ShadowRecord", (
     Field("color", "vec4", doc="rgb: shadow:color; w: kind (0 none, 1 perspective, 2 omni\n"
                                "3x2, 3 ortho)"),
     Field("rect", "vec4", doc="xy: atlas uv of the map's (omni: face 0's) lower-left\n"
@@ -187,9 +111,7 @@ SHADOW_RECORD = Struct("ShadowRecord", (
     Field("matrix", "mat4", doc="world -> the map's reversed-Z clip space (unused for omni)"),
 ))
 
-STRUCTS = {s.name: s for s in (DISTANT, SPHERE, RECT, SHADOW_RECORD)}
-
-LIGHT_CONSTANTS = Block("LightConstants", 1, (
+LIGHT_CONSTANTS = Block(LAYOUT, "LightConstants", 1, (
     Field("u_distant", "DistantLight", "MAX_DISTANT_LIGHTS"),
     Field("u_sphere", "SphereLight", "MAX_SPHERE_LIGHTS"),
     Field("u_dome_radiance", "vec4", doc="The dome (passes/lighting.py DomePacking.floats).\n"
@@ -215,24 +137,22 @@ LIGHT_CONSTANTS = Block("LightConstants", 1, (
               "(-1: none, always linked), w: its shadow record"),
 ))
 
-SHADOW_CONSTANTS = Block("ShadowConstants", 2, (
+SHADOW_CONSTANTS = Block(LAYOUT, "ShadowConstants", 2, (
     Field("u_shadow_rec", "ShadowRecord", "MAX_SHADOW_RECORDS"),
 ))
 
-def generated_path() -> Path:
-    """shaders/light_records.glsl of the hdfx.shaders package (the source tree's in an
-    editable install)."""
-    import hdfx.shaders
 
-    return Path(hdfx.shaders.__file__).resolve().parent / "light_records.glsl"
+
+def generated_path() -> Path:
+    return shader_path("light_records.glsl")
 
 
 def emit_glsl() -> str:
     """The text of shaders/light_records.glsl."""
-    out = ["// GENERATED by hdfx.lights.layout (delegate/lights/layout.py) - do not edit here:",
-           "// edit the layout there and run `python -m hdfx.lights.layout`. The light records,",
-           "// LightConstants, the shadow records and ShadowConstants (std140, vec4 rows).",
-           "#ifndef HDFX_LIGHT_RECORDS", "#define HDFX_LIGHT_RECORDS"]
+    out = generated_banner(
+        "hdfx.lights.layout", "delegate/lights/layout.py",
+        ["The light records, LightConstants, the shadow records and ShadowConstants (std140,",
+         "vec4 rows)."], "HDFX_LIGHT_RECORDS")
     for name in ("MAX_DISTANT_LIGHTS", "MAX_SPHERE_LIGHTS", "MAX_RECT_LIGHTS",
                  "MAX_DOME_LEVELS"):
         out += [f"#ifndef {name}", f"#define {name} {CONSTANTS[name]}", "#endif"]
@@ -255,15 +175,7 @@ def emit_glsl() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    text = emit_glsl()
-    target = generated_path()
-    if argv and "--check" in argv:
-        same = target.exists() and target.read_text() == text
-        print(f"{target.name}: {'up to date' if same else 'stale'}")
-        return 0 if same else 1
-    target.write_text(text)
-    print(f"wrote {target}")
-    return 0
+    return write_generated(emit_glsl(), generated_path(), argv)
 
 
 if __name__ == "__main__":
