@@ -500,6 +500,35 @@ def test_render_range_dialog_runs_hdfx_render_beside_the_viewer(qapp, qtbot, tmp
     assert read_png(files[0]).shape[1] == 32
 
 
+def test_render_dialog_refuses_an_unusable_folder_with_a_message(qapp, qtbot, tmp_path):
+    """A folder that cannot hold frames (under a file, a file itself) or a reversed range
+    starts no render and says why, naming the folder, in the dialog and the status bar."""
+    from hdfx.viewer.render_dialog import RenderDialog
+
+    win = open_window(qtbot, build_small(tmp_path), camera="/cam")
+    wait(qapp, win)
+    dlg = RenderDialog(win)
+    qtbot.addWidget(dlg)
+    blocker = tmp_path / "a_file.txt"
+    blocker.write_text("not a folder")
+    dlg.start.setValue(1)
+    dlg.end.setValue(2)
+    for folder, words in ((blocker / "frames", "cannot write to the folder"),
+                          (blocker, "is not a folder")):
+        dlg.folder.setText(str(folder))
+        dlg.start_render()
+        assert dlg.proc is None and dlg.exit_code is None
+        assert words in dlg.message.text() and str(folder) in dlg.message.text()
+        assert dlg.message.text() == win.status.currentMessage()
+        assert dlg.button.text() == "Render"
+    dlg.folder.setText(str(tmp_path / "range"))
+    dlg.start.setValue(3)
+    dlg.end.setValue(2)
+    dlg.start_render()
+    assert dlg.proc is None and "before the first" in dlg.message.text()
+    assert not (tmp_path / "range").exists()
+
+
 def test_a_broken_layer_on_disk_is_a_status_message(qapp, qtbot, tmp_path):
     stage = build_small(tmp_path)
     win = open_window(qtbot, stage, camera="/cam")

@@ -50,6 +50,19 @@ def write_free_camera_layer(path: str, gf_camera) -> str:
     return path
 
 
+def output_folder_problem(out: str) -> str | None:
+    """Why frames cannot be written into ``out`` (created when missing), or None. Raises
+    OSError when it cannot be created."""
+    if not out:
+        return "no output folder given"
+    if os.path.exists(out) and not os.path.isdir(out):
+        return f"{out!r} is not a folder"
+    os.makedirs(out, exist_ok=True)
+    if not os.access(out, os.W_OK | os.X_OK):
+        return f"cannot write to the folder {out!r}: permission denied"
+    return None
+
+
 class RenderDialog(QtWidgets.QDialog):
     def __init__(self, window) -> None:
         super().__init__(window)
@@ -81,6 +94,9 @@ class RenderDialog(QtWidgets.QDialog):
         scroll.setWidgetResizable(True)
         scroll.setMinimumHeight(THUMB + 30)
         lay.addWidget(scroll)
+        self.message = QtWidgets.QLabel()
+        self.message.setWordWrap(True)
+        lay.addWidget(self.message)
         self.button = QtWidgets.QPushButton("Render")
         self.button.clicked.connect(self.start_render)
         lay.addWidget(self.button)
@@ -95,18 +111,31 @@ class RenderDialog(QtWidgets.QDialog):
         if self.proc is not None:
             self.proc.kill()
             return
-        out = self.folder.text()
-        os.makedirs(out, exist_ok=True)
+        out = self.folder.text().strip()
+        if self.end.value() < self.start.value():
+            self._refuse(f"the last frame {self.end.value()} is before the first "
+                         f"{self.start.value()}")
+            return
         session = None
-        if isinstance(self.win.camera, str):
-            cam = self.win.camera
-        else:
-            # The free camera: written into a session layer so the frames show this view,
-            # at the viewport's aspect ratio.
-            free = self.win.current_free_camera()
-            gf = free.gf_camera(self.win._aspect(), self.win.bounds)
-            session = write_free_camera_layer(os.path.join(out, "hdfx_view_camera.usda"), gf)
-            cam = FREE_CAMERA_PATH
+        try:
+            problem = output_folder_problem(out)
+            if problem:
+                self._refuse(problem)
+                return
+            if isinstance(self.win.camera, str):
+                cam = self.win.camera
+            else:
+                # The free camera: written into a session layer so the frames show this
+                # view, at the viewport's aspect ratio.
+                free = self.win.current_free_camera()
+                gf = free.gf_camera(self.win._aspect(), self.win.bounds)
+                session = write_free_camera_layer(os.path.join(out, "hdfx_view_camera.usda"),
+                                                  gf)
+                cam = FREE_CAMERA_PATH
+        except OSError as exc:
+            self._refuse(f"cannot write to the folder {out!r}: {exc.strerror or exc}")
+            return
+        self.message.clear()
         cmd = render_command(self.win.stage_path, out, self.start.value(), self.end.value(),
                              cam, self.win.opts.quality, self.width_box.value(),
                              self.win.opts.complexity, session)
@@ -119,6 +148,13 @@ class RenderDialog(QtWidgets.QDialog):
         self.proc.start(cmd[0], cmd[1:])
         self.button.setText("Cancel")
         self.poll.start(300)
+
+    def _refuse(self, why: str) -> None:
+        """Start nothing; say why in the dialog and the status bar."""
+        text = f"render not started: {why}"
+        self.message.setText(text)
+        self.win.status.showMessage(text)
+        self.exit_code = None
 
     def _poll(self) -> None:
         out = self.folder.text()
