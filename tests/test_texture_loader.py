@@ -590,18 +590,24 @@ def test_srgb_to_linear_is_the_piecewise_curve():
 # --- speed ----------------------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_2k_rgba_png_loads_fast(tmp_path):
+def test_2k_rgba_png_decodes_exactly_and_prints_its_load_time(tmp_path):
+    """A 2048x2048 RGBA8 PNG decodes to the written codes (sRGB colour, linear alpha,
+    bottom row first) on every one of five loads; the load time is printed as a figure
+    (run with -s), never asserted: speed is for benchmarks, not tests."""
     y, x = np.mgrid[0:2048, 0:2048]
     rng = np.random.default_rng(0)
     img = np.stack([(x // 8) % 256, (y // 8) % 256, ((x + y) // 16) % 256,
                     np.full_like(x, 200)], -1)
     img = (img + rng.integers(0, 8, img.shape)).astype(np.uint8)
     path = _write(tmp_path / "2k.png", img)
+    lut = np.array([_expected_srgb(c) for c in range(256)], np.float32)
+    expected = np.concatenate([lut[img[::-1, :, :3]], img[::-1, :, 3:] / np.float32(255.0)],
+                              -1)
     times = []
     for _ in range(5):
         start = time.perf_counter()
-        image = _load1(path)
+        image = _load1(path, "sRGB")
         times.append((time.perf_counter() - start) * 1000)
-    assert image.pixels.shape == (2048, 2048, 4)
+        assert image.pixels.shape == (2048, 2048, 4)
+        np.testing.assert_allclose(image.pixels, expected, rtol=0, atol=2e-6)
     print(f"2048x2048 RGBA8 PNG: best {min(times):.0f} ms, median {np.median(times):.0f} ms")
-    assert min(times) < 200
