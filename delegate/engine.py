@@ -252,6 +252,8 @@ class Engine:
         self._vol_config: tuple | None = None      # (config, with the dome volume on)
         self._dome_volume = None                   # passes/dome_volume.DomeVolume
         self._dome_volume_key = None
+        self._volume_on = False                    # this frame uses the dome grid
+        self._volume_flatten_ms = 0.0
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -468,6 +470,11 @@ class Engine:
         ts = _time.perf_counter()
         packed = self._shadow_plan(packed, cam, w, h)
         casters = self._apply_links(packed)
+        # The dome grid's trace (Embree, no GL) starts on a worker thread here and runs
+        # beside the shadow maps and the G-buffer draws (on llvmpipe a program's first draw
+        # is its code generation, on this thread); the main pass joins it just before the
+        # first program that reads the grid.
+        volume = self._dome_volume_begin(packed)
         shadow_stats: list[dict] = []
         if self.settings.shading != "unlit":
             versions = {p.path: p.state_serial for p in self._light_prims or []}
@@ -482,17 +489,24 @@ class Engine:
                                                self.settings.color_target)
         t3 = _time.perf_counter()
         config = self._dome_occlusion(packed.config)
-        config, volume_textures = self._dome_volume_config(config, packed)
-        ms["dome_volume"] = self._dome_volume.last_ms if volume_textures else 0.0
-        stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
-                                       self.gl.clip_control, config, packed.block,
-                                       self.registry.materials_version,
-                                       unlit=self.settings.shading == "unlit",
-                                       background=(0.0, 0.0, 0.0, 0.0),
-                                       light_textures={**self._light_textures(packed),
-                                                       **volume_textures},
-                                       dome_occlusion=self.ao_pass
-                                       if config.dome_occlusion else None)
+        config, late_textures = self._dome_volume_config(config, volume)
+        try:
+            stats = self.main_pass.execute(self.index.draw_items, cam, targets, internal,
+                                           self.gl.clip_control, config, packed.block,
+                                           self.registry.materials_version,
+                                           unlit=self.settings.shading == "unlit",
+                                           background=(0.0, 0.0, 0.0, 0.0),
+                                           light_textures=self._light_textures(packed),
+                                           late_textures=late_textures,
+                                           dome_occlusion=self.ao_pass
+                                           if config.dome_occlusion else None)
+            if late_textures is not None:
+                late_textures()         # joined and uploaded even if no program read it
+        except BaseException:
+            self._dome_volume_abandon(volume)
+            raise
+        ms["dome_volume"] = self._dome_volume.last_ms if late_textures is not None else 0.0
+        ms["dome_volume_wait"] = volume.wait_ms if volume is not None else 0.0
         self._background(packed, cam, targets)
         self.gl.ctx.finish()
         t4 = _time.perf_counter()
@@ -566,15 +580,15 @@ class Engine:
         return self.shadow_planner.plan_for(packed, cam, width, height, self.index,
                                             self.delegate, self.settings, self._light_prims)
 
-    def _dome_volume_config(self, config, packed):
-        """(config with HAS_DOME_VOLUME, texture unit -> texture) when dome_occlusion is
-        "volume" (passes/dome_volume.py): the grid is traced again only for what moved since
-        the last frame (the draw items' world triangles), else ``(config, {})``."""
-        from dataclasses import replace
-
-        if not (config.dome and self.settings.dome_occlusion == "volume"
-                and self.settings.shading != "unlit" and self._dome_casts()):
-            return config, {}
+    def _dome_volume_begin(self, packed):
+        """When dome_occlusion is "volume" (passes/dome_volume.py): the grid's update for
+        what moved since the last frame (the draw items' world triangles) started on a
+        worker thread (``DomeVolume.start``), or None when nothing changed. Sets
+        ``_volume_on`` for ``_dome_volume_config``."""
+        self._volume_on = (packed.config.dome and self.settings.dome_occlusion == "volume"
+                           and self.settings.shading != "unlit" and self._dome_casts())
+        if not self._volume_on:
+            return None
         from hdfx.passes.dome_volume import DomeVolume, flatten_positions
 
         items = self.index.draw_items
@@ -584,22 +598,63 @@ class Engine:
                                            self.settings.dome_volume_cells)
         vol = self._dome_volume
         vol.last_ms = 0.0
-        if key != self._dome_volume_key:
-            t0 = _time.perf_counter()
-            data = flatten_positions(items, vol.flat_cache)
-            dome = packed.dome
-            env = dome.texture.environment if dome.texture is not None else None
-            env_key = None if env is None else (id(env.pixels), env.to_world.tobytes())
-            if vol.update(data, env, env_key):
-                vol.upload(self.gl.ctx)
-            vol.last_ms = (_time.perf_counter() - t0) * 1e3
+        if key == self._dome_volume_key:
+            return None
+        t0 = _time.perf_counter()
+        data = flatten_positions(items, vol.flat_cache)
+        self._volume_flatten_ms = (_time.perf_counter() - t0) * 1e3
+        if not data:                    # nothing to trace: update() would change nothing
             self._dome_volume_key = key
-        textures = vol.bindings()
-        if not textures:
-            return config, {}
+            return None
+        dome = packed.dome
+        env = dome.texture.environment if dome.texture is not None else None
+        env_key = None if env is None else (id(env.pixels), env.to_world.tobytes())
+        pending = vol.start(data, env, env_key)
+        pending.key = key
+        return pending
+
+    def _dome_volume_config(self, config, pending):
+        """(config with HAS_DOME_VOLUME, a callable that joins ``pending``, uploads the grid
+        when it changed and returns texture unit -> texture) when the grid is in use, else
+        ``(config, None)``. Whether the frame has the grid is known before the trace ends:
+        it has once a grid was uploaded or the trace has triangles to meet."""
+        from dataclasses import replace
+
+        if not self._volume_on:
+            return config, None
+        vol = self._dome_volume
+        if vol.textures is None and pending is None:
+            return config, None
+        done = []
+
+        def textures() -> dict:
+            if pending is not None and not done:
+                done.append(True)
+                changed = pending.join()
+                t0 = _time.perf_counter()
+                if changed:
+                    vol.upload(self.gl.ctx)
+                vol.last_ms += self._volume_flatten_ms + (_time.perf_counter() - t0) * 1e3
+                self._dome_volume_key = pending.key
+            return vol.bindings()
+
         if self._vol_config is None or self._vol_config[0] is not config:
             self._vol_config = (config, replace(config, dome_volume=True))
         return self._vol_config[1], textures
+
+    def _dome_volume_abandon(self, pending) -> None:
+        """A frame that failed while the grid was being traced: wait for the worker and drop
+        the grid (the next frame traces it again), so no half-known state is kept."""
+        if pending is None:
+            return
+        try:
+            pending.join()
+        except BaseException:   # the frame's own error is the one that propagates
+            pass
+        if self._dome_volume is not None:
+            self._dome_volume.release()
+        self._dome_volume = None
+        self._dome_volume_key = None
 
     def _dome_casts(self) -> bool:
         """Whether a dome of the stage keeps ``inputs:shadow:enable`` on (the fallback): a

@@ -71,13 +71,10 @@ def create_context(require: int = 450) -> GLContext:
     info = ctx.info
     clip = "GL_ARB_clip_control" in ctx.extensions or ctx.version_code >= 450
     if clip:
-        try:
-            from OpenGL import GL
-            from OpenGL.error import Error as GLError
+        from hdfx.gl import raw
 
-            GL.glClipControl(GL.GL_LOWER_LEFT, GL.GL_ZERO_TO_ONE)
-        except (ImportError, GLError):  # no PyOpenGL / no entry point: standard depth
-            clip = False    # reported as reversed_z = false in the stats
+        # no entry point / a GL error: standard depth (reported as reversed_z = false)
+        clip = raw.clip_control(raw.GL_LOWER_LEFT, raw.GL_ZERO_TO_ONE)
     return GLContext(ctx=ctx, renderer=info.get("GL_RENDERER", "?"),
                      version=info.get("GL_VERSION", "?"), vendor=info.get("GL_VENDOR", "?"),
                      max_samples=int(ctx.max_samples), clip_control=clip,

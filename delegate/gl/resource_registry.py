@@ -92,10 +92,8 @@ class ProgramRecord:
 def _time_compile(sources: dict) -> float | None:
     """Milliseconds the driver takes to compile the program's two stages alone (glCompileShader,
     no link), for `hdfx bench startup`'s compile / link split; None when GL is unavailable."""
-    try:
-        from OpenGL import GL
-    except ImportError:
-        return None
+    from hdfx.gl import raw as GL
+
     t0 = time.perf_counter()
     for kind, stage in ((GL.GL_VERTEX_SHADER, "vertex"), (GL.GL_FRAGMENT_SHADER, "fragment")):
         sh = GL.glCreateShader(kind)
@@ -337,7 +335,7 @@ class ResourceRegistry:
             self._shadow_atlas[0].release()
             self._shadow_atlas = None
         if self._shadow_samplers is not None:
-            from OpenGL import GL
+            from hdfx.gl import raw as GL
 
             GL.glDeleteSamplers(2, list(self._shadow_samplers))
             self._shadow_samplers = None
@@ -354,7 +352,7 @@ class ResourceRegistry:
             self._dome_env[1].release()
             self._dome_env = None
         if self._samplers:
-            from OpenGL import GL
+            from hdfx.gl import raw as GL
 
             GL.glDeleteSamplers(len(self._samplers), list(self._samplers.values()))
         self._samplers.clear()
@@ -662,13 +660,13 @@ class ResourceRegistry:
         key = (wrap_s, wrap_t, self.anisotropy)
         smp = self._samplers.get(key)
         if smp is None:
-            from OpenGL import GL
+            from hdfx.gl import raw as GL
 
             # moderngl's Sampler cannot mirror and hides its GL name: a GL sampler object.
             smp = int(GL.glGenSamplers(1))
             GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_LINEAR)
             GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MAG_FILTER, GL.GL_LINEAR)
-            GL.glSamplerParameterf(smp, 0x84FE, float(self.anisotropy))  # MAX_ANISOTROPY
+            GL.glSamplerParameterf(smp, GL.GL_TEXTURE_MAX_ANISOTROPY, float(self.anisotropy))
             GL.glSamplerParameterfv(smp, GL.GL_TEXTURE_BORDER_COLOR, (0.0, 0.0, 0.0, 0.0))
             for axis, mode in ((GL.GL_TEXTURE_WRAP_S, wrap_s), (GL.GL_TEXTURE_WRAP_T, wrap_t)):
                 GL.glSamplerParameteri(smp, axis, self.WRAP_GL.get(mode, 0x812D))
@@ -1149,7 +1147,7 @@ class ResourceRegistry:
         """Bind the atlas (a 1-texel one before any map exists) to two units: comparison
         sampling (GEQUAL: with reversed-Z a point is lit when it is at least as near the light
         as the map; bilinear, i.e. 2 x 2 PCF per tap) and plain nearest depth reads."""
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         tex = self.shadow_atlas(1)[0] if self._shadow_atlas is None else self._shadow_atlas[0]
         if self._shadow_samplers is None:
@@ -1243,7 +1241,7 @@ class ResourceRegistry:
         """The sample count the driver really allocated (llvmpipe rounds 1-4 up to 4)."""
         if requested <= 1:
             return 1
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         fbo.use()
-        return int(np.asarray(GL.glGetIntegerv(GL.GL_SAMPLES)).ravel()[0])
+        return int(GL.glGetIntegerv(GL.GL_SAMPLES))

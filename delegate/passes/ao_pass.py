@@ -76,7 +76,7 @@ class DomeOcclusionPass:
         reg = self.registry
         ctx = reg.ctx
         t = reg.ao_targets(width, height)
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         mark = self._marker()
         # 1. geometry prepass

@@ -100,7 +100,7 @@ class DeferredLighting:
                 clearcoat: bool, draw_program) -> ShaderKey:
         """Add the lit part of every covered pixel to the colour; ``draw_program(rec, fn)``
         runs ``fn`` (the draw), timing a program's first draw. Returns the program's key."""
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         reg = self.registry
         ctx = reg.ctx

@@ -22,7 +22,7 @@ class DomeBackgroundPass:
 
     def execute(self, targets: dict, camera: CameraState, dome) -> None:
         """Composite ``dome`` (lighting.DomePacking) under the main pass's colour target."""
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         reg = self.registry
         textured = dome.textured

@@ -48,7 +48,7 @@ class DomePrefilterPass:
         ``materials.environment.prefilter_levels`` returns them."""
         import time
 
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         t0 = time.perf_counter()
         reg = self.registry

@@ -214,6 +214,44 @@ class _Part:
         return t, hit, back | (hit & (t < touch))
 
 
+class VolumeUpdate:
+    """``DomeVolume.update`` running on a worker thread (``DomeVolume.start``). The trace
+    needs no GL: Embree's ``run`` releases the GIL, so it proceeds while the calling thread
+    draws (moderngl keeps the GIL inside a draw; the worker then waits only for its numpy
+    steps between the traced chunks). ``join`` waits for it and re-raises its error."""
+
+    def __init__(self, vol: "DomeVolume", items: dict, environment, env_key) -> None:
+        import threading
+
+        self.vol = vol
+        self.changed = False
+        self.wait_ms = 0.0          # how long ``join`` waited (0: the trace was hidden)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(items, environment, env_key),
+                                        name="hdfx-dome-volume", daemon=True)
+        self._thread.start()
+
+    def _run(self, items, environment, env_key) -> None:
+        try:
+            self.changed = self.vol.update(items, environment, env_key)
+        except BaseException as exc:        # re-raised on the calling thread by join
+            self._error = exc
+
+    def join(self) -> bool:
+        """True when the grid's values changed (upload them)."""
+        import time
+
+        if self._thread is not None:
+            t0 = time.perf_counter()
+            self._thread.join()
+            self.wait_ms = (time.perf_counter() - t0) * 1e3
+            self._thread = None
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+        return bool(self.changed)
+
+
 class DomeVolume:
     """The traced grid and its GL textures (created on the engine's context)."""
 
@@ -240,6 +278,11 @@ class DomeVolume:
         self.last_ms = 0.0
 
     # ------------------------------------------------------------- CPU part
+    def start(self, items: dict, environment, env_key) -> VolumeUpdate:
+        """``update`` on a worker thread; nothing else may touch this object until the
+        returned handle's ``join``."""
+        return VolumeUpdate(self, items, environment, env_key)
+
     def update(self, items: dict, environment, env_key) -> bool:
         """Trace what changed since the last call (``items``: flatten_positions); True when
         the grid's values changed. Items that have moved once are kept in a second, small

@@ -158,9 +158,13 @@ class MainPass:
                 aovs: tuple[str, ...], reversed_z: bool, lights: LightConfig,
                 light_block: bytes, materials_version: int, unlit: bool = False,
                 background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-                light_textures: dict | None = None, dome_occlusion=None) -> DrawStats:
+                light_textures: dict | None = None, dome_occlusion=None,
+                late_textures=None) -> DrawStats:
         """``light_textures``: texture unit -> texture of the lights' files (the IES table
         at unit 0, the rect-light texture array at unit 2), bound for every program.
+        ``late_textures``: a callable returning more of them (the dome grid, whose trace runs
+        on a worker thread meanwhile), called after the G-buffer draws, before the first
+        program that lights.
         ``dome_occlusion`` (passes/ao_pass.DomeOcclusionPass, with
         ``lights.dome_occlusion``): run on this frame's draw lists before the opaque draws,
         its visibility texture bound at unit 14."""
@@ -182,7 +186,7 @@ class MainPass:
         reg.uniform_buffer("frame", frame.tobytes()).bind_to_uniform_block(0)
         reg.uniform_buffer("lights", light_block).bind_to_uniform_block(1)
         if lights.dome:
-            from OpenGL import GL
+            from hdfx.gl import raw as GL
 
             reg.dfg_texture().use(location=3)
             GL.glBindSampler(3, 0)
@@ -190,7 +194,7 @@ class MainPass:
                 reg.dome_environment_texture().use(location=1)
                 GL.glBindSampler(1, 0)
         if light_textures:
-            from OpenGL import GL
+            from hdfx.gl import raw as GL
 
             for unit, tex in light_textures.items():
                 tex.use(location=unit)
@@ -204,7 +208,7 @@ class MainPass:
         fbo.depth_mask = True
         fbo.clear(*background, depth=0.0 if reversed_z else 1.0)
         if "primId" in targets["names"]:
-            from OpenGL import GL
+            from hdfx.gl import raw as GL
 
             GL.glClearBufferuiv(GL.GL_COLOR, targets["names"].index("primId"), (0, 0, 0, 0))
         ctx.enable(moderngl.DEPTH_TEST)
@@ -284,6 +288,9 @@ class MainPass:
             gbuffer_targets(reg, targets)["fbo"].use()
             self._draw_opaque(gbuffer, stats)
             ctx.front_face = "ccw"
+        if late_textures is not None:
+            self._bind_units(late_textures())
+        if gbuffer:
             key = self.deferred.execute(targets, lights, reversed_z, self._deferred_clearcoat,
                                         self._draw_once)
             self.programs_used.add(key)      # a full-screen pass: not a draw call of items
@@ -337,7 +344,7 @@ class MainPass:
                   stats: DrawStats) -> None:
         """The translucent groups into the OIT accumulation targets (registry.oit_targets),
         depth-tested against the opaque depth, not writing it; the resolve pass composites."""
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         reg = self.registry
         ctx = reg.ctx
@@ -367,7 +374,7 @@ class MainPass:
 
     @staticmethod
     def _alpha_to_coverage(on: bool) -> None:
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         for cap in (GL.GL_SAMPLE_ALPHA_TO_COVERAGE, GL.GL_SAMPLE_ALPHA_TO_ONE):
             (GL.glEnable if on else GL.glDisable)(cap)
@@ -400,7 +407,7 @@ class MainPass:
         """The dome-occlusion pass on this frame's opaque, unmasked groups (their commands are
         uploaded), then the main framebuffer and its state back, the visibility at unit 14."""
         from hdfx.passes.ao_pass import AO_UNIT
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         def draw(rec) -> None:
             for g in self._opaque_groups:
@@ -444,8 +451,16 @@ class MainPass:
         else:
             draw()
 
+    @staticmethod
+    def _bind_units(textures: dict) -> None:
+        from hdfx.gl import raw as GL
+
+        for unit, tex in textures.items():
+            tex.use(location=unit)
+            GL.glBindSampler(unit, 0)
+
     def _bind_textures(self, textures: tuple) -> None:
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         for i, (tex, smp) in enumerate(textures):
             tex.use(location=TEXTURE_UNIT0 + i)

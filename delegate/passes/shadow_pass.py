@@ -342,7 +342,7 @@ class ShadowPass:
 
     @staticmethod
     def _bind_textures(textures: tuple) -> None:
-        from OpenGL import GL
+        from hdfx.gl import raw as GL
 
         for i, (tex, smp) in enumerate(textures):
             tex.use(location=TEXTURE_UNIT0 + i)
@@ -351,7 +351,7 @@ class ShadowPass:
 
 def _blit_depth(ctx, src, dst, rect) -> None:
     """Copy a depth rectangle between framebuffers of the same depth format and size."""
-    from OpenGL import GL
+    from hdfx.gl import raw as GL
 
     dst.use()
     ctx.scissor = None          # the scissor test clips blits too: the whole destination
