@@ -26,7 +26,9 @@ import time
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks that print figures")
+    from hdfx.cli import BENCH_HELP
+
+    p = sub.add_parser("bench", help=BENCH_HELP)
     bsub = p.add_subparsers(dest="bench", required=True)
     f = bsub.add_parser("frames", help="median ms per frame over a range, several runs")
     f.add_argument("stage")

@@ -215,15 +215,34 @@ def add_render_arguments(p) -> None:
                    help="contact sheet thumbnail width (default 192)")
 
 
-def build_parser() -> argparse.ArgumentParser:
+BENCH_HELP = "benchmarks that print figures"
+
+
+def _command_of(argv: list[str] | None) -> str | None:
+    """The sub-command an argument list names (its first word; the top-level parser has no
+    options of its own besides --help), None when there is none."""
+    for a in argv or ():
+        return None if a.startswith("-") else a
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole parser; given the arguments, only the sub-command they name is built in
+    full: ``hdfx render`` does not import the bench modules (hdfx.bench, bench_hardcases,
+    viewer.bench) at start-up, and ``hdfx bench ...`` / ``hdfx --help`` get them all."""
     parser = argparse.ArgumentParser(prog="hdfx", description="hdfx: USD stages rendered "
                                      "offscreen with single-pass OpenGL effects")
     sub = parser.add_subparsers(dest="command", required=True)
     _render_parser(sub)
-    from hdfx.bench import add_parser
     from hdfx.farm.plan import add_parser as add_farm_parser
 
-    add_parser(sub)
+    command = _command_of(argv) if argv is not None else None
+    if command in (None, "bench"):
+        from hdfx.bench import add_parser
+
+        add_parser(sub)
+    else:
+        sub.add_parser("bench", help=BENCH_HELP)
     add_farm_parser(sub)
     from hdfx.viewer.cli import add_parser as add_view_parser    # `hdfx view` (viewer/)
 
@@ -496,7 +515,7 @@ def _json_default(o):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     args.command_line = argv is None        # the hdfx command (the watchdog's default)

@@ -133,52 +133,90 @@ def ray_hits_boxes(o: np.ndarray, d: np.ndarray, boxes: list[np.ndarray]) -> np.
     return out
 
 
+class FlatCache(dict):
+    """``flatten_positions``' memory between calls: digest -> item data (the items that did
+    not change keep theirs), and the draw items' versions and result of the last call, so a
+    call after a change digests and transforms only the items whose instance rows or points
+    changed since (the draw items' change log, index/draw_items.py), not every item again."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.items = None           # the DrawItems of the last call
+        self.layout_version = None
+        self.data_version = None
+        self.out: dict = {}
+        self.digested = 0           # items digested by the last call (what it cost)
+
+
+def _flatten_item(draw_items, i: int, cache: dict):
+    """(digest, world triangles, unit geometric normals, world bounds, double-sided) of item
+    ``i``, or None when it has no triangles or no invertible instance."""
+    mesh = draw_items.meshes[i]
+    geo = mesh.geometry
+    first, count = int(draw_items.item_first[i]), int(draw_items.item_count[i])
+    t0, tc = int(draw_items.item_tri_first[i]), int(draw_items.item_tri_count[i])
+    if tc == 0 or count == 0:
+        return None
+    models = draw_items.models[first:first + count]
+    h = hashlib.sha1(np.ascontiguousarray(models).tobytes())
+    h.update(np.ascontiguousarray(geo.positions).tobytes())
+    h.update(np.ascontiguousarray(geo.triangles[t0:t0 + tc]).tobytes())
+    h.update(repr((i, bool(mesh.double_sided))).encode())
+    key = h.digest()
+    got = cache.get(key)
+    if got is not None:
+        return got
+    tris = geo.triangles[t0:t0 + tc].astype(np.int64)
+    with np.errstate(invalid="ignore"):
+        vol = np.linalg.det(models[:, :3, :3])
+    m = models[np.isfinite(vol) & (vol != 0.0)]
+    if len(m) == 0:
+        return None
+    rot = m[:, :3, :3]
+    det = np.sign(np.linalg.det(rot))
+    p = geo.positions[tris].astype(np.float64)
+    wp = np.einsum("cij,tkj->ctki", rot, p) + m[:, None, None, :3, 3]
+    g = np.cross(wp[:, :, 1] - wp[:, :, 0], wp[:, :, 2] - wp[:, :, 0]) * det[:, None, None]
+    g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-300)
+    wp = wp.reshape(-1, 3, 3)
+    wp = np.where(np.isfinite(wp).all(axis=(1, 2))[:, None, None], wp, 0.0)
+    q = wp.reshape(-1, 3)
+    return (key, wp, g.reshape(-1, 3), np.stack([q.min(0), q.max(0)]), bool(mesh.double_sided))
+
+
 def flatten_positions(draw_items, cache: dict | None = None) -> dict:
     """Per draw item i: (digest, world triangles (T,3,3), unit geometric normals (T,3),
     world bounds (2,3), double-sided) - the triangles the grid is traced against, as
     reference/scene.py ``flatten`` builds them but without the shading attributes. The
     digest covers the item's mesh points and triangles and its instance transforms;
-    ``cache`` (digest -> data) keeps the items that did not change from one call to the
-    next, so only moved or edited items are transformed again."""
+    ``cache`` (digest -> data; a ``FlatCache`` also remembers the last call) keeps the items
+    that did not change from one call to the next, so only moved or edited items are
+    transformed again - and with a ``FlatCache`` on the same layout only the items the draw
+    items' change log names are digested again (the others cost nothing per call)."""
     cache = {} if cache is None else cache
-    keep: dict = {}
+    flat = cache if isinstance(cache, FlatCache) else None
+    todo = range(len(draw_items.meshes))
     out: dict = {}
-    for i, mesh in enumerate(draw_items.meshes):
-        geo = mesh.geometry
-        first, count = int(draw_items.item_first[i]), int(draw_items.item_count[i])
-        t0, tc = int(draw_items.item_tri_first[i]), int(draw_items.item_tri_count[i])
-        if tc == 0 or count == 0:
-            continue
-        models = draw_items.models[first:first + count]
-        h = hashlib.sha1(np.ascontiguousarray(models).tobytes())
-        h.update(np.ascontiguousarray(geo.positions).tobytes())
-        h.update(np.ascontiguousarray(geo.triangles[t0:t0 + tc]).tobytes())
-        h.update(repr((i, bool(mesh.double_sided))).encode())
-        key = h.digest()
-        got = cache.get(key)
-        if got is None:
-            tris = geo.triangles[t0:t0 + tc].astype(np.int64)
-            with np.errstate(invalid="ignore"):
-                vol = np.linalg.det(models[:, :3, :3])
-            m = models[np.isfinite(vol) & (vol != 0.0)]
-            if len(m) == 0:
-                continue
-            rot = m[:, :3, :3]
-            det = np.sign(np.linalg.det(rot))
-            p = geo.positions[tris].astype(np.float64)
-            wp = np.einsum("cij,tkj->ctki", rot, p) + m[:, None, None, :3, 3]
-            g = np.cross(wp[:, :, 1] - wp[:, :, 0], wp[:, :, 2] - wp[:, :, 0]) * \
-                det[:, None, None]
-            g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-300)
-            wp = wp.reshape(-1, 3, 3)
-            wp = np.where(np.isfinite(wp).all(axis=(1, 2))[:, None, None], wp, 0.0)
-            q = wp.reshape(-1, 3)
-            got = (key, wp, g.reshape(-1, 3), np.stack([q.min(0), q.max(0)]),
-                   bool(mesh.double_sided))
-        keep[key] = got
-        out[i] = got
+    if flat is not None and flat.items is draw_items \
+            and flat.layout_version == draw_items.layout_version:
+        got = draw_items.changed_slots_since(flat.data_version)
+        if got is not None:                 # else: unknown, every item again
+            todo = [int(x) for x in np.unique(draw_items.instance_item[got[1]])]
+            skip = set(todo)
+            out = {i: d for i, d in flat.out.items() if i not in skip}
+    keep = {d[0]: d for d in out.values()}
+    for i in todo:
+        got = _flatten_item(draw_items, i, cache)
+        if got is not None:
+            keep[got[0]] = got
+            out[i] = got
+    out = dict(sorted(out.items()))
     cache.clear()
     cache.update(keep)
+    if flat is not None:
+        flat.items, flat.out, flat.digested = draw_items, out, len(todo)
+        flat.layout_version = draw_items.layout_version
+        flat.data_version = draw_items.data_version
     return out
 
 
@@ -220,13 +258,18 @@ class VolumeUpdate:
     draws (moderngl keeps the GIL inside a draw; the worker then waits only for its numpy
     steps between the traced chunks). ``join`` waits for it and re-raises its error."""
 
-    def __init__(self, vol: "DomeVolume", items: dict, environment, env_key) -> None:
+    def __init__(self, vol: "DomeVolume", items: dict, environment, env_key,
+                 threaded: bool = True) -> None:
         import threading
 
         self.vol = vol
         self.changed = False
         self.wait_ms = 0.0          # how long ``join`` waited (0: the trace was hidden)
         self._error: BaseException | None = None
+        self._thread = None
+        if not threaded:            # the sequential path (DomeVolume.threaded = False)
+            self._run(items, environment, env_key)
+            return
         self._thread = threading.Thread(target=self._run, args=(items, environment, env_key),
                                         name="hdfx-dome-volume", daemon=True)
         self._thread.start()
@@ -255,6 +298,8 @@ class VolumeUpdate:
 class DomeVolume:
     """The traced grid and its GL textures (created on the engine's context)."""
 
+    threaded = True     # ``start`` traces on a worker thread (False: in line, as before)
+
     def __init__(self, directions: int = DEFAULT_DIRECTIONS,
                  max_cells: int = DEFAULT_MAX_CELLS) -> None:
         self.k = int(directions)
@@ -268,7 +313,7 @@ class DomeVolume:
         self.grid = None
         self.textures = None
         self.rays_traced = 0        # last update
-        self.flat_cache: dict = {}  # flatten_positions' per-item triangles
+        self.flat_cache = FlatCache()   # flatten_positions' per-item triangles
         self.item_digest: dict = {}
         self.item_bounds: dict = {}
         self.dynamic: set = set()   # items that moved since the grid was traced
@@ -281,7 +326,7 @@ class DomeVolume:
     def start(self, items: dict, environment, env_key) -> VolumeUpdate:
         """``update`` on a worker thread; nothing else may touch this object until the
         returned handle's ``join``."""
-        return VolumeUpdate(self, items, environment, env_key)
+        return VolumeUpdate(self, items, environment, env_key, self.threaded)
 
     def update(self, items: dict, environment, env_key) -> bool:
         """Trace what changed since the last call (``items``: flatten_positions); True when
