@@ -479,7 +479,7 @@ class Engine:
         if self.settings.shading != "unlit":
             versions = {p.path: p.state_serial for p in self._light_prims or []}
             self.shadow_pass.execute(self.index.draw_items, self._plan, versions, casters)
-            self.gl.ctx.finish()
+            self.gl.finish()           # without the GIL: the dome grid's trace runs
             done = self.shadow_pass.last_ms
             shadow_stats = [dict(e, rendered=e["light"] in done,
                                  ms=round(done.get(e["light"], 0.0), 3))
@@ -508,7 +508,7 @@ class Engine:
         ms["dome_volume"] = self._dome_volume.last_ms if late_textures is not None else 0.0
         ms["dome_volume_wait"] = volume.wait_ms if volume is not None else 0.0
         self._background(packed, cam, targets)
-        self.gl.ctx.finish()
+        self.gl.finish()
         t4 = _time.perf_counter()
         ms["draw"] = (t4 - t3) * 1e3
         self.resolve_pass.execute(targets)

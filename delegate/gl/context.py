@@ -52,6 +52,12 @@ class GLContext:
         each other's - GL calls go to whatever context is current, and EGL keeps one per thread."""
         self.ctx.mglo.__enter__()
 
+    def finish(self) -> None:
+        """glFinish without holding the GIL (gl/raw.py): worker threads run while it waits."""
+        from hdfx.gl import raw
+
+        raw.glFinish()
+
     def release(self) -> None:
         self.ctx.release()
 

@@ -77,6 +77,7 @@ _SIGNATURES = {
     "glBlitFramebuffer": (None, (c_int,) * 8 + (c_uint, c_uint)),
     "glGetIntegerv": (None, (c_uint, POINTER(c_int))),
     "glGetError": (c_uint, ()),
+    "glFinish": (None, ()),
     "glClipControl": (None, (c_uint, c_uint)),
     "glCreateShader": (c_uint, (c_uint,)),
     "glShaderSource": (None, (c_uint, c_int, POINTER(ctypes.c_char_p), POINTER(c_int))),
@@ -210,6 +211,13 @@ def glGetIntegerv(pname: int) -> int:
     out = c_int(0)
     fn("glGetIntegerv")(pname, ctypes.byref(out))
     return int(out.value)
+
+
+def glFinish() -> None:
+    """glFinish through ctypes, which lets go of the GIL while the driver's threads finish
+    (moderngl's ``finish`` keeps it): a Python worker thread (the dome grid's trace) runs
+    meanwhile."""
+    fn("glFinish")()
 
 
 def glGetError() -> int:

@@ -442,11 +442,12 @@ class MainPass:
         if rec.first_draw_ms is None:
             import time
 
-            ctx = self.registry.ctx
-            ctx.finish()
+            from hdfx.gl import raw as GL
+
+            GL.glFinish()       # ctypes: without the GIL, so the dome grid's trace runs
             t0 = time.perf_counter()
             draw()
-            ctx.finish()
+            GL.glFinish()
             rec.first_draw_ms = (time.perf_counter() - t0) * 1e3
         else:
             draw()

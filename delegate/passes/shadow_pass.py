@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import moderngl
 import numpy as np
+from hdfx.gl import raw as GL
 from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
 from hdfx.index.draw_items import DrawItems
 from hdfx.passes.shadow_maps import ShadowPlan, ShadowView
@@ -134,7 +135,7 @@ class ShadowPass:
                     if not touch.any():
                         continue
                     if self._update_dynamic(items, sv, fbo, cast, state, slots[touch]):
-                        ctx.finish()
+                        GL.glFinish()     # gl/raw.py: without the GIL
                         self.last_ms[sv.light] = self.last_ms.get(sv.light, 0.0) + (
                             time.perf_counter() - t0) * 1e3
                         rendered += 1
@@ -143,7 +144,7 @@ class ShadowPass:
             # The whole map: the light, its rectangle or the layout changed (or the moving
             # instances are most of the scene).
             self._render(items, sv, fbo, cast, (sv.rect[0], sv.rect[1]))
-            ctx.finish()
+            GL.glFinish()
             self.last_ms[sv.light] = self.last_ms.get(sv.light, 0.0) + (
                 time.perf_counter() - t0) * 1e3
             if state is None or state.key != key:
