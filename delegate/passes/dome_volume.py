@@ -221,27 +221,34 @@ def flatten_positions(draw_items, cache: dict | None = None) -> dict:
 
 
 class _Part:
-    """An Embree scene of some items' triangles, with their normals and sidedness."""
+    """An Embree scene of some items' triangles, with their normals and sidedness; built on
+    its first trace (a grid loaded from the disk cache traces nothing until an item moves,
+    and the build is ~70 ms of a warm start on the sample shot)."""
 
     def __init__(self, data: list) -> None:
-        from hdfx.reference.scene import _embree
+        self._data = data or None
+        self._scene = None
 
-        self.scene = None
-        if not data:
-            return
-        tris = np.concatenate([d[1] for d in data]).astype(np.float32)
-        self.normals = np.concatenate([d[2] for d in data])
-        self.double_sided = np.concatenate([np.full(len(d[1]), d[4]) for d in data])
-        rtcore_scene, TriangleMesh = _embree()
-        self.scene = rtcore_scene.EmbreeScene()
-        TriangleMesh(self.scene, tris)
+    @property
+    def scene(self):
+        if self._data is not None:
+            from hdfx.reference.scene import _embree
+
+            data, self._data = self._data, None
+            tris = np.concatenate([d[1] for d in data]).astype(np.float32)
+            self.normals = np.concatenate([d[2] for d in data])
+            self.double_sided = np.concatenate([np.full(len(d[1]), d[4]) for d in data])
+            rtcore_scene, TriangleMesh = _embree()
+            self._scene = rtcore_scene.EmbreeScene()
+            TriangleMesh(self._scene, tris)
+        return self._scene
 
     def trace(self, o: np.ndarray, d: np.ndarray, touch: float = 0.0
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t or inf, hit, inside) per ray; inside: a back face of a single-sided triangle
         met first, or any surface met within ``touch`` (the point lies on it)."""
         n = len(o)
-        if self.scene is None or n == 0:
+        if n == 0 or self.scene is None:
             return np.full(n, np.inf), np.zeros(n, bool), np.zeros(n, bool)
         r = self.scene.run(o.astype(np.float32), d.astype(np.float32), output=1)
         tri = r["primID"].astype(np.int64)
