@@ -254,6 +254,7 @@ class Engine:
         self._dome_volume_key = None
         self._volume_on = False                    # this frame uses the dome grid
         self._volume_flatten_ms = 0.0
+        self._volume_pending = None                # a started trace not yet joined
         self.index: RenderIndex | None = None
         self.delegate: SceneDelegate | None = None
         self.stage: Usd.Stage | None = None
@@ -467,14 +468,15 @@ class Engine:
             raise InvalidPrimError(f"{format_time(t)}: {exc}") from None
         packed = self._lights(cam)
         ms["dome_prefilter"], self._dome_ms = self._dome_ms, 0.0
-        ts = _time.perf_counter()
-        packed = self._shadow_plan(packed, cam, w, h)
-        casters = self._apply_links(packed)
         # The dome grid's trace (Embree, no GL) starts on a worker thread here and runs
         # beside the shadow maps and the G-buffer draws (on llvmpipe a program's first draw
         # is its code generation, on this thread); the main pass joins it just before the
-        # first program that reads the grid.
+        # first program that reads the grid. ms["dome_volume"]: its update (overlapped),
+        # ms["dome_volume_wait"]: what the draw waited for it.
         volume = self._dome_volume_begin(packed)
+        ts = _time.perf_counter()
+        packed = self._shadow_plan(packed, cam, w, h)
+        casters = self._apply_links(packed)
         shadow_stats: list[dict] = []
         if self.settings.shading != "unlit":
             versions = {p.path: p.state_serial for p in self._light_prims or []}
@@ -584,7 +586,10 @@ class Engine:
         """When dome_occlusion is "volume" (passes/dome_volume.py): the grid's update for
         what moved since the last frame (the draw items' world triangles) started on a
         worker thread (``DomeVolume.start``), or None when nothing changed. Sets
-        ``_volume_on`` for ``_dome_volume_config``."""
+        ``_volume_on`` for ``_dome_volume_config``. A trace that a failed frame left behind
+        (an error between this call and the main pass) is joined and its grid dropped."""
+        if self._volume_pending is not None:
+            self._dome_volume_abandon(self._volume_pending)
         self._volume_on = (packed.config.dome and self.settings.dome_occlusion == "volume"
                            and self.settings.shading != "unlit" and self._dome_casts())
         if not self._volume_on:
@@ -611,6 +616,7 @@ class Engine:
         env_key = None if env is None else (id(env.pixels), env.to_world.tobytes())
         pending = vol.start(data, env, env_key)
         pending.key = key
+        self._volume_pending = pending
         return pending
 
     def _dome_volume_config(self, config, pending):
@@ -630,6 +636,7 @@ class Engine:
         def textures() -> dict:
             if pending is not None and not done:
                 done.append(True)
+                self._volume_pending = None
                 changed = pending.join()
                 t0 = _time.perf_counter()
                 if changed:
@@ -647,6 +654,7 @@ class Engine:
         the grid (the next frame traces it again), so no half-known state is kept."""
         if pending is None:
             return
+        self._volume_pending = None
         try:
             pending.join()
         except BaseException:   # the frame's own error is the one that propagates
@@ -753,6 +761,8 @@ class Engine:
             self.delegate._listener = None
         self.shadow_pass.forget()
         self.post_aa_pass.release()
+        if getattr(self, "_volume_pending", None) is not None:
+            self._dome_volume_abandon(self._volume_pending)     # a failed frame's trace
         if getattr(self, "_dome_volume", None) is not None:
             self._dome_volume.release()
             self._dome_volume = None

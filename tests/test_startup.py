@@ -146,28 +146,37 @@ def test_threaded_trace_gives_the_same_frames(tmp_path, monkeypatch):
     assert threaded[0][2] > 0 and threaded[0][0][..., 3].max() > 0.99
 
 
-def test_a_failed_frame_joins_the_trace_and_forgets_the_grid(tmp_path, monkeypatch):
-    """An error in the main pass while the grid is traced: the worker is joined, the grid
-    dropped, and the next frame traces it again and renders as a fresh engine does."""
+@pytest.mark.parametrize("part", ["main_pass", "shadow_pass"])
+def test_a_failed_frame_joins_the_trace_and_forgets_the_grid(tmp_path, monkeypatch, part):
+    """An error while the grid is being traced (in the main pass: joined at once; in the
+    shadow pass, before the main pass: joined by the next frame): the grid is dropped, the
+    next frame traces it again and renders as a fresh engine does, and no worker is left."""
+    import threading
+
     from hdfx.engine import Engine, RenderSettings
 
     monkeypatch.setenv("HDFX_CACHE_DIR", str(tmp_path / "cache"))
     eng = Engine(settings=RenderSettings())
     try:
         eng.open(str(SAMPLE))
-        real = eng.main_pass.execute
+        obj = getattr(eng, part)
+        real = obj.execute
 
         def boom(*a, **k):
             raise RuntimeError("injected")
 
-        eng.main_pass.execute = boom
+        obj.execute = boom
         with pytest.raises(RuntimeError, match="injected"):
             eng.render(1.0, width=48)
-        assert eng._dome_volume is None and eng._dome_volume_key is None
-        assert not [t for t in __import__("threading").enumerate()
-                    if t.name == "hdfx-dome-volume"]
-        eng.main_pass.execute = real
+        left = eng._dome_volume
+        if part == "main_pass":
+            assert left is None and eng._dome_volume_key is None
+        obj.execute = real
         img = eng.render(1.0, width=48).aovs["color"]
+        # a new grid (traced again, or loaded from the failed frame's disk entry), uploaded
+        assert eng._dome_volume is not None and eng._dome_volume is not left
+        assert eng._dome_volume.textures is not None
+        assert not [t for t in threading.enumerate() if t.name == "hdfx-dome-volume"]
     finally:
         eng.close()
     fresh = Engine(settings=RenderSettings())
