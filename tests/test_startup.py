@@ -40,13 +40,13 @@ def test_engine_import_does_not_load_pyopengl(tmp_path):
 
 def test_a_render_loads_neither_pyopengl_nor_the_bench(tmp_path):
     """A whole `hdfx render` of the sample shot (textures, samplers, shadow maps, the
-    G-buffer, the dome grid, a PNG on disk): no PyOpenGL module and no bench module was
-    imported, and the frame has pixels."""
+    G-buffer, the dome grid, an sRGB PNG on disk): no PyOpenGL, bench or PyOpenColorIO
+    module was imported, and the frame has pixels."""
     out = tmp_path / "f.png"
     code = ("import sys, json\nfrom hdfx.cli import main\n"
             "rc = main(sys.argv[1:])\n"
             "print(json.dumps({'rc': rc, 'mods': sorted(m for m in sys.modules "
-            "if m.split('.')[0] in ('OpenGL', 'hdfx'))}))")
+            "if m.split('.')[0] in ('OpenGL', 'hdfx', 'PyOpenColorIO'))}))")
     got = _python(code, tmp_path, "render", str(SAMPLE), str(out), "--imageWidth", "96",
                   "--aa", "1", "--frames", "1", "--quiet", "--stats",
                   str(tmp_path / "s.json"))
@@ -54,6 +54,7 @@ def test_a_render_loads_neither_pyopengl_nor_the_bench(tmp_path):
     mods = got["mods"]
     assert not [m for m in mods if m.startswith("OpenGL")]
     assert not {"hdfx.bench", "hdfx.bench_hardcases", "hdfx.viewer.bench"} & set(mods)
+    assert "PyOpenColorIO" not in mods      # an sRGB PNG needs no OCIO
     assert "hdfx.gl.raw" in mods and "hdfx.passes.dome_volume" in mods
     import OpenImageIO as oiio
 

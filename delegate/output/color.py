@@ -53,9 +53,22 @@ import os
 from typing import Any
 
 import numpy as np
-import PyOpenColorIO as ocio
 
 from ..errors import ColorConfigError
+
+
+class _LazyOCIO:
+    """PyOpenColorIO, imported on first use: only the openColorIO mode needs it, and its
+    import is ~20 ms of every start (README "Start-up and light count")."""
+
+    def __getattr__(self, name: str):
+        import PyOpenColorIO
+
+        globals()["ocio"] = PyOpenColorIO
+        return getattr(PyOpenColorIO, name)
+
+
+ocio: Any = _LazyOCIO()
 
 __all__ = [
     "ColorCorrection",
