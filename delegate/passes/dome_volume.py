@@ -243,19 +243,26 @@ class _Part:
             TriangleMesh(self._scene, tris)
         return self._scene
 
-    def trace(self, o: np.ndarray, d: np.ndarray, touch: float = 0.0
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(t or inf, hit, inside) per ray; inside: a back face of a single-sided triangle
-        met first, or any surface met within ``touch`` (the point lies on it)."""
-        n = len(o)
+    @property
+    def empty(self) -> bool:
+        return self._data is None and self._scene is None
+
+    def trace(self, o32: np.ndarray, d32: np.ndarray, k: np.ndarray, dirs: np.ndarray,
+              touch: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t or inf, hit, inside) per ray (``o32``/``d32`` float32 origins and directions,
+        ``k`` each ray's index into ``dirs``, the float64 directions the facing test uses);
+        inside: a back face of a single-sided triangle met first, or any surface met within
+        ``touch`` (the point lies on it). The facing test runs on the hits only."""
+        n = len(o32)
         if n == 0 or self.scene is None:
             return np.full(n, np.inf), np.zeros(n, bool), np.zeros(n, bool)
-        r = self.scene.run(o.astype(np.float32), d.astype(np.float32), output=1)
-        tri = r["primID"].astype(np.int64)
+        r = self.scene.run(o32, d32, output=1)
+        tri = r["primID"]
         hit = tri >= 0
         t = np.where(hit, r["tfar"].astype(np.float64), np.inf)
-        tt = np.where(hit, tri, 0)
-        back = hit & (np.sum(self.normals[tt] * d, -1) > 0.0)
+        hi = np.flatnonzero(hit)
+        back = np.zeros(n, bool)
+        back[hi] = np.sum(self.normals[tri[hi]] * dirs[k[hi]], -1) > 0.0
         return t, hit, back | (hit & (t < touch))
 
 
@@ -455,28 +462,54 @@ class DomeVolume:
                     np.all(bounds[1] <= hi - 0.5 * cell))
 
     def _trace(self, rows: np.ndarray) -> None:
-        p_idx, k_idx = np.nonzero(rows)
+        """Trace the rays ``rows`` (P,K) marks. A full grid (every ray) is made in float32
+        by repeating the points and tiling the directions, in chunks of whole points, with
+        no (P*K)-long index arrays; an empty scene of moved items is not traced at all."""
         if self.vis is None or self.vis.shape != rows.shape:
             self.vis = np.ones(rows.shape, bool)
             self.back = np.zeros(rows.shape, bool)
-        if len(p_idx) == 0:
+        n_p, n_k = rows.shape
+        full = bool(rows.all())
+        if full:
+            n = n_p * n_k
+        else:
+            p_idx, k_idx = np.nonzero(rows)
+            n = len(p_idx)
+        if n == 0:
             return
-        d = self.dirs[k_idx]
-        o = self.points[p_idx]
-        vis = np.ones(len(o), bool)
-        back = np.zeros(len(o), bool)
-        chunk = 1 << 20
-        for s in range(0, len(o), chunk):
-            oc, dc = o[s:s + chunk], d[s:s + chunk]
-            touch = 1e-3 * self.grid[1]
-            t1, h1, b1 = self.static.trace(oc, dc, touch)
-            t2, h2, b2 = self.moving.trace(oc, dc, touch)
-            t = np.minimum(t1, t2)
-            bk = np.where(t2 < t1, b2, b1)
-            back[s:s + chunk] = bk
-            vis[s:s + chunk] = ~np.isfinite(t)
-        self.vis[p_idx, k_idx] = vis
-        self.back[p_idx, k_idx] = back
+        pts32 = self.points.astype(np.float32)
+        dirs32 = self.dirs.astype(np.float32)
+        vis = np.empty(n, bool)
+        back = np.empty(n, bool)
+        touch = 1e-3 * self.grid[1]
+        moving = not self.moving.empty
+        chunk = max(1, (1 << 20) // n_k) * n_k
+        k_all = np.tile(np.arange(n_k), chunk // n_k) if full else None
+        for s in range(0, n, chunk):
+            e = min(n, s + chunk)
+            if full:
+                p0, p1 = s // n_k, e // n_k
+                oc = np.repeat(pts32[p0:p1], n_k, axis=0)
+                dc = np.tile(dirs32, (p1 - p0, 1))
+                kc = k_all[:e - s]
+            else:
+                kc = k_idx[s:e]
+                oc, dc = pts32[p_idx[s:e]], dirs32[kc]
+            t1, _h1, b1 = self.static.trace(oc, dc, kc, self.dirs, touch)
+            if moving:
+                t2, _h2, b2 = self.moving.trace(oc, dc, kc, self.dirs, touch)
+                t = np.minimum(t1, t2)
+                b1 = np.where(t2 < t1, b2, b1)
+            else:
+                t = t1
+            back[s:e] = b1
+            vis[s:e] = ~np.isfinite(t)
+        if full:
+            self.vis[:] = vis.reshape(n_p, n_k)
+            self.back[:] = back.reshape(n_p, n_k)
+        else:
+            self.vis[p_idx, k_idx] = vis
+            self.back[p_idx, k_idx] = back
 
     def sh(self, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """((P,9) the occluded irradiance's order-2 SH as the shader evaluates it, (P,)
