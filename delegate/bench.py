@@ -339,9 +339,13 @@ def _startup_once(python: str, args, cache: str, cold: bool, out_dir: str) -> di
                          "compile_link_ms": p["link_ms"], "first_draw_ms": p["first_draw_ms"]})
     # The extra timed compiles are not part of a normal start: taken off the startup.
     extra = sum(p["compile_ms"] or 0.0 for p in programs)
-    return {"wall_ms": wall, "startup_ms": st.get("startup_ms") - extra,
+    frame_ms = st["frames"][0]["ms"] if st.get("frames") else None
+    startup = st.get("startup_ms") - extra
+    return {"wall_ms": wall, "startup_ms": startup,
             "startup_with_timing_ms": st.get("startup_ms"), "programs": programs,
-            "frame_ms": st["frames"][0]["ms"] if st.get("frames") else None}
+            "frame_ms": frame_ms,
+            # the interpreter, imports, context, stage and the write: not the frame
+            "outside_frame_ms": startup - (frame_ms["total"] - extra) if frame_ms else None}
 
 
 def _program_label(key: str) -> str:
@@ -378,8 +382,11 @@ def bench_startup(args) -> dict:
                         _startup_once(python, args, cache, False, root)
                     res = _startup_once(python, args, cache, mode == "cold", root)
                     results[label][mode].append(res)
+                    out = res["outside_frame_ms"]
                     print(f"run {r + 1} {label} {mode}: startup {res['startup_ms']:.0f} ms "
-                          f"(process wall {res['wall_ms']:.0f} ms)")
+                          f"(process wall {res['wall_ms']:.0f} ms"
+                          + (f"; outside the frame {out:.0f} ms" if out is not None else "")
+                          + ")")
                     for p in res["programs"]:
                         c = "-" if p["compile_ms"] is None else f"{p['compile_ms']:.0f}"
                         lk = "-" if p["link_ms"] is None else f"{p['link_ms']:.0f}"
@@ -395,14 +402,19 @@ def bench_startup(args) -> dict:
                 continue
             worst = [max([(p["compile_link_ms"] or 0.0) + (p["first_draw_ms"] or 0.0)
                           for p in run["programs"]] or [0.0]) for run in runs]
+            outside = [x["outside_frame_ms"] for x in runs if x.get("outside_frame_ms")
+                       is not None]
             summary[f"{label}_{mode}"] = {
                 "startup_ms": stats_.median(x["startup_ms"] for x in runs),
+                "outside_frame_ms": stats_.median(outside) if outside else None,
                 "worst_program_ms": stats_.median(worst),
                 "programs": len(runs[-1]["programs"])}
             s = summary[f"{label}_{mode}"]
             print(f"{label} {mode}: median startup {s['startup_ms']:.0f} ms, {s['programs']} "
                   f"programs, the slowest program's compile+link+first draw "
-                  f"{s['worst_program_ms']:.0f} ms")
+                  f"{s['worst_program_ms']:.0f} ms"
+                  + (f", outside the frame {s['outside_frame_ms']:.0f} ms"
+                     if s["outside_frame_ms"] is not None else ""))
     return {"stage": args.stage, "frame": args.frame, "width": args.imageWidth,
             "aa": args.aa, "runs": results, "summary": summary}
 

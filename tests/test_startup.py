@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from pxr import Gf, UsdGeom
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,7 +22,7 @@ def _python(code: str, tmp_path, *args: str) -> dict:
     JSON."""
     env = dict(os.environ, HDFX_CACHE_DIR=str(tmp_path / "cache"), HDFX_FRAME_TIMEOUT="0")
     proc = subprocess.run([sys.executable, "-c", code, *args], env=env, capture_output=True,
-                          text=True, timeout=300, cwd=str(tmp_path))
+                          text=True, timeout=300, cwd=str(tmp_path), check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -192,10 +191,9 @@ def test_a_failed_frame_joins_the_trace_and_forgets_the_grid(tmp_path, monkeypat
 def test_flatten_positions_digests_only_what_changed(tmp_path):
     """With a FlatCache, a call after one item moved digests that item only, and the result
     equals a fresh flatten of every item (digests and triangles)."""
-    from test_dome_volume import _ball_wall_stage
-
     from hdfx.engine import Engine, RenderSettings
     from hdfx.passes.dome_volume import FlatCache, flatten_positions
+    from test_dome_volume import _ball_wall_stage
 
     eng = Engine(settings=RenderSettings())
     try:
