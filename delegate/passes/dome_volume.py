@@ -133,89 +133,186 @@ def ray_hits_boxes(o: np.ndarray, d: np.ndarray, boxes: list[np.ndarray]) -> np.
     return out
 
 
+class FlatCache(dict):
+    """``flatten_positions``' memory between calls: digest -> item data (the items that did
+    not change keep theirs), and the draw items' versions and result of the last call, so a
+    call after a change digests and transforms only the items whose instance rows or points
+    changed since (the draw items' change log, index/draw_items.py), not every item again."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.items = None           # the DrawItems of the last call
+        self.layout_version = None
+        self.data_version = None
+        self.out: dict = {}
+        self.digested = 0           # items digested by the last call (what it cost)
+
+
+def _flatten_item(draw_items, i: int, cache: dict):
+    """(digest, world triangles, unit geometric normals, world bounds, double-sided) of item
+    ``i``, or None when it has no triangles or no invertible instance."""
+    mesh = draw_items.meshes[i]
+    geo = mesh.geometry
+    first, count = int(draw_items.item_first[i]), int(draw_items.item_count[i])
+    t0, tc = int(draw_items.item_tri_first[i]), int(draw_items.item_tri_count[i])
+    if tc == 0 or count == 0:
+        return None
+    models = draw_items.models[first:first + count]
+    h = hashlib.sha1(np.ascontiguousarray(models).tobytes())
+    h.update(np.ascontiguousarray(geo.positions).tobytes())
+    h.update(np.ascontiguousarray(geo.triangles[t0:t0 + tc]).tobytes())
+    h.update(repr((i, bool(mesh.double_sided))).encode())
+    key = h.digest()
+    got = cache.get(key)
+    if got is not None:
+        return got
+    tris = geo.triangles[t0:t0 + tc].astype(np.int64)
+    with np.errstate(invalid="ignore"):
+        vol = np.linalg.det(models[:, :3, :3])
+    m = models[np.isfinite(vol) & (vol != 0.0)]
+    if len(m) == 0:
+        return None
+    rot = m[:, :3, :3]
+    det = np.sign(np.linalg.det(rot))
+    p = geo.positions[tris].astype(np.float64)
+    wp = np.einsum("cij,tkj->ctki", rot, p) + m[:, None, None, :3, 3]
+    g = np.cross(wp[:, :, 1] - wp[:, :, 0], wp[:, :, 2] - wp[:, :, 0]) * det[:, None, None]
+    g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-300)
+    wp = wp.reshape(-1, 3, 3)
+    wp = np.where(np.isfinite(wp).all(axis=(1, 2))[:, None, None], wp, 0.0)
+    q = wp.reshape(-1, 3)
+    return (key, wp, g.reshape(-1, 3), np.stack([q.min(0), q.max(0)]), bool(mesh.double_sided))
+
+
 def flatten_positions(draw_items, cache: dict | None = None) -> dict:
     """Per draw item i: (digest, world triangles (T,3,3), unit geometric normals (T,3),
     world bounds (2,3), double-sided) - the triangles the grid is traced against, as
     reference/scene.py ``flatten`` builds them but without the shading attributes. The
     digest covers the item's mesh points and triangles and its instance transforms;
-    ``cache`` (digest -> data) keeps the items that did not change from one call to the
-    next, so only moved or edited items are transformed again."""
+    ``cache`` (digest -> data; a ``FlatCache`` also remembers the last call) keeps the items
+    that did not change from one call to the next, so only moved or edited items are
+    transformed again - and with a ``FlatCache`` on the same layout only the items the draw
+    items' change log names are digested again (the others cost nothing per call)."""
     cache = {} if cache is None else cache
-    keep: dict = {}
+    flat = cache if isinstance(cache, FlatCache) else None
+    todo = range(len(draw_items.meshes))
     out: dict = {}
-    for i, mesh in enumerate(draw_items.meshes):
-        geo = mesh.geometry
-        first, count = int(draw_items.item_first[i]), int(draw_items.item_count[i])
-        t0, tc = int(draw_items.item_tri_first[i]), int(draw_items.item_tri_count[i])
-        if tc == 0 or count == 0:
-            continue
-        models = draw_items.models[first:first + count]
-        h = hashlib.sha1(np.ascontiguousarray(models).tobytes())
-        h.update(np.ascontiguousarray(geo.positions).tobytes())
-        h.update(np.ascontiguousarray(geo.triangles[t0:t0 + tc]).tobytes())
-        h.update(repr((i, bool(mesh.double_sided))).encode())
-        key = h.digest()
-        got = cache.get(key)
-        if got is None:
-            tris = geo.triangles[t0:t0 + tc].astype(np.int64)
-            with np.errstate(invalid="ignore"):
-                vol = np.linalg.det(models[:, :3, :3])
-            m = models[np.isfinite(vol) & (vol != 0.0)]
-            if len(m) == 0:
-                continue
-            rot = m[:, :3, :3]
-            det = np.sign(np.linalg.det(rot))
-            p = geo.positions[tris].astype(np.float64)
-            wp = np.einsum("cij,tkj->ctki", rot, p) + m[:, None, None, :3, 3]
-            g = np.cross(wp[:, :, 1] - wp[:, :, 0], wp[:, :, 2] - wp[:, :, 0]) * \
-                det[:, None, None]
-            g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-300)
-            wp = wp.reshape(-1, 3, 3)
-            wp = np.where(np.isfinite(wp).all(axis=(1, 2))[:, None, None], wp, 0.0)
-            q = wp.reshape(-1, 3)
-            got = (key, wp, g.reshape(-1, 3), np.stack([q.min(0), q.max(0)]),
-                   bool(mesh.double_sided))
-        keep[key] = got
-        out[i] = got
+    if flat is not None and flat.items is draw_items \
+            and flat.layout_version == draw_items.layout_version:
+        got = draw_items.changed_slots_since(flat.data_version)
+        if got is not None:                 # else: unknown, every item again
+            todo = [int(x) for x in np.unique(draw_items.instance_item[got[1]])]
+            skip = set(todo)
+            out = {i: d for i, d in flat.out.items() if i not in skip}
+    keep = {d[0]: d for d in out.values()}
+    for i in todo:
+        got = _flatten_item(draw_items, i, cache)
+        if got is not None:
+            keep[got[0]] = got
+            out[i] = got
+    out = dict(sorted(out.items()))
     cache.clear()
     cache.update(keep)
+    if flat is not None:
+        flat.items, flat.out, flat.digested = draw_items, out, len(todo)
+        flat.layout_version = draw_items.layout_version
+        flat.data_version = draw_items.data_version
     return out
 
 
 class _Part:
-    """An Embree scene of some items' triangles, with their normals and sidedness."""
+    """An Embree scene of some items' triangles, with their normals and sidedness; built on
+    its first trace (a grid loaded from the disk cache traces nothing until an item moves,
+    and the build is ~70 ms of a warm start on the sample shot)."""
 
     def __init__(self, data: list) -> None:
-        from hdfx.reference.scene import _embree
+        self._data = data or None
+        self._scene = None
 
-        self.scene = None
-        if not data:
-            return
-        tris = np.concatenate([d[1] for d in data]).astype(np.float32)
-        self.normals = np.concatenate([d[2] for d in data])
-        self.double_sided = np.concatenate([np.full(len(d[1]), d[4]) for d in data])
-        rtcore_scene, TriangleMesh = _embree()
-        self.scene = rtcore_scene.EmbreeScene()
-        TriangleMesh(self.scene, tris)
+    @property
+    def scene(self):
+        if self._data is not None:
+            from hdfx.reference.scene import _embree
 
-    def trace(self, o: np.ndarray, d: np.ndarray, touch: float = 0.0
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(t or inf, hit, inside) per ray; inside: a back face of a single-sided triangle
-        met first, or any surface met within ``touch`` (the point lies on it)."""
-        n = len(o)
-        if self.scene is None or n == 0:
+            data, self._data = self._data, None
+            tris = np.concatenate([d[1] for d in data]).astype(np.float32)
+            self.normals = np.concatenate([d[2] for d in data])
+            self.double_sided = np.concatenate([np.full(len(d[1]), d[4]) for d in data])
+            rtcore_scene, TriangleMesh = _embree()
+            self._scene = rtcore_scene.EmbreeScene()
+            TriangleMesh(self._scene, tris)
+        return self._scene
+
+    @property
+    def empty(self) -> bool:
+        return self._data is None and self._scene is None
+
+    def trace(self, o32: np.ndarray, d32: np.ndarray, k: np.ndarray, dirs: np.ndarray,
+              touch: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t or inf, hit, inside) per ray (``o32``/``d32`` float32 origins and directions,
+        ``k`` each ray's index into ``dirs``, the float64 directions the facing test uses);
+        inside: a back face of a single-sided triangle met first, or any surface met within
+        ``touch`` (the point lies on it). The facing test runs on the hits only."""
+        n = len(o32)
+        if n == 0 or self.scene is None:
             return np.full(n, np.inf), np.zeros(n, bool), np.zeros(n, bool)
-        r = self.scene.run(o.astype(np.float32), d.astype(np.float32), output=1)
-        tri = r["primID"].astype(np.int64)
+        r = self.scene.run(o32, d32, output=1)
+        tri = r["primID"]
         hit = tri >= 0
         t = np.where(hit, r["tfar"].astype(np.float64), np.inf)
-        tt = np.where(hit, tri, 0)
-        back = hit & (np.sum(self.normals[tt] * d, -1) > 0.0)
+        hi = np.flatnonzero(hit)
+        back = np.zeros(n, bool)
+        back[hi] = np.sum(self.normals[tri[hi]] * dirs[k[hi]], -1) > 0.0
         return t, hit, back | (hit & (t < touch))
+
+
+class VolumeUpdate:
+    """``DomeVolume.update`` running on a worker thread (``DomeVolume.start``). The trace
+    needs no GL: Embree's ``run`` releases the GIL, so it proceeds while the calling thread
+    draws (moderngl keeps the GIL inside a draw; the worker then waits only for its numpy
+    steps between the traced chunks). ``join`` waits for it and re-raises its error."""
+
+    def __init__(self, vol: "DomeVolume", items: dict, environment, env_key,
+                 threaded: bool = True) -> None:
+        import threading
+
+        self.vol = vol
+        self.changed = False
+        self.wait_ms = 0.0          # how long ``join`` waited (0: the trace was hidden)
+        self._error: BaseException | None = None
+        self._thread = None
+        if not threaded:            # the sequential path (DomeVolume.threaded = False)
+            self._run(items, environment, env_key)
+            return
+        self._thread = threading.Thread(target=self._run, args=(items, environment, env_key),
+                                        name="hdfx-dome-volume", daemon=True)
+        self._thread.start()
+
+    def _run(self, items, environment, env_key) -> None:
+        try:
+            self.changed = self.vol.update(items, environment, env_key)
+        except BaseException as exc:        # re-raised on the calling thread by join
+            self._error = exc
+
+    def join(self) -> bool:
+        """True when the grid's values changed (upload them)."""
+        import time
+
+        if self._thread is not None:
+            t0 = time.perf_counter()
+            self._thread.join()
+            self.wait_ms = (time.perf_counter() - t0) * 1e3
+            self._thread = None
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+        return bool(self.changed)
 
 
 class DomeVolume:
     """The traced grid and its GL textures (created on the engine's context)."""
+
+    threaded = True     # ``start`` traces on a worker thread (False: in line, as before)
 
     def __init__(self, directions: int = DEFAULT_DIRECTIONS,
                  max_cells: int = DEFAULT_MAX_CELLS) -> None:
@@ -230,7 +327,7 @@ class DomeVolume:
         self.grid = None
         self.textures = None
         self.rays_traced = 0        # last update
-        self.flat_cache: dict = {}  # flatten_positions' per-item triangles
+        self.flat_cache = FlatCache()   # flatten_positions' per-item triangles
         self.item_digest: dict = {}
         self.item_bounds: dict = {}
         self.dynamic: set = set()   # items that moved since the grid was traced
@@ -240,6 +337,11 @@ class DomeVolume:
         self.last_ms = 0.0
 
     # ------------------------------------------------------------- CPU part
+    def start(self, items: dict, environment, env_key) -> VolumeUpdate:
+        """``update`` on a worker thread; nothing else may touch this object until the
+        returned handle's ``join``."""
+        return VolumeUpdate(self, items, environment, env_key, self.threaded)
+
     def update(self, items: dict, environment, env_key) -> bool:
         """Trace what changed since the last call (``items``: flatten_positions); True when
         the grid's values changed. Items that have moved once are kept in a second, small
@@ -360,28 +462,54 @@ class DomeVolume:
                     np.all(bounds[1] <= hi - 0.5 * cell))
 
     def _trace(self, rows: np.ndarray) -> None:
-        p_idx, k_idx = np.nonzero(rows)
+        """Trace the rays ``rows`` (P,K) marks. A full grid (every ray) is made in float32
+        by repeating the points and tiling the directions, in chunks of whole points, with
+        no (P*K)-long index arrays; an empty scene of moved items is not traced at all."""
         if self.vis is None or self.vis.shape != rows.shape:
             self.vis = np.ones(rows.shape, bool)
             self.back = np.zeros(rows.shape, bool)
-        if len(p_idx) == 0:
+        n_p, n_k = rows.shape
+        full = bool(rows.all())
+        if full:
+            n = n_p * n_k
+        else:
+            p_idx, k_idx = np.nonzero(rows)
+            n = len(p_idx)
+        if n == 0:
             return
-        d = self.dirs[k_idx]
-        o = self.points[p_idx]
-        vis = np.ones(len(o), bool)
-        back = np.zeros(len(o), bool)
-        chunk = 1 << 20
-        for s in range(0, len(o), chunk):
-            oc, dc = o[s:s + chunk], d[s:s + chunk]
-            touch = 1e-3 * self.grid[1]
-            t1, h1, b1 = self.static.trace(oc, dc, touch)
-            t2, h2, b2 = self.moving.trace(oc, dc, touch)
-            t = np.minimum(t1, t2)
-            bk = np.where(t2 < t1, b2, b1)
-            back[s:s + chunk] = bk
-            vis[s:s + chunk] = ~np.isfinite(t)
-        self.vis[p_idx, k_idx] = vis
-        self.back[p_idx, k_idx] = back
+        pts32 = self.points.astype(np.float32)
+        dirs32 = self.dirs.astype(np.float32)
+        vis = np.empty(n, bool)
+        back = np.empty(n, bool)
+        touch = 1e-3 * self.grid[1]
+        moving = not self.moving.empty
+        chunk = max(1, (1 << 20) // n_k) * n_k
+        k_all = np.tile(np.arange(n_k), chunk // n_k) if full else None
+        for s in range(0, n, chunk):
+            e = min(n, s + chunk)
+            if full:
+                p0, p1 = s // n_k, e // n_k
+                oc = np.repeat(pts32[p0:p1], n_k, axis=0)
+                dc = np.tile(dirs32, (p1 - p0, 1))
+                kc = k_all[:e - s]
+            else:
+                kc = k_idx[s:e]
+                oc, dc = pts32[p_idx[s:e]], dirs32[kc]
+            t1, _h1, b1 = self.static.trace(oc, dc, kc, self.dirs, touch)
+            if moving:
+                t2, _h2, b2 = self.moving.trace(oc, dc, kc, self.dirs, touch)
+                t = np.minimum(t1, t2)
+                b1 = np.where(t2 < t1, b2, b1)
+            else:
+                t = t1
+            back[s:e] = b1
+            vis[s:e] = ~np.isfinite(t)
+        if full:
+            self.vis[:] = vis.reshape(n_p, n_k)
+            self.back[:] = back.reshape(n_p, n_k)
+        else:
+            self.vis[p_idx, k_idx] = vis
+            self.back[p_idx, k_idx] = back
 
     def sh(self, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """((P,9) the occluded irradiance's order-2 SH as the shader evaluates it, (P,)
