@@ -73,6 +73,9 @@ def add_parser(sub) -> None:
     a.add_argument("--quality", default="final",
                    help="--budget: the preset whose GL frames are judged (default final; "
                         "'default': RenderSettings' defaults)")
+    a.add_argument("--images", action="store_true",
+                   help="--budget: also write OUT/images/<source>.png (GL | reference | "
+                        "difference) and <source>_flip.png per source")
     a.add_argument("--reuse-reference", action="store_true",
                    help="reuse OUT/reference_seeds.npz from an earlier run of the same frame")
     a.add_argument("--json", metavar="FILE")
@@ -285,7 +288,8 @@ def _bench_budget(args) -> dict:
     finally:
         eng.close()
     report = run_budget(args.stage, settings, frame, camera, args.imageWidth,
-                        args.imageHeight, args.spp, args.out)
+                        args.imageHeight, args.spp, args.out,
+                        images=getattr(args, "images", False))
     print(f"wrote {args.out}/budget.md, budget.json")
     return report.as_dict()
 

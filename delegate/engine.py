@@ -131,6 +131,10 @@ class RenderSettings:
     # Post-process anti-aliasing of the resolved colour: "none" or "fxaa"
     # (passes/post_aa_pass.py); on top of MSAA when both are asked for.
     post_aa: str = "none"
+    # Specular anti-aliasing: "on" widens every GGX lobe by the screen-space variation of the
+    # shading normal (Tokuyoshi & Kaplanyan 2021, shaders/material_inputs.glsl), "off" shades
+    # the lobe as authored; README "Accuracy and cost" for the measurements.
+    specular_aa: str = "off"
     # Subdivision surfaces: usdrecord's --complexity, low|medium|high|veryhigh = uniform
     # refinement levels 0-3 (low draws the control cage; geometry/subdivision.py).
     complexity: str = "low"
@@ -189,6 +193,7 @@ class Engine:
                               ("area_lights", ("area", "point")),
                               ("shading_path", ("deferred", "forward")),
                               ("area_specular", ("auto", "ltc", "point")),
+                              ("specular_aa", ("off", "on")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:

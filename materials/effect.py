@@ -92,6 +92,10 @@ class LightConfig:
     # sphere lights take the LTC only with "ltc" (sphere_specular_ltc), not with "auto".
     area_specular_point: bool = False
     sphere_specular_ltc: bool = False
+    # RenderSettings.specular_aa "on": every GGX lobe widened by the screen-space variation
+    # of the shading normal (material_inputs.glsl SPECULAR_AA, emitted by effect_defines
+    # rather than defines(): it is a material input; README "Accuracy and cost").
+    specular_aa: bool = False
     ies: bool = False             # some sphere or area light has an IES profile (u_ies, 0)
     rect_texture: bool = False    # some rect light has texture:file (u_rect_tex, unit 2)
     area_shaping: bool = False    # some rect/disk/cylinder light has a ShapingAPI cone/focus
@@ -655,6 +659,10 @@ def effect_defines(features: SurfaceFeatures, lights: LightConfig, aovs: tuple[s
             d.append(("TRANSLUCENT_PASS", True))
         return tuple(sorted(d))
     d = features.defines() + list(lights.defines())
+    if lights.specular_aa:
+        # A material-input define (material_inputs.glsl), not a light one: the G-buffer
+        # program keeps it (passes/deferred.py drops lights.defines() only).
+        d.append(("SPECULAR_AA", True))
     if msaa and features.opacity == "masked":
         d.append(("ALPHA_TO_COVERAGE", True))
     if not lights.dome:

@@ -202,6 +202,31 @@ MaterialInputs material_inputs(vec3 v, vec3 ng, bool front) {
     if (nv < 1e-3) n = safe_normalize(n + v * (1e-3 - nv), ng);
 #endif
     mi.n = n;
+#ifdef SPECULAR_AA
+    // Geometric specular anti-aliasing (RenderSettings.specular_aa "on"): GL shades a pixel
+    // once at one point, the reference averages the pixel's footprint, so a highlight
+    // narrower than a pixel (a small light on a curved glossy surface) is point-sampled.
+    // Projected-space NDF filtering of Tokuyoshi & Kaplanyan 2021 ("Stable Geometric
+    // Specular Antialiasing with Projected-Space NDF Filtering", JCGT 10(2), Listing 5; after
+    // Kaplanyan, Hill, Patney & Lefohn 2016 and Tokuyoshi & Kaplanyan 2019): the shading
+    // normal's screen-space derivatives give the variance of the normal over a Gaussian
+    // pixel filter of variance SIGMA2 = 1/(2 pi), added to GGX's alpha^2 and clamped at
+    // KAPPA = 0.18 (the published constants). Both lobes; the roughness stays perceptual
+    // (alpha = roughness^2, preview_brdf.glsl), so alpha^2 = roughness^4.
+    {
+        const float SIGMA2 = 0.15915494;
+        const float KAPPA = 0.18;
+        vec3 dndu = dFdx(n), dndv = dFdy(n);
+        float kernel2 = min(2.0 * SIGMA2 * (dot(dndu, dndu) + dot(dndv, dndv)), KAPPA);
+        if (!(kernel2 >= 0.0)) kernel2 = 0.0;        // NaN derivatives: no widening
+        float r = clamp(mi.roughness, 0.0, 1.0);
+        float rc = clamp(mi.clearcoat_roughness, 0.0, 1.0);
+        if (!isnan(mi.roughness))
+            mi.roughness = sqrt(sqrt(clamp(r * r * r * r + kernel2, 0.0, 1.0)));
+        if (!isnan(mi.clearcoat_roughness))
+            mi.clearcoat_roughness = sqrt(sqrt(clamp(rc * rc * rc * rc + kernel2, 0.0, 1.0)));
+    }
+#endif
     return mi;
 #undef m
 }

@@ -50,6 +50,10 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("area-light approximation (sphere lights)", "area_lights", ("area", "point"), "area"),
     ("area-light specular (LTC vs representative point)", "area_specular", ("point", "auto", "ltc"), "ltc"),
     ("post-process anti-aliasing", "post_aa", ("none", "fxaa"), "none"),
+    # Best "off": the published kernel over-widens the sample shot's small glossy objects
+    # (README "Accuracy and cost", specular anti-aliasing).
+    ("specular anti-aliasing (projected-space NDF filtering)", "specular_aa", ("off", "on"),
+     "off"),
     ("shading path", "shading_path", ("deferred", "forward"), "forward"),
 )
 

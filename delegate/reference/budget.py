@@ -218,7 +218,8 @@ def shares(diffs: list[np.ndarray], w: np.ndarray) -> tuple[list[float], np.ndar
 
 
 def run_budget(stage: str, settings, frame: float, camera: str | None, width: int,
-               height: int | None, spp: int, out_dir: str, log=print) -> Budget:
+               height: int | None, spp: int, out_dir: str, log=print,
+               images: bool = False) -> Budget:
     from hdfx.reference.accuracy import _measure
     from hdfx.reference.metrics import Comparer, rel_mse
 
@@ -274,7 +275,49 @@ def run_budget(stage: str, settings, frame: float, camera: str | None, width: in
                 f"{row.frame_flip_if_exact:.4f}" + (f"  alone FLIP {row.flip:.4f} vs floor "
                                                     f"{row.floor_flip:.4f}" if is_img else ""))
     write_budget(report, out_dir)
+    if images:
+        write_images(out_dir, gl, ref, d, comparer)
     return report
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_").lower()
+
+
+def write_images(out_dir: str, gl: dict, ref: dict, d: dict, comparer) -> list[str]:
+    """Per source: ``images/<source>.png``, GL | reference | signed difference side by side
+    (both images as x / (1 + x) in sRGB at the frame reference's exposure; the difference as
+    red = GL too bright, blue = too dark, scaled so that the frame's 99th-percentile |d| is
+    full), and ``<source>_flip.png``, the source's FLIP map against its own reference."""
+    from hdfx.output.writers import write_image
+    from hdfx.reference.metrics import Comparer
+
+    folder = os.path.join(out_dir, "images")
+    os.makedirs(folder, exist_ok=True)
+
+    def tone(x):
+        x = np.maximum(np.nan_to_num(x[..., :3]), 0.0)
+        y = x / (1.0 + x)
+        return np.where(y <= 0.0031308, 12.92 * y, 1.055 * np.power(y, 1 / 2.4) - 0.055)
+
+    scale = float(np.percentile(np.abs(d["frame"]).sum(-1), 99)) or 1.0
+    written = []
+    for name in d:
+        lum = d[name].sum(-1) / scale
+        diff = np.stack([np.clip(lum, 0, 1), np.zeros_like(lum), np.clip(-lum, 0, 1)], -1)
+        panels = [tone(gl[name]), tone(ref[name])] if name in gl else []
+        row = np.concatenate(panels + [diff], axis=1).astype(np.float32)
+        rgba = np.concatenate([row, np.ones(row.shape[:2] + (1,), np.float32)], -1)
+        path = os.path.join(folder, f"{_slug(name)}.png")
+        write_image(path, rgba, kind="color")
+        written.append(path)
+        if name in gl:
+            fmap = Comparer(ref[name]).error_map(gl[name]).astype(np.float32)
+            fmap = fmap.reshape(fmap.shape[0], fmap.shape[1], -1)[..., :1]
+            fm = np.repeat(fmap, 3, -1)
+            write_image(os.path.join(folder, f"{_slug(name)}_flip.png"),
+                        np.concatenate([fm, np.ones_like(fm[..., :1])], -1), kind="color")
+    return written
 
 
 def markdown(report: Budget) -> str:
