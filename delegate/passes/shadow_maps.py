@@ -336,6 +336,34 @@ def screen_pixels(box: np.ndarray, cameras: list[CameraState], width: int, heigh
     return best
 
 
+#: The least fraction of a spot map's area counted as seen (at most 8x the texels across).
+MIN_MAP_FRACTION = 1.0 / 64.0
+
+
+def spot_map_fraction(req, box: np.ndarray, region: np.ndarray | None,
+                      bounds: np.ndarray | None) -> float:
+    """The fraction of a spot map's square (the frustum ``plan_shadows`` gives it) that the
+    receivers seen by the cameras (``box``, the cone's receivers, cut to ``region``) cover:
+    their corners projected into the map, clipped to it; 1 when they reach behind the light,
+    at least MIN_MAP_FRACTION."""
+    vis = box if region is None else np.stack([np.maximum(box[0], region[0]),
+                                               np.minimum(box[1], region[1])])
+    if np.any(vis[1] < vis[0]):
+        return 1.0
+    axis = -req.rotation[:, 2]
+    fitted = _bounds_half_angle(req.position, axis, bounds)
+    half = req.cone if fitted is None else min(req.cone, fitted)
+    f = 1.0 / math.tan(math.radians(min(max(half, 0.01), 89.0)) * 1.05)   # perspective()
+    c = (_corners(vis) - req.position) @ req.rotation                     # light space
+    depth = -c[:, 2]
+    if not np.isfinite(c).all() or (depth <= 1e-9).any():
+        return 1.0
+    ndc = f * c[:, :2] / depth[:, None]
+    lo = np.clip(ndc.min(0), -1.0, 1.0)
+    hi = np.clip(ndc.max(0), -1.0, 1.0)
+    return float(min(max(np.prod(hi - lo) / 4.0, MIN_MAP_FRACTION), 1.0))
+
+
 def _pow2(x: float, lo: int, hi: int) -> int:
     """The power of two nearest to x (in log scale), clamped to [lo, hi]."""
     return int(min(max(2 ** round(math.log2(max(x, 1.0))), lo), hi))
@@ -746,6 +774,12 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
             width * height)
         if req.kind == "omni":
             want = resolution or _pow2(math.sqrt(px), OMNI_RES_MIN, OMNI_RES_MAX)
+        elif req.kind == "spot" and box is not None:
+            # Two texels per screen pixel over the part of the map the visible receivers
+            # take: a wide frustum (an unconed rect or disk light's AREA_MAX_CONE) spends
+            # most of its texels outside the screen.
+            frac = spot_map_fraction(req, box, region, bounds)
+            want = resolution or _pow2(2.0 * math.sqrt(px / frac), RES_MIN, RES_MAX)
         else:
             want = resolution or _pow2(2.0 * math.sqrt(px), RES_MIN, RES_MAX)
         if req.resolution:
