@@ -81,8 +81,27 @@ def test_budget_of_a_small_stage(tmp_path, monkeypatch):
     kept = sorted(os.listdir(cache))
     assert len(kept) == 7                   # frame, 2 lights, 2 lobes, unshadowed, unoccluded
     before = {f: os.path.getmtime(cache / f) for f in kept}
-    assert main(args) in (0, None)
+    assert main(args + ["--images"]) in (0, None)
     assert {f: os.path.getmtime(cache / f) for f in sorted(os.listdir(cache))} == before
+    # --images: GL | reference | difference per rendered source, the difference alone for a
+    # derived one, and a FLIP map whose mean is the source's mean FLIP (8-bit PNG).
+    import OpenImageIO as oiio
+
+    def read(name):
+        return oiio.ImageBuf(str(out / "images" / name)).get_pixels(oiio.FLOAT)
+
+    frame = read("frame.png")
+    h, w3 = frame.shape[:2]
+    assert w3 == 3 * 48 and h > 0
+    assert read("shadowing_frame_unshadowed.png").shape[:2] == (h, 48)
+    data = json.loads((out / "budget.json").read_text())
+    for r in data["rows"]:
+        if r["flip"] is None:
+            continue
+        slug = r["name"].lower().replace(" ", "_")
+        fmap = read(f"{slug}_flip.png")
+        assert fmap.shape[:2] == (h, 48)
+        assert float(fmap[..., 0].mean()) == pytest.approx(r["flip"], abs=0.01), r["name"]
 
 
 def test_dome_shadow_enable_off_leaves_the_dome_unoccluded(tmp_path):
