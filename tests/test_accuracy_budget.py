@@ -126,3 +126,30 @@ def test_dome_shadow_enable_off_leaves_the_dome_unoccluded(tmp_path):
     assert imgs["none"][..., :3].mean() > 0.02
     for mode in ("volume", "shadowmaps", "ssao"):
         assert np.array_equal(imgs[mode], imgs["none"]), mode
+
+
+def test_reference_key_is_the_same_in_another_checkout(tmp_path):
+    """The cache key writes the stage's own folder as a placeholder: the same stage in two
+    folders (two checkouts) shares its references; different content does not."""
+    from hdfx.reference.budget import _content_key, open_edited
+
+    from pxr import Sdf
+
+    keys, paths = [], []
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "tex.txt").write_text("same bytes")
+        path = _stage(tmp_path / name)
+        st = Usd.Stage.Open(path)      # an asset authored as an absolute path in its folder
+        st.GetPrimAtPath("/World").CreateAttribute("hdfx:file", Sdf.ValueTypeNames.Asset).Set(
+            Sdf.AssetPath(str(tmp_path / name / "tex.txt")))
+        st.Save()
+        paths.append(path)
+        keys.append(_content_key(open_edited(path), (1.0, 48)))
+    assert str(tmp_path / "a") in open_edited(paths[0]).Flatten().ExportToString()
+    assert keys[0] == keys[1]
+    (tmp_path / "b" / "tex.txt").write_text("other bytes")    # the file's content counts
+    assert _content_key(open_edited(paths[1]), (1.0, 48)) != keys[0]
+    edited = open_edited(paths[0], (("deactivate", "/L"),))
+    assert _content_key(edited, (1.0, 48)) != keys[0]
+    assert _content_key(open_edited(paths[0]), (1.0, 96)) != keys[0]

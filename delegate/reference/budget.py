@@ -83,8 +83,13 @@ def _is_dome(type_name: str) -> bool:
 
 # ---------------------------------------------------------------- reference cache
 def _content_key(stage, parts: tuple) -> str:
+    """The flattened stage with the root layer's folder written as ``<stage dir>`` (so two
+    checkouts of the same stage share their references), the contents of the asset files it
+    names, and ``parts``."""
     text = stage.Flatten().ExportToString()
-    h = hashlib.sha256(text.encode())
+    root = os.path.dirname(stage.GetRootLayer().realPath or "")
+    portable = text.replace(root + os.sep, "<stage dir>/") if root else text
+    h = hashlib.sha256(portable.encode())
     for path in sorted(set(re.findall(r"@([^@\n]+)@", text))):
         if os.path.isfile(path):
             with open(path, "rb") as f:
