@@ -153,3 +153,20 @@ def test_ball_highlight_against_supersampling(make_engine, tmp_path):
     assert abs(y_off.sum() / truth.sum() - 1.0) > 0.07       # the point-sampled highlight
     assert e_on < 0.7 * e_off, (e_on, e_off)
     assert y_on.max() < y_off.max()                           # a lower, wider peak
+
+
+def test_forward_effect_widens_as_the_gbuffer_does(make_engine, tmp_path):
+    """One library (material_inputs.glsl): the forward effect's frame with specular_aa on
+    matches the deferred one, and differs from its own frame without it."""
+    stage = _stage(tmp_path, "ball", 0.2)
+    frames = {}
+    for path in ("forward", "deferred"):
+        for mode in ("off", "on"):
+            eng = make_engine(stage, samples=1, specular_aa=mode, shading_path=path)
+            frames[path, mode] = eng.render(None, camera="/main_cam", width=48,
+                                            height=48).aovs["color"][..., :3].astype(float)
+    def l1(a, b):
+        return np.abs(a - b).sum() / np.abs(b).sum()
+    change = l1(frames["forward", "on"], frames["forward", "off"])
+    assert change > 0.05
+    assert l1(frames["forward", "on"], frames["deferred", "on"]) < 0.1 * change
