@@ -81,8 +81,27 @@ def test_budget_of_a_small_stage(tmp_path, monkeypatch):
     kept = sorted(os.listdir(cache))
     assert len(kept) == 7                   # frame, 2 lights, 2 lobes, unshadowed, unoccluded
     before = {f: os.path.getmtime(cache / f) for f in kept}
-    assert main(args) in (0, None)
+    assert main(args + ["--images"]) in (0, None)
     assert {f: os.path.getmtime(cache / f) for f in sorted(os.listdir(cache))} == before
+    # --images: GL | reference | difference per rendered source, the difference alone for a
+    # derived one, and a FLIP map whose mean is the source's mean FLIP (8-bit PNG).
+    import OpenImageIO as oiio
+
+    def read(name):
+        return oiio.ImageBuf(str(out / "images" / name)).get_pixels(oiio.FLOAT)
+
+    frame = read("frame.png")
+    h, w3 = frame.shape[:2]
+    assert w3 == 3 * 48 and h > 0
+    assert read("shadowing_frame_unshadowed.png").shape[:2] == (h, 48)
+    data = json.loads((out / "budget.json").read_text())
+    for r in data["rows"]:
+        if r["flip"] is None:
+            continue
+        slug = r["name"].lower().replace(" ", "_")
+        fmap = read(f"{slug}_flip.png")
+        assert fmap.shape[:2] == (h, 48)
+        assert float(fmap[..., 0].mean()) == pytest.approx(r["flip"], abs=0.01), r["name"]
 
 
 def test_dome_shadow_enable_off_leaves_the_dome_unoccluded(tmp_path):
@@ -107,3 +126,30 @@ def test_dome_shadow_enable_off_leaves_the_dome_unoccluded(tmp_path):
     assert imgs["none"][..., :3].mean() > 0.02
     for mode in ("volume", "shadowmaps", "ssao"):
         assert np.array_equal(imgs[mode], imgs["none"]), mode
+
+
+def test_reference_key_is_the_same_in_another_checkout(tmp_path):
+    """The cache key writes the stage's own folder as a placeholder: the same stage in two
+    folders (two checkouts) shares its references; different content does not."""
+    from hdfx.reference.budget import _content_key, open_edited
+
+    from pxr import Sdf
+
+    keys, paths = [], []
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "tex.txt").write_text("same bytes")
+        path = _stage(tmp_path / name)
+        st = Usd.Stage.Open(path)      # an asset authored as an absolute path in its folder
+        st.GetPrimAtPath("/World").CreateAttribute("hdfx:file", Sdf.ValueTypeNames.Asset).Set(
+            Sdf.AssetPath(str(tmp_path / name / "tex.txt")))
+        st.Save()
+        paths.append(path)
+        keys.append(_content_key(open_edited(path), (1.0, 48)))
+    assert str(tmp_path / "a") in open_edited(paths[0]).Flatten().ExportToString()
+    assert keys[0] == keys[1]
+    (tmp_path / "b" / "tex.txt").write_text("other bytes")    # the file's content counts
+    assert _content_key(open_edited(paths[1]), (1.0, 48)) != keys[0]
+    edited = open_edited(paths[0], (("deactivate", "/L"),))
+    assert _content_key(edited, (1.0, 48)) != keys[0]
+    assert _content_key(open_edited(paths[0]), (1.0, 96)) != keys[0]
