@@ -123,6 +123,9 @@ def add_render_arguments(p) -> None:
                         "render)")
     p.add_argument("--anisotropy", type=float, metavar="N",
                    help="anisotropic texture filtering (default 16 on GPUs, 1 on llvmpipe)")
+    p.add_argument("--textureLodBias", type=float, metavar="B",
+                   help="mip LOD bias of material textures (default -0.5: closest to the "
+                        "reference's per-pixel box filter; 0: plain trilinear)")
     p.add_argument("--textureMaxSize", type=int, metavar="PX",
                    help="cap every texture's largest side (faster loads, less memory)")
     p.add_argument("--textureMemory", type=int, metavar="MB",

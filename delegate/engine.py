@@ -65,6 +65,11 @@ class RenderSettings:
     # Anisotropic texture filtering. None: 16 on GPU drivers, 1 on llvmpipe, whose software
     # anisotropic filter measured 37 s per sample-shot frame at 4x against 57 ms at 1x.
     anisotropy: float | None = None
+    # Mip LOD bias of the material textures. The reference box-filters each pixel (point
+    # samples of the full-size texture averaged over it) while trilinear filtering at the
+    # pixel's LOD blends wider than that - more so at grazing angles with anisotropy 1:
+    # -0.5 measured closest to it (README "Accuracy and cost", texture LOD bias).
+    texture_lod_bias: float = -0.5
     texture_max_size: int | None = None   # cap on a texture's largest side (None: no cap)
     # Texture memory budget in MiB (textures/loader.py, gl/resource_registry.py): past it
     # the least recently drawn textures are released, and no texture is decoded larger than
@@ -207,6 +212,11 @@ class Engine:
         if tmem is not None and not (isinstance(tmem, int) and tmem >= 0):
             raise HdfxError(f"texture memory (--textureMemory) must be a number of MiB >= 0 "
                             f"(0: no budget), not {tmem!r}")
+        bias = (settings or RenderSettings()).texture_lod_bias
+        if not (isinstance(bias, (int, float)) and not isinstance(bias, bool)
+                and math.isfinite(bias) and -4.0 <= bias <= 4.0):
+            raise HdfxError(f"texture LOD bias (--textureLodBias) must be a number of mip "
+                            f"levels in -4..4, not {bias!r}")
         radius = (settings or RenderSettings()).dome_occlusion_radius
         if radius is not None and not (math.isfinite(radius) and radius > 0):
             raise HdfxError(f"RenderSettings.dome_occlusion_radius must be a positive world "
@@ -237,6 +247,7 @@ class Engine:
         self.registry.anisotropy = float(self.settings.anisotropy if self.settings.anisotropy
                                          is not None else (1.0 if software else 16.0))
         self.registry.texture_max_size = self.settings.texture_max_size
+        self.registry.lod_bias = float(self.settings.texture_lod_bias)
         mb = self.settings.texture_memory
         mb = default_texture_memory_mb() if mb is None else mb
         self.registry.texture_budget = int(mb) * 2**20 if mb else None

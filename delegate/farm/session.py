@@ -205,6 +205,8 @@ def _engine_settings(args, purposes):
                               headlight=not (args.no_headlight or args.disableCameraLight),
                               shading=args.shading,
                               anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
+                              **({} if getattr(args, "textureLodBias", None) is None else
+                                 {"texture_lod_bias": args.textureLodBias}),
                               texture_memory=getattr(args, "textureMemory", None),
                               specialisation=args.specialisation,
                               dome_visible=args.enableDomeLightVisibility,

@@ -272,6 +272,7 @@ class ResourceRegistry:
         self._light_files_version = None
         self.materials_version = 0
         self.anisotropy = 16.0
+        self.lod_bias = 0.0          # RenderSettings.texture_lod_bias (material samplers)
         self.warnings: list[str] = []
         self.material_slot(None)
 
@@ -655,9 +656,10 @@ class ResourceRegistry:
     WRAP_GL = {"black": 0x812D, "clamp": 0x812F, "repeat": 0x2901, "mirror": 0x8370}
 
     def sampler(self, wrap_s: str, wrap_t: str):
-        """A sampler object per wrap pair: trilinear, the registry's anisotropy, and the
-        UsdUVTexture wrap modes as GL wrap modes (black: clamp to a transparent border)."""
-        key = (wrap_s, wrap_t, self.anisotropy)
+        """A sampler object per wrap pair: trilinear, the registry's anisotropy and LOD bias,
+        and the UsdUVTexture wrap modes as GL wrap modes (black: clamp to a transparent
+        border)."""
+        key = (wrap_s, wrap_t, self.anisotropy, self.lod_bias)
         smp = self._samplers.get(key)
         if smp is None:
             from hdfx.gl import raw as GL
@@ -667,6 +669,7 @@ class ResourceRegistry:
             GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_LINEAR)
             GL.glSamplerParameteri(smp, GL.GL_TEXTURE_MAG_FILTER, GL.GL_LINEAR)
             GL.glSamplerParameterf(smp, GL.GL_TEXTURE_MAX_ANISOTROPY, float(self.anisotropy))
+            GL.glSamplerParameterf(smp, GL.GL_TEXTURE_LOD_BIAS, float(self.lod_bias))
             GL.glSamplerParameterfv(smp, GL.GL_TEXTURE_BORDER_COLOR, (0.0, 0.0, 0.0, 0.0))
             for axis, mode in ((GL.GL_TEXTURE_WRAP_S, wrap_s), (GL.GL_TEXTURE_WRAP_T, wrap_t)):
                 GL.glSamplerParameteri(smp, axis, self.WRAP_GL.get(mode, 0x812D))

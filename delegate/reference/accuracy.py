@@ -33,6 +33,7 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("anisotropic filtering", "anisotropy", (1.0, 2.0, 4.0), 1.0),
     ("shadow-map resolution", "shadow_resolution", (256, 512, 1024, 2048, 4096), 2048),
     ("shadow filter", "shadow_filter", ("pcf", "pcss"), "pcss"),
+    ("texture LOD bias", "texture_lod_bias", (0.0, -0.5, -1.0), -0.5),
     ("texture size cap", "texture_max_size", (64, 128, 256, 512, None), None),
     ("texture size", "texture_size", ("auto", "full"), "full"),
     ("dome prefilter samples", "dome_prefilter_samples", (8, 16, 32, 64, 128), 128),
