@@ -139,6 +139,9 @@ class RenderSettings:
     # A/B baseline). Translucent items, OIT, external effects and unlit shading are forward
     # either way.
     shading_path: str = "deferred"
+    # The deferred lighting pass's per-tile light lists (passes/light_tiles.py): the tile
+    # size in pixels (8, 16 or 32), or 0 for none (every pixel walks every light).
+    light_tiles: int = 16
 
 
 def complexity_level(complexity: str) -> int:
@@ -215,6 +218,10 @@ class Engine:
         if not (isinstance(k, int) and 1 <= k <= 16):
             raise HdfxError(f"RenderSettings.dome_shadow_directions must be an integer in "
                             f"1..16, not {k!r}")
+        lt = (settings or RenderSettings()).light_tiles
+        if lt not in (0, 8, 16, 32) or isinstance(lt, bool):
+            raise HdfxError(f"RenderSettings.light_tiles must be 0 (off), 8, 16 or 32 pixels, "
+                            f"not {lt!r}")
         bound_heap()
         self._owns_gl = gl is None
         self.gl = gl or create_context()
@@ -238,6 +245,7 @@ class Engine:
         self.main_pass = MainPass(self.registry)
         self.main_pass.transparency = self.settings.transparency
         self.main_pass.shading_path = self.settings.shading_path
+        self.main_pass.deferred.tile = self.settings.light_tiles
         self.resolve_pass = ResolvePass(self.registry)
         self.post_aa_pass = PostAAPass(self.registry)
         self.color_pass = ColorPass(self.registry)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import moderngl
 
 from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
+from hdfx.passes.light_tiles import LightTiles
 from hdfx.materials.effect import LightConfig, effect_defines
 
 GBUFFER_FRAG = "gbuffer.frag.glsl"
@@ -48,10 +49,13 @@ def gbuffer_program_key(features, lights: LightConfig, aovs: tuple[str, ...],
 
 
 def lighting_program_key(lights: LightConfig, samples: int, reversed_z: bool,
-                         clearcoat: bool) -> ShaderKey:
+                         clearcoat: bool, tile: int = 0) -> ShaderKey:
     """One lighting program per light configuration (and MSAA sample count): it depends on
-    the materials only through clearcoat (compiled in when any deferred material has it)."""
+    the materials only through clearcoat (compiled in when any deferred material has it);
+    ``tile`` > 0: the light loops walk per-tile lists of that tile size (light_tiles.py)."""
     d = list(lights.defines()) + [("SAMPLES", int(samples))]
+    if tile:
+        d.append(("LIGHT_TILES", int(tile)))
     if lights.dome:
         d.append(("HAS_OCCLUSION", True))    # the G-buffer holds 1 where none is authored
     if clearcoat:
@@ -95,23 +99,38 @@ class DeferredLighting:
 
     def __init__(self, registry: ResourceRegistry) -> None:
         self.registry = registry
+        # RenderSettings.light_tiles: the tile size of the per-tile light lists (0: off,
+        # every pixel walks every light of each group).
+        self.tile = 16
+        self.tiles = LightTiles(registry)
 
     def execute(self, targets: dict, lights: LightConfig, reversed_z: bool,
-                clearcoat: bool, draw_program) -> ShaderKey:
+                clearcoat: bool, draw_program, light_block: bytes | None = None
+                ) -> ShaderKey:
         """Add the lit part of every covered pixel to the colour; ``draw_program(rec, fn)``
-        runs ``fn`` (the draw), timing a program's first draw. Returns the program's key."""
+        runs ``fn`` (the draw), timing a program's first draw. With ``self.tile`` and a
+        scene with light groups, the loops walk per-tile lists (light_tiles.py) of the
+        lights in ``light_block`` (the planned block). Returns the program's key."""
         from OpenGL import GL
 
         reg = self.registry
         ctx = reg.ctx
         gb = gbuffer_targets(reg, targets)
         samples = targets["actual_samples"] if targets["samples"] > 1 else 1
-        key = lighting_program_key(lights, samples, reversed_z, clearcoat)
+        tile = self.tile if (self.tile and lights.groups and light_block is not None) else 0
+        key = lighting_program_key(lights, samples, reversed_z, clearcoat, tile)
         rec = reg.program(key)
         vao = reg.fullscreen_vao(rec)
         for i, tex in enumerate(gb["textures"] + [targets["depth"]]):
             tex.use(location=GB_UNIT0 + i)
             GL.glBindSampler(GB_UNIT0 + i, 0)
+        ctx.disable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
+        if tile:
+            tex = self.tiles.update(targets, light_block, len(lights.groups), tile, samples,
+                                    reversed_z, bool(lights.area_shaping), draw_program)
+            tex.use(location=LightTiles.UNIT)
+            GL.glBindSampler(LightTiles.UNIT, 0)
         gb["light_fbo"].use()
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)

@@ -285,7 +285,7 @@ class MainPass:
             self._draw_opaque(gbuffer, stats)
             ctx.front_face = "ccw"
             key = self.deferred.execute(targets, lights, reversed_z, self._deferred_clearcoat,
-                                        self._draw_once)
+                                        self._draw_once, light_block)
             self.programs_used.add(key)      # a full-screen pass: not a draw call of items
         self._draw_opaque([g for g in live if g.key.fragment != GBUFFER_FRAG], stats)
         ctx.front_face = "ccw"
