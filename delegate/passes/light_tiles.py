@@ -170,7 +170,9 @@ class LightTiles:
         self.registry = registry
         self.masks: np.ndarray | None = None
         self.reach: np.ndarray | None = None
-        self.boxes: tuple | None = None
+        self.boxes: tuple | None = None        # the last frame's (lo, hi), (ty, tx, 3)
+        self.block: bytes | None = None
+        self.n_groups = 0
         self.stats: dict = {}
         self.uploads = 0
         self.ms = 0.0
@@ -227,7 +229,7 @@ class LightTiles:
         box_hi = np.where(lo[..., 3:4] > 0, hi[..., :3], -np.inf).astype(np.float64)
         self.masks, self.reach, self.stats = build_masks(block, n_groups, box_lo, box_hi,
                                                          area_shaping)
-        self.boxes = (box_lo, box_hi)
+        self.boxes, self.block, self.n_groups = (box_lo, box_hi), block, n_groups
         data = np.ascontiguousarray(self.masks).tobytes()
         if data != obj["written"]:
             obj["masks"].write(data)
