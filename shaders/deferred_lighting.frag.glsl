@@ -3,8 +3,9 @@
 // the forward effect's own library (surface_shading.glsl shade_surface, composite_radiance).
 // Edges keep their coverage: the loop runs once per distinct surface among the pixel's
 // covered samples (samples written by one fragment hold the same position bits), weighting
-// each by its sample count, so a pixel inside one surface pays one trip and an empty pixel
-// none (llvmpipe leaves a loop once all lanes are done). The result, the mean of the lit parts
+// each by its sample count, so a pixel inside one surface pays one trip, as does an empty one
+// (weighted 0; llvmpipe runs a loop's body at least once). The light loops walk the pixel's
+// tile list (LIGHT_TILES, passes/light_tiles.py) where the pass has one. The result, the mean of the lit parts
 // over the pixel's samples with alpha 0, is added (blend ONE, ONE) to every sample of the
 // colour, which already holds the emitted part and the per-sample coverage; the resolve
 // then averages as before.
@@ -84,19 +85,25 @@ void main() {
         pos[s] = GB_FETCH(u_gb_p, s).xyz;
     }
     // One trip per distinct surface among the covered samples: one inside a surface, two
-    // where an edge crosses the pixel, none for an empty one. Measured against a do-while
-    // (every lane runs the first trip, empty pixels weighted 0), CPU ms of this pass at
-    // 640x480 4x: sample shot 282 vs 330, lights_16 847 vs 1080, lights_1 133 vs 93.
+    // where an edge crosses the pixel. A do-while: llvmpipe runs a loop's body at least once
+    // whatever its trip count (a `while` whose test comes first pays one more masked trip
+    // than it has surfaces: measured 2 bodies for 1 trip in a micro-benchmark), so an empty
+    // pixel's one trip (sample 0, weight 0) costs no more than a `while`'s exit did; its
+    // result is selected away, never multiplied (an empty pixel's G-buffer texel holds
+    // anything). Measured with the tile lists (CPU ms of this pass, 640x480 4x, medians of
+    // 5): sample shot 279 vs 352 (while), lights_16 635 vs 674, lights_1 105 vs 147; without
+    // tile lists lights_16 was slower this way (962 vs 830), the others faster.
     vec3 acc = vec3(0.0);
-    while (todo != 0u) {
-        int s = findLSB(todo);
+    do {
+        int s = max(findLSB(todo), 0);
         uvec4 gp = GB_FETCH(u_gb_p, s);
         uint same = 0u;
         for (int t = 0; t < SAMPLES; ++t)
             same |= all(equal(pos[t], gp.xyz)) ? (1u << uint(t)) : 0u;
         same &= todo;
         todo &= ~same;
-        acc += shade_sample(px, s, gp) * float(bitCount(same));
-    }
+        vec3 c = shade_sample(px, s, gp);
+        acc += same != 0u ? c * float(bitCount(same)) : vec3(0.0);
+    } while (todo != 0u);
     o_color = vec4(acc / float(SAMPLES), 0.0);
 }

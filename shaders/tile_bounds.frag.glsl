@@ -1,8 +1,10 @@
 // The per-tile bounds of the deferred lighting pass's light lists (passes/light_tiles.py):
-// one fragment per screen tile of LIGHT_TILES x LIGHT_TILES pixels, the world-space box of
-// every covered G-buffer sample's position in it - exactly the points the lighting pass
-// shades (deferred_lighting.frag.glsl reads the same position bits and the same coverage
-// test). Read back by the CPU, which culls the lights against the boxes.
+// one fragment per 4x4 pixel block, the world-space box of every covered G-buffer sample's
+// position in it - exactly the points the lighting pass shades (deferred_lighting.frag.glsl
+// reads the same position bits and the same coverage test). Read back by the CPU, which
+// merges the blocks of a tile and culls the lights against the tiles' boxes. (Blocks, not
+// whole tiles: a target of one fragment per tile is one of llvmpipe's 64x64 bins, drawn by
+// one thread.)
 #if SAMPLES > 1
 layout(binding = 16) uniform usampler2DMS u_gb_p;
 layout(binding = 19) uniform sampler2DMS u_gb_depth;
@@ -22,11 +24,11 @@ void main() {
 #else
     ivec2 size = textureSize(u_gb_depth, 0);
 #endif
-    ivec2 t0 = ivec2(gl_FragCoord.xy) * LIGHT_TILES;
+    ivec2 t0 = ivec2(gl_FragCoord.xy) * 4;
     vec3 lo = vec3(3.0e38), hi = vec3(-3.0e38);
     float n = 0.0;
-    for (int y = 0; y < LIGHT_TILES; ++y) {
-        for (int x = 0; x < LIGHT_TILES; ++x) {
+    for (int y = 0; y < 4; ++y) {
+        for (int x = 0; x < 4; ++x) {
             ivec2 q = min(t0 + ivec2(x, y), size - 1);
             for (int s = 0; s < SAMPLES; ++s) {
                 float d = GB_FETCH(u_gb_depth, q, s).r;

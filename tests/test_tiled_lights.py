@@ -206,3 +206,38 @@ def test_masks_follow_the_group_table():
 def test_bad_tile_size_is_a_clear_error(make_engine):
     with pytest.raises(HdfxError, match="light_tiles"):
         make_engine(None, light_tiles=12)
+
+
+def test_lists_rebuilt_only_when_something_moved(make_engine, tmp_path):
+    """The same frame again keeps the masks without a bounds pass; a light edit rebuilds."""
+    stage = build_stage(tmp_path)
+    e, first = _render(make_engine, stage, 16)
+    t = e.main_pass.deferred.tiles
+    assert (t.reused, t.uploads) == (0, 1)
+    again = e.render(None, **SIZE)
+    assert t.reused == 1
+    assert np.array_equal(first.aovs["color"], again.aovs["color"])
+    prim = e.stage.GetPrimAtPath("/SpotSoft")
+    UsdLux.ShapingAPI(prim).GetShapingConeAngleAttr().Set(30.0)
+    wider = e.render(None, **SIZE)
+    assert t.reused == 1 and t.uploads == 2
+    assert not np.array_equal(wider.aovs["color"], first.aovs["color"])
+
+
+def test_one_light_per_group_runs_without_lists(make_engine, tmp_path):
+    """A group of one light runs one trip in every tile anyway: no lists, no bounds pass."""
+    def one_spot(stage):
+        _box(stage, "/Floor", (-3, -3, -0.1), (3, 3, 0.0), (0.7, 0.7, 0.7))
+        _spot(stage, "/Spot", (0.0, 0.0, 3.0), 15.0, 20.0)
+    p = tmp_path / "one.usda"
+    stage = Usd.Stage.CreateNew(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    one_spot(stage)
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0.0, -5.0, 5.0))
+    cam.AddRotateXYZOp().Set(Gf.Vec3f(45, 0, 0))
+    stage.GetRootLayer().Save()
+    e, _ = _render(make_engine, str(p), 16)
+    keys = [k for k in e.main_pass.programs_used if k.fragment == "deferred_lighting.frag.glsl"]
+    assert keys and not any(d[0] == "LIGHT_TILES" for k in keys for d in k.defines)
+    assert e.main_pass.deferred.tiles.uploads == 0

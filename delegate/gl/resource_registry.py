@@ -273,6 +273,7 @@ class ResourceRegistry:
         self.light_files.count = self._count
         self._light_files_version = None
         self.materials_version = 0
+        self.geometry_uploads = 0          # meshes' vertex uploads so far (never reset)
         self.anisotropy = 16.0
         self.warnings: list[str] = []
         self.material_slot(None)
@@ -485,6 +486,7 @@ class ResourceRegistry:
                 self._write_primvar_streams(res.vertex_start, geo.primvars)
             res.geometry_version = prim.geometry_version
             self.counters["buffers"] += 1
+            self.geometry_uploads += 1       # (passes/light_tiles.py: positions moved)
             report.meshes_uploaded += 1
         self._refresh_item_ranges(index.draw_items)
         self._commit_materials(index, changed)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import moderngl
 
 from hdfx.gl.resource_registry import ResourceRegistry, ShaderKey
-from hdfx.passes.light_tiles import LightTiles
+from hdfx.passes.light_tiles import LightTiles, can_cut
 from hdfx.materials.effect import LightConfig, effect_defines
 
 GBUFFER_FRAG = "gbuffer.frag.glsl"
@@ -56,6 +56,7 @@ def lighting_program_key(lights: LightConfig, samples: int, reversed_z: bool,
     d = list(lights.defines()) + [("SAMPLES", int(samples))]
     if tile:
         d.append(("LIGHT_TILES", int(tile)))
+
     if lights.dome:
         d.append(("HAS_OCCLUSION", True))    # the G-buffer holds 1 where none is authored
     if clearcoat:
@@ -103,14 +104,16 @@ class DeferredLighting:
         # every pixel walks every light of each group).
         self.tile = 16
         self.tiles = LightTiles(registry)
+        self._cut_key, self._cut = None, False
 
     def execute(self, targets: dict, lights: LightConfig, reversed_z: bool,
-                clearcoat: bool, draw_program, light_block: bytes | None = None
-                ) -> ShaderKey:
+                clearcoat: bool, draw_program, light_block: bytes | None = None,
+                scene_key=None) -> ShaderKey:
         """Add the lit part of every covered pixel to the colour; ``draw_program(rec, fn)``
         runs ``fn`` (the draw), timing a program's first draw. With ``self.tile`` and a
         scene with light groups, the loops walk per-tile lists (light_tiles.py) of the
-        lights in ``light_block`` (the planned block). Returns the program's key."""
+        lights in ``light_block`` (the planned block); ``scene_key``: what the G-buffer's
+        positions depend on (LightTiles.update). Returns the program's key."""
         from OpenGL import GL
 
         reg = self.registry
@@ -118,6 +121,12 @@ class DeferredLighting:
         gb = gbuffer_targets(reg, targets)
         samples = targets["actual_samples"] if targets["samples"] > 1 else 1
         tile = self.tile if (self.tile and lights.groups and light_block is not None) else 0
+        if tile:
+            cut_key = (light_block, len(lights.groups), lights.area_shaping)
+            if self._cut_key != cut_key:
+                self._cut = can_cut(light_block, len(lights.groups), bool(lights.area_shaping))
+                self._cut_key = cut_key
+            tile = tile if self._cut else 0
         key = lighting_program_key(lights, samples, reversed_z, clearcoat, tile)
         rec = reg.program(key)
         vao = reg.fullscreen_vao(rec)
@@ -128,7 +137,8 @@ class DeferredLighting:
         ctx.disable(moderngl.CULL_FACE)
         if tile:
             tex = self.tiles.update(targets, light_block, len(lights.groups), tile, samples,
-                                    reversed_z, bool(lights.area_shaping), draw_program)
+                                    reversed_z, bool(lights.area_shaping), draw_program,
+                                    scene_key)
             tex.use(location=LightTiles.UNIT)
             GL.glBindSampler(LightTiles.UNIT, 0)
         gb["light_fbo"].use()

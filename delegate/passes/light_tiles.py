@@ -32,9 +32,10 @@ import numpy as np
 
 from hdfx.lights import layout
 
-TILE_SIZES = (0, 8, 16, 32)      # RenderSettings.light_tiles: 0 = off (every light per pixel)
+TILE_SIZES = (0, 8, 16, 32)      # RenderSettings.light_tiles; 0: off (every light, every pixel)
 ANGLE_MARGIN = 1e-3              # radians added to a cone's angle (float32 on the GPU side)
 GROUP_BITS = 64                  # entries a group's mask holds (two uint words)
+BLOCK = 4                        # tile_bounds.frag.glsl: one fragment per 4x4 pixels
 
 
 def cullers(block: bytes, entries: list[tuple]) -> dict[str, np.ndarray]:
@@ -143,6 +144,35 @@ def read_groups(block: bytes, n_groups: int) -> tuple[list[tuple[int, int]], lis
     return ranges, entries
 
 
+def can_cut(block: bytes, n_groups: int, area_shaping: bool = True) -> bool:
+    """Whether tile lists can save anything: some group of two or more lights holds one
+    that can be left out of some tile (a convex cone or a one-sided emitter). A group of one
+    light runs one trip in every tile whatever its list (llvmpipe runs a loop's body at
+    least once), so without such a group the pass runs without lists (and bounds pass)."""
+    ranges, entries = read_groups(block, n_groups)
+    c = cullers(block, entries)
+    shaped = np.isfinite(c["cos_cone"])
+    if not area_shaping:
+        shaped &= ~c["area"]
+    cos_c = np.where(shaped, c["cos_cone"], -1.0)
+    convex = shaped & (np.arccos(np.clip(cos_c, -1.0, 1.0)) + ANGLE_MARGIN < 0.5 * np.pi)
+    cut = convex | np.any(c["plane"] != 0.0, axis=1)
+    return any(b - a >= 2 and cut[a:b].any() for a, b in ranges)
+
+
+def tile_boxes(lo: np.ndarray, hi: np.ndarray, k: int, ty: int, tx: int):
+    """Merge the bounds pass's 4x4-block boxes (by, bx, 4: xyz and the covered samples) into
+    boxes of k x k blocks (ty, tx, 3); a tile with no covered sample gets lo = inf, hi = -inf."""
+    by, bx = lo.shape[:2]
+    cov = lo[..., 3] > 0
+    blo = np.where(cov[..., None], lo[..., :3], np.inf)
+    bhi = np.where(cov[..., None], hi[..., :3], -np.inf)
+    pad = ((0, ty * k - by), (0, tx * k - bx), (0, 0))
+    blo = np.pad(blo, pad, constant_values=np.inf).reshape(ty, k, tx, k, 3)
+    bhi = np.pad(bhi, pad, constant_values=-np.inf).reshape(ty, k, tx, k, 3)
+    return (blo.min(axis=(1, 3)).astype(np.float64), bhi.max(axis=(1, 3)).astype(np.float64))
+
+
 def build_masks(block: bytes, n_groups: int, lo: np.ndarray, hi: np.ndarray,
                 area_shaping: bool = True):
     """The per-tile masks of a frame from the tiles' boxes: (groups, ty, tx, 2) uint32, the
@@ -175,34 +205,40 @@ class LightTiles:
         self.n_groups = 0
         self.stats: dict = {}
         self.uploads = 0
+        self.reused = 0                 # frames that kept the last masks (nothing moved)
         self.ms = 0.0
+        self._key = None
 
-    def _objects(self, targets: dict, tx: int, ty: int, groups: int) -> dict:
+    def _objects(self, targets: dict, blocks: tuple[int, int], tiles: tuple[int, int],
+                 groups: int) -> dict:
         import moderngl
 
         ctx = self.registry.ctx
         got = targets.get("light_tiles")
-        if got is not None and got["size"] == (tx, ty, groups):
+        (bx, by), (tx, ty) = blocks, tiles
+        if got is not None and got["size"] == (bx, by, tx, ty, groups):
             return got
         if got is not None:
             for o in got["release"]:
                 targets["release"].remove(o)
                 o.release()
-        lo = ctx.texture((tx, ty), 4, dtype="f4")
-        hi = ctx.texture((tx, ty), 4, dtype="f4")
+        lo = ctx.texture((bx, by), 4, dtype="f4")
+        hi = ctx.texture((bx, by), 4, dtype="f4")
         fbo = ctx.framebuffer(color_attachments=[lo, hi])
         tex = ctx.texture_array((tx, ty, groups), 2, dtype="u4")
         tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        got = {"size": (tx, ty, groups), "fbo": fbo, "masks": tex,
+        got = {"size": (bx, by, tx, ty, groups), "fbo": fbo, "masks": tex,
                "release": [fbo, lo, hi, tex], "written": None}
         targets["release"] += got["release"]
         targets["light_tiles"] = got
         return got
 
     def update(self, targets: dict, block: bytes, n_groups: int, tile: int, samples: int,
-               reversed_z: bool, area_shaping: bool, draw_program):
+               reversed_z: bool, area_shaping: bool, draw_program, scene_key=None):
         """Run the bounds pass over the G-buffer (bound at units 16-19), build the masks and
-        return their texture."""
+        return their texture. ``scene_key`` (the camera, the draw items' and materials'
+        versions: what the G-buffer's positions depend on): the same key as the last frame's
+        at the same targets keeps the masks without a bounds pass."""
         import time
 
         import moderngl
@@ -213,8 +249,14 @@ class LightTiles:
         reg = self.registry
         w, h = targets["ms"]["color"].size
         tx, ty = -(-w // tile), -(-h // tile)
-        obj = self._objects(targets, tx, ty, max(n_groups, 1))
-        d = [("LIGHT_TILES", int(tile)), ("SAMPLES", int(samples))]
+        bx, by = -(-w // BLOCK), -(-h // BLOCK)
+        obj = self._objects(targets, (bx, by), (tx, ty), max(n_groups, 1))
+        key = (block, n_groups, tile, samples, area_shaping, scene_key)
+        if scene_key is not None and key == self._key and obj["written"] is not None:
+            self.ms = (time.perf_counter() - t0) * 1e3
+            self.reused += 1
+            return obj["masks"]
+        d = [("SAMPLES", int(samples))]
         if reversed_z:
             d.append(("REVERSED_Z", True))
         rec = reg.program(ShaderKey("fullscreen.vert.glsl", self.BOUNDS_FRAG, tuple(sorted(d))))
@@ -222,11 +264,10 @@ class LightTiles:
         obj["fbo"].use()
         draw_program(rec, lambda: vao.render(mode=moderngl.TRIANGLES, vertices=3))
         lo = np.frombuffer(obj["fbo"].read(components=4, dtype="f4", attachment=0),
-                           np.float32).reshape(ty, tx, 4)
+                           np.float32).reshape(by, bx, 4)
         hi = np.frombuffer(obj["fbo"].read(components=4, dtype="f4", attachment=1),
-                           np.float32).reshape(ty, tx, 4)
-        box_lo = np.where(lo[..., 3:4] > 0, lo[..., :3], np.inf).astype(np.float64)
-        box_hi = np.where(lo[..., 3:4] > 0, hi[..., :3], -np.inf).astype(np.float64)
+                           np.float32).reshape(by, bx, 4)
+        box_lo, box_hi = tile_boxes(lo, hi, tile // BLOCK, ty, tx)
         self.masks, self.reach, self.stats = build_masks(block, n_groups, box_lo, box_hi,
                                                          area_shaping)
         self.boxes, self.block, self.n_groups = (box_lo, box_hi), block, n_groups
@@ -235,5 +276,6 @@ class LightTiles:
             obj["masks"].write(data)
             obj["written"] = data
             self.uploads += 1
+        self._key = key
         self.ms = (time.perf_counter() - t0) * 1e3
         return obj["masks"]

@@ -285,7 +285,10 @@ class MainPass:
             self._draw_opaque(gbuffer, stats)
             ctx.front_face = "ccw"
             key = self.deferred.execute(targets, lights, reversed_z, self._deferred_clearcoat,
-                                        self._draw_once, light_block)
+                                        self._draw_once, light_block,
+                                        (camera.view.tobytes(), proj.tobytes(),
+                                         items.layout_version, items.data_version,
+                                         reg.geometry_uploads, materials_version))
             self.programs_used.add(key)      # a full-screen pass: not a draw call of items
         self._draw_opaque([g for g in live if g.key.fragment != GBUFFER_FRAG], stats)
         ctx.front_face = "ccw"
