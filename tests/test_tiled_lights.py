@@ -224,8 +224,10 @@ def test_lists_rebuilt_only_when_something_moved(make_engine, tmp_path):
     assert not np.array_equal(wider.aovs["color"], first.aovs["color"])
 
 
-def test_one_light_per_group_runs_without_lists(make_engine, tmp_path):
-    """A group of one light runs one trip in every tile anyway: no lists, no bounds pass."""
+def test_one_light_per_group_skips_the_bounds_pass(make_engine, tmp_path):
+    """A group of one light runs one trip in every tile anyway: its masks are all set and
+    no bounds pass runs, with the same lighting program as for more spots (a program
+    depends on light features, never on counts)."""
     def one_spot(stage):
         _box(stage, "/Floor", (-3, -3, -0.1), (3, 3, 0.0), (0.7, 0.7, 0.7))
         _spot(stage, "/Spot", (0.0, 0.0, 3.0), 15.0, 20.0)
@@ -237,7 +239,11 @@ def test_one_light_per_group_runs_without_lists(make_engine, tmp_path):
     cam.AddTranslateOp().Set(Gf.Vec3d(0.0, -5.0, 5.0))
     cam.AddRotateXYZOp().Set(Gf.Vec3f(45, 0, 0))
     stage.GetRootLayer().Save()
-    e, _ = _render(make_engine, str(p), 16)
+    e, one = _render(make_engine, str(p), 16)
     keys = [k for k in e.main_pass.programs_used if k.fragment == "deferred_lighting.frag.glsl"]
-    assert keys and not any(d[0] == "LIGHT_TILES" for k in keys for d in k.defines)
-    assert e.main_pass.deferred.tiles.uploads == 0
+    assert keys and all(("LIGHT_TILES", 16) in k.defines for k in keys)
+    t = e.main_pass.deferred.tiles
+    assert t.uploads == 1 and t.boxes is None
+    assert (t.masks[0, ..., 0] == 1).all() and not t.masks[0, ..., 1].any()
+    _, off = _render(make_engine, str(p), 0)
+    assert_same_picture(off.aovs["color"], one.aovs["color"])

@@ -104,7 +104,7 @@ class DeferredLighting:
         # every pixel walks every light of each group).
         self.tile = 16
         self.tiles = LightTiles(registry)
-        self._cut_key, self._cut = None, False
+        self._cut_key, self._cut = None, (False, False)
 
     def execute(self, targets: dict, lights: LightConfig, reversed_z: bool,
                 clearcoat: bool, draw_program, light_block: bytes | None = None,
@@ -126,7 +126,7 @@ class DeferredLighting:
             if self._cut_key != cut_key:
                 self._cut = can_cut(light_block, len(lights.groups), bool(lights.area_shaping))
                 self._cut_key = cut_key
-            tile = tile if self._cut else 0
+            tile = tile if self._cut[0] else 0
         key = lighting_program_key(lights, samples, reversed_z, clearcoat, tile)
         rec = reg.program(key)
         vao = reg.fullscreen_vao(rec)
@@ -138,7 +138,7 @@ class DeferredLighting:
         if tile:
             tex = self.tiles.update(targets, light_block, len(lights.groups), tile, samples,
                                     reversed_z, bool(lights.area_shaping), draw_program,
-                                    scene_key)
+                                    scene_key, self._cut[1])
             tex.use(location=LightTiles.UNIT)
             GL.glBindSampler(LightTiles.UNIT, 0)
         gb["light_fbo"].use()

@@ -144,11 +144,13 @@ def read_groups(block: bytes, n_groups: int) -> tuple[list[tuple[int, int]], lis
     return ranges, entries
 
 
-def can_cut(block: bytes, n_groups: int, area_shaping: bool = True) -> bool:
-    """Whether tile lists can save anything: some group of two or more lights holds one
-    that can be left out of some tile (a convex cone or a one-sided emitter). A group of one
-    light runs one trip in every tile whatever its list (llvmpipe runs a loop's body at
-    least once), so without such a group the pass runs without lists (and bounds pass)."""
+def can_cut(block: bytes, n_groups: int, area_shaping: bool = True) -> tuple[bool, bool]:
+    """(tiled, useful): whether the block has a light that can be left out of some tile (a
+    convex cone or a one-sided emitter: a light feature, so the lighting program takes
+    tile lists whatever the light count), and whether the lists can save anything: some
+    group of two or more lights holds one. A group of one light runs one trip in every tile
+    whatever its list (llvmpipe runs a loop's body at least once), so without such a group
+    the masks are all set and the bounds pass is skipped."""
     ranges, entries = read_groups(block, n_groups)
     c = cullers(block, entries)
     shaped = np.isfinite(c["cos_cone"])
@@ -157,7 +159,7 @@ def can_cut(block: bytes, n_groups: int, area_shaping: bool = True) -> bool:
     cos_c = np.where(shaped, c["cos_cone"], -1.0)
     convex = shaped & (np.arccos(np.clip(cos_c, -1.0, 1.0)) + ANGLE_MARGIN < 0.5 * np.pi)
     cut = convex | np.any(c["plane"] != 0.0, axis=1)
-    return any(b - a >= 2 and cut[a:b].any() for a, b in ranges)
+    return bool(cut.any()), any(b - a >= 2 and cut[a:b].any() for a, b in ranges)
 
 
 def tile_boxes(lo: np.ndarray, hi: np.ndarray, k: int, ty: int, tx: int):
@@ -234,11 +236,14 @@ class LightTiles:
         return got
 
     def update(self, targets: dict, block: bytes, n_groups: int, tile: int, samples: int,
-               reversed_z: bool, area_shaping: bool, draw_program, scene_key=None):
+               reversed_z: bool, area_shaping: bool, draw_program, scene_key=None,
+               useful: bool = True):
         """Run the bounds pass over the G-buffer (bound at units 16-19), build the masks and
         return their texture. ``scene_key`` (the camera, the draw items' and materials'
         versions: what the G-buffer's positions depend on): the same key as the last frame's
-        at the same targets keeps the masks without a bounds pass."""
+        at the same targets keeps the masks without a bounds pass. Not ``useful``
+        (can_cut): every mask set, no bounds pass (its program is still made, so the
+        program set does not depend on the light count)."""
         import time
 
         import moderngl
@@ -260,6 +265,19 @@ class LightTiles:
         if reversed_z:
             d.append(("REVERSED_Z", True))
         rec = reg.program(ShaderKey("fullscreen.vert.glsl", self.BOUNDS_FRAG, tuple(sorted(d))))
+        if not useful:
+            ranges, _ = read_groups(block, n_groups)
+            masks = group_masks(np.ones((ty, tx, max((b for _, b in ranges), default=0)),
+                                        bool), ranges)          # every entry of each group
+            data = masks.tobytes()
+            if data != obj["written"]:
+                obj["masks"].write(data)
+                obj["written"] = data
+                self.uploads += 1
+            self.masks, self.reach, self.boxes, self.stats = masks, None, None, {}
+            self._key = None
+            self.ms = (time.perf_counter() - t0) * 1e3
+            return obj["masks"]
         vao = reg.fullscreen_vao(rec)
         obj["fbo"].use()
         draw_program(rec, lambda: vao.render(mode=moderngl.TRIANGLES, vertices=3))
