@@ -180,15 +180,22 @@ float shadow_lookup(int idx, vec3 p, vec3 ng, vec3 l, bool omni, bool ortho, boo
     }
     float vis = 0.0;
     float d_b = blockers > 0.0 ? d_sum / blockers : d_r;
-    if (pcss && blockers >= float(4 * PCSS_SEARCH_TAPS)) {
-        vis = 0.0;          // every searched texel blocks: umbra, no kernel needed
-    } else if (pcss) {
+    if (pcss) {
         vec2 rad = ortho ? rec.soft.xy * (d_r - d_b) / rec.depth.z
                                      : rec.soft.xy * (d_r - d_b) / (max(d_b, 1e-9)
                                                                     * rec.depth.z * d_r);
         rad = clamp(rad, vec2(0.5 * inv_res), vec2(max(max_uv, 0.5 * inv_res)));
         bool square = rec.soft.z > 0.5;
-        for (int i = 0; i < PCSS_FILTER_TAPS; ++i) {
+        // The kernel only in the penumbra: where every searched texel blocks (umbra, vis 0)
+        // or none does (lit, returned above) the trip count is 0. An `if` around the kernel
+        // would cost the kernel on llvmpipe; a loop whose lanes all have 0 trips costs one
+        // masked tap instead of PCSS_FILTER_TAPS.
+        // Measured against the kernel under an `if (not umbra)` (CPU ms of the deferred
+        // lighting pass, 640x480 4x, medians of 4, two rounds): lights_16 450-458 vs 593-629,
+        // the sample shot at frame 12 202-207 vs 227-237; the images are bit-identical.
+        int taps_here = blockers > 0.0 && blockers < float(4 * PCSS_SEARCH_TAPS)
+                        ? PCSS_FILTER_TAPS : 0;
+        for (int i = 0; i < taps_here; ++i) {
             vec2 o = shadow_tap(i, PCSS_FILTER_TAPS, phi, square) * rad;
             vec2 uv = clamp(c0.xy + o, lo, hi);
             float zref = z_r + dot(g, uv - c0.xy) + bias;
