@@ -5,10 +5,10 @@
 // covered samples (samples written by one fragment hold the same position bits), weighting
 // each by its sample count, so a pixel inside one surface pays one trip, as does an empty one
 // (weighted 0; llvmpipe runs a loop's body at least once). The light loops walk the pixel's
-// tile list (LIGHT_TILES, passes/light_tiles.py) where the pass has one. The result, the mean of the lit parts
-// over the pixel's samples with alpha 0, is added (blend ONE, ONE) to every sample of the
-// colour, which already holds the emitted part and the per-sample coverage; the resolve
-// then averages as before.
+// tile list (LIGHT_TILES, passes/light_tiles.py) where the pass has one. The result, the mean
+// of the lit parts over the pixel's samples with alpha 0, is added (blend ONE, ONE) to every
+// sample of the colour, which already holds the emitted part and the per-sample coverage;
+// the resolve then averages as before.
 #define DEFERRED_LIGHTING
 #define MATERIAL_INPUTS_STRUCT_ONLY
 #include "frame_constants.glsl"
