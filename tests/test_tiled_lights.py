@@ -214,8 +214,12 @@ def test_lists_rebuilt_only_when_something_moved(make_engine, tmp_path):
     e, first = _render(make_engine, stage, 16)
     t = e.main_pass.deferred.tiles
     assert (t.reused, t.uploads) == (0, 1)
+    assert first.counters["light_tile_builds"] == 1
+    assert 0 < first.counters["light_tile_entries_kept"] < \
+        first.counters["light_tile_entries_total"]
     again = e.render(None, **SIZE)
-    assert t.reused == 1
+    assert t.reused == 1 and "light_tile_builds" not in again.counters
+    assert again.counters["light_tile_entries_kept"] == first.counters["light_tile_entries_kept"]
     assert np.array_equal(first.aovs["color"], again.aovs["color"])
     prim = e.stage.GetPrimAtPath("/SpotSoft")
     UsdLux.ShapingAPI(prim).GetShapingConeAngleAttr().Set(30.0)

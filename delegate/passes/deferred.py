@@ -141,6 +141,11 @@ class DeferredLighting:
                                     scene_key, self._cut[1])
             tex.use(location=LightTiles.UNIT)
             GL.glBindSampler(LightTiles.UNIT, 0)
+            st = self.tiles.stats            # --stats counters: what the lists kept this frame
+            if st:
+                reg.counters["light_tiles_covered"] += st["tiles_covered"]
+                reg.counters["light_tile_entries_kept"] += st["light_tiles_kept"]
+                reg.counters["light_tile_entries_total"] += st["light_tiles_total"]
         gb["light_fbo"].use()
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)

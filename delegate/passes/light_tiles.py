@@ -289,6 +289,7 @@ class LightTiles:
         self.masks, self.reach, self.stats = build_masks(block, n_groups, box_lo, box_hi,
                                                          area_shaping)
         self.boxes, self.block, self.n_groups = (box_lo, box_hi), block, n_groups
+        reg.counters["light_tile_builds"] += 1
         data = np.ascontiguousarray(self.masks).tobytes()
         if data != obj["written"]:
             obj["masks"].write(data)
