@@ -8,8 +8,8 @@ of each light group can reach the tile; the lighting pass (``LIGHT_TILES``,
 shaders/surface_lighting.glsl GROUP_BEGIN) walks only those.
 
 The tile's points are exactly known: ``tile_bounds.frag.glsl`` reduces the G-buffer's
-position bits of every covered sample in the tile (the very values the lighting pass shades)
-to a world-space box, read back (a few KB). A light is left out of a tile only where it is
+position bits of every covered sample in each 4x4 block (the very values the lighting pass
+shades) to a world-space box, read back (about 600 KB at 640x480) and merged into tiles. A light is left out of a tile only where it is
 EXACTLY zero at every point of that box (never by an intensity threshold), by the tests its
 GLSL model makes itself:
 
@@ -23,8 +23,9 @@ GLSL model makes itself:
 
 Distant lights, unshaped sphere lights, cylinders without a cone reach every tile. The numpy
 test (tests/test_tiled_lights.py) checks the exactness against the light kinds' own models.
-Built vectorised (tiles x lights arrays, no per-tile Python loop) each frame from the
-read-back boxes; the upload is skipped when the masks did not change.
+Built vectorised (tiles x lights arrays, no per-tile Python loop) from the read-back boxes,
+only when the camera, the lights, the draw items, a mesh's vertices or the materials changed
+(:class:`LightTiles`); the upload is skipped when the masks did not change.
 """
 from __future__ import annotations
 
