@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.hdfx-installed
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libglx-mesa0
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libglx-mesa0 libopengl0
 # hdfx view (PySide6 wheels): the offscreen platform (tests) needs fontconfig, freetype,
 # xkbcommon, glib, dbus and a font; the xcb platform (a desktop or Xvfb) the xcb libraries.
 APT_PACKAGES += libfontconfig1 libfreetype6 libxkbcommon0 libglib2.0-0 libdbus-1-3 \
