@@ -59,3 +59,40 @@ def slow_effect() -> str:
             "    float acc = e.position.x;\n    int count = int(hdfx_param(PARAM_n).x);\n"
             f"    for (int i = 0; i < count; i++) {{ {body} }}\n"
             "    return vec4(vec3(0.5 + 0.01 * acc), 1.0);\n}\n")
+
+
+def preview_material_stage(path, cam_translate, cam_rotate_x: float, roughness: float,
+                           cam_path: str = "/main_cam"):
+    """A new Y-up stage at ``path`` with a camera (30 mm lens) at ``cam_translate`` tilted by
+    ``cam_rotate_x`` degrees and a UsdPreviewSurface material /Looks/M of ``roughness``:
+    (stage, material, its surface shader), for the caller to add prims and lights."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+
+    st = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(st, "Y")
+    cam = UsdGeom.Camera.Define(st, cam_path)
+    cam.AddTranslateOp().Set(Gf.Vec3d(*cam_translate))
+    cam.AddRotateXOp().Set(cam_rotate_x)
+    cam.GetFocalLengthAttr().Set(30)
+    mat = UsdShade.Material.Define(st, "/Looks/M")
+    sh = UsdShade.Shader.Define(st, "/Looks/M/S")
+    sh.CreateIdAttr("UsdPreviewSurface")
+    sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(roughness)
+    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+    return st, mat, sh
+
+
+def reference_pair(path: str, width: int, height: int, spp: int):
+    """The reference renderer's converged answer (the mean of seeds 1 and 2) of ``path``'s
+    default camera, and its noise floor (the two seeds' FLIP)."""
+    from hdfx.engine import Engine, RenderSettings
+    from hdfx.reference.integrator import ReferenceRenderer
+    from hdfx.reference.metrics import Comparer
+
+    eng = Engine(settings=RenderSettings(samples=1))
+    eng.open(path)
+    ref = ReferenceRenderer(eng)
+    a = ref.render(None, width=width, height=height, spp=spp, seed=1).aovs["color"]
+    b = ref.render(None, width=width, height=height, spp=spp, seed=2).aovs["color"]
+    eng.close()
+    return 0.5 * (a + b), Comparer(a).errors(b).flip_mean

@@ -12,12 +12,12 @@ import pytest
 pytest.importorskip("embreex")
 pytest.importorskip("flip_evaluator")
 
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade  # noqa: E402
+from pxr import Gf, Sdf, UsdGeom, UsdLux, UsdShade  # noqa: E402
 
 from hdfx.engine import Engine, RenderSettings  # noqa: E402
 from hdfx.quality import FLIP_BUDGET, apply_preset  # noqa: E402
-from hdfx.reference.integrator import ReferenceRenderer  # noqa: E402
 from hdfx.reference.metrics import Comparer  # noqa: E402
+from stages import preview_material_stage, reference_pair  # noqa: E402
 
 W, H, SPP = 96, 72, 32
 IES_FILE = Path(__file__).resolve().parents[1] / "usd_scenes" / "tests" / "downlight.ies"
@@ -35,17 +35,7 @@ def _write_texture(path, pixels):
 
 def _stage(tmp_path, light: str, textured: bool = False, ball: bool = True):
     path = tmp_path / f"{light}{'_tex' if textured else ''}.usda"
-    st = Usd.Stage.CreateNew(str(path))
-    UsdGeom.SetStageUpAxis(st, "Y")
-    cam = UsdGeom.Camera.Define(st, "/main_cam")
-    cam.AddTranslateOp().Set(Gf.Vec3d(0, 3, 6))
-    cam.AddRotateXOp().Set(-25)
-    cam.GetFocalLengthAttr().Set(30)
-    mat = UsdShade.Material.Define(st, "/Looks/M")
-    sh = UsdShade.Shader.Define(st, "/Looks/M/S")
-    sh.CreateIdAttr("UsdPreviewSurface")
-    sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.4)
-    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+    st, mat, sh = preview_material_stage(path, (0, 3, 6), -25, 0.4)
     if textured:
         # A checker diffuse map and a bumpy normal map (tangent-space, scale 2 bias -1).
         n = 64
@@ -167,14 +157,7 @@ _REFERENCES: dict = {}
 
 def _reference(path):
     if path not in _REFERENCES:
-        eng = Engine(settings=RenderSettings(samples=1))
-        eng.open(path)
-        ref = ReferenceRenderer(eng)
-        a = ref.render(None, width=W, height=H, spp=SPP, seed=1).aovs["color"]
-        b = ref.render(None, width=W, height=H, spp=SPP, seed=2).aovs["color"]
-        eng.close()
-        floor = Comparer(a).errors(b).flip_mean
-        _REFERENCES[path] = (0.5 * (a + b), floor)
+        _REFERENCES[path] = reference_pair(path, W, H, SPP)
     return _REFERENCES[path]
 
 

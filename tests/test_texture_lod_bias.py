@@ -15,13 +15,13 @@ import pytest
 pytest.importorskip("embreex")
 pytest.importorskip("flip_evaluator")
 
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade  # noqa: E402
+from pxr import Sdf, UsdGeom, UsdLux, UsdShade  # noqa: E402
 
 from hdfx.engine import Engine, RenderSettings  # noqa: E402
 from hdfx.errors import HdfxError  # noqa: E402
 from hdfx.quality import FLIP_BUDGET, apply_preset  # noqa: E402
-from hdfx.reference.integrator import ReferenceRenderer  # noqa: E402
 from hdfx.reference.metrics import Comparer  # noqa: E402
+from stages import preview_material_stage, reference_pair  # noqa: E402
 
 W, H, SPP = 96, 72, 32
 
@@ -53,17 +53,7 @@ def _floor_stage(tmp_path, kind: str) -> str:
     out.write_image((rgb * 255 + 0.5).astype(np.uint8))
     out.close()
     path = tmp_path / "floor.usda"
-    st = Usd.Stage.CreateNew(str(path))
-    UsdGeom.SetStageUpAxis(st, "Y")
-    cam = UsdGeom.Camera.Define(st, "/cam")
-    cam.AddTranslateOp().Set(Gf.Vec3d(0, 1.2, 6))
-    cam.AddRotateXOp().Set(-14)
-    cam.GetFocalLengthAttr().Set(30)
-    mat = UsdShade.Material.Define(st, "/Looks/M")
-    sh = UsdShade.Shader.Define(st, "/Looks/M/S")
-    sh.CreateIdAttr("UsdPreviewSurface")
-    sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.9)
-    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+    st, mat, sh = preview_material_stage(path, (0, 1.2, 6), -14, 0.9, "/cam")
     reader = UsdShade.Shader.Define(st, "/Looks/M/st")
     reader.CreateIdAttr("UsdPrimvarReader_float2")
     reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
@@ -105,14 +95,7 @@ def _gl(path: str, bias: float) -> np.ndarray:
 @pytest.mark.parametrize("kind", ["noise", "checker"])
 def test_default_bias_against_the_reference(tmp_path, kind):
     path = _floor_stage(tmp_path, kind)
-    eng = Engine(settings=RenderSettings(samples=1))
-    eng.open(path)
-    ref = ReferenceRenderer(eng)
-    a = ref.render(None, width=W, height=H, spp=SPP, seed=1).aovs["color"]
-    b = ref.render(None, width=W, height=H, spp=SPP, seed=2).aovs["color"]
-    eng.close()
-    floor = Comparer(a).errors(b).flip_mean
-    reference = 0.5 * (a + b)
+    reference, floor = reference_pair(path, W, H, SPP)
     # The checks are resolved near the camera and fine far off: a picture with contrast.
     assert reference[..., :3].mean() > 0.05 and reference[H // 2:, :, 1].std() > 0.02
     cmp = Comparer(reference)
