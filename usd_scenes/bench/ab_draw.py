@@ -37,29 +37,26 @@ from hdfx.gl.context import create_context
 stages, width, aa, frames, extra, lighting, at = json.loads(sys.argv[1])
 gl = create_context()           # one context for every engine (as the tests share one)
 engines = []
+def cpu_timed(run, e, attr):
+    # run, with the process CPU time of each call (llvmpipe's threads included, the driver
+    # finished on both sides) stored as e.<attr> in ms
+    def timed(*a, **k):
+        e.gl.ctx.finish()
+        t0 = time.process_time()
+        r = run(*a, **k)
+        e.gl.ctx.finish()
+        setattr(e, attr, (time.process_time() - t0) * 1e3)
+        return r
+    return timed
 for s in stages:
     e = Engine(gl=gl, settings=RenderSettings(samples=aa, **extra))
     e.open(s)
     e.render(at, width=width)
     mp = e.main_pass
-    def timed(*a, _run=mp.execute, _e=e, **k):
-        _e.gl.ctx.finish()
-        t0 = time.process_time()
-        r = _run(*a, **k)
-        _e.gl.ctx.finish()
-        _e.cpu_ms = (time.process_time() - t0) * 1e3
-        return r
-    mp.execute = timed
+    mp.execute = cpu_timed(mp.execute, e, "cpu_ms")
     e.lp_ms = 0.0
     if lighting:                # the deferred lighting pass alone (finish() around it)
-        def lp_timed(*a, _run=mp.deferred.execute, _e=e, **k):
-            _e.gl.ctx.finish()
-            t0 = time.process_time()
-            r = _run(*a, **k)
-            _e.gl.ctx.finish()
-            _e.lp_ms = (time.process_time() - t0) * 1e3
-            return r
-        mp.deferred.execute = lp_timed
+        mp.deferred.execute = cpu_timed(mp.deferred.execute, e, "lp_ms")
     engines.append(e)
 out = {s: [] for s in stages}
 for _ in range(frames):
