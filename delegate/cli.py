@@ -156,6 +156,9 @@ def add_render_arguments(p) -> None:
     p.add_argument("--shadowResolution", type=int, metavar="N",
                    help="side of every shadow map (omni: of each face) in texels; default: "
                         "chosen per light from the screen area it affects over the frames")
+    p.add_argument("--shadowTexels", type=float, metavar="T",
+                   help="the automatic shadow-map size's map texels per screen pixel across "
+                        "the receivers (default 4; omni faces half)")
     p.add_argument("--shadowCascades", type=int, metavar="N",
                    help="shadow maps per distant light (1..4, cascaded by view depth); "
                         "default: cascades only where the receivers' depth range needs them")

@@ -96,6 +96,9 @@ class RenderSettings:
     # Shadow maps: the side of every map (omni: of each face); None = chosen per light from
     # the screen area it affects over the frame range (passes/shadow_maps.py).
     shadow_resolution: int | None = None
+    # The automatic resolution's map texels per screen pixel across the receivers
+    # (passes/shadow_maps.py DEFAULT_TEXELS; omni faces half).
+    shadow_texels: float = 4.0
     shadow_filter: str = "pcss"           # "pcss" (penumbrae from the light's size) | "pcf"
     # Distant lights: None = cascades where the receivers' depth range needs them, an int in
     # 1..4 forces that many (1: one fitted map; passes/shadow_maps.py "Cascades").
@@ -215,6 +218,11 @@ class Engine:
         if tmem is not None and not (isinstance(tmem, int) and tmem >= 0):
             raise HdfxError(f"texture memory (--textureMemory) must be a number of MiB >= 0 "
                             f"(0: no budget), not {tmem!r}")
+        tx = (settings or RenderSettings()).shadow_texels
+        if not (isinstance(tx, (int, float)) and not isinstance(tx, bool)
+                and math.isfinite(tx) and 0.25 <= tx <= 16.0):
+            raise HdfxError(f"shadow_texels (--shadowTexels) must be a number of map texels per "
+                            f"screen pixel in 0.25..16, not {tx!r}")
         bias = (settings or RenderSettings()).texture_lod_bias
         if not (isinstance(bias, (int, float)) and not isinstance(bias, bool)
                 and math.isfinite(bias) and -4.0 <= bias <= 4.0):

@@ -207,6 +207,8 @@ def _engine_settings(args, purposes):
                               anisotropy=args.anisotropy, texture_max_size=args.textureMaxSize,
                               **({} if getattr(args, "textureLodBias", None) is None else
                                  {"texture_lod_bias": args.textureLodBias}),
+                              **({} if getattr(args, "shadowTexels", None) is None else
+                                 {"shadow_texels": args.shadowTexels}),
                               texture_memory=getattr(args, "textureMemory", None),
                               specialisation=args.specialisation,
                               dome_visible=args.enableDomeLightVisibility,

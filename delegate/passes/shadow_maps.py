@@ -63,9 +63,9 @@ Resolution
 ----------
 Chosen per light from the screen area its receivers cover over the frame range (the
 projected box of the cone footprint / scene bounds / fitted region, clipped to the screen,
-largest over the cameras): about two map texels per screen pixel across that area, rounded
-to the nearest power of two in [256, 2048] (omni: per face, one texel per pixel, [128,
-1024]). Without a frame range the current camera decides; a size then shrinks only when the
+largest over the cameras): ``RenderSettings.shadow_texels`` map texels (4 by default) per
+screen pixel across that area, rounded to the nearest power of two in [256, 2048] (omni:
+per face, half of that, [128, 1024]). Without a frame range the current camera decides; a size then shrinks only when the
 wanted one falls below a quarter of it (no flicker between two sizes).
 ``RenderSettings.shadow_resolution`` overrides it (the side of every map or omni face).
 
@@ -110,6 +110,10 @@ MAX_SHADOW_RECORDS_CASCADED = CASCADE_RECORDS + (MAX_CASCADES - 1) * 8     # 72
 EXTRA_LIGHT_RECORDS = MAX_SHADOW_RECORDS_CASCADED
 MAX_SHADOW_RECORDS_MANY = EXTRA_LIGHT_RECORDS + 48
 CASCADE_LAMBDA = 0.75            # practical split scheme: the logarithmic split's weight
+#: RenderSettings.shadow_texels: map texels per screen pixel (across) of the receivers at the
+#: automatic resolution. 4 since wave 3: at 2 the sample shot's shelf spot got a 256 map at a
+#: 320 px image and lost its thin boards' shadows (README "Accuracy and cost").
+DEFAULT_TEXELS = 4.0
 CASCADE_TEXELS_PER_PIXEL = 0.5   # wanted map texels per screen pixel at the receivers' near end
 CASCADE_MIN_RATIO = 4.0          # receivers' far / near below this: one map
 CASCADE_KEEP = 1.5               # hysteresis of the automatic count
@@ -740,13 +744,14 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
                  cameras: list[CameraState], width: int, height: int,
                  resolution: int | None = None, shadow_filter: str = "pcss",
                  fits: dict | None = None, previous: dict | None = None,
-                 cascades: int | None = None) -> ShadowPlan:
+                 cascades: int | None = None, texels: float = DEFAULT_TEXELS) -> ShadowPlan:
     """The plan for this frame. ``cameras``: the frame range's (or the current one);
     ``fits`` (light path -> DistantFit, (light path, "cascades") -> CascadeSet) carries
     distant fits between frames and is updated; ``previous`` (light path -> resolution)
     keeps automatic resolutions steady unless the wanted size moves by more than a factor
     of two; ``cascades``: None chooses each distant light's cascade count, an int in
-    1..MAX_CASCADES forces it."""
+    1..MAX_CASCADES forces it; ``texels``: the automatic resolution's map texels per
+    screen pixel across the receivers (RenderSettings.shadow_texels; omni faces get half)."""
     fits = {} if fits is None else fits
     previous = {} if previous is None else previous
     pcss = shadow_filter == "pcss"
@@ -773,15 +778,16 @@ def plan_shadows(requests: list[ShadowRequest], bounds: np.ndarray | None,
         px = screen_pixels(box, cameras, width, height) if box is not None else float(
             width * height)
         if req.kind == "omni":
-            want = resolution or _pow2(math.sqrt(px), OMNI_RES_MIN, OMNI_RES_MAX)
+            want = resolution or _pow2(0.5 * texels * math.sqrt(px), OMNI_RES_MIN,
+                                       OMNI_RES_MAX)
         elif req.kind == "spot" and box is not None:
-            # Two texels per screen pixel over the part of the map the visible receivers
+            # ``texels`` per screen pixel over the part of the map the visible receivers
             # take: a wide frustum (an unconed rect or disk light's AREA_MAX_CONE) spends
             # most of its texels outside the screen.
             frac = spot_map_fraction(req, box, region, bounds)
-            want = resolution or _pow2(2.0 * math.sqrt(px / frac), RES_MIN, RES_MAX)
+            want = resolution or _pow2(texels * math.sqrt(px / frac), RES_MIN, RES_MAX)
         else:
-            want = resolution or _pow2(2.0 * math.sqrt(px), RES_MIN, RES_MAX)
+            want = resolution or _pow2(texels * math.sqrt(px), RES_MIN, RES_MAX)
         if req.resolution:
             want = int(req.resolution)
         prev = previous.get(req.path)
@@ -958,7 +964,7 @@ class ShadowPlanner:
         bounds = index.draw_items.scene_bounds()
         cams = self.cameras(cam, width, height, index, delegate, settings.conform_policy)
         key = (id(packed), settings.shadow_resolution, settings.shadow_filter,
-               settings.shadow_cascades,
+               settings.shadow_cascades, settings.shadow_texels,
                id(cams) if len(cams) > 1 else cam.view.tobytes() + cam.projection.tobytes(),
                width, height, None if bounds is None else bounds.tobytes())
         if key == self.key:
@@ -968,7 +974,8 @@ class ShadowPlanner:
             light_prims, str(delegate.up_axis))
         plan = plan_shadows(list(packed.shadow_requests) + dome_reqs, bounds, cams, width,
                             height, settings.shadow_resolution, settings.shadow_filter,
-                            self.fits, self.resolutions, settings.shadow_cascades)
+                            self.fits, self.resolutions, settings.shadow_cascades,
+                            settings.shadow_texels)
         for u in plan.unshadowed:
             delegate.warn(u)
         groups, table = light_groups(packed.slots, plan.records, plan.modes, plan.cascades)

@@ -31,7 +31,10 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     # (README), which would make every other row of the sweep unaffordable; its own rows
     # still show what 2x and 4x buy.
     ("anisotropic filtering", "anisotropy", (1.0, 2.0, 4.0), 1.0),
-    ("shadow-map resolution", "shadow_resolution", (256, 512, 1024, 2048, 4096), 2048),
+    # None: the automatic resolution (the presets' choice), sized by shadow_texels.
+    ("shadow-map resolution", "shadow_resolution", (None, 256, 512, 1024, 2048, 4096), None),
+    ("shadow-map texels per pixel (automatic resolution)", "shadow_texels", (2.0, 4.0),
+     4.0),
     ("shadow filter", "shadow_filter", ("pcf", "pcss"), "pcss"),
     ("texture LOD bias", "texture_lod_bias", (0.0, -0.5, -1.0), -0.5),
     ("texture size cap", "texture_max_size", (64, 128, 256, 512, None), None),
