@@ -96,3 +96,32 @@ def reference_pair(path: str, width: int, height: int, spp: int):
     b = ref.render(None, width=width, height=height, spp=spp, seed=2).aovs["color"]
     eng.close()
     return 0.5 * (a + b), Comparer(a).errors(b).flip_mean
+
+
+def quad(stage, path, x0, x1, y0, y1, z, inputs, ramp=False):
+    """A quad over [x0, x1] x [y0, y1] at depth z bound to its own UsdPreviewSurface
+    (``inputs``: name -> (Sdf type name, value)); ``ramp``: opacity 0 -> 1 across x from
+    displayOpacity through a primvar reader."""
+    from pxr import Sdf, UsdGeom, UsdShade
+
+    m = UsdGeom.Mesh.Define(stage, path)
+    m.CreatePointsAttr([(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)])
+    m.CreateFaceVertexCountsAttr([4])
+    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    m.CreateSubdivisionSchemeAttr("none")
+    mat = UsdShade.Material.Define(stage, path + "_mat")
+    sh = UsdShade.Shader.Define(stage, path + "_mat/PS")
+    sh.CreateIdAttr("UsdPreviewSurface")
+    for name, (tname, value) in inputs.items():
+        sh.CreateInput(name, getattr(Sdf.ValueTypeNames, tname)).Set(value)
+    if ramp:        # opacity 0 -> 1 across x from displayOpacity through a primvar reader
+        pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("displayOpacity", Sdf.ValueTypeNames.FloatArray,
+                                                  UsdGeom.Tokens.vertex)
+        pv.Set([0.0, 1.0, 1.0, 0.0])
+        rd = UsdShade.Shader.Define(stage, path + "_mat/Op")
+        rd.CreateIdAttr("UsdPrimvarReader_float")
+        rd.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("displayOpacity")
+        out = rd.CreateOutput("result", Sdf.ValueTypeNames.Float)
+        sh.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(out)
+    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)

@@ -8,10 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import SCENES
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Usd, UsdGeom, UsdLux
 
 from hdfx.errors import HdfxError
 from hdfx.reference.metrics import Comparer
+from stages import quad
 
 # The accuracy bench's seed-vs-seed FLIP of the reference on the sample shot (no dome) is
 # 0.033: two renders closer than a third of that are the same picture for every purpose the
@@ -78,30 +79,6 @@ def test_effects_scene_deferred_matches_forward(make_engine):
 
 
 # ---- small stages built here ---------------------------------------------------------------
-
-def quad(stage, path, x0, x1, y0, y1, z, inputs, ramp=False):
-    m = UsdGeom.Mesh.Define(stage, path)
-    m.CreatePointsAttr([(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)])
-    m.CreateFaceVertexCountsAttr([4])
-    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-    m.CreateSubdivisionSchemeAttr("none")
-    mat = UsdShade.Material.Define(stage, path + "_mat")
-    sh = UsdShade.Shader.Define(stage, path + "_mat/PS")
-    sh.CreateIdAttr("UsdPreviewSurface")
-    for name, (tname, value) in inputs.items():
-        sh.CreateInput(name, getattr(Sdf.ValueTypeNames, tname)).Set(value)
-    if ramp:        # opacity 0 -> 1 across x from displayOpacity through a primvar reader
-        pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("displayOpacity", Sdf.ValueTypeNames.FloatArray,
-                                                  UsdGeom.Tokens.vertex)
-        pv.Set([0.0, 1.0, 1.0, 0.0])
-        rd = UsdShade.Shader.Define(stage, path + "_mat/Op")
-        rd.CreateIdAttr("UsdPrimvarReader_float")
-        rd.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("displayOpacity")
-        out = rd.CreateOutput("result", Sdf.ValueTypeNames.Float)
-        sh.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(out)
-    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)
-
 
 def build(tmp_path, fill, name="d.usda", spot=True) -> str:
     """An orthographic view of [-1.5, 1.5]^2 lit by a distant light and (``spot``) a shadowed

@@ -4,32 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Usd, UsdGeom, UsdLux
+
+import stages
 
 
 def quad(stage, path, z, inputs, opacity_ramp=False, size=1.0):
-    m = UsdGeom.Mesh.Define(stage, path)
-    s = size
-    m.CreatePointsAttr([(-s, -s, z), (s, -s, z), (s, s, z), (-s, s, z)])
-    m.CreateFaceVertexCountsAttr([4])
-    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-    m.CreateSubdivisionSchemeAttr("none")
-    mat = UsdShade.Material.Define(stage, path + "_mat")
-    sh = UsdShade.Shader.Define(stage, path + "_mat/PS")
-    sh.CreateIdAttr("UsdPreviewSurface")
-    for name, (tname, value) in inputs.items():
-        sh.CreateInput(name, getattr(Sdf.ValueTypeNames, tname)).Set(value)
-    if opacity_ramp:
-        pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("displayOpacity", Sdf.ValueTypeNames.FloatArray,
-                                                  UsdGeom.Tokens.vertex)
-        pv.Set([0.0, 1.0, 1.0, 0.0])
-        rd = UsdShade.Shader.Define(stage, path + "_mat/Op")
-        rd.CreateIdAttr("UsdPrimvarReader_float")
-        rd.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("displayOpacity")
-        out = rd.CreateOutput("result", Sdf.ValueTypeNames.Float)
-        sh.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(out)
-    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)
+    """A centred square of half-size ``size`` (stages.quad)."""
+    return stages.quad(stage, path, -size, size, -size, size, z, inputs, opacity_ramp)
 
 
 def build(tmp_path, fill, name="o.usda") -> str:
