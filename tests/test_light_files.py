@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux
+from stages import quad
 
 DOWNLIGHT = Path(__file__).resolve().parents[1] / "usd_scenes" / "tests" / "downlight.ies"
 
@@ -33,17 +34,7 @@ def build(tmp_path, shared=False, dome=False):
     write_exr(tmp_path / "blue.exr", blue)
     p = tmp_path / "lights.usda"
     st = Usd.Stage.CreateNew(str(p))
-    m = UsdGeom.Mesh.Define(st, "/Plate")
-    m.CreatePointsAttr([(-2, -2, 0), (2, -2, 0), (2, 2, 0), (-2, 2, 0)])
-    m.CreateFaceVertexCountsAttr([4])
-    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-    m.CreateSubdivisionSchemeAttr("none")
-    mat = UsdShade.Material.Define(st, "/M")
-    sh = UsdShade.Shader.Define(st, "/M/PS")
-    sh.CreateIdAttr("UsdPreviewSurface")
-    sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(1.0)
-    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)
+    quad(st, "/Plate", -2, 2, -2, 2, 0, {"roughness": ("Float", 1.0)})
     for i, name in enumerate(("/Panel", "/Panel2") if shared else ("/Panel",)):
         r = UsdLux.RectLight.Define(st, name)
         r.CreateWidthAttr(1.0)

@@ -9,7 +9,8 @@ import math
 
 import numpy as np
 import OpenImageIO as oiio
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux
+from stages import quad
 
 from hdfx.materials.lights import (rect_texture_st, rect_texture_texel,
                                    textured_rect_light_irradiance)
@@ -32,18 +33,7 @@ def half_texture(path) -> np.ndarray:
 def stage(tmp_path, name, inputs, texture) -> str:
     p = tmp_path / name
     st = Usd.Stage.CreateNew(str(p))
-    m = UsdGeom.Mesh.Define(st, "/Plate")
-    m.CreatePointsAttr([(-2, -2, 0), (2, -2, 0), (2, 2, 0), (-2, 2, 0)])
-    m.CreateFaceVertexCountsAttr([4])
-    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-    m.CreateSubdivisionSchemeAttr("none")
-    mat = UsdShade.Material.Define(st, "/M")
-    sh = UsdShade.Shader.Define(st, "/M/PS")
-    sh.CreateIdAttr("UsdPreviewSurface")
-    for k, (t, v) in inputs.items():
-        sh.CreateInput(k, getattr(Sdf.ValueTypeNames, t)).Set(v)
-    mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)
+    quad(st, "/Plate", -2, 2, -2, 2, 0, inputs)
     light = UsdLux.RectLight.Define(st, "/Panel")
     light.CreateIntensityAttr(2.0)
     light.CreateWidthAttr(1.0)
