@@ -96,6 +96,10 @@ def add_render_arguments(p) -> None:
                    "cage; medium/high/veryhigh = 1/2/3 uniform levels)")
     p.add_argument("--aa", type=int, default=4, metavar="N",
                    help="MSAA samples (1 = none); the driver may round up (default 4)")
+    p.add_argument("--supersample", type=int, metavar="N",
+                   help="render N x N texels a pixel and box-filter them into it, as the "
+                        "reference renderer integrates a pixel (1..4; default 1, "
+                        "--quality final: 3); costs about N^2 the per-pixel work")
     p.add_argument("--purposes", default="proxy",
                    help="comma-separated purposes drawn besides 'default': render, proxy, guide "
                    "(default proxy, like usdrecord)")

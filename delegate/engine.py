@@ -48,6 +48,7 @@ from hdfx.textures.auto_size import (AUTO_TEXTURE_MIN, auto_sizes,  # noqa: F401
 from hdfx.usd.validity import camera_problem, format_time
 
 AOVS = ("color", "depth", "normal", "primId")
+MAX_SUPERSAMPLE = 4
 REBUILT_KEYS = ("programs", "textures", "buffers", "shadow_maps")
 # Textured domes whose prefiltered level 0 is wider than this prefilter on GL ("auto";
 # textures/light_files.py, where the registry's commit prefilters).
@@ -57,6 +58,11 @@ from hdfx.textures.light_files import GL_PREFILTER_MIN_WIDTH  # noqa: E402,F401
 @dataclass
 class RenderSettings:
     samples: int = 4                      # MSAA samples asked for (1 = none)
+    # Supersampling: the main pass renders N x N texels a frame pixel (each with `samples`
+    # MSAA samples) and the resolve box-filters them into the pixel, as the reference
+    # renderer integrates a pixel (passes/resolve_pass.py). 1..4; costs about N^2 the
+    # per-pixel work. Shadow maps and texture sizes stay planned for the frame's pixels.
+    supersample: int = 1
     purposes: tuple[str, ...] = DEFAULT_PURPOSES
     headlight: bool = True                # usdview's camera light when the stage has no lights
     conform_policy: str = "expandAperture"
@@ -125,6 +131,11 @@ class RenderSettings:
     dome_volume_directions: int = 64
     dome_volume_cells: int = 32768
     dome_occlusion_radius: float | None = None
+    # "volume": the specular visibility along the reflection vector r. "glossy" (default):
+    # for lobes narrower than alpha 0.15 the grid's order-2 coefficients deconvolved from the
+    # clamped cosine (sharper along r; shaders/shadows.glsl); "cosine": read through the
+    # clamped cosine around r for every lobe (the model before; README "Accuracy and cost").
+    dome_specular_occlusion: str = "glossy"
     # The dome's split-sum terms (A, B): "table" (materials/dfg.py, integrated from the numpy
     # BRDF, one texture lookup) or "analytic" (Karis 2014's closed-form fit, no lookup).
     dfg: str = "table"
@@ -205,6 +216,7 @@ class Engine:
                               ("shading_path", ("deferred", "forward")),
                               ("area_specular", ("auto", "ltc", "point")),
                               ("specular_aa", ("off", "on")),
+                              ("dome_specular_occlusion", ("glossy", "cosine")),
                               ("post_aa", POST_AA_MODES)):
             value = getattr(settings or RenderSettings(), name)
             if value not in allowed:
@@ -241,6 +253,10 @@ class Engine:
         if not (isinstance(k, int) and 1 <= k <= 16):
             raise HdfxError(f"RenderSettings.dome_shadow_directions must be an integer in "
                             f"1..16, not {k!r}")
+        ss = (settings or RenderSettings()).supersample
+        if not (isinstance(ss, int) and not isinstance(ss, bool) and 1 <= ss <= MAX_SUPERSAMPLE):
+            raise HdfxError(f"supersample (--supersample) must be an integer in "
+                            f"1..{MAX_SUPERSAMPLE} (texels a side per pixel), not {ss!r}")
         lt = (settings or RenderSettings()).light_tiles
         if lt not in (0, 8, 16, 32) or isinstance(lt, bool):
             raise HdfxError(f"RenderSettings.light_tiles must be 0 (off), 8, 16 or 32 pixels, "
@@ -334,6 +350,16 @@ class Engine:
     def samples(self) -> int:
         n = max(1, int(self.settings.samples))
         return min(n, self.gl.max_samples) if n > 1 else 1
+
+    def _supersample(self, w: int, h: int) -> int:
+        """RenderSettings.supersample, checked against the driver's largest target."""
+        n = self.settings.supersample
+        limit = self.gl.ctx.info["GL_MAX_TEXTURE_SIZE"]
+        if n > 1 and max(w, h) * n > limit:
+            raise HdfxError(f"supersample {n} at {w}x{h} needs {w * n}x{h * n} targets; this "
+                            f"driver allows at most {limit} texels a side (lower "
+                            f"--supersample or the image size)")
+        return n
 
     def prepare_range(self, times: list[float | None], camera: Any = None,
                       width: int | None = None, height: int | None = None) -> list[dict]:
@@ -520,7 +546,8 @@ class Engine:
                             for e in self._plan.info]
         ms["shadows"] = (_time.perf_counter() - ts) * 1e3
         targets = self.registry.render_targets(w, h, self.samples, internal,
-                                               self.settings.color_target)
+                                               self.settings.color_target,
+                                               self._supersample(w, h))
         t3 = _time.perf_counter()
         config = self._dome_occlusion(packed.config)
         config, late_textures = self._dome_volume_config(config, volume)

@@ -117,6 +117,9 @@ class LightConfig:
     # The dome's own occlusion from the traced grid (RenderSettings.dome_occlusion "volume",
     # passes/dome_volume.py: units 21-24).
     dome_volume: bool = False
+    # RenderSettings.dome_specular_occlusion "cosine": the grid's specular visibility read
+    # through the clamped cosine around r for every lobe (the model before the glossy one).
+    dome_volume_cosine: bool = False
 
     def defines(self) -> tuple[tuple[str, object], ...]:
         from hdfx.passes.lighting import group_loops
@@ -135,6 +138,8 @@ class LightConfig:
                 d.append(("DOME_SHADOW_DIRECTIONS", self.dome_shadowmaps))
             if self.dome_volume:
                 d.append(("HAS_DOME_VOLUME", True))
+                if self.dome_volume_cosine:
+                    d.append(("DOME_VOLUME_COSINE_SPECULAR", True))
             if self.dfg_analytic:
                 d.append(("DFG_ANALYTIC", True))
         if self.area_as_point and any(g.startswith("sphere") for g in self.groups):

@@ -1,15 +1,27 @@
-// MSAA resolve: colour is the mean of the samples (non-finite samples dropped, so one Inf
-// cannot turn a pixel NaN); data AOVs take the nearest-to-camera covered sample, never a
-// blend of two surfaces.
-uniform sampler2DMS u_color;
+// Resolve of the main pass's targets to the frame: each frame pixel covers SUPERSAMPLE x
+// SUPERSAMPLE texels of the main targets (RenderSettings.supersample), each with SAMPLES
+// MSAA samples (MSAA: multisampled targets). Colour is the mean of all of them, a box filter
+// over the pixel as the reference renderer's (non-finite samples dropped, so one Inf cannot
+// turn a pixel NaN); data AOVs take the nearest-to-camera covered sample, never a blend of
+// two surfaces.
+#if MSAA
+#define TARGET sampler2DMS
+#define UTARGET usampler2DMS
+#define FETCH(t, p, s) texelFetch(t, p, s)
+#else
+#define TARGET sampler2D
+#define UTARGET usampler2D
+#define FETCH(t, p, s) texelFetch(t, p, 0)
+#endif
+uniform TARGET u_color;
 #ifdef RESOLVE_DEPTH
-uniform sampler2DMS u_depth;
+uniform TARGET u_depth;
 #endif
 #ifdef RESOLVE_NORMAL
-uniform sampler2DMS u_normal;
+uniform TARGET u_normal;
 #endif
 #ifdef RESOLVE_PRIMID
-uniform usampler2DMS u_prim_id;
+uniform UTARGET u_prim_id;
 #endif
 
 layout(location = 0) out vec4 o_color;
@@ -24,28 +36,33 @@ layout(location = RESOLVE_PRIMID) out uint o_prim_id;
 #endif
 
 void main() {
-    ivec2 p = ivec2(gl_FragCoord.xy);
+    ivec2 base = ivec2(gl_FragCoord.xy) * SUPERSAMPLE;
     vec4 sum = vec4(0.0);
-    for (int s = 0; s < SAMPLES; ++s) {
-        vec4 c = texelFetch(u_color, p, s);
-        sum += any(isnan(c)) || any(isinf(c)) ? vec4(0.0) : c;
-    }
-    o_color = sum / float(SAMPLES);
+    for (int j = 0; j < SUPERSAMPLE; ++j)
+        for (int i = 0; i < SUPERSAMPLE; ++i)
+            for (int s = 0; s < SAMPLES; ++s) {
+                vec4 c = FETCH(u_color, base + ivec2(i, j), s);
+                sum += any(isnan(c)) || any(isinf(c)) ? vec4(0.0) : c;
+            }
+    o_color = sum / float(SAMPLES * SUPERSAMPLE * SUPERSAMPLE);
 #if defined(RESOLVE_DEPTH) || defined(RESOLVE_NORMAL) || defined(RESOLVE_PRIMID)
+    ivec2 best_p = base;
     int best = 0;
 #ifdef RESOLVE_DEPTH
     float best_d = 3.4e38;
-    for (int s = 0; s < SAMPLES; ++s) {
-        float d = texelFetch(u_depth, p, s).r;
-        if (d > 0.0 && d < best_d) { best_d = d; best = s; }
-    }
-    o_depth = texelFetch(u_depth, p, best).r;
+    for (int j = 0; j < SUPERSAMPLE; ++j)
+        for (int i = 0; i < SUPERSAMPLE; ++i)
+            for (int s = 0; s < SAMPLES; ++s) {
+                float d = FETCH(u_depth, base + ivec2(i, j), s).r;
+                if (d > 0.0 && d < best_d) { best_d = d; best_p = base + ivec2(i, j); best = s; }
+            }
+    o_depth = FETCH(u_depth, best_p, best).r;
 #endif
 #ifdef RESOLVE_NORMAL
-    o_normal = texelFetch(u_normal, p, best);
+    o_normal = FETCH(u_normal, best_p, best);
 #endif
 #ifdef RESOLVE_PRIMID
-    o_prim_id = texelFetch(u_prim_id, p, best).r;
+    o_prim_id = FETCH(u_prim_id, best_p, best).r;
 #endif
 #endif
 }

@@ -380,9 +380,22 @@ vec2 dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha) {
     float ok = step(1e-3, c.y);
     float inv = ok / max(c.y, 1e-3);
     float e_all_n = max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x);
-    float e_all_r = max(dome_sh_eval(fa, fb, fc, r), 1e-3 * fa.x);
     float vd = mix(1.0, dome_sh_eval(a, b, c.x, n) * inv / e_all_n, ok);
+#ifdef DOME_VOLUME_COSINE_SPECULAR
+    float e_all_r = max(dome_sh_eval(fa, fb, fc, r), 1e-3 * fa.x);
     float vs = mix(1.0, dome_sh_eval(a, b, c.x, r) * inv / e_all_r, ok);
+#else
+    // A glossy lobe is far narrower than the clamped cosine the coefficients are convolved
+    // with: for alpha below 0.05 the bands are deconvolved by the cosine's own factors
+    // (A_0 / A_1 = 1.5, A_0 / A_2 = 4; Ramamoorthi & Hanrahan 2001), the sharpest order-2
+    // visibility along r, blended back to the cosine form by alpha 0.15, where the order-2
+    // ringing measured worse (RenderSettings.dome_specular_occlusion; README).
+    float g = 1.0 - smoothstep(0.05, 0.15, alpha);
+    vec4 ka = vec4(1.0, vec3(mix(1.0, 1.5, g)));
+    float k2 = mix(1.0, 4.0, g);
+    float e_all_g = max(dome_sh_eval(fa * ka, fb * k2, fc * k2, r), 1e-3 * fa.x);
+    float vs = mix(1.0, dome_sh_eval(a * ka, b * k2, c.x * k2, r) * inv / e_all_g, ok);
+#endif
     return clamp(vec2(vd, mix(vs, vd, clamp(alpha * alpha, 0.0, 1.0))), 0.0, 1.0);
 }
 #endif

@@ -209,6 +209,8 @@ def _engine_settings(args, purposes):
                                  {"texture_lod_bias": args.textureLodBias}),
                               **({} if getattr(args, "shadowTexels", None) is None else
                                  {"shadow_texels": args.shadowTexels}),
+                              **({} if getattr(args, "supersample", None) is None else
+                                 {"supersample": args.supersample}),
                               texture_memory=getattr(args, "textureMemory", None),
                               specialisation=args.specialisation,
                               dome_visible=args.enableDomeLightVisibility,
@@ -222,7 +224,8 @@ def _engine_settings(args, purposes):
     if args.quality:
         from hdfx.quality import apply_preset
 
-        given = {"samples": "--aa", "shadow_filter": "--shadowFilter",
+        given = {"samples": "--aa", "supersample": "--supersample",
+                 "shadow_texels": "--shadowTexels", "shadow_filter": "--shadowFilter",
                  "shadow_resolution": "--shadowResolution", "texture_size": "--textureSize",
                  "texture_max_size": "--textureMaxSize", "dome_occlusion": "--domeOcclusion",
                  "post_aa": "--postAA"}

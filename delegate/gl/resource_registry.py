@@ -939,9 +939,13 @@ class ResourceRegistry:
 
     # ------------------------------------------------------------------ targets
     def render_targets(self, width: int, height: int, samples: int,
-                       aovs: tuple[str, ...], color_dtype: str = "f2") -> dict:
-        """MSAA targets for the main pass plus single-sample resolve targets, cached."""
-        key = (width, height, samples, aovs, color_dtype)
+                       aovs: tuple[str, ...], color_dtype: str = "f2",
+                       supersample: int = 1) -> dict:
+        """Targets for the main pass at ``supersample`` x the frame's size in each direction
+        (``samples`` MSAA samples) plus the frame-sized single-sample targets the resolve
+        pass writes (passes/resolve_pass.py), cached. Without MSAA and supersampling the main
+        pass renders into the resolved targets directly."""
+        key = (width, height, samples, aovs, color_dtype, supersample)
         t = self._render_targets.get(key)
         if t is not None:
             return t
@@ -956,6 +960,8 @@ class ResourceRegistry:
         ms, rs, release = {}, {}, []
         names = ["color"] + [a for a in ("depth", "normal", "primId") if a in aovs]
         msaa = samples > 1
+        resolving = msaa or supersample > 1
+        size = (width * supersample, height * supersample)
         for name in names:
             comps, dtype = formats[name]
             rs[name] = ctx.texture((width, height), comps,
@@ -963,17 +969,23 @@ class ResourceRegistry:
             rs[name].filter = (moderngl.NEAREST, moderngl.NEAREST)
             release.append(rs[name])
             if msaa:
-                ms[name] = ctx.texture((width, height), comps, dtype=dtype, samples=samples)
+                ms[name] = ctx.texture(size, comps, dtype=dtype, samples=samples)
                 release.append(ms[name])
-            else:               # no MSAA: the main pass renders into the resolved targets
+            elif resolving:     # supersampled, one sample a texel
+                ms[name] = ctx.texture(size, comps, dtype=dtype)
+                ms[name].filter = (moderngl.NEAREST, moderngl.NEAREST)
+                release.append(ms[name])
+            else:               # the main pass renders into the resolved targets
                 ms[name] = rs[name]
-        depth = ctx.depth_texture((width, height), samples=samples if msaa else 0)
+        depth = ctx.depth_texture(size, samples=samples if msaa else 0)
         release.append(depth)
         fbo = ctx.framebuffer(color_attachments=[ms[n] for n in names], depth_attachment=depth)
-        resolve_fbo = ctx.framebuffer(color_attachments=[rs[n] for n in names]) if msaa else fbo
-        release += [fbo, resolve_fbo] if msaa else [fbo]
+        resolve_fbo = ctx.framebuffer(color_attachments=[rs[n] for n in names]) \
+            if resolving else fbo
+        release += [fbo, resolve_fbo] if resolving else [fbo]
         t = {"fbo": fbo, "resolve_fbo": resolve_fbo, "ms": ms, "resolved": rs, "names": names,
              "depth": depth, "release": release, "samples": samples,
+             "supersample": supersample,
              "actual_samples": self._actual_samples(fbo, samples)}
         self._render_targets[key] = t
         self.counters["render_targets"] += 1

@@ -564,7 +564,8 @@ class LightPacking:
         point sphere lights when ``area_lights`` is "point", the area-light specular model of
         ``area_specular`` (LTC for rect / disk / cylinder under "auto", for spheres too under
         "ltc", the representative point everywhere under "point"), the lobes widened by the
-        normal's screen-space variation when ``specular_aa`` is "on", and with the dome's
+        normal's screen-space variation when ``specular_aa`` is "on", the grid's cosine
+        specular visibility when ``dome_specular_occlusion`` is "cosine", and with the dome's
         screen-space occlusion switched on when the scene has a dome, ``dome_occlusion`` is
         "ssao" and shading is full (the same object while ``config`` is, so the main pass
         keeps its plan), setting the occlusion pass's world radius for this frame."""
@@ -577,13 +578,15 @@ class LightPacking:
         spec_point = settings.area_specular == "point"
         sphere_ltc = settings.area_specular == "ltc"
         spec_aa = getattr(settings, "specular_aa", "off") == "on"
-        if analytic or point or spec_point or sphere_ltc or spec_aa:
+        cosine = getattr(settings, "dome_specular_occlusion", "glossy") == "cosine"
+        if analytic or point or spec_point or sphere_ltc or spec_aa or cosine:
             if self.variant_config is None or self.variant_config[0] is not config:
                 self.variant_config = (config, replace(config, dfg_analytic=analytic,
                                                        area_as_point=point,
                                                        area_specular_point=spec_point,
                                                        sphere_specular_ltc=sphere_ltc,
-                                                       specular_aa=spec_aa))
+                                                       specular_aa=spec_aa,
+                                                       dome_volume_cosine=cosine))
             config = self.variant_config[1]
         if not (config.dome and settings.dome_occlusion == "ssao"
                 and settings.shading != "unlit" and dome_casts):

@@ -421,7 +421,7 @@ class MainPass:
                 self._face_state(g)
                 self._draw(rec, g.count, g.start)
 
-        w, h = targets["resolved"]["color"].size
+        w, h = targets["ms"]["color"].size      # the main targets' (supersampled) size
         tex = ao_pass.execute(camera, w, h, reversed_z, draw)
         tex.use(location=AO_UNIT)
         GL.glBindSampler(AO_UNIT, 0)

@@ -1,8 +1,13 @@
-"""The resolve pass: multisampled targets -> single-sample AOVs.
+"""The resolve pass: the main pass's multisampled and/or supersampled targets -> the frame's
+single-sample AOVs.
 
-Colour averages the finite samples; depth, normal and primId take the sample nearest to the
-camera (a data AOV must never blend two surfaces). Without MSAA the main pass renders into
-the resolved targets directly and the resolve itself does nothing.
+Each frame pixel gathers ``supersample`` x ``supersample`` texels of the main targets
+(RenderSettings.supersample), each with its MSAA samples. Colour averages the finite samples:
+a box filter over the pixel, the reference renderer's pixel filter (reference/integrator.py:
+stratified samples over the pixel, summed with equal weights). Depth, normal and primId take
+the sample nearest to the camera (a data AOV must never blend two surfaces). Without MSAA or
+supersampling the main pass renders into the resolved targets directly and the resolve
+itself does nothing.
 
 With order-independent transparency (``transparency = "oit"``) the translucent layers sit in
 the weighted blended OIT targets after the main pass; they are composited over the opaque
@@ -24,10 +29,12 @@ class ResolvePass:
     def execute(self, targets: dict) -> None:
         if targets.get("oit_active"):
             self._composite_oit(targets)
-        if targets["samples"] <= 1:
+        msaa = targets["samples"] > 1
+        if not msaa and targets["supersample"] <= 1:
             return
         names = targets["names"]
-        defines = [("SAMPLES", targets["actual_samples"])]
+        defines = [("SAMPLES", targets["actual_samples"] if msaa else 1),
+                   ("MSAA", int(msaa)), ("SUPERSAMPLE", targets["supersample"])]
         for i, name in enumerate(names[1:], start=1):
             defines.append((f"RESOLVE_{name.upper()}", i))
         key = ShaderKey("fullscreen.vert.glsl", "resolve.frag.glsl", tuple(sorted(defines)))

@@ -27,6 +27,9 @@ import numpy as np
 #: (knob, RenderSettings field, values swept, best value); "max" = the largest the driver has.
 KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
     ("anti-aliasing (MSAA samples)", "samples", (1, 4, 8, 16), "max"),
+    # Best at 1 so the sweep stays affordable (each row pays N^2 the per-pixel work); its
+    # rows show what 2 and 3 buy, the presets row what `final` (3, without MSAA) does.
+    ("supersampling (texels a side per pixel, box-resolved)", "supersample", (1, 2, 3), 1),
     # Best at 1: on llvmpipe 2x-16x anisotropy multiplies a textured frame's cost ~20-600x
     # (README), which would make every other row of the sweep unaffordable; its own rows
     # still show what 2x and 4x buy.
@@ -50,6 +53,8 @@ KNOBS: tuple[tuple[str, str, tuple, object], ...] = (
      (32, 64, 128), 64),
     ("dome volume points (dome_occlusion volume)", "dome_volume_cells",
      (8192, 32768, 131072), 32768),
+    ("dome volume specular visibility (dome_occlusion volume)", "dome_specular_occlusion",
+     ("cosine", "glossy"), "glossy"),
     ("split-sum DFG: table lookup vs analytic", "dfg", ("table", "analytic"), "table"),
     ("area-light approximation (sphere lights)", "area_lights", ("area", "point"), "area"),
     ("area-light specular (LTC vs representative point)", "area_specular", ("point", "auto", "ltc"), "ltc"),
