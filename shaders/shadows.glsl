@@ -352,38 +352,49 @@ vec2 dome_shadow_visibility(vec3 p, vec3 ng, vec3 r, float alpha) {
 
 #ifdef HAS_DOME_VOLUME
 // The dome's own occlusion traced into a world-space grid (delegate/passes/dome_volume.py):
-// per point the order-2 SH polynomial of the visible dome's clamped-cosine sum, units 21
-// (c0..c3), 22 (c4..c7), 23 (c8, valid), premultiplied by the validity (0 inside geometry);
-// unit 24 texel 0 = (grid origin, cell), 1 = (1 / dims), 2..4 the coefficients with every
-// direction visible. Sampled trilinearly half a cell off the surface along the geometric
-// normal; returns (V diffuse = E_occ(n) / E_all(n), V specular the same at r blended
-// towards V diffuse by alpha^2).
-layout(binding = 21) uniform sampler3D u_dome_vol_a;
-layout(binding = 22) uniform sampler3D u_dome_vol_b;
-layout(binding = 23) uniform sampler3D u_dome_vol_c;
+// per point and colour channel the order-2 SH polynomial of the visible dome's
+// clamped-cosine sum; units 21, 22 (red c0..c3, c4..c7), 23, 26 (green), 27, 28 (blue),
+// 29 (c8 of red, green, blue; validity), premultiplied by the validity (0 inside geometry);
+// unit 24 texel 0 = (grid origin, cell), 1 = (1 / dims), 2..8 the coefficients with every
+// direction visible in the same order. Sampled trilinearly half a cell off the surface
+// along the geometric normal; gives per channel V diffuse = E_occ(n) / E_all(n) and V
+// specular the same at r (glossy lobes: deconvolved, below) blended towards V diffuse by
+// alpha^2.
+layout(binding = 21) uniform sampler3D u_dome_vol_r0;
+layout(binding = 22) uniform sampler3D u_dome_vol_r1;
+layout(binding = 23) uniform sampler3D u_dome_vol_g0;
+layout(binding = 26) uniform sampler3D u_dome_vol_g1;
+layout(binding = 27) uniform sampler3D u_dome_vol_b0;
+layout(binding = 28) uniform sampler3D u_dome_vol_b1;
+layout(binding = 29) uniform sampler3D u_dome_vol_c8;
 layout(binding = 24) uniform sampler2D u_dome_vol_frame;
 float dome_sh_eval(vec4 a, vec4 b, float c8, vec3 d) {
     return a.x + a.y * d.y + a.z * d.z + a.w * d.x + b.x * d.x * d.y + b.y * d.y * d.z
          + b.z * (3.0 * d.z * d.z - 1.0) + b.w * d.x * d.z + c8 * (d.x * d.x - d.y * d.y);
 }
-vec2 dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha) {
+// One channel: (V diffuse at n, V specular at r) from its occluded coefficients (a, b, c8)
+// and its unoccluded ones (fa, fb, fc); ka / k2 scale bands 1 / 2 for the specular read.
+vec2 dome_volume_channel(vec4 a, vec4 b, float c8, vec4 fa, vec4 fb, float fc, float inv,
+                         float ok, vec3 n, vec3 r, vec4 ka, float k2) {
+    float e_all_n = max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x);
+    float e_all_r = max(dome_sh_eval(fa * ka, fb * k2, fc * k2, r), 1e-3 * fa.x);
+    float vd = mix(1.0, dome_sh_eval(a, b, c8, n) * inv / e_all_n, ok);
+    float vs = mix(1.0, dome_sh_eval(a * ka, b * k2, c8 * k2, r) * inv / e_all_r, ok);
+    return vec2(vd, vs);
+}
+void dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha,
+                            out vec3 vis_d, out vec3 vis_s) {
     vec4 f0 = texelFetch(u_dome_vol_frame, ivec2(0, 0), 0);
     vec4 f1 = texelFetch(u_dome_vol_frame, ivec2(1, 0), 0);
-    vec4 fa = texelFetch(u_dome_vol_frame, ivec2(2, 0), 0);
-    vec4 fb = texelFetch(u_dome_vol_frame, ivec2(3, 0), 0);
-    float fc = texelFetch(u_dome_vol_frame, ivec2(4, 0), 0).x;
+    vec4 fc8 = texelFetch(u_dome_vol_frame, ivec2(8, 0), 0);
     vec3 uvw = ((p + ng * (0.5 * f0.w) - f0.xyz) / f0.w + 0.5) * f1.xyz;
-    vec4 a = texture(u_dome_vol_a, uvw);
-    vec4 b = texture(u_dome_vol_b, uvw);
-    vec2 c = texture(u_dome_vol_c, uvw).xy;
+    vec4 c8 = texture(u_dome_vol_c8, uvw);
     // No valid point around (deep inside geometry): unoccluded.
-    float ok = step(1e-3, c.y);
-    float inv = ok / max(c.y, 1e-3);
-    float e_all_n = max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x);
-    float vd = mix(1.0, dome_sh_eval(a, b, c.x, n) * inv / e_all_n, ok);
+    float ok = step(1e-3, c8.w);
+    float inv = ok / max(c8.w, 1e-3);
 #ifdef DOME_VOLUME_COSINE_SPECULAR
-    float e_all_r = max(dome_sh_eval(fa, fb, fc, r), 1e-3 * fa.x);
-    float vs = mix(1.0, dome_sh_eval(a, b, c.x, r) * inv / e_all_r, ok);
+    vec4 ka = vec4(1.0);
+    float k2 = 1.0;
 #else
     // A glossy lobe is far narrower than the clamped cosine the coefficients are convolved
     // with: for alpha below 0.05 the bands are deconvolved by the cosine's own factors
@@ -393,9 +404,21 @@ vec2 dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha) {
     float g = 1.0 - smoothstep(0.05, 0.15, alpha);
     vec4 ka = vec4(1.0, vec3(mix(1.0, 1.5, g)));
     float k2 = mix(1.0, 4.0, g);
-    float e_all_g = max(dome_sh_eval(fa * ka, fb * k2, fc * k2, r), 1e-3 * fa.x);
-    float vs = mix(1.0, dome_sh_eval(a * ka, b * k2, c.x * k2, r) * inv / e_all_g, ok);
 #endif
-    return clamp(vec2(vd, mix(vs, vd, clamp(alpha * alpha, 0.0, 1.0))), 0.0, 1.0);
+    vec2 vr = dome_volume_channel(texture(u_dome_vol_r0, uvw), texture(u_dome_vol_r1, uvw),
+                                  c8.x, texelFetch(u_dome_vol_frame, ivec2(2, 0), 0),
+                                  texelFetch(u_dome_vol_frame, ivec2(3, 0), 0), fc8.x,
+                                  inv, ok, n, r, ka, k2);
+    vec2 vg = dome_volume_channel(texture(u_dome_vol_g0, uvw), texture(u_dome_vol_g1, uvw),
+                                  c8.y, texelFetch(u_dome_vol_frame, ivec2(4, 0), 0),
+                                  texelFetch(u_dome_vol_frame, ivec2(5, 0), 0), fc8.y,
+                                  inv, ok, n, r, ka, k2);
+    vec2 vb = dome_volume_channel(texture(u_dome_vol_b0, uvw), texture(u_dome_vol_b1, uvw),
+                                  c8.z, texelFetch(u_dome_vol_frame, ivec2(6, 0), 0),
+                                  texelFetch(u_dome_vol_frame, ivec2(7, 0), 0), fc8.z,
+                                  inv, ok, n, r, ka, k2);
+    vis_d = clamp(vec3(vr.x, vg.x, vb.x), 0.0, 1.0);
+    vec3 vs = vec3(vr.y, vg.y, vb.y);
+    vis_s = clamp(mix(vs, vis_d, clamp(alpha * alpha, 0.0, 1.0)), 0.0, 1.0);
 }
 #endif

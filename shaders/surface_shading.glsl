@@ -64,9 +64,10 @@ void shade_surface(MaterialInputs mi, vec3 p, vec3 ng, vec3 v, out vec3 diffuse_
         {
             // The dome's visibility traced into a world-space grid (passes/dome_volume.py,
             // shaders/shadows.glsl dome_volume_visibility): diffuse and specular ratios.
-            vec2 vv = dome_volume_visibility(p, ng, n, reflect(-v, n), surf.alpha);
-            dd *= vv.x;
-            ds *= vv.y;
+            vec3 vis_d, vis_s;
+            dome_volume_visibility(p, ng, n, reflect(-v, n), surf.alpha, vis_d, vis_s);
+            dd *= vis_d;
+            ds *= vis_s;
         }
 #endif
         diffuse_part += dd * u_dome_params.x;

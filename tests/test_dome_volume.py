@@ -185,3 +185,71 @@ def test_a_second_process_loads_the_grid_from_the_cache(tmp_path, monkeypatch):
     assert out[0][0] > 0 and out[1][0] == 0
     assert np.array_equal(out[0][1], out[1][1])
     assert len(list((tmp_path / "cache" / "dome_volume").iterdir())) == 1
+
+
+def test_the_grid_keeps_the_visible_domes_colour(tmp_path, monkeypatch):
+    """A box open at the top under a dome that is blue above the horizon and brown below: its
+    walls see the sky and none of the ground (the floor hides it), so they are lit blue. The
+    grid's visibility is per colour channel (passes/dome_volume.py ``direction_chroma``):
+    the wall's colour (each channel over the three's sum) is within 4 % of the reference's;
+    one luminance ratio on the whole dome's irradiance (the grid before, ``direction_chroma``
+    all ones) tints it brown: its blue share falls short by more."""
+    import OpenImageIO as oiio
+
+    from stages import reference_pair
+
+    h, w = 32, 64
+    sky = np.zeros((h, w, 3), np.float32)
+    sky[: h // 2] = (0.15, 0.35, 0.9)               # rows 0..15: above the horizon (+Y)
+    sky[h // 2:] = (0.45, 0.25, 0.08)
+    tex = tmp_path / "sky.exr"
+    out = oiio.ImageOutput.create(str(tex))
+    out.open(str(tex), oiio.ImageSpec(w, h, 3, "float"))
+    out.write_image(sky)
+    out.close()
+    path = str(tmp_path / "box.usda")
+    st = Usd.Stage.CreateNew(path)
+    UsdGeom.SetStageUpAxis(st, "Y")
+    mat = _material(st, "/Looks/White")
+    s = 1.5
+    _quad(st, "/World/floor", [(-s, 0, -s), (-s, 0, s), (s, 0, s), (s, 0, -s)], mat)
+    _quad(st, "/World/back", [(-s, 0, -s), (s, 0, -s), (s, 2, -s), (-s, 2, -s)], mat)
+    _quad(st, "/World/left", [(-s, 0, -s), (-s, 2, -s), (-s, 2, s), (-s, 0, s)], mat)
+    _quad(st, "/World/right", [(s, 0, -s), (s, 0, s), (s, 2, s), (s, 2, -s)], mat)
+    _quad(st, "/World/front", [(-s, 0, s), (-s, 2, s), (s, 2, s), (s, 0, s)], mat)
+    cam = UsdGeom.Camera.Define(st, "/cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 1.0, 1.2))
+    cam.CreateFocalLengthAttr(24)
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.01, 100.0))
+    dome = UsdLux.DomeLight.Define(st, "/Dome")
+    dome.CreateIntensityAttr(1.0)
+    dome.CreateTextureFileAttr(Sdf.AssetPath("./sky.exr"))
+    dome.CreateTextureFormatAttr("latlong")
+    st.SetStartTimeCode(1)
+    st.SetEndTimeCode(1)
+    st.Save()
+    reference, _floor = reference_pair(path, 48, 36, 32)
+    wall = (slice(4, 16), slice(12, 36))        # the back wall, above the floor's edge
+
+    def gl_wall():
+        eng = Engine(settings=RenderSettings(dome_occlusion="volume", samples=1))
+        try:
+            eng.open(path)
+            img = eng.render(1.0, camera="/cam", width=48, height=36).aovs["color"]
+        finally:
+            eng.close()
+        return img[wall][..., :3].reshape(-1, 3).mean(0)
+
+    r = reference[wall][..., :3].reshape(-1, 3).mean(0)
+    g = gl_wall()
+    assert r.sum() > 0.05 and r[2] > r[0]           # lit, and blue: it sees the sky only
+    share_r, share_g = r / r.sum(), g / g.sum()
+    assert np.allclose(share_g, share_r, rtol=0.04), (share_g, share_r)
+    assert 0.85 < g.sum() / r.sum() < 1.15, (g, r)
+    import hdfx.passes.dome_volume as dv
+
+    monkeypatch.setattr(dv, "direction_chroma", lambda d, env=None: np.ones((len(d), 3)))
+    lum = gl_wall()
+    share_l = lum / lum.sum()
+    assert share_l[2] < share_r[2] * 0.96, (share_l, share_r)
+    assert np.abs(share_l - share_r).max() > np.abs(share_g - share_r).max()

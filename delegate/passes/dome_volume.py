@@ -20,12 +20,17 @@ a face's hemisphere is not the receiver's: it now stores the order-2 spherical h
 the visible, weighted directions instead, see ``sh_poly``.) Per point the 9 coefficients of
 E_occ(n) = sum_k w_k vis_k max(n.l_k, 0) in order-2 SH; the receiver reads
 V(n) = E_occ(n) / E_all(n), E_all the same sum with every direction visible (global).
+Per colour channel: the weights are w_k L_c(l_k) / Y(L(l_k)) (``direction_chroma``), so V is
+a colour, the visible part of the dome's own colours (27 coefficients a point). With one
+luminance ratio for all three, the sample shot's walls - which see the blue sky over the
+room and none of the brown ground below the floor - came out 5 % too red and 10 % too
+little blue (frame 12, dome alone against the reference).
 
 Inside geometry a point sees back faces: a point whose rays meet a back face of a
 single-sided triangle in more than ``INSIDE_FRACTION`` of its directions is marked invalid
 (weight 0), so the filtering never pulls darkness from inside a wall or a crate onto its
-surface. The two RGBA16F 3D textures hold (V_+x, V_+y, V_+z, valid) and
-(V_-x, V_-y, V_-z, valid) premultiplied by the validity; the shader
+surface. The seven RGBA16F 3D textures (``COEFFICIENT_UNITS``) hold the coefficients
+premultiplied by the validity, and the validity; the shader
 (shaders/shadows.glsl ``dome_volume_visibility``) samples them trilinearly at the receiver
 moved half a cell along its geometric normal and divides by the filtered validity. Known
 limit: a point less than half a cell behind a *double-sided* surface sees it as an occluder
@@ -57,6 +62,11 @@ import math
 import numpy as np
 
 INSIDE_FRACTION = 0.25
+#: Texture units of the seven coefficient textures (red, green, blue x c0-3 / c4-7, then
+#: c8 x 3 + validity) and of the frame (shaders/shadows.glsl HAS_DOME_VOLUME).
+COEFFICIENT_UNITS = (21, 22, 23, 26, 27, 28, 29)
+FRAME_UNIT = 24
+FRAME_TEXELS = 9
 DEFAULT_DIRECTIONS = 64
 DEFAULT_MAX_CELLS = 32768
 LUMA = np.array([0.2126, 0.7152, 0.0722])
@@ -83,6 +93,22 @@ def volume_directions(k: int, environment=None) -> tuple[np.ndarray, np.ndarray]
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     total = float(w.sum())
     return d, (w / total if total > 0 else np.full(k, 1.0 / k))
+
+
+def direction_chroma(dirs: np.ndarray, environment=None) -> np.ndarray:
+    """(K,3) each direction's dome colour over its luminance, L_c(l_k) / Y(L(l_k)) (ones for
+    a textureless dome, whose colour is the same everywhere, and where Y is 0): the
+    luminance weights w_k times this are the per-channel weights, so the grid holds the
+    visible dome's colour too - a room open to a blue sky and closed to a brown ground is lit
+    blue, which a luminance ratio applied to the whole dome's irradiance tints brown."""
+    if environment is None:
+        return np.ones((len(dirs), 3))
+    rad = np.asarray(environment.radiance(dirs), np.float64).reshape(len(dirs), 3)
+    y = rad @ LUMA
+    ok = y > 1e-12
+    out = np.ones((len(dirs), 3))
+    out[ok] = rad[ok] / y[ok, None]
+    return out
 
 
 def sh_poly(d: np.ndarray) -> np.ndarray:
@@ -324,6 +350,7 @@ class DomeVolume:
         self.vis = None             # (P,K) bool visible
         self.back = None            # (P,K) bool ray met a back face first
         self.points = None
+        self.chroma = None          # (K,3) direction_chroma
         self.grid = None
         self.textures = None
         self.rays_traced = 0        # last update
@@ -367,6 +394,7 @@ class DomeVolume:
                                      indexing="ij")
             self.points = origin + cell * np.stack([ix, iy, iz], -1).reshape(-1, 3)
             self.dirs, self.weights = volume_directions(self.k, environment)
+            self.chroma = direction_chroma(self.dirs, environment)
             self.grid, self.key = grid, key
             self.dynamic = set()
             self.static = _Part(list(items.values()))
@@ -512,44 +540,51 @@ class DomeVolume:
             self.back[p_idx, k_idx] = back
 
     def sh(self, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """((P,9) the occluded irradiance's order-2 SH as the shader evaluates it, (P,)
-        validity) of the module docstring (of ``points`` only when given: the rows an update
-        traced again)."""
+        """((P,3,9) per colour channel the occluded irradiance's order-2 SH as the shader
+        evaluates it, (P,) validity) of the module docstring (of ``points`` only when given:
+        the rows an update traced again)."""
         vis = self.vis if points is None else self.vis[points]
         back = self.back if points is None else self.back[points]
-        coef = (vis.astype(np.float32) @ self.basis)            # (P,9)
+        coef = np.einsum("pk,ckj->pcj", vis.astype(np.float32), self.basis)   # (P,3,9)
         valid = (back.mean(1) <= INSIDE_FRACTION).astype(np.float32)
         return coef, valid
 
     @property
     def basis(self) -> np.ndarray:
-        """(K,9) w_k A_l Y_lm(l_k), in the shader's polynomial form."""
-        return (self.weights[:, None] * sh_poly(self.dirs)).astype(np.float32)
+        """(3,K,9) per colour channel c: w_k chroma_kc A_l Y_lm(l_k), in the shader's
+        polynomial form."""
+        chroma = self.chroma if self.chroma is not None else np.ones((len(self.dirs), 3))
+        w = self.weights[None, :] * chroma.T                    # (3,K)
+        return (w[:, :, None] * sh_poly(self.dirs)[None]).astype(np.float32)
 
     # ------------------------------------------------------------- GL part
     def upload(self, ctx) -> dict:
-        """Texture unit -> texture: 21, 22, 23 the SH coefficients (0-3, 4-7, 8 + validity),
-        24 the grid frame and the unoccluded dome's coefficients (16-19 are the deferred
-        lighting pass's G-buffer, 20 the LTC table)."""
+        """Texture unit -> texture: the per-channel SH coefficients in 21, 22 (red c0-3,
+        c4-7), 23, 26 (green), 27, 28 (blue) and 29 (c8 of red, green, blue, validity), 24
+        the grid frame and the unoccluded dome's coefficients (16-19 are the deferred
+        lighting pass's G-buffer, 20 the LTC table, 25 the tile masks)."""
         nx, ny, nz = self.grid[2]
         if self.packed is None or self.changed is None:
             c, valid = self.sh()
-            self.packed = np.zeros((3, len(c), 4), np.float16)
+            self.packed = np.zeros((7, len(c), 4), np.float16)
             rows = slice(None)
         else:
             rows = self.changed
             c, valid = self.sh(rows)
-        cv = c * valid[:, None]
-        self.packed[0, rows] = cv[:, 0:4]
-        self.packed[1, rows] = cv[:, 4:8]
-        self.packed[2, rows, 0] = cv[:, 8]
-        self.packed[2, rows, 1] = valid
-        frame = np.zeros((1, 5, 4), np.float32)
+        cv = c * valid[:, None, None]
+        for ch in range(3):
+            self.packed[2 * ch, rows] = cv[:, ch, 0:4]
+            self.packed[2 * ch + 1, rows] = cv[:, ch, 4:8]
+        self.packed[6, rows, 0:3] = cv[:, :, 8]
+        self.packed[6, rows, 3] = valid
+        frame = np.zeros((1, FRAME_TEXELS, 4), np.float32)
         frame[0, 0, :3], frame[0, 0, 3] = self.grid[0], self.grid[1]
         frame[0, 1, :3] = 1.0 / np.array([nx, ny, nz], np.float64)
-        full = self.basis.sum(0)                    # every direction visible
-        frame[0, 2], frame[0, 3], frame[0, 4, 0] = full[0:4], full[4:8], full[8]
-        data = [self.packed[i].tobytes() for i in range(3)]
+        full = self.basis.sum(1)                    # (3,9) every direction visible
+        for ch in range(3):
+            frame[0, 2 + 2 * ch], frame[0, 3 + 2 * ch] = full[ch, 0:4], full[ch, 4:8]
+        frame[0, 8, :3] = full[:, 8]
+        data = [self.packed[i].tobytes() for i in range(len(self.packed))]
         if self.textures is None or self.textures[0].size != (nx, ny, nz):
             self.release()
             texs = []
@@ -557,20 +592,21 @@ class DomeVolume:
                 t = ctx.texture3d((nx, ny, nz), 4, b, dtype="f2")
                 t.repeat_x = t.repeat_y = t.repeat_z = False
                 texs.append(t)
-            f = ctx.texture((5, 1), 4, frame.tobytes(), dtype="f4")
+            f = ctx.texture((FRAME_TEXELS, 1), 4, frame.tobytes(), dtype="f4")
             f.filter = (ctx.NEAREST, ctx.NEAREST)
-            self.textures = (texs[0], texs[1], texs[2], f)
+            self.textures = (*texs, f)
         else:
-            for t, b in zip(self.textures[:3], data):
+            for t, b in zip(self.textures[:-1], data):
                 t.write(b)
-            self.textures[3].write(frame.tobytes())
+            self.textures[-1].write(frame.tobytes())
         return self.bindings()
 
     def bindings(self) -> dict:
         if self.textures is None:
             return {}
-        return {21: self.textures[0], 22: self.textures[1], 23: self.textures[2],
-                24: self.textures[3]}
+        out = dict(zip(COEFFICIENT_UNITS, self.textures[:-1]))
+        out[FRAME_UNIT] = self.textures[-1]
+        return out
 
     def release(self) -> None:
         if self.textures is not None:
