@@ -169,6 +169,13 @@ def add_render_arguments(p) -> None:
     p.add_argument("--shadowFilter", default="pcss", choices=("pcss", "pcf"),
                    help="pcss: penumbrae that follow each light's size (default); pcf: hard "
                         "shadows with 2x2 PCF for every light")
+    p.add_argument("--domeVolumeCells", type=int, metavar="N",
+                   help="--domeOcclusion volume: at most N grid points (default 32768, "
+                        "--quality final 131072); cold trace and animated frames' retrace "
+                        "scale with points x directions")
+    p.add_argument("--domeVolumeDirections", type=int, metavar="K",
+                   help="--domeOcclusion volume: dome directions traced per grid point "
+                        "(default 64, --quality final 128)")
     p.add_argument("--domeOcclusion", default="volume",
                    choices=("none", "ssao", "shadowmaps", "volume"),
                    help="the dome light's own occlusion: volume (traced with Embree into a "

@@ -132,7 +132,7 @@ class RenderSettings:
     dome_volume_cells: int = 32768
     dome_occlusion_radius: float | None = None
     # "volume": the specular visibility along the reflection vector r. "glossy" (default):
-    # for lobes narrower than alpha 0.15 the grid's order-2 coefficients deconvolved from the
+    # for lobes narrower than alpha 0.3 the grid's order-2 coefficients deconvolved from the
     # clamped cosine (sharper along r; shaders/shadows.glsl); "cosine": read through the
     # clamped cosine around r for every lobe (the model before; README "Accuracy and cost").
     dome_specular_occlusion: str = "glossy"
@@ -257,6 +257,13 @@ class Engine:
         if not (isinstance(ss, int) and not isinstance(ss, bool) and 1 <= ss <= MAX_SUPERSAMPLE):
             raise HdfxError(f"supersample (--supersample) must be an integer in "
                             f"1..{MAX_SUPERSAMPLE} (texels a side per pixel), not {ss!r}")
+        for name, flag, lo, hi in (("dome_volume_cells", "--domeVolumeCells", 512, 1 << 22),
+                                    ("dome_volume_directions", "--domeVolumeDirections", 8,
+                                     512)):
+            v = getattr(settings or RenderSettings(), name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi):
+                raise HdfxError(f"{name} ({flag}) must be an integer in {lo}..{hi}, "
+                                f"not {v!r}")
         lt = (settings or RenderSettings()).light_tiles
         if lt not in (0, 8, 16, 32) or isinstance(lt, bool):
             raise HdfxError(f"RenderSettings.light_tiles must be 0 (off), 8, 16 or 32 pixels, "

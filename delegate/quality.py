@@ -22,15 +22,17 @@ PRESETS: dict[str, dict] = {
                 "texture_size": "auto", "texture_max_size": None, "dome_resolution": 256,
                 "dome_prefilter_samples": 32, "dome_occlusion": "volume"},
     # Frames to ship: 3 x 3 supersampling box-resolved like the reference's pixel filter and
-    # no MSAA (on the sample shot closer than 4x MSAA, 2 x 2 with or without MSAA, at 2.7x
-    # the 4x-MSAA frame and within 1.5x of the issue-18 baseline's `final`), shadow maps at
-    # 8 texels a frame pixel, soft shadows, full textures, the full dome prefilter, the dome
-    # occluded by the traced grid (32k points x 64 directions: 4x the points bought 0.005
-    # FLIP for 4x the rays). README "Accuracy and cost" for every figure.
+    # no MSAA (on the sample shot closer than 4x MSAA, 2 x 2 with or without MSAA), shadow
+    # maps at 8 texels a frame pixel, soft shadows, full textures, the full dome prefilter,
+    # the dome occluded by the traced grid at 131k points x 128 directions (4x the points
+    # and 2x the directions of the default: FLIP 0.156 -> 0.145 on the sample shot; a cold
+    # trace of 16.8M rays, kept on disk, and 4x-8x the default's retrace on animated
+    # frames). README "Accuracy and cost" for every figure and what it costs.
     "final": {"samples": 1, "supersample": 3, "shadow_texels": 8.0, "shadow_filter": "pcss",
               "shadow_resolution": None, "texture_size": "full", "texture_max_size": None,
               "dome_resolution": 512, "dome_prefilter_samples": 64,
-              "dome_occlusion": "volume"},
+              "dome_occlusion": "volume", "dome_volume_cells": 131072,
+              "dome_volume_directions": 128},
 }
 
 

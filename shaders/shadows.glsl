@@ -372,15 +372,14 @@ float dome_sh_eval(vec4 a, vec4 b, float c8, vec3 d) {
     return a.x + a.y * d.y + a.z * d.z + a.w * d.x + b.x * d.x * d.y + b.y * d.y * d.z
          + b.z * (3.0 * d.z * d.z - 1.0) + b.w * d.x * d.z + c8 * (d.x * d.x - d.y * d.y);
 }
-// One channel: (V diffuse at n, V specular at r) from its occluded coefficients (a, b, c8)
-// and its unoccluded ones (fa, fb, fc); ka / k2 scale bands 1 / 2 for the specular read.
-vec2 dome_volume_channel(vec4 a, vec4 b, float c8, vec4 fa, vec4 fb, float fc, float inv,
-                         float ok, vec3 n, vec3 r, vec4 ka, float k2) {
-    float e_all_n = max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x);
-    float e_all_r = max(dome_sh_eval(fa * ka, fb * k2, fc * k2, r), 1e-3 * fa.x);
-    float vd = mix(1.0, dome_sh_eval(a, b, c8, n) * inv / e_all_n, ok);
-    float vs = mix(1.0, dome_sh_eval(a * ka, b * k2, c8 * k2, r) * inv / e_all_r, ok);
-    return vec2(vd, vs);
+// One channel: (occluded at n, unoccluded at n, occluded at r, unoccluded at r) from its
+// occluded coefficients (a, b, c8) and its unoccluded ones (fa, fb, fc); ka / k2 scale bands
+// 1 / 2 for the specular read.
+vec4 dome_volume_channel(vec4 a, vec4 b, float c8, vec4 fa, vec4 fb, float fc, vec3 n,
+                         vec3 r, vec4 ka, float k2) {
+    return vec4(dome_sh_eval(a, b, c8, n), max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x),
+                dome_sh_eval(a * ka, b * k2, c8 * k2, r),
+                max(dome_sh_eval(fa * ka, fb * k2, fc * k2, r), 1e-3 * fa.x));
 }
 void dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha,
                             out vec3 vis_d, out vec3 vis_s) {
@@ -399,26 +398,34 @@ void dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha,
     // A glossy lobe is far narrower than the clamped cosine the coefficients are convolved
     // with: for alpha below 0.05 the bands are deconvolved by the cosine's own factors
     // (A_0 / A_1 = 1.5, A_0 / A_2 = 4; Ramamoorthi & Hanrahan 2001), the sharpest order-2
-    // visibility along r, blended back to the cosine form by alpha 0.15, where the order-2
-    // ringing measured worse (RenderSettings.dome_specular_occlusion; README).
-    float g = 1.0 - smoothstep(0.05, 0.15, alpha);
+    // visibility along r, blended back to the cosine form by alpha 0.3, where the order-2
+    // ringing measured worse (RenderSettings.dome_specular_occlusion; README). The blend
+    // spans 0.05-0.3 so that a roughness ramp stays smooth (usd_scenes/hard_cases
+    // furnace_metal: a step of 0.053 of the peak between frames with 0.05-0.15, 0.037 now).
+    float g = 1.0 - smoothstep(0.05, 0.3, alpha);
     vec4 ka = vec4(1.0, vec3(mix(1.0, 1.5, g)));
     float k2 = mix(1.0, 4.0, g);
 #endif
-    vec2 vr = dome_volume_channel(texture(u_dome_vol_r0, uvw), texture(u_dome_vol_r1, uvw),
+    vec4 er = dome_volume_channel(texture(u_dome_vol_r0, uvw), texture(u_dome_vol_r1, uvw),
                                   c8.x, texelFetch(u_dome_vol_frame, ivec2(2, 0), 0),
                                   texelFetch(u_dome_vol_frame, ivec2(3, 0), 0), fc8.x,
-                                  inv, ok, n, r, ka, k2);
-    vec2 vg = dome_volume_channel(texture(u_dome_vol_g0, uvw), texture(u_dome_vol_g1, uvw),
+                                  n, r, ka, k2);
+    vec4 eg = dome_volume_channel(texture(u_dome_vol_g0, uvw), texture(u_dome_vol_g1, uvw),
                                   c8.y, texelFetch(u_dome_vol_frame, ivec2(4, 0), 0),
                                   texelFetch(u_dome_vol_frame, ivec2(5, 0), 0), fc8.y,
-                                  inv, ok, n, r, ka, k2);
-    vec2 vb = dome_volume_channel(texture(u_dome_vol_b0, uvw), texture(u_dome_vol_b1, uvw),
+                                  n, r, ka, k2);
+    vec4 eb = dome_volume_channel(texture(u_dome_vol_b0, uvw), texture(u_dome_vol_b1, uvw),
                                   c8.z, texelFetch(u_dome_vol_frame, ivec2(6, 0), 0),
                                   texelFetch(u_dome_vol_frame, ivec2(7, 0), 0), fc8.z,
-                                  inv, ok, n, r, ka, k2);
-    vis_d = clamp(vec3(vr.x, vg.x, vb.x), 0.0, 1.0);
-    vec3 vs = vec3(vr.y, vg.y, vb.y);
-    vis_s = clamp(mix(vs, vis_d, clamp(alpha * alpha, 0.0, 1.0)), 0.0, 1.0);
+                                  n, r, ka, k2);
+    // Diffuse: per channel, the visible dome's colour. Specular: one ratio of the channels'
+    // luminance (the per-channel ratio at r tinted the wood floor's too-wide order-2 lobe
+    // towards the sky's blue: README "Accuracy and cost").
+    vec3 occ_n = vec3(er.x, eg.x, eb.x) * inv, all_n = vec3(er.y, eg.y, eb.y);
+    const vec3 luma = vec3(0.2126, 0.7152, 0.0722);
+    float vs = dot(luma, vec3(er.z, eg.z, eb.z)) * inv / dot(luma, vec3(er.w, eg.w, eb.w));
+    vis_d = clamp(mix(vec3(1.0), occ_n / all_n, ok), 0.0, 1.0);
+    vis_s = clamp(mix(vec3(mix(1.0, vs, ok)), vis_d, clamp(alpha * alpha, 0.0, 1.0)), 0.0,
+                  1.0);
 }
 #endif

@@ -170,3 +170,39 @@ def test_supersampling_brings_gl_closer_to_the_reference(tmp_path, light, textur
         errs[ss] = comparer.errors(img)
     assert errs[3].flip_mean < errs[1].flip_mean, (errs, floor)
     assert errs[3].rel_mse < errs[1].rel_mse, (errs, floor)
+
+
+def test_flags_reach_the_settings_and_win_over_the_preset():
+    """--supersample, --domeVolumeCells and --domeVolumeDirections set RenderSettings; with
+    --quality final explicit flags win over the preset's values."""
+    from hdfx.cli import build_parser
+    from hdfx.farm.session import _engine_settings
+    from hdfx.quality import PRESETS
+
+    def settings(*flags):
+        argv = ["render", "s.usda", "o.png", *flags]
+        args = build_parser().parse_args(argv)
+        args.argv = argv
+        return _engine_settings(args, ("default",))
+
+    assert settings().supersample == 1
+    final = settings("--quality", "final")
+    assert (final.supersample, final.samples) == (PRESETS["final"]["supersample"], 1)
+    assert final.dome_volume_cells == PRESETS["final"]["dome_volume_cells"]
+    s = settings("--quality", "final", "--supersample", "2", "--domeVolumeCells", "8192",
+                 "--domeVolumeDirections", "32")
+    assert (s.supersample, s.dome_volume_cells, s.dome_volume_directions) == (2, 8192, 32)
+
+
+@pytest.mark.parametrize("flags,message", [
+    (["--supersample", "9"], "--supersample"),
+    (["--domeVolumeCells", "10"], "--domeVolumeCells"),
+    (["--domeVolumeDirections", "4096"], "--domeVolumeDirections")])
+def test_bad_flag_values_exit_with_the_flag_named(tmp_path, capsys, flags, message):
+    from hdfx.cli import main
+
+    path = _triangle_stage(tmp_path)
+    rc = main(["render", path, str(tmp_path / "o.png"), "--camera", "/main_cam", *flags])
+    err = capsys.readouterr().err
+    assert rc != 0 and message in err and "Traceback" not in err, err
+    assert not (tmp_path / "o.png").exists()

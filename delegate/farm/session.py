@@ -211,6 +211,10 @@ def _engine_settings(args, purposes):
                                  {"shadow_texels": args.shadowTexels}),
                               **({} if getattr(args, "supersample", None) is None else
                                  {"supersample": args.supersample}),
+                              **({} if getattr(args, "domeVolumeCells", None) is None else
+                                 {"dome_volume_cells": args.domeVolumeCells}),
+                              **({} if getattr(args, "domeVolumeDirections", None) is None
+                                 else {"dome_volume_directions": args.domeVolumeDirections}),
                               texture_memory=getattr(args, "textureMemory", None),
                               specialisation=args.specialisation,
                               dome_visible=args.enableDomeLightVisibility,
@@ -226,6 +230,8 @@ def _engine_settings(args, purposes):
 
         given = {"samples": "--aa", "supersample": "--supersample",
                  "shadow_texels": "--shadowTexels", "shadow_filter": "--shadowFilter",
+                 "dome_volume_cells": "--domeVolumeCells",
+                 "dome_volume_directions": "--domeVolumeDirections",
                  "shadow_resolution": "--shadowResolution", "texture_size": "--textureSize",
                  "texture_max_size": "--textureMaxSize", "dome_occlusion": "--domeOcclusion",
                  "post_aa": "--postAA"}

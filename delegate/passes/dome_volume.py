@@ -24,7 +24,10 @@ Per colour channel: the weights are w_k L_c(l_k) / Y(L(l_k)) (``direction_chroma
 a colour, the visible part of the dome's own colours (27 coefficients a point). With one
 luminance ratio for all three, the sample shot's walls - which see the blue sky over the
 room and none of the brown ground below the floor - came out 5 % too red and 10 % too
-little blue (frame 12, dome alone against the reference).
+little blue (frame 12, dome alone against the reference). The specular read at r takes one
+ratio of the channels' luminance instead: at r the order-2 lobe is wider than a glossy lobe,
+and a per-channel ratio there tinted the wood floor's reflection towards the sky's blue
+(sample shot `final`: FLIP 0.172 per channel, 0.156 with the luminance ratio at r).
 
 Inside geometry a point sees back faces: a point whose rays meet a back face of a
 single-sided triangle in more than ``INSIDE_FRACTION`` of its directions is marked invalid
