@@ -125,3 +125,19 @@ def quad(stage, path, x0, x1, y0, y1, z, inputs, ramp=False):
         sh.CreateInput("opacity", Sdf.ValueTypeNames.Float).ConnectToSource(out)
     mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
     UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)
+
+
+def mesh_quad(stage, path, points, material=None, double_sided=True):
+    """A one-face mesh through the four ``points`` (subdivision none), double-sided unless
+    told, bound to ``material`` when given."""
+    from pxr import UsdGeom, UsdShade
+
+    m = UsdGeom.Mesh.Define(stage, path)
+    m.CreatePointsAttr(points)
+    m.CreateFaceVertexCountsAttr([4])
+    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    m.CreateSubdivisionSchemeAttr("none")
+    m.CreateDoubleSidedAttr(double_sided)
+    if material is not None:
+        UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(material)
+    return m

@@ -15,21 +15,10 @@ pxr = pytest.importorskip("pxr")
 
 from hdfx.engine import Engine, RenderSettings  # noqa: E402
 from hdfx.errors import HdfxError  # noqa: E402
+from stages import mesh_quad as _mesh  # noqa: E402
 from stages import preview_material_stage, reference_pair  # noqa: E402
 
 W, H, SPP = 96, 72, 32
-
-
-def _mesh(st, path, points, material):
-    from pxr import UsdGeom, UsdShade
-
-    m = UsdGeom.Mesh.Define(st, path)
-    m.CreatePointsAttr(points)
-    m.CreateFaceVertexCountsAttr([4])
-    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-    m.CreateSubdivisionSchemeAttr("none")
-    m.CreateDoubleSidedAttr(True)
-    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(material)
 
 
 def _stage(tmp_path) -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+from stages import mesh_quad
 
 CAM_Z = 10.0
 
@@ -21,12 +22,6 @@ def paper_weight(z: float, a: float) -> float:
 def emitter(stage, path, points, colour, opacity):
     """A black, Fresnel-free (ior 1) quad that only emits ``colour`` at ``opacity``
     (presence: the whole response fades)."""
-    m = UsdGeom.Mesh.Define(stage, path)
-    m.CreatePointsAttr(points)
-    m.CreateFaceVertexCountsAttr([4])
-    m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-    m.CreateSubdivisionSchemeAttr("none")
-    m.CreateDoubleSidedAttr(True)
     mat = UsdShade.Material.Define(stage, path + "_mat")
     sh = UsdShade.Shader.Define(stage, path + "_mat/PS")
     sh.CreateIdAttr("UsdPreviewSurface")
@@ -36,7 +31,7 @@ def emitter(stage, path, points, colour, opacity):
     sh.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(opacity)
     sh.CreateInput("opacityMode", Sdf.ValueTypeNames.Token).Set("presence")
     mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(mat)
+    mesh_quad(stage, path, points, mat)
 
 
 def flat(z, s=1.0):
