@@ -451,7 +451,8 @@ def run_render(args) -> int:
         "gl_renderer": info["gl_renderer"],
         "gl_version": info["gl_version"],
         "aa_samples": int(info["aa_samples"] or (1 if args.aa == 1 else args.aa)),
-        "aa_requested": args.aa,
+        "aa_requested": info.get("aa_requested", args.aa),
+        "supersample": info.get("supersample", 1),
         "reversed_z": info["reversed_z"],
         "startup_ms": info["startup_ms"],
         "process_age_at_import_ms": round(AGE_AT_IMPORT * 1e3, 1),
@@ -490,7 +491,8 @@ def run_render(args) -> int:
         log.info(f"{len(records)} frame(s) rendered, {skipped} skipped; "
                  f"{stats['resolution'][0]}x{stats['resolution'][1]} median "
                  f"{stats['median_ms_per_frame']:.1f} ms/frame, startup "
-                 f"{stats['startup_ms'] or 0:.0f} ms, {stats['aa_samples']}x AA on "
+                 f"{stats['startup_ms'] or 0:.0f} ms, {stats['aa_samples']}x AA"
+                 f"{_supersampled(stats['supersample'])} on "
                  f"{stats['gl_renderer']}; rebuilt {rebuilt}", event="summary",
                  frames_rendered=len(records), frames_skipped=skipped)
     else:
@@ -510,6 +512,11 @@ def _remove_stale_temporaries(folder: str) -> int:
     from hdfx.output.writers import remove_stale_temporaries
 
     return remove_stale_temporaries(folder)
+
+
+def _supersampled(n) -> str:
+    """The summary line's note of RenderSettings.supersample."""
+    return f", {n}x{n} supersampling" if n and n > 1 else ""
 
 
 def _write_json_atomic(path: str, data) -> None:

@@ -434,6 +434,8 @@ def engine_stats(session: RenderSession) -> dict:
         "gl_renderer": engine.gl.renderer,
         "gl_version": engine.gl.version,
         "aa_samples": engine.registry.actual_samples,
+        "aa_requested": int(engine.settings.samples),
+        "supersample": int(engine.settings.supersample),
         "reversed_z": engine.gl.clip_control,
         "startup_ms": None,
         "up_axis": str(session.delegate.up_axis),
