@@ -374,7 +374,7 @@ float dome_sh_eval(vec4 a, vec4 b, float c8, vec3 d) {
 }
 // One channel: (occluded at n, unoccluded at n, occluded at r, unoccluded at r) from its
 // occluded coefficients (a, b, c8) and its unoccluded ones (fa, fb, fc); ka / k2 scale bands
-// 1 / 2 for the specular read.
+// 1 / 2 (1: the clamped cosine's convolution, as stored).
 vec4 dome_volume_channel(vec4 a, vec4 b, float c8, vec4 fa, vec4 fb, float fc, vec3 n,
                          vec3 r, vec4 ka, float k2) {
     return vec4(dome_sh_eval(a, b, c8, n), max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x),
@@ -406,24 +406,35 @@ void dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha,
     vec4 ka = vec4(1.0, vec3(mix(1.0, 1.5, g)));
     float k2 = mix(1.0, 4.0, g);
 #endif
-    vec4 er = dome_volume_channel(texture(u_dome_vol_r0, uvw), texture(u_dome_vol_r1, uvw),
-                                  c8.x, texelFetch(u_dome_vol_frame, ivec2(2, 0), 0),
-                                  texelFetch(u_dome_vol_frame, ivec2(3, 0), 0), fc8.x,
-                                  n, r, ka, k2);
-    vec4 eg = dome_volume_channel(texture(u_dome_vol_g0, uvw), texture(u_dome_vol_g1, uvw),
-                                  c8.y, texelFetch(u_dome_vol_frame, ivec2(4, 0), 0),
-                                  texelFetch(u_dome_vol_frame, ivec2(5, 0), 0), fc8.y,
-                                  n, r, ka, k2);
-    vec4 eb = dome_volume_channel(texture(u_dome_vol_b0, uvw), texture(u_dome_vol_b1, uvw),
-                                  c8.z, texelFetch(u_dome_vol_frame, ivec2(6, 0), 0),
-                                  texelFetch(u_dome_vol_frame, ivec2(7, 0), 0), fc8.z,
-                                  n, r, ka, k2);
+    vec4 r0 = texture(u_dome_vol_r0, uvw), r1 = texture(u_dome_vol_r1, uvw);
+    vec4 g0 = texture(u_dome_vol_g0, uvw), g1 = texture(u_dome_vol_g1, uvw);
+    vec4 b0 = texture(u_dome_vol_b0, uvw), b1 = texture(u_dome_vol_b1, uvw);
+    vec4 fr0 = texelFetch(u_dome_vol_frame, ivec2(2, 0), 0);
+    vec4 fr1 = texelFetch(u_dome_vol_frame, ivec2(3, 0), 0);
+    vec4 fg0 = texelFetch(u_dome_vol_frame, ivec2(4, 0), 0);
+    vec4 fg1 = texelFetch(u_dome_vol_frame, ivec2(5, 0), 0);
+    vec4 fb0 = texelFetch(u_dome_vol_frame, ivec2(6, 0), 0);
+    vec4 fb1 = texelFetch(u_dome_vol_frame, ivec2(7, 0), 0);
+    // Cosine reads at n (diffuse) and r; the glossy read at r.
+    vec4 er = dome_volume_channel(r0, r1, c8.x, fr0, fr1, fc8.x, n, r, vec4(1.0), 1.0);
+    vec4 eg = dome_volume_channel(g0, g1, c8.y, fg0, fg1, fc8.y, n, r, vec4(1.0), 1.0);
+    vec4 eb = dome_volume_channel(b0, b1, c8.z, fb0, fb1, fc8.z, n, r, vec4(1.0), 1.0);
+    vec2 sr = dome_volume_channel(r0, r1, c8.x, fr0, fr1, fc8.x, n, r, ka, k2).zw;
+    vec2 sg = dome_volume_channel(g0, g1, c8.y, fg0, fg1, fc8.y, n, r, ka, k2).zw;
+    vec2 sb = dome_volume_channel(b0, b1, c8.z, fb0, fb1, fc8.z, n, r, ka, k2).zw;
     // Diffuse: per channel, the visible dome's colour. Specular: one ratio of the channels'
     // luminance (the per-channel ratio at r tinted the wood floor's too-wide order-2 lobe
-    // towards the sky's blue: README "Accuracy and cost").
-    vec3 occ_n = vec3(er.x, eg.x, eb.x) * inv, all_n = vec3(er.y, eg.y, eb.y);
+    // towards the sky's blue: README "Accuracy and cost"). The glossy read is trusted as far
+    // as its unoccluded sum at r holds up against the cosine one: where the deconvolved
+    // order-2 polynomial rings (a dome whose light sits in a few texels, away from r) it
+    // falls back to the cosine read instead of dividing two ringing values.
     const vec3 luma = vec3(0.2126, 0.7152, 0.0722);
-    float vs = dot(luma, vec3(er.z, eg.z, eb.z)) * inv / dot(luma, vec3(er.w, eg.w, eb.w));
+    vec3 occ_n = vec3(er.x, eg.x, eb.x) * inv, all_n = vec3(er.y, eg.y, eb.y);
+    float all_c = dot(luma, vec3(er.w, eg.w, eb.w));
+    float all_s = dot(luma, vec3(sr.y, sg.y, sb.y));
+    float vs_c = clamp(dot(luma, vec3(er.z, eg.z, eb.z)) * inv / all_c, 0.0, 1.0);
+    float vs_g = clamp(dot(luma, vec3(sr.x, sg.x, sb.x)) * inv / all_s, 0.0, 1.0);
+    float vs = mix(vs_c, vs_g, clamp(all_s / all_c, 0.0, 1.0));
     vis_d = clamp(mix(vec3(1.0), occ_n / all_n, ok), 0.0, 1.0);
     vis_s = clamp(mix(vec3(mix(1.0, vs, ok)), vis_d, clamp(alpha * alpha, 0.0, 1.0)), 0.0,
                   1.0);
