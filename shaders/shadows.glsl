@@ -415,26 +415,30 @@ void dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha,
     vec4 fg1 = texelFetch(u_dome_vol_frame, ivec2(5, 0), 0);
     vec4 fb0 = texelFetch(u_dome_vol_frame, ivec2(6, 0), 0);
     vec4 fb1 = texelFetch(u_dome_vol_frame, ivec2(7, 0), 0);
-    // Cosine reads at n (diffuse) and r; the glossy read at r.
+    // Diffuse: the cosine read at n per channel. Specular: the luminance of the channels'
+    // sums (the polynomials are linear in their coefficients, so the luminance-weighted
+    // coefficients give it in one read), cosine and glossy at r.
+    const vec3 luma = vec3(0.2126, 0.7152, 0.0722);
     vec4 er = dome_volume_channel(r0, r1, c8.x, fr0, fr1, fc8.x, n, r, vec4(1.0), 1.0);
     vec4 eg = dome_volume_channel(g0, g1, c8.y, fg0, fg1, fc8.y, n, r, vec4(1.0), 1.0);
     vec4 eb = dome_volume_channel(b0, b1, c8.z, fb0, fb1, fc8.z, n, r, vec4(1.0), 1.0);
-    vec2 sr = dome_volume_channel(r0, r1, c8.x, fr0, fr1, fc8.x, n, r, ka, k2).zw;
-    vec2 sg = dome_volume_channel(g0, g1, c8.y, fg0, fg1, fc8.y, n, r, ka, k2).zw;
-    vec2 sb = dome_volume_channel(b0, b1, c8.z, fb0, fb1, fc8.z, n, r, ka, k2).zw;
+    vec4 la = luma.x * r0 + luma.y * g0 + luma.z * b0;
+    vec4 lb = luma.x * r1 + luma.y * g1 + luma.z * b1;
+    vec4 fla = luma.x * fr0 + luma.y * fg0 + luma.z * fb0;
+    vec4 flb = luma.x * fr1 + luma.y * fg1 + luma.z * fb1;
+    float lc8 = dot(luma, c8.xyz), flc8 = dot(luma, fc8.xyz);
+    vec2 lc = dome_volume_channel(la, lb, lc8, fla, flb, flc8, r, r, vec4(1.0), 1.0).zw;
+    vec2 ls = dome_volume_channel(la, lb, lc8, fla, flb, flc8, r, r, ka, k2).zw;
     // Diffuse: per channel, the visible dome's colour. Specular: one ratio of the channels'
     // luminance (the per-channel ratio at r tinted the wood floor's too-wide order-2 lobe
     // towards the sky's blue: README "Accuracy and cost"). The glossy read is trusted as far
     // as its unoccluded sum at r holds up against the cosine one: where the deconvolved
     // order-2 polynomial rings (a dome whose light sits in a few texels, away from r) it
     // falls back to the cosine read instead of dividing two ringing values.
-    const vec3 luma = vec3(0.2126, 0.7152, 0.0722);
     vec3 occ_n = vec3(er.x, eg.x, eb.x) * inv, all_n = vec3(er.y, eg.y, eb.y);
-    float all_c = dot(luma, vec3(er.w, eg.w, eb.w));
-    float all_s = dot(luma, vec3(sr.y, sg.y, sb.y));
-    float vs_c = clamp(dot(luma, vec3(er.z, eg.z, eb.z)) * inv / all_c, 0.0, 1.0);
-    float vs_g = clamp(dot(luma, vec3(sr.x, sg.x, sb.x)) * inv / all_s, 0.0, 1.0);
-    float vs = mix(vs_c, vs_g, clamp(all_s / all_c, 0.0, 1.0));
+    float vs_c = clamp(lc.x * inv / lc.y, 0.0, 1.0);
+    float vs_g = clamp(ls.x * inv / ls.y, 0.0, 1.0);
+    float vs = mix(vs_c, vs_g, clamp(ls.y / lc.y, 0.0, 1.0));
     vis_d = clamp(mix(vec3(1.0), occ_n / all_n, ok), 0.0, 1.0);
     vis_s = clamp(mix(vec3(mix(1.0, vs, ok)), vis_d, clamp(alpha * alpha, 0.0, 1.0)), 0.0,
                   1.0);
