@@ -4,6 +4,7 @@ casters against the reference renderer - the sample shot's bookshelf boards, a f
 a two-texels-per-pixel map thick, lose part of their shadows to the normal-offset bias."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +51,7 @@ SHOT = Path(__file__).resolve().parents[1] / "usd_scenes" / "sample_shot" / "sam
 def test_the_shelf_spot_keeps_its_boards_shadows_at_the_default():
     """The sample shot's SpotShelf alone (the other lights deactivated), frame 12, 320x240,
     `final`: at two texels per pixel its map is 256 texels and the bookshelf's thin boards
-    lose part of their shadows (GL 5-6 % too bright against the reference); the default's
+    lose part of their shadows (GL 4-6 % too bright against the reference); the default's
     map keeps more of them: energy, relative MSE and FLIP all closer to the reference."""
     pytest.importorskip("embreex")
     pytest.importorskip("flip_evaluator")
@@ -68,7 +69,8 @@ def test_the_shelf_spot_keeps_its_boards_shadows_at_the_default():
     assert lit > 0.002 and (reference[..., :3] > 4 * lit).mean() > 0.05   # a lit spot, not black
     got = {}
     for texels in (2.0, RenderSettings().shadow_texels):
-        settings = apply_preset(RenderSettings(shadow_texels=texels), "final")
+        # `final`'s own setting (8 texels) is replaced, so the two runs differ by the texels.
+        settings = replace(apply_preset(RenderSettings(), "final"), shadow_texels=texels)
         _med, _runs, img, _r, _ = _measure(str(SHOT), settings, 12.0, "/World/main_cam", 320,
                                            240, 1, others)
         err = Comparer(reference).errors(img)
