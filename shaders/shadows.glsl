@@ -372,14 +372,13 @@ float dome_sh_eval(vec4 a, vec4 b, float c8, vec3 d) {
     return a.x + a.y * d.y + a.z * d.z + a.w * d.x + b.x * d.x * d.y + b.y * d.y * d.z
          + b.z * (3.0 * d.z * d.z - 1.0) + b.w * d.x * d.z + c8 * (d.x * d.x - d.y * d.y);
 }
-// One channel: (occluded at n, unoccluded at n, occluded at r, unoccluded at r) from its
-// occluded coefficients (a, b, c8) and its unoccluded ones (fa, fb, fc); ka / k2 scale bands
-// 1 / 2 (1: the clamped cosine's convolution, as stored).
-vec4 dome_volume_channel(vec4 a, vec4 b, float c8, vec4 fa, vec4 fb, float fc, vec3 n,
-                         vec3 r, vec4 ka, float k2) {
-    return vec4(dome_sh_eval(a, b, c8, n), max(dome_sh_eval(fa, fb, fc, n), 1e-3 * fa.x),
-                dome_sh_eval(a * ka, b * k2, c8 * k2, r),
-                max(dome_sh_eval(fa * ka, fb * k2, fc * k2, r), 1e-3 * fa.x));
+// (occluded, unoccluded) at direction d of one set of coefficients: the occluded (a, b, c8)
+// and the unoccluded (fa, fb, fc); ka / k2 scale bands 1 / 2 (1: the clamped cosine's
+// convolution, as stored).
+vec2 dome_volume_read(vec4 a, vec4 b, float c8, vec4 fa, vec4 fb, float fc, vec3 d,
+                      vec4 ka, float k2) {
+    return vec2(dome_sh_eval(a * ka, b * k2, c8 * k2, d),
+                max(dome_sh_eval(fa * ka, fb * k2, fc * k2, d), 1e-3 * fa.x));
 }
 void dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha,
                             out vec3 vis_d, out vec3 vis_s) {
@@ -419,16 +418,16 @@ void dome_volume_visibility(vec3 p, vec3 ng, vec3 n, vec3 r, float alpha,
     // sums (the polynomials are linear in their coefficients, so the luminance-weighted
     // coefficients give it in one read), cosine and glossy at r.
     const vec3 luma = vec3(0.2126, 0.7152, 0.0722);
-    vec4 er = dome_volume_channel(r0, r1, c8.x, fr0, fr1, fc8.x, n, r, vec4(1.0), 1.0);
-    vec4 eg = dome_volume_channel(g0, g1, c8.y, fg0, fg1, fc8.y, n, r, vec4(1.0), 1.0);
-    vec4 eb = dome_volume_channel(b0, b1, c8.z, fb0, fb1, fc8.z, n, r, vec4(1.0), 1.0);
+    vec2 er = dome_volume_read(r0, r1, c8.x, fr0, fr1, fc8.x, n, vec4(1.0), 1.0);
+    vec2 eg = dome_volume_read(g0, g1, c8.y, fg0, fg1, fc8.y, n, vec4(1.0), 1.0);
+    vec2 eb = dome_volume_read(b0, b1, c8.z, fb0, fb1, fc8.z, n, vec4(1.0), 1.0);
     vec4 la = luma.x * r0 + luma.y * g0 + luma.z * b0;
     vec4 lb = luma.x * r1 + luma.y * g1 + luma.z * b1;
     vec4 fla = luma.x * fr0 + luma.y * fg0 + luma.z * fb0;
     vec4 flb = luma.x * fr1 + luma.y * fg1 + luma.z * fb1;
     float lc8 = dot(luma, c8.xyz), flc8 = dot(luma, fc8.xyz);
-    vec2 lc = dome_volume_channel(la, lb, lc8, fla, flb, flc8, r, r, vec4(1.0), 1.0).zw;
-    vec2 ls = dome_volume_channel(la, lb, lc8, fla, flb, flc8, r, r, ka, k2).zw;
+    vec2 lc = dome_volume_read(la, lb, lc8, fla, flb, flc8, r, vec4(1.0), 1.0);
+    vec2 ls = dome_volume_read(la, lb, lc8, fla, flb, flc8, r, ka, k2);
     // Diffuse: per channel, the visible dome's colour. Specular: one ratio of the channels'
     // luminance (the per-channel ratio at r tinted the wood floor's too-wide order-2 lobe
     // towards the sky's blue: README "Accuracy and cost"). The glossy read is trusted as far
