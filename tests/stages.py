@@ -141,3 +141,14 @@ def mesh_quad(stage, path, points, material=None, double_sided=True):
     if material is not None:
         UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(material)
     return m
+
+
+def distant_light(stage, path, rotate_x: float, intensity: float = 2.0):
+    """A normalized UsdLux distant light at ``path``, tilted by ``rotate_x`` degrees."""
+    from pxr import UsdLux
+
+    lt = UsdLux.DistantLight.Define(stage, path)
+    lt.AddRotateXOp().Set(rotate_x)
+    lt.CreateIntensityAttr(intensity)
+    lt.CreateNormalizeAttr(True)
+    return lt

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+from stages import distant_light
 
 W, H = 96, 72
 BALL_Y, BALL_R = 1.0, 0.8             # the ball's centre height and radius over the plane y=0
@@ -53,10 +54,7 @@ def stage(tmp_path, name: str, ball: bool = True, plane: bool = True, light: str
     if light == "dome":
         UsdLux.DomeLight.Define(st, "/L").CreateIntensityAttr(1.0)
     else:
-        lt = UsdLux.DistantLight.Define(st, "/L")
-        lt.AddRotateXOp().Set(-50)
-        lt.CreateIntensityAttr(2.0)
-        lt.CreateNormalizeAttr(True)
+        distant_light(st, "/L", -50)
     st.Save()
     return str(path)
 

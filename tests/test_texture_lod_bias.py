@@ -15,13 +15,13 @@ import pytest
 pytest.importorskip("embreex")
 pytest.importorskip("flip_evaluator")
 
-from pxr import Sdf, UsdGeom, UsdLux, UsdShade  # noqa: E402
+from pxr import Sdf, UsdGeom, UsdShade  # noqa: E402
 
 from hdfx.engine import Engine, RenderSettings  # noqa: E402
 from hdfx.errors import HdfxError  # noqa: E402
 from hdfx.quality import FLIP_BUDGET, apply_preset  # noqa: E402
 from hdfx.reference.metrics import Comparer  # noqa: E402
-from stages import preview_material_stage, reference_pair  # noqa: E402
+from stages import distant_light, preview_material_stage, reference_pair  # noqa: E402
 
 W, H, SPP = 96, 72, 32
 
@@ -76,10 +76,7 @@ def _floor_stage(tmp_path, kind: str) -> str:
                                           UsdGeom.Tokens.vertex).Set(
         [(0, 0), (3, 0), (3, 3.4), (0, 3.4)])
     UsdShade.MaterialBindingAPI.Apply(pl.GetPrim()).Bind(mat)
-    lt = UsdLux.DistantLight.Define(st, "/L")
-    lt.AddRotateXOp().Set(-60)
-    lt.CreateIntensityAttr(2.0)
-    lt.CreateNormalizeAttr(True)
+    distant_light(st, "/L", -60)
     st.Save()
     return str(path)
 

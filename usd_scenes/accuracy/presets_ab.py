@@ -61,6 +61,8 @@ def main(argv=None) -> int:
         with open(a.plot) as f:
             _plot(json.load(f), os.path.join(a.out, "presets_ab.png"))
         return 0
+    if not a.side:
+        ap.error("give at least one --side NAME=CHECKOUT (or --plot JSON)")
     import numpy as np
 
     from hdfx.reference.budget import cached_reference
